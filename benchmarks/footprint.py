@@ -17,7 +17,7 @@ _SNIPPET = r"""
 import json, resource, sys, time
 t0 = time.perf_counter()
 from hexapod.config import load_config
-from hexapod.fakebus import FakeBus
+from hexapod.emulators.pca9685 import FakeBus
 from hexapod.gait import Command
 from hexapod.robot import Robot
 t1 = time.perf_counter()

@@ -19,9 +19,9 @@ from typing import Any
 import numpy as np
 
 from common import ARC, default_config, stand_up
-from hexapod.fakebus import FakeBus, Transaction
+from hexapod.drivers.servo import ServoArray
+from hexapod.emulators.pca9685 import FakeBus, Transaction
 from hexapod.robot import Robot
-from hexapod.servo import ServoArray
 
 BUS_CLOCKS_HZ = (100_000, 400_000)
 

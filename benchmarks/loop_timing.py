@@ -1,4 +1,4 @@
-"""The real-time loop (hexapod.loop.run_loop) at the configured Δt, idle and with every core busy.
+"""The real-time loop (hexapod.control.loop.run_loop) at the configured Δt, idle and with every core busy.
 
 The tick is the daemon's work: `Robot.step` walking the benchmark arc on the
 emulator. Period error = how late each tick started after its absolute
@@ -41,8 +41,8 @@ from typing import Any
 import numpy as np
 
 from common import ARC, default_config, stand_up
-from hexapod.fakebus import FakeBus
-from hexapod.loop import run_loop
+from hexapod.control.loop import run_loop
+from hexapod.emulators.pca9685 import FakeBus
 from hexapod.robot import Robot
 
 BURNER = "while True: pass"

@@ -13,7 +13,7 @@ import time
 from typing import Any
 
 from common import ARC, default_config
-from hexapod.loop import run_loop
+from hexapod.control.loop import run_loop
 from hexapod.robot import Robot
 
 

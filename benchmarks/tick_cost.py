@@ -14,7 +14,7 @@ import time
 from typing import Any
 
 from common import ARC, default_config, percentiles, stand_up
-from hexapod.fakebus import FakeBus
+from hexapod.emulators.pca9685 import FakeBus
 from hexapod.gait import Command
 from hexapod.robot import Robot
 

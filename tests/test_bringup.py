@@ -12,7 +12,7 @@ import sys
 import numpy as np
 import pytest
 
-from hexapod.bringup import (
+from hexapod.app.bringup import (
     UsageError,
     check_servo_angle,
     known_joint_angles,
@@ -23,7 +23,7 @@ from hexapod.bringup import (
     run_pose,
     run_servo,
 )
-from hexapod.fakebus import FakeBus
+from hexapod.emulators.pca9685 import FakeBus
 from hexapod.pca9685 import MODE1, PRE_SCALE
 from hexapod.robot import POSE_NAMES, pose_joint_angles
 

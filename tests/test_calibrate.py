@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from hexapod.calibrate import (
+from hexapod.app.calibrate import (
     Calibration,
     CalibrationError,
     CalibrationSession,
@@ -32,7 +32,7 @@ from hexapod.calibrate import (
     save_calibration,
 )
 from hexapod.config import ConfigError, default_config_path, load_config
-from hexapod.fakebus import FakeBus
+from hexapod.emulators.pca9685 import FakeBus
 
 from .conftest import ROOT
 

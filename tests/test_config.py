@@ -81,7 +81,7 @@ def test_not_toml_and_missing_file(write_config, tmp_path):
 
 
 def test_i2c_fault_handling_reaches_the_servo_layer(config_text, write_config):
-    from hexapod.fakebus import FakeBus
+    from hexapod.emulators.pca9685 import FakeBus
     from hexapod.robot import Robot
 
     text = edit_config(config_text, r"^retries = 3", "retries = 7")

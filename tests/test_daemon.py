@@ -12,10 +12,10 @@ import time
 import numpy as np
 import pytest
 
-from hexapod import daemon
-from hexapod.cli import main
-from hexapod.daemon import RunOptions, run
-from hexapod.fakebus import FakeBus
+from hexapod.app import daemon
+from hexapod.app.cli import main
+from hexapod.app.daemon import RunOptions, run
+from hexapod.emulators.pca9685 import FakeBus
 
 from .conftest import edit_config
 

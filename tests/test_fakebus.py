@@ -7,7 +7,7 @@ import errno
 import pytest
 from smbus2 import i2c_msg
 
-from hexapod.fakebus import FakeBus, FakePCA9685
+from hexapod.emulators.pca9685 import FakeBus, FakePCA9685
 from hexapod.pca9685 import (
     AI,
     ALL_LED_OFF_H,

@@ -25,10 +25,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from hexapod.app.backend import open_input
 from hexapod.config import ConfigError, RobotConfig
 from hexapod.gait import Command
 from hexapod.gamepad import Gamepad, list_gamepads, setup_sdl
-from hexapod.inputs import InputSource, open_input
+from hexapod.inputs import InputSource
 
 SDL_JOYSTICK_TYPE_GAMECONTROLLER = 1
 FULL = 32767
@@ -571,7 +572,7 @@ def test_headless_setup_keeps_sigterm_and_hides_the_banner():
 
 def test_robot_driven_by_the_pad_stops_with_all_feet_down_when_the_pad_is_lost(pad_and_gamepad, config, clock):
     """The whole chain: virtual pad → Gamepad → Robot → emulated boards; unplugging it mid-walk ends in a stance."""
-    from hexapod.fakebus import FakeBus
+    from hexapod.emulators.pca9685 import FakeBus
     from hexapod.robot import Robot
 
     pad, gp = pad_and_gamepad()

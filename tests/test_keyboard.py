@@ -17,8 +17,9 @@ import time
 
 import pytest
 
+from hexapod.app.backend import open_input
 from hexapod.gait import Command
-from hexapod.inputs import InputError, InputSource, KeyboardInput, open_input
+from hexapod.inputs import InputError, InputSource, KeyboardInput
 
 UP, DOWN, RIGHT, LEFT = b"\x1b[A", b"\x1b[B", b"\x1b[C", b"\x1b[D"
 

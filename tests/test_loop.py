@@ -8,7 +8,7 @@ import time
 
 import pytest
 
-from hexapod.loop import LoopStats, run_loop
+from hexapod.control.loop import LoopStats, run_loop
 
 
 class FakeClock:

@@ -9,7 +9,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from hexapod.fakebus import FakeBus
+from hexapod.emulators.pca9685 import FakeBus
 from hexapod.pca9685 import (
     AI,
     ALL_LED_OFF_H,

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from hexapod.fakebus import FakeBus
+from hexapod.emulators.pca9685 import FakeBus
 from hexapod.gait import Command
 from hexapod.kinematics import leg_forward, leg_to_body
 from hexapod.robot import Robot, pose_joint_angles

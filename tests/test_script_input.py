@@ -8,9 +8,10 @@ from pathlib import Path
 
 import pytest
 
+from hexapod.app.backend import open_input
 from hexapod.config import ConfigError
 from hexapod.gait import Command
-from hexapod.inputs import InputError, InputSource, NullInput, ScriptInput, load_script, open_input
+from hexapod.inputs import InputError, InputSource, NullInput, ScriptInput, load_script
 
 TOUR = Path(__file__).resolve().parents[1] / "examples" / "tour.toml"
 

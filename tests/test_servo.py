@@ -12,11 +12,10 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from hexapod.config import load_config
-from hexapod.fakebus import FakeBus
+from hexapod.drivers.servo import ServoArray
+from hexapod.emulators.pca9685 import FakeBus
 from hexapod.kinematics import body_to_leg, leg_inverse
-from hexapod.pca9685 import LED0_ON_L, HardwareError, channel_bytes
-from hexapod.servo import (
-    ServoArray,
+from hexapod.model.servo_mapping import (
     counts_to_pulse_us,
     joint_to_servo_degrees,
     pulse_us_to_counts,
@@ -24,6 +23,7 @@ from hexapod.servo import (
     servo_degrees_to_joint,
     servo_degrees_to_pulse_us,
 )
+from hexapod.pca9685 import LED0_ON_L, HardwareError, channel_bytes
 
 CONFIG = load_config()
 LEFT, RIGHT = 0x40, 0x41
@@ -253,22 +253,22 @@ def test_clamp_is_counted_every_write_and_logged_once_per_episode(caplog):
     too_far = q.copy()
     too_far[0, 2] = np.radians(240)  # left_front q3: α = 45 + 240 = 285° > max 270°
     max_counts = round((500 + 270 * 2000 / 270) * 25 / 122)  # 512
-    with caplog.at_level(logging.WARNING, logger="hexapod.servo"):
+    with caplog.at_level(logging.WARNING, logger="hexapod.drivers.servo"):
         for _ in range(5):
             counts = array.write(too_far)
     assert counts[0, 2] == max_counts and bus.decode_counts(CONFIG)[0, 2] == max_counts
     assert array.clamped[0, 2] and array.clamped.sum() == 1
     assert array.clamp_counts[0, 2] == 5 and array.clamp_episodes[0, 2] == 1
-    warnings = [r for r in caplog.records if r.name == "hexapod.servo"]
+    warnings = [r for r in caplog.records if r.name == "hexapod.drivers.servo"]
     assert len(warnings) == 1
     assert "left_front" in warnings[0].getMessage() and "q3" in warnings[0].getMessage()
     assert "285.0" in warnings[0].getMessage()
     caplog.clear()
-    with caplog.at_level(logging.WARNING, logger="hexapod.servo"):
+    with caplog.at_level(logging.WARNING, logger="hexapod.drivers.servo"):
         array.write(q)  # back in range: the episode ends
         array.write(too_far)
         array.write(too_far)
-    assert len([r for r in caplog.records if r.name == "hexapod.servo"]) == 1
+    assert len([r for r in caplog.records if r.name == "hexapod.drivers.servo"]) == 1
     assert array.clamp_counts[0, 2] == 7 and array.clamp_episodes[0, 2] == 2
 
 

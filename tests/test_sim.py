@@ -19,8 +19,8 @@ pytest.importorskip("mujoco")
 
 from hexapod.gait import Command
 from hexapod.kinematics import leg_forward, leg_to_body
+from hexapod.model.servo_mapping import joint_to_servo_degrees, servo_degrees_to_joint
 from hexapod.robot import Robot
-from hexapod.servo import joint_to_servo_degrees, servo_degrees_to_joint
 from hexapod.sim import (
     KGCM_TO_NM,
     Simulation,
@@ -285,7 +285,7 @@ def test_demo_writes_the_summary_and_the_pictures(tmp_path, capsys):
     import json
     from types import SimpleNamespace
 
-    from hexapod.demo import TOUR, demo
+    from hexapod.app.demo import TOUR, demo
 
     assert [name.split()[0] for name, _, _ in TOUR] == ["straight", "arc", "arc", "spin", "stop"]
     assert demo(SimpleNamespace(config=None, out=str(tmp_path), video=False)) == 0

@@ -28,10 +28,10 @@ import smbus2
 import smbus2.smbus2 as smbus2_module
 
 from hexapod.config import load_config
-from hexapod.fakebus import FakeBus
+from hexapod.drivers.servo import ServoArray
+from hexapod.emulators.pca9685 import FakeBus
 from hexapod.kinematics import body_to_leg, leg_inverse
 from hexapod.pca9685 import AI, LED0_ON_L, MODE1, OUTDRV, PCA9685, HardwareError, channel_bytes
-from hexapod.servo import ServoArray
 
 CONFIG = load_config()
 FAKE_FD = 987

@@ -28,8 +28,8 @@ from pathlib import Path
 
 import pytest
 
+from hexapod.app.systemd import MAX_DATAGRAM, Notifier
 from hexapod.config import SafetyConfig, TimingConfig, default_config_path, load_config
-from hexapod.systemd import MAX_DATAGRAM, Notifier
 
 ROOT = Path(__file__).resolve().parents[1]
 UNIT = ROOT / "systemd" / "hexapod.service"
@@ -190,7 +190,7 @@ def test_no_or_bad_watchdog_usec_means_no_pings(receiver: Receiver, sock_path: s
     env = {"NOTIFY_SOCKET": sock_path}
     if usec:
         env["WATCHDOG_USEC"] = usec
-    with caplog.at_level(logging.WARNING, logger="hexapod.systemd"):
+    with caplog.at_level(logging.WARNING, logger="hexapod.app.systemd"):
         n = Notifier(env)
     assert n.watchdog_interval is None
     assert not n.watchdog()
@@ -205,7 +205,7 @@ def test_unset_notify_socket_is_a_silent_no_op(monkeypatch: pytest.MonkeyPatch,
                                                caplog: pytest.LogCaptureFixture) -> None:
     monkeypatch.delenv("NOTIFY_SOCKET", raising=False)
     monkeypatch.setenv("WATCHDOG_USEC", "1000000")
-    with caplog.at_level(logging.DEBUG, logger="hexapod.systemd"):
+    with caplog.at_level(logging.DEBUG, logger="hexapod.app.systemd"):
         for n in (Notifier(), Notifier({}), Notifier({"NOTIFY_SOCKET": "", "WATCHDOG_USEC": "1000000"})):
             assert not n.enabled
             assert n.watchdog_interval is None
@@ -217,7 +217,7 @@ def test_unset_notify_socket_is_a_silent_no_op(monkeypatch: pytest.MonkeyPatch,
 def test_dead_socket_path_disables_after_one_warning(tmp_path: Path, caplog: pytest.LogCaptureFixture) -> None:
     clock = FakeClock()
     n = Notifier({"NOTIFY_SOCKET": str(tmp_path / "nobody-listens"), "WATCHDOG_USEC": "20000"}, clock=clock)
-    with caplog.at_level(logging.WARNING, logger="hexapod.systemd"):
+    with caplog.at_level(logging.WARNING, logger="hexapod.app.systemd"):
         assert n.ready() is False
         for _ in range(100):
             clock.now += 0.02
@@ -235,7 +235,7 @@ def test_receiver_vanishing_mid_run_never_raises(sock_path: str, caplog: pytest.
     assert r.recv() == b"READY=1"
     r.close()
     os.unlink(sock_path)
-    with caplog.at_level(logging.WARNING, logger="hexapod.systemd"):
+    with caplog.at_level(logging.WARNING, logger="hexapod.app.systemd"):
         assert n.status("walking") is False
         assert n.stopping() is False
     assert not n.enabled
@@ -255,7 +255,7 @@ def test_full_queue_drops_without_blocking_or_disabling(receiver: Receiver, sock
     previous = signal.signal(signal.SIGALRM, stalled)
     signal.setitimer(signal.ITIMER_REAL, 10.0)
     try:
-        with caplog.at_level(logging.WARNING, logger="hexapod.systemd"):
+        with caplog.at_level(logging.WARNING, logger="hexapod.app.systemd"):
             sent = 0
             for _ in range(100_000):
                 if not n.status("x" * 1000):
@@ -283,7 +283,7 @@ def test_oversized_message_is_refused_not_fatal(receiver: Receiver, sock_path: s
 
 
 def test_unsupported_address_is_ignored_with_a_warning(caplog: pytest.LogCaptureFixture) -> None:
-    with caplog.at_level(logging.WARNING, logger="hexapod.systemd"):
+    with caplog.at_level(logging.WARNING, logger="hexapod.app.systemd"):
         n = Notifier({"NOTIFY_SOCKET": "vsock:2:1234"})
     assert not n.enabled and not n.ready()
     assert "vsock:2:1234" in caplog.text
@@ -307,7 +307,7 @@ def test_a_child_process_notifies_from_its_own_pid(receiver: Receiver, sock_path
     receiver.sock.setsockopt(socket.SOL_SOCKET, socket.SO_PASSCRED, 1)
     script = (
         "import os, time\n"
-        "from hexapod.systemd import Notifier\n"
+        "from hexapod.app.systemd import Notifier\n"
         "n = Notifier()\n"
         "assert n.watchdog_interval == 0.15, n.watchdog_interval\n"
         "assert n.ready('standing')\n"
@@ -340,11 +340,11 @@ def test_the_daemon_imports_under_memory_deny_write_execute() -> None:
     Linux ≥ 6.3 offers the same rule per process (prctl PR_SET_MDWE); the child turns it on, proves it
     holds (a W+X mapping is refused), then imports what the daemon runs on.
     """
-    core = ["numpy", "smbus2", "pygame", "hexapod.config", "hexapod.kinematics", "hexapod.servo", "hexapod.systemd"]
+    core = ["numpy", "smbus2", "pygame", "hexapod.config", "hexapod.kinematics", "hexapod.drivers.servo", "hexapod.app.systemd"]
     # The rest of the daemon, as far as it exists and imports at all (a module that does not import
     # without MDWE is another test's failure, not this one's).
-    others = ["hexapod.cli", "hexapod.robot", "hexapod.gait", "hexapod.gamepad", "hexapod.pca9685",
-              "hexapod.bus", "hexapod.loop", "hexapod.inputs"]
+    others = ["hexapod.app.cli", "hexapod.robot", "hexapod.gait", "hexapod.gamepad", "hexapod.pca9685",
+              "hexapod.bus", "hexapod.control.loop", "hexapod.inputs"]
     script = (
         "import ctypes, importlib, mmap, os, sys\n"
         "mode, mods = sys.argv[1], sys.argv[2:]\n"
@@ -447,7 +447,7 @@ def test_unit_settings_match_the_daemon() -> None:
 
 
 def test_unit_command_line_parses_with_the_real_cli() -> None:
-    cli = pytest.importorskip("hexapod.cli")
+    cli = pytest.importorskip("hexapod.app.cli")
     exec_start = _one(_unit_entries(UNIT.read_text())["Service"], "ExecStart").split()
     args = cli.build_parser().parse_args(exec_start[1:])
     assert (args.input, args.bus, args.config) == ("gamepad", "i2c", None)  # config from $HEXAPOD_CONFIG

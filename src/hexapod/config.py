@@ -23,7 +23,8 @@ from typing import Any, get_type_hints
 
 import numpy as np
 
-from .kinematics import LegGeometry, UnreachableError, body_to_leg, leg_inverse
+from hexapod.kinematics import LegGeometry, UnreachableError, body_to_leg, leg_inverse
+from hexapod.model.servo_mapping import joint_to_servo_degrees
 
 __all__ = [
     "LEG_NAMES",
@@ -484,9 +485,6 @@ def _check_timing(config: RobotConfig, rd: _Reader) -> None:
 
 
 def _check_poses(config: RobotConfig, rd: _Reader) -> None:
-    # Imported here: servo angles are computed by the servo layer, which needs the config types.
-    from .servo import joint_to_servo_degrees
-
     start = config.start_positions
     for leg in config.legs:
         key = f"legs.{leg.name}.start"

@@ -28,7 +28,8 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .kinematics import (
+from hexapod.config import TimingConfig
+from hexapod.kinematics import (
     LegGeometry,
     _forward_rows,
     _inverse_rows,
@@ -683,8 +684,6 @@ def simulate_gait(config, command: Command, *, periods: float = 1.0, mode: str |
     mm in the body frame, "q" (n, 6, 3) rad, "swing" (n, 6). Index 0 is the
     start pose. For the thesis' figures and for measuring integration drift.
     """
-    from .config import TimingConfig
-
     if dt is not None:
         config = config.replace(timing=TimingConfig(dt=dt, gait_period=config.timing.gait_period,
                                                     responsiveness=responsiveness,

@@ -54,12 +54,13 @@ from collections.abc import Callable
 from types import ModuleType
 from typing import Any
 
-from .config import ConfigError, GaitConfig, GamepadConfig, RobotConfig
-from .gait import Command
+from hexapod.config import ConfigError, GaitConfig, GamepadConfig, RobotConfig
+from hexapod.gait import Command
+from hexapod.inputs.base import InputError
 
 __all__ = ["AxisValues", "Gamepad", "list_gamepads", "map_sticks", "setup_sdl", "shape_axis"]
 
-log = logging.getLogger("hexapod.gamepad")
+log = logging.getLogger(__name__)
 
 AxisValues = tuple[float, float, float]
 """Shaped (speed, turn, spin) stick values, each in [−1, 1]."""
@@ -89,8 +90,6 @@ def setup_sdl() -> ModuleType:
     try:
         import pygame
     except ImportError as exc:  # pragma: no cover - pygame is a dependency
-        from .inputs import InputError
-
         raise InputError(f"the gamepad needs pygame: {exc}") from exc
     pygame.display.init()
     pygame.joystick.init()

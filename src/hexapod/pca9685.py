@@ -27,6 +27,8 @@ from typing import Any
 
 from smbus2 import i2c_msg
 
+from hexapod.model.servo_mapping import COUNTS_PER_PERIOD  # the 12-bit PWM counter
+
 __all__ = [
     "AI",
     "ALLCALL",
@@ -112,7 +114,6 @@ PRESCALE_MIN = 3  # the chip forces smaller values up to 3
 PRESCALE_MAX = 255
 
 CHANNELS = 16
-COUNTS_PER_PERIOD = 4096
 GENERAL_CALL_ADDRESS = 0x00
 SWRST_BYTE = 0x06
 ALLCALL_ADDRESS = 0x70

@@ -20,17 +20,17 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
-from .config import JOINT_NAMES, RobotConfig
-from .gait import Command, GaitPlanner, JointIntegrator, Limited, Twist, unwrap_coxa
-from .kinematics import SingularPoseError, UnreachableError, body_to_leg, leg_forward, leg_inverse, leg_to_body
-from .servo import ServoArray
+from hexapod.config import JOINT_NAMES, RobotConfig
+from hexapod.drivers.servo import ServoArray
+from hexapod.gait import Command, GaitPlanner, JointIntegrator, Limited, Twist, unwrap_coxa
+from hexapod.kinematics import SingularPoseError, UnreachableError, leg_forward, leg_to_body
+from hexapod.model.poses import POSE_NAMES, named_pose
 
 __all__ = ["POSE_NAMES", "STATES", "Leg", "Robot", "Servo", "TickReport", "pose_joint_angles"]
 
-log = logging.getLogger("hexapod.robot")
+log = logging.getLogger(__name__)
 
 STATES = ("off", "standing-up", "standing", "walking", "stopping", "sitting-down", "sitting", "posing")
-POSE_NAMES = ("sit", "stand", "transport", "zero")
 
 
 @dataclass
@@ -78,32 +78,10 @@ class TickReport:
 
 
 def pose_joint_angles(config: RobotConfig, name: str) -> NDArray:
-    """(6, 3) joint angles (rad) of a named pose.
-
-    stand: the start positions; sit: the start x, y at z = poses.sit_z (the
-    body rests on the floor); transport: coxa as standing, femur and tibia at
-    poses.transport; zero: the calibration reference — coxa perpendicular to the
-    body side (q1 = 0 on the right, π on the left), femur horizontal (q2 = 0),
-    tibia vertical (q3 = π/2).
-    """
-    names = [leg.name for leg in config.legs]
-    stand = leg_inverse(body_to_leg(config.start_positions, config.origins), config.geometry, names=names)
-    if name == "stand":
-        return stand
-    if name == "sit":
-        sit = config.start_positions.copy()
-        sit[:, 2] = config.poses.sit_z
-        return leg_inverse(body_to_leg(sit, config.origins), config.geometry, names=names)
-    if name == "transport":
-        q = stand.copy()
-        q[:, 1:] = np.radians(config.poses.transport)
-        return q
-    if name == "zero":
-        q = np.zeros((6, 3))
-        q[:, 0] = [math.pi if leg.side == "left" else 0.0 for leg in config.legs]
-        q[:, 2] = math.pi / 2
-        return q
-    raise ValueError(f"unknown pose {name!r}; known: {', '.join(POSE_NAMES)}")
+    """(6, 3) joint angles (rad) of the named pose `name` for this robot (see `named_pose`)."""
+    return named_pose(name, start_positions=config.start_positions, origins=config.origins, geometry=config.geometry,
+                      sit_z=config.poses.sit_z, transport_deg=config.poses.transport,
+                      left=[leg.side == "left" for leg in config.legs], names=[leg.name for leg in config.legs])
 
 
 class _Motion:

@@ -4,8 +4,9 @@ from __future__ import annotations
 
 from contextlib import ExitStack
 
-from .config import ConfigError, find_config, load_config
-from .pca9685 import PCA9685, HardwareError
+from hexapod.app.backend import open_bus
+from hexapod.config import ConfigError, find_config, load_config
+from hexapod.pca9685 import PCA9685, HardwareError
 
 __all__ = ["check"]
 
@@ -23,8 +24,6 @@ def check(args) -> int:
           f"{config.timing.integration} integration, commands act every {config.timing.responsiveness}")
     status = 0
     bus_kind = "sim" if getattr(args, "sim", False) else args.bus
-    from .daemon import open_bus
-
     with ExitStack() as stack:
         try:
             bus = open_bus(bus_kind, config, stack)
@@ -43,7 +42,7 @@ def check(args) -> int:
             print(f"board '{board.name}' at 0x{board.address:02X}: found (oscillator {board.oscillator_hz / 1e6:.3f} MHz, "
                   f"prescale {chip.prescale}, actual {chip.actual_frequency:.2f} Hz)")
     try:
-        from .gamepad import list_gamepads
+        from hexapod.gamepad import list_gamepads
 
         pads = list_gamepads()
     except Exception as exc:  # SDL missing or broken: a diagnosis, not a crash

@@ -25,9 +25,9 @@ from typing import Any
 
 import numpy as np
 
-from .cli import format_velocity_table
-from .config import LEG_NAMES, RobotConfig, find_config, load_config
-from .gait import Command
+from hexapod.app.tables import format_velocity_table
+from hexapod.config import LEG_NAMES, RobotConfig, find_config, load_config
+from hexapod.gait import Command
 
 __all__ = ["TOUR", "demo", "pick_gl_backend", "plot_body", "plot_feet", "plot_joints", "plot_path", "run_tour",
            "write_gif"]
@@ -47,8 +47,8 @@ _LEG_COLOURS = ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", 
 
 def run_tour(config: RobotConfig, tour=TOUR, *, integration: str | None = None):
     """Stand up, walk the tour, sit down; returns (simulation, robot, [(name, start s, end s)], wall s)."""
-    from .robot import Robot
-    from .sim import Segment, Simulation, run_segments, stand_up
+    from hexapod.robot import Robot
+    from hexapod.sim import Segment, Simulation, run_segments, stand_up
 
     sim = Simulation(config)
     robot = Robot(config, sim.bus, integration=integration)
@@ -69,7 +69,7 @@ def run_tour(config: RobotConfig, tour=TOUR, *, integration: str | None = None):
 # -- pictures -----------------------------------------------------------------------------------------------
 
 def _pyplot():
-    from .plots import _pyplot as pyplot
+    from hexapod.app.plots import _pyplot as pyplot
 
     return pyplot()
 
@@ -399,7 +399,7 @@ def demo(args) -> int:
     backend, gl_note = pick_gl_backend() if video else (None, "video not requested")
     logging.getLogger("OpenGL").setLevel(logging.WARNING)  # PyOpenGL's import-time INFO line
 
-    from .sim import format_summary
+    from hexapod.sim import format_summary
 
     print("Simulated tour: stand up, " + ", ".join(name for name, _, _ in TOUR) + ", sit down "
           f"(MuJoCo, physics Δt {config.sim.timestep * 1e3:g} ms, control Δt {config.timing.dt * 1e3:g} ms, "
@@ -447,7 +447,7 @@ def demo(args) -> int:
     for radius in (100.0, 500.0, 1e9):
         print(format_velocity_table(config, Command(80.0, radius)))
         print()
-    from .plots import write_thesis_figures
+    from hexapod.app.plots import write_thesis_figures
 
     paths.extend(write_thesis_figures(config, out))
     for path in paths:

@@ -13,8 +13,9 @@ from pathlib import Path
 
 import numpy as np
 
-from .config import ConfigError, RobotConfig, find_config, load_config
-from .gait import Command, foot_velocities
+from hexapod.app.tables import format_velocity_table
+from hexapod.config import ConfigError, RobotConfig, find_config, load_config
+from hexapod.gait import Command
 
 __all__ = ["main"]
 
@@ -23,26 +24,11 @@ def _load(args) -> RobotConfig:
     return load_config(find_config(getattr(args, "config", None)))
 
 
-def format_velocity_table(config: RobotConfig, command: Command) -> str:
-    """The thesis' Tables 5.1–5.3: per leg the start position (mm) and swing velocity (mm/s)."""
-    feet = config.start_positions
-    v = foot_velocities(feet, command)
-    radius = "10⁹ (straight)" if math.isinf(command.radius) or abs(command.radius) >= 1e9 else f"{command.radius:g}"
-    lines = [f"Foot velocities (protraction/swing; stance is the negative), v = {command.speed:g} mm/s, R = {radius} mm",
-             f"{'leg':<16}{'s_x':>9}{'s_y':>9}{'v_x':>10}{'v_y':>10}{'|v|':>10}",
-             f"{'':<16}{'[mm]':>9}{'[mm]':>9}{'[mm/s]':>10}{'[mm/s]':>10}{'[mm/s]':>10}"]
-    v = np.round(v, 2) + 0.0  # no "-0.00" for the straight case's 1e-5 mm/s
-    for leg, s, vi in zip(config.legs, feet, v, strict=True):
-        lines.append(f"{leg.index + 1} {leg.name:<14}{s[0]:9.1f}{s[1]:9.1f}{vi[0]:10.2f}{vi[1]:10.2f}"
-                     f"{np.hypot(vi[0], vi[1]):10.2f}")
-    return "\n".join(lines)
-
-
 def cmd_plan(args) -> int:
     config = _load(args)
     command = Command.spin(args.spin) if args.spin is not None else Command(args.speed, args.radius)
     print(format_velocity_table(config, command))
-    from .gait import GaitPlanner
+    from hexapod.gait import GaitPlanner
 
     limited = GaitPlanner.from_config(config).set_command(command)
     if limited.limited:
@@ -56,7 +42,7 @@ def cmd_plan(args) -> int:
 
 def format_drift_table(config: RobotConfig, command: Command) -> str:
     """How far each integration mode's feet stray from the planned trajectory, without the period reset."""
-    from .gait import simulate_gait
+    from hexapod.gait import simulate_gait
 
     lines = [f"Integration drift without the reset, {command.describe()}, T = {config.timing.gait_period:g} s, "
              f"Δt = {config.timing.dt * 1e3:g} ms (max over all feet and ticks, mm):",
@@ -72,7 +58,7 @@ def format_drift_table(config: RobotConfig, command: Command) -> str:
 
 def cmd_plot(args) -> int:
     config = _load(args)
-    from .plots import write_thesis_figures
+    from hexapod.app.plots import write_thesis_figures
 
     for path in write_thesis_figures(config, Path(args.out)):
         print(f"wrote {path}")
@@ -81,7 +67,7 @@ def cmd_plot(args) -> int:
 
 def cmd_run(args) -> int:
     config = _load(args)
-    from .daemon import RunOptions, run
+    from hexapod.app.daemon import RunOptions, run
 
     bus = "sim" if args.sim else args.bus
     options = RunOptions(bus=bus, input=args.input, duration=args.duration, record=args.record,
@@ -91,37 +77,37 @@ def cmd_run(args) -> int:
 
 
 def cmd_check(args) -> int:
-    from .check import check
+    from hexapod.app.check import check
 
     return check(args)
 
 
 def cmd_demo(args) -> int:
-    from .demo import demo
+    from hexapod.app.demo import demo
 
     return demo(args)
 
 
 def cmd_pose(args) -> int:
-    from .bringup import pose
+    from hexapod.app.bringup import pose
 
     return pose(args)
 
 
 def cmd_servo(args) -> int:
-    from .bringup import servo
+    from hexapod.app.bringup import servo
 
     return servo(args)
 
 
 def cmd_off(args) -> int:
-    from .bringup import off
+    from hexapod.app.bringup import off
 
     return off(args)
 
 
 def cmd_calibrate(args) -> int:
-    from .calibrate import calibrate
+    from hexapod.app.calibrate import calibrate
 
     return calibrate(args)
 

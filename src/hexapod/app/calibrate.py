@@ -50,7 +50,8 @@ from typing import IO, Any
 
 import numpy as np
 
-from .config import (
+from hexapod.app.backend import open_bus
+from hexapod.config import (
     JOINT_NAMES,
     BoardConfig,
     ConfigError,
@@ -60,9 +61,10 @@ from .config import (
     find_config,
     load_config,
 )
-from .pca9685 import COUNTS_PER_PERIOD, HardwareError, actual_frequency, prescale_for
-from .robot import POSE_NAMES, pose_joint_angles
-from .servo import ServoArray, joint_to_servo_degrees, servo_degrees_to_joint
+from hexapod.drivers.servo import ServoArray
+from hexapod.model.servo_mapping import joint_to_servo_degrees, servo_degrees_to_joint
+from hexapod.pca9685 import COUNTS_PER_PERIOD, HardwareError, actual_frequency, prescale_for
+from hexapod.robot import POSE_NAMES, pose_joint_angles
 
 __all__ = [
     "REFERENCE_DESCRIPTION",
@@ -989,8 +991,6 @@ def calibrate(args: Any, *, stdin: IO | None = None, stdout: IO[str] | None = No
     servos are released and nothing is saved).
     """
     from contextlib import ExitStack
-
-    from .daemon import open_bus
 
     stdin = stdin if stdin is not None else sys.stdin
     stdout = stdout if stdout is not None else sys.stdout

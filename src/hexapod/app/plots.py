@@ -11,8 +11,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .config import LEG_NAMES, RobotConfig
-from .gait import Command, foot_velocities, simulate_gait
+from hexapod.config import LEG_NAMES, RobotConfig
+from hexapod.gait import Command, foot_velocities, simulate_gait
 
 __all__ = ["plot_joint_angles", "plot_velocity_field", "write_thesis_figures"]
 

@@ -32,9 +32,17 @@ from typing import IO, Any
 import numpy as np
 from numpy.typing import NDArray
 
-from .config import JOINT_NAMES, RobotConfig, find_config, load_config
-from .loop import run_loop
-from .pca9685 import (
+from hexapod.app.backend import open_bus
+from hexapod.config import JOINT_NAMES, RobotConfig, find_config, load_config
+from hexapod.control.loop import run_loop
+from hexapod.model.servo_mapping import (
+    counts_to_pulse_us,
+    pulse_us_to_counts,
+    pulse_us_to_servo_degrees,
+    servo_degrees_to_joint,
+    servo_degrees_to_pulse_us,
+)
+from hexapod.pca9685 import (
     AI,
     CHANNELS,
     COUNTS_PER_PERIOD,
@@ -50,14 +58,7 @@ from .pca9685 import (
     call_with_retries,
     prescale_for,
 )
-from .robot import POSE_NAMES, Robot, pose_joint_angles
-from .servo import (
-    counts_to_pulse_us,
-    pulse_us_to_counts,
-    pulse_us_to_servo_degrees,
-    servo_degrees_to_joint,
-    servo_degrees_to_pulse_us,
-)
+from hexapod.robot import POSE_NAMES, Robot, pose_joint_angles
 
 __all__ = [
     "EXIT_HARDWARE",
@@ -350,8 +351,6 @@ def run_pose(config: RobotConfig, bus: Any, name: str, *, release: bool = False,
 def _open_and_run(args: Any, what: str, run: Callable[[RobotConfig, Any], int]) -> int:
     config = load_config(find_config(getattr(args, "config", None)))
     kind = "sim" if getattr(args, "sim", False) else getattr(args, "bus", "i2c")
-    from .daemon import open_bus
-
     with ExitStack() as stack:
         try:
             bus = open_bus(kind, config, stack)

@@ -30,8 +30,10 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from .config import JOINT_NAMES, RobotConfig
-from .fakebus import FakeBus
+from hexapod.config import JOINT_NAMES, RobotConfig
+from hexapod.emulators import FakeBus
+from hexapod.model.servo_mapping import joint_to_servo_degrees, servo_degrees_to_joint
+from hexapod.robot import pose_joint_angles
 
 __all__ = [
     "KGCM_TO_NM",
@@ -197,8 +199,6 @@ class SimBus(FakeBus):
 
     def decode_targets(self) -> NDArray:
         """(6, 3) joint targets (rad) the servos' pulses stand for, NaN where a servo gets no pulse."""
-        from .servo import servo_degrees_to_joint
-
         alpha = np.clip(self.decode_servo_degrees(self.as_built), 0.0, self.as_built.pwm.travel_deg)
         return np.stack([servo_degrees_to_joint(alpha[leg.index], leg) for leg in self.as_built.legs])
 
@@ -381,9 +381,6 @@ class Simulation:
 
     # -- set-up -----------------------------------------------------------------------------------------
     def _place_at_rest(self) -> None:
-        from .robot import pose_joint_angles
-        from .servo import joint_to_servo_degrees, servo_degrees_to_joint
-
         mj, m, d = self._mj, self.model, self.data
         pose = self.as_built.safety.power_on_pose
         q = pose_joint_angles(self.as_built, pose)
@@ -810,7 +807,7 @@ def command_segments(record: SimRecord, *, min_duration: float = 0.5) -> list[tu
         while j + 1 < n and active[j + 1] and np.array_equal(record.commanded[j + 1], record.commanded[k]):
             j += 1
         if record.t[j] - record.t[k] >= min_duration:
-            from .gait import Command, Twist
+            from hexapod.gait import Command, Twist
 
             label = Command.from_twist(Twist(*record.commanded[k])).describe()
             out.append((label, float(record.t[k]), float(record.t[j])))

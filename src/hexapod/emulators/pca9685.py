@@ -44,7 +44,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from .pca9685 import (
+from hexapod.model.servo_mapping import pulse_us_to_servo_degrees, servo_degrees_to_joint
+from hexapod.pca9685 import (
     AI,
     ALL_LED_OFF_H,
     ALL_LED_ON_L,
@@ -591,8 +592,6 @@ class FakeBus:
 
     def decode_servo_degrees(self, config: Any) -> NDArray[np.float64]:
         """(6, 3) servo angles α (deg) the pulses stand for (SPEC §8), NaN where there is no pulse."""
-        from .servo import pulse_us_to_servo_degrees
-
         return pulse_us_to_servo_degrees(self.decode_pulses_us(config), config.pwm)
 
     def decode_joint_angles(self, config: Any) -> NDArray[np.float64]:
@@ -601,7 +600,5 @@ class FakeBus:
         q comes from `servo_degrees_to_joint`, i.e. in each servo's window
         (a left leg's q1 near π may come out as 3.3 rather than −2.98).
         """
-        from .servo import servo_degrees_to_joint
-
         alpha = self.decode_servo_degrees(config)
         return np.stack([servo_degrees_to_joint(alpha[leg.index], leg) for leg in config.legs])

@@ -28,16 +28,18 @@ from pathlib import Path
 
 import numpy as np
 
-from .config import RobotConfig
-from .gait import Command
-from .loop import LoopStats, run_loop
-from .pca9685 import HardwareError
-from .robot import Robot
-from .systemd import Notifier
+from hexapod.app.backend import open_bus, open_input
+from hexapod.app.systemd import Notifier
+from hexapod.config import RobotConfig
+from hexapod.control.loop import LoopStats, run_loop
+from hexapod.gait import Command
+from hexapod.inputs import InputError
+from hexapod.pca9685 import HardwareError
+from hexapod.robot import Robot
 
 __all__ = ["EXIT_CONFIG", "EXIT_HARDWARE", "RunOptions", "open_bus", "run"]
 
-log = logging.getLogger("hexapod.daemon")
+log = logging.getLogger(__name__)
 
 EXIT_OK = 0
 EXIT_HARDWARE = 1
@@ -54,29 +56,6 @@ class RunOptions:
     status_line: bool | None = None
     integration: str | None = None
     responsiveness: str | None = None
-
-
-def open_bus(kind: str, config: RobotConfig, stack: ExitStack):
-    """The bus for `--bus`: "i2c" (smbus2 on /dev/i2c-N), "fake" (the register-level emulator), "sim" (MuJoCo)."""
-    if kind == "i2c":
-        from .pca9685 import open_i2c_bus
-
-        bus = open_i2c_bus(config.i2c_bus)  # HardwareError saying what to fix when /dev/i2c-N is missing
-        stack.callback(bus.close)
-        return bus
-    if kind == "fake":
-        from .fakebus import FakeBus
-
-        return FakeBus(addresses=[b.address for b in config.boards.values()],
-                       oscillator_hz={b.address: b.oscillator_hz for b in config.boards.values()},
-                       bus_number=config.i2c_bus)
-    if kind == "sim":
-        from .sim import Simulation
-
-        sim = Simulation(config)
-        stack.callback(sim.close)
-        return sim.bus
-    raise ValueError(f"unknown bus {kind!r}: use i2c, fake or sim")
 
 
 class _Signals:
@@ -123,8 +102,6 @@ def run(config: RobotConfig, options: RunOptions, *, out=sys.stdout, bus=None) -
         except HardwareError as exc:
             print(f"hexapod: {exc}", file=sys.stderr)
             return EXIT_HARDWARE
-        from .inputs import InputError, open_input
-
         sim = getattr(bus, "simulation", None)
         clock = sim.clock if sim is not None else time.monotonic
         try:

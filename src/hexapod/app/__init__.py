@@ -1,0 +1,1 @@
+"""The application layer: the `hexapod` command line and what it runs (daemon, check, bring-up, calibrate, demo)."""

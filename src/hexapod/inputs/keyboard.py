@@ -1,0 +1,279 @@
+"""`KeyboardInput`: raw keys from the controlling terminal (ssh)."""
+
+from __future__ import annotations
+
+import atexit
+import contextlib
+import logging
+import os
+import select
+import sys
+import termios
+import time
+from typing import IO
+
+from hexapod.config import RobotConfig
+from hexapod.gait import Command
+from hexapod.inputs.base import Clock, InputError
+
+# -- keyboard ---------------------------------------------------------------------
+
+_ESC = 0x1B
+_CTRL_C, _CTRL_D = 0x03, 0x04
+_ARROWS = {ord("A"): "up", ord("B"): "down", ord("C"): "right", ord("D"): "left"}
+_KEYS = {
+    "w": "up", "s": "down", "a": "left", "d": "right",
+    "q": "spin-left", "e": "spin-right", " ": "stop",
+    "x": "toggle-stand", "\r": "toggle-stand", "\n": "toggle-stand",
+}
+_MAX_SEQUENCE = 16  # bytes; a longer "escape sequence" is garbage
+
+
+class KeyboardInput:
+    """Keys from a terminal, in cbreak mode without echo, read without blocking.
+
+    Keys (letters in either case):
+
+    ========================  ==========================================================
+    ↑ / w, ↓ / s              speed one step up / down; a step is max_speed / SPEED_STEPS
+                              (20 % of gait.max_speed), from −max_speed to +max_speed
+    ← / a, → / d              curvature one step left / right; a step is
+                              1 / (TURN_STEPS · gamepad.min_radius), so with
+                              min_radius = 150 mm the arcs are 450, 225 and 150 mm
+    q / e                     spin in place counter-clockwise / clockwise, one step of
+                              max_spin / SPIN_STEPS each press (25 % of gait.max_spin)
+    space                     stop (speed, turn and spin back to zero)
+    Enter / x                 "toggle-stand" event (stand up / sit down)
+    Ctrl-C / Ctrl-D           "quit" event, and stop
+    ========================  ==========================================================
+
+    Walking keys cancel a spin and spin keys cancel walking (speed and turn back
+    to zero): the robot either walks on an arc or turns in place. Turning with
+    zero speed only preselects the arc. The command is latched: it holds until
+    the next key; if ``timeout`` (s) is given, no key for that long while moving
+    stops the robot (for a link that may hang).
+
+    The terminal's ISIG flag is cleared, so Ctrl-C arrives as a byte and becomes
+    the "quit" event at a tick boundary instead of a KeyboardInterrupt in the
+    middle of a servo update (Ctrl-Z and Ctrl-\\ do nothing either: a suspended
+    controller would leave the servos holding). The terminal is restored by
+    `close()`, by leaving a ``with`` block (also on an exception) and at
+    interpreter exit (atexit); the daemon's SIGTERM handler must call `close()`.
+    EOF on the terminal (the session went away) makes ``connected`` False and
+    the command a stop.
+    """
+
+    SPEED_STEPS = 5
+    TURN_STEPS = 3
+    SPIN_STEPS = 4
+    ESCAPE_WAIT = 0.2  # s to wait for the rest of an escape sequence before dropping it
+
+    def __init__(self, config: RobotConfig, stdin_fd: int | IO | None = None, *, clock: Clock = time.monotonic,
+                 timeout: float | None = None) -> None:
+        if stdin_fd is None:
+            if sys.stdin is None:
+                raise InputError("--input keyboard needs a terminal on stdin, but there is no stdin")
+            stdin_fd = sys.stdin
+        fd = stdin_fd if isinstance(stdin_fd, int) else stdin_fd.fileno()
+        if not os.isatty(fd):
+            raise InputError("--input keyboard needs a terminal on stdin (log in with ssh -t, or run it in a "
+                             "terminal); stdin is not a TTY. For unattended runs use --input script:FILE.")
+        if timeout is not None and not timeout > 0:
+            raise ValueError(f"timeout must be a positive number of seconds or None, got {timeout!r}")
+        self._fd = fd
+        self._clock = clock
+        self._timeout = timeout
+        self._max_speed = config.gait.max_speed
+        self._max_spin = config.gait.max_spin
+        self._min_radius = config.gamepad.min_radius
+        self._log = logging.getLogger(__name__)
+        self._speed = 0  # levels, see the class docstring
+        self._turn = 0
+        self._spin = 0
+        self._buffer = bytearray()
+        self._last_byte = 0
+        self._pending_since: float | None = None
+        self._events: list[str] = []
+        self._last_key = clock()
+        self._eof = False
+        self._closed = False
+        self._saved = termios.tcgetattr(fd)
+        mode = termios.tcgetattr(fd)
+        mode[0] &= ~(termios.IXON | termios.ICRNL)  # Ctrl-S must not freeze the terminal; Enter reads as CR
+        mode[3] &= ~(termios.ICANON | termios.ECHO | termios.ISIG | termios.IEXTEN)
+        mode[6] = list(mode[6])
+        mode[6][termios.VMIN] = 1
+        mode[6][termios.VTIME] = 0
+        termios.tcsetattr(fd, termios.TCSANOW, mode)
+        atexit.register(self._restore)
+        self._log.info("keyboard: ↑↓/ws speed, ←→/ad turn, q/e spin, space stop, Enter/x stand/sit, Ctrl-C quit")
+
+    @property
+    def connected(self) -> bool:
+        return not self._eof and not self._closed
+
+    @property
+    def fd(self) -> int:
+        return self._fd
+
+    def poll(self) -> Command:
+        """Read the keys typed since the last call and return the latched command."""
+        if self._closed:
+            return Command.stop()
+        now = self._clock()
+        before = self._command()
+        self._read(now)
+        command = self._command()
+        if self._timeout is not None and not command.is_stop and now - self._last_key >= self._timeout:
+            self._log.warning("keyboard: no key for %.1f s while moving; stopping", now - self._last_key)
+            self._speed = self._turn = self._spin = 0
+            command = Command.stop()
+        if self._eof:
+            command = Command.stop()
+        if command != before:
+            self._log.info("keyboard: %s", command.describe())
+        return command
+
+    def pop_events(self) -> list[str]:
+        if not self._closed:
+            self._read(self._clock())
+        events, self._events = self._events, []
+        return events
+
+    def close(self) -> None:
+        """Restore the terminal (idempotent)."""
+        if self._closed:
+            return
+        self._closed = True
+        self._restore()
+        atexit.unregister(self._restore)
+
+    def __enter__(self) -> KeyboardInput:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def _restore(self) -> None:
+        with contextlib.suppress(termios.error, OSError):  # the terminal may already be gone
+            termios.tcsetattr(self._fd, termios.TCSANOW, self._saved)
+
+    def _command(self) -> Command:
+        if self._spin:
+            return Command.spin(self._spin / self.SPIN_STEPS * self._max_spin)
+        if self._speed:
+            speed = self._speed / self.SPEED_STEPS * self._max_speed
+            if not self._turn:
+                return Command(speed=speed)
+            return Command(speed=speed, radius=self.TURN_STEPS * self._min_radius / self._turn)
+        return Command.stop()
+
+    def _read(self, now: float) -> None:
+        while not self._eof:
+            try:
+                ready, _, _ = select.select([self._fd], [], [], 0)
+            except (OSError, ValueError):
+                ready = None
+            if ready is None:
+                self._lose("the terminal is gone")
+                break
+            if not ready:
+                break
+            try:
+                data = os.read(self._fd, 1024)
+            except BlockingIOError:
+                break
+            except OSError as exc:  # EIO: the pty's other side closed
+                self._lose(f"read error: {exc.strerror or exc}")
+                break
+            if not data:
+                self._lose("end of input")
+                break
+            self._buffer += data
+            self._pending_since = None
+        self._parse(now)
+
+    def _lose(self, why: str) -> None:
+        self._eof = True
+        self._speed = self._turn = self._spin = 0
+        self._log.warning("keyboard lost (%s); stopping", why)
+
+    def _parse(self, now: float) -> None:
+        buf = self._buffer
+        i = 0
+        while i < len(buf):
+            byte = buf[i]
+            if byte != _ESC:
+                if not (byte == 0x0A and self._last_byte == 0x0D):  # CR LF is one Enter
+                    self._key_byte(byte, now)
+                self._last_byte = byte
+                i += 1
+                continue
+            # An escape sequence: ESC [ params… final (CSI) or ESC O final (SS3).
+            if i + 1 >= len(buf):
+                break
+            intro = buf[i + 1]
+            if intro == ord("["):
+                j = i + 2
+                while j < len(buf) and 0x20 <= buf[j] <= 0x3F and j - i < _MAX_SEQUENCE:
+                    j += 1
+                if j >= len(buf):
+                    break
+                self._last_byte = _ESC
+                if 0x40 <= buf[j] <= 0x7E:
+                    self._sequence(buf[j], now)
+                    i = j + 1
+                else:  # not a sequence after all: drop the ESC [ and read on
+                    i += 2
+            elif intro == ord("O"):
+                if i + 2 >= len(buf):
+                    break
+                self._last_byte = _ESC
+                self._sequence(buf[i + 2], now)
+                i += 3
+            else:  # a lone ESC (or Alt+key): ignore the ESC
+                i += 1
+        del buf[:i]
+        if buf:
+            # An incomplete sequence waits for its rest; a lone ESC key is dropped after a while.
+            if self._pending_since is None:
+                self._pending_since = now
+            elif now - self._pending_since >= self.ESCAPE_WAIT:
+                buf.clear()
+                self._pending_since = None
+
+    def _sequence(self, final: int, now: float) -> None:
+        key = _ARROWS.get(final)
+        if key is not None:
+            self._action(key, now)
+
+    def _key_byte(self, byte: int, now: float) -> None:
+        if byte in (_CTRL_C, _CTRL_D):
+            self._speed = self._turn = self._spin = 0
+            self._events.append("quit")
+            self._last_key = now
+            return
+        key = _KEYS.get(chr(byte).lower()) if byte < 0x80 else None
+        if key is not None:
+            self._action(key, now)
+
+    def _action(self, key: str, now: float) -> None:
+        self._last_key = now
+        if key == "toggle-stand":
+            self._events.append("toggle-stand")
+        elif key == "stop":
+            self._speed = self._turn = self._spin = 0
+        elif key in ("up", "down"):
+            self._spin = 0
+            step = 1 if key == "up" else -1
+            self._speed = max(-self.SPEED_STEPS, min(self.SPEED_STEPS, self._speed + step))
+        elif key in ("left", "right"):
+            self._spin = 0
+            step = 1 if key == "left" else -1
+            self._turn = max(-self.TURN_STEPS, min(self.TURN_STEPS, self._turn + step))
+        elif key in ("spin-left", "spin-right"):
+            self._speed = self._turn = 0
+            step = 1 if key == "spin-left" else -1
+            self._spin = max(-self.SPIN_STEPS, min(self.SPIN_STEPS, self._spin + step))
+
+

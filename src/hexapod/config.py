@@ -35,6 +35,7 @@ __all__ = [
     "I2cConfig",
     "JointConfig",
     "LegConfig",
+    "PoseConfig",
     "PosesConfig",
     "PwmConfig",
     "RobotConfig",
@@ -94,6 +95,21 @@ class GaitConfig:
     max_acceleration: float = _f(250.0, "mm/s², rate limit on body speed (tick mode)", positive=True)
     max_yaw_acceleration: float = _f(2.0, "rad/s², rate limit on yaw rate (tick mode)", positive=True)
     workspace_margin: float = _f(10.0, "mm kept from the edge of a leg's workspace", nonnegative=True)
+
+
+@dataclass(frozen=True)
+class PoseConfig:
+    """[pose]: how fast and how far the body pose may move (the limits of `hexapod.control.pose`)."""
+
+    max_linear_rate: float = _f(40.0, "mm/s, fastest shift or height change of the body", positive=True)
+    max_angular_rate: float = _f(math.radians(30.0), "rad/s, fastest roll, pitch or yaw change", positive=True)
+    max_shift: float = _f(40.0, "mm, largest |x| and |y| shift", nonnegative=True)
+    max_height: float = _f(40.0, "mm, largest |z| (raise or lower)", nonnegative=True)
+    max_tilt: float = _f(math.radians(15.0), "rad, largest |roll| and |pitch|", nonnegative=True, hi=math.pi / 2)
+    max_yaw: float = _f(math.radians(20.0), "rad, largest |yaw|", nonnegative=True, hi=math.pi / 2)
+    walking_fraction: float = _f(0.5, "share of the absolute limits allowed while walking", lo=0.0, hi=1.0)
+    workspace_margin: float = _f(10.0, "mm every foot keeps from the edge of its workspace under the pose",
+                                 nonnegative=True)
 
 
 @dataclass(frozen=True)
@@ -190,6 +206,14 @@ class GamepadConfig:
     stand_button: int = _f(7, "toggles stand/sit (Start)", lo=-1, hi=63)
     deadman_button: int = _f(-1, "hold to walk; −1 = none", lo=-1, hi=63)
     stop_button: int = _f(1, "immediate stop (B)", lo=-1, hi=63)
+    pose_button: int = _f(5, "hold for pose mode (RB): the sticks shift and tilt the body; −1 = none", lo=-1, hi=63)
+    pose_reset_button: int = _f(6, "body pose back to neutral (Back); −1 = none", lo=-1, hi=63)
+    roll_axis: int = _f(3, "pose mode: roll, stick right = right side down (right stick horizontal)", lo=0, hi=31)
+    invert_roll: bool = _f(False, "flip so that the stick to the right reads positive")
+    pitch_axis: int = _f(4, "pose mode: pitch, stick forward = nose down (right stick vertical)", lo=0, hi=31)
+    invert_pitch: bool = _f(True, "flip so that the stick forward reads positive (most pads read it negative)")
+    height_hat: int = _f(0, "hat (D-pad) whose up/down raises/lowers the body; −1 = none", lo=-1, hi=15)
+    height_step: float = _f(10.0, "mm the body rises or lowers per D-pad press", positive=True)
     timeout: float = _f(2.0, "s without any event from the pad while walking → treated as lost (frozen receiver)",
                         positive=True)
 
@@ -231,6 +255,7 @@ class RobotConfig:
     safety: SafetyConfig
     gamepad: GamepadConfig
     sim: SimConfig
+    pose: PoseConfig = PoseConfig()
 
     @property
     def i2c_bus(self) -> int:
@@ -371,7 +396,7 @@ class _Reader:
         return value
 
 
-_TOP_KEYS = ("timing", "gait", "geometry", "legs", "i2c", "boards", "pwm", "poses", "safety", "gamepad", "sim")
+_TOP_KEYS = ("timing", "gait", "pose", "geometry", "legs", "i2c", "boards", "pwm", "poses", "safety", "gamepad", "sim")
 
 
 def parse_config(data: dict, file: str = "<robot description>") -> RobotConfig:
@@ -467,7 +492,7 @@ def parse_config(data: dict, file: str = "<robot description>") -> RobotConfig:
     config = RobotConfig(
         path=file, timing=timing, gait=gait, geometry=geometry, legs=tuple(legs), i2c=i2c,
         boards=boards, pwm=pwm, poses=section("poses", PosesConfig), safety=section("safety", SafetyConfig),
-        gamepad=section("gamepad", GamepadConfig), sim=section("sim", SimConfig),
+        gamepad=section("gamepad", GamepadConfig), sim=section("sim", SimConfig), pose=section("pose", PoseConfig),
     )
     _check_timing(config, rd)
     _check_poses(config, rd)

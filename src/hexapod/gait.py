@@ -11,7 +11,7 @@ The pieces, each usable alone:
 - `arc_displacement` — the exact motion of points under a constant twist.
 - `TripodSchedule` — which legs swing at which tick.
 - `limit_command` — scales a command down so no foot is too fast and no stride
-  leaves the workspace.
+  leaves the workspace (with the body at its pose over the feet).
 - `GaitPlanner` — the planned foot positions tick by tick, with the command
   read once a period (the thesis) or every tick with rate limits.
 - `JointIntegrator` — planned feet → joint angles, by the thesis' Jacobian
@@ -20,6 +20,7 @@ The pieces, each usable alone:
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -41,6 +42,7 @@ from hexapod.kinematics import (
     leg_jacobian_inverse,
     leg_to_body,
 )
+from hexapod.model.body_pose import NEUTRAL_POSE, BodyPose
 
 __all__ = [
     "GROUP_A",
@@ -57,6 +59,7 @@ __all__ = [
     "foot_velocities",
     "limit_command",
     "simulate_gait",
+    "stride_envelope",
     "swing_height",
     "unwrap_coxa",
 ]
@@ -86,11 +89,15 @@ class Command:
         right; ±inf or |radius| ≥ 1e9 is straight ahead.
     turn_rate: set only by `Command.spin`: turning in place at this yaw rate
         (rad/s, positive = counter-clockwise) with the body centre still.
+    pose: the body pose wanted over the feet (mm, rad; see `BodyPose`), held
+        while standing and carried into walking; the controller moves towards it
+        within the [pose] limits (`hexapod.control.pose`).
     """
 
     speed: float = 0.0
     radius: float = math.inf
     turn_rate: float | None = None
+    pose: BodyPose = NEUTRAL_POSE
 
     def __post_init__(self) -> None:
         if not math.isfinite(self.speed):
@@ -104,26 +111,32 @@ class Command:
                 raise ValueError("a spin in place has no body speed: use Command.spin(rate)")
         elif self.radius == 0.0 and self.speed != 0.0:
             raise ValueError("radius 0 with a speed is an infinite yaw rate: use Command.spin(rate) to turn in place")
+        if not isinstance(self.pose, BodyPose):
+            raise TypeError(f"Command.pose must be a BodyPose, got {self.pose!r}")
 
     @classmethod
-    def spin(cls, rate: float) -> Command:
-        """Turn in place at `rate` rad/s (positive = counter-clockwise, seen from above)."""
-        return cls(speed=0.0, radius=0.0, turn_rate=float(rate))
+    def spin(cls, rate: float, pose: BodyPose = NEUTRAL_POSE) -> Command:
+        """Turn in place at `rate` rad/s (positive = counter-clockwise, seen from above), the body at `pose`."""
+        return cls(speed=0.0, radius=0.0, turn_rate=float(rate), pose=pose)
 
     @classmethod
-    def stop(cls) -> Command:
-        """Stand still."""
-        return cls()
+    def stop(cls, pose: BodyPose = NEUTRAL_POSE) -> Command:
+        """Stand still, the body at `pose`."""
+        return cls(pose=pose)
+
+    def with_pose(self, pose: BodyPose) -> Command:
+        """The same motion with another body pose."""
+        return dataclasses.replace(self, pose=pose)
 
     @classmethod
-    def from_twist(cls, twist: Twist) -> Command:
-        """The command with this (forward speed mm/s, yaw rate rad/s)."""
+    def from_twist(cls, twist: Twist, pose: BodyPose = NEUTRAL_POSE) -> Command:
+        """The command with this (forward speed mm/s, yaw rate rad/s), the body at `pose`."""
         forward, yaw = float(twist[0]), float(twist[1])
         if yaw == 0.0:
-            return cls(speed=forward)
+            return cls(speed=forward, pose=pose)
         if forward == 0.0:
-            return cls.spin(yaw)
-        return cls(speed=forward, radius=forward / yaw)
+            return cls.spin(yaw, pose=pose)
+        return cls(speed=forward, radius=forward / yaw, pose=pose)
 
     @property
     def twist(self) -> Twist:
@@ -141,14 +154,15 @@ class Command:
         return forward == 0.0 and yaw == 0.0
 
     def describe(self) -> str:
-        """Short human-readable form, e.g. '80 mm/s R=+500 mm', 'spin +0.50 rad/s', 'stop'."""
+        """Short human-readable form, e.g. '80 mm/s R=+500 mm', 'spin +0.50 rad/s', 'stop', 'stop; pose z +30 mm'."""
+        pose = "" if self.pose.is_neutral else f"; pose {self.pose.describe()}"
         if self.turn_rate is not None:
-            return f"spin {self.turn_rate:+.2f} rad/s"
+            return f"spin {self.turn_rate:+.2f} rad/s{pose}"
         if self.is_stop:
-            return "stop"
+            return f"stop{pose}"
         if math.isinf(self.radius) or abs(self.radius) >= STRAIGHT_RADIUS:
-            return f"{self.speed:+.0f} mm/s straight"
-        return f"{self.speed:+.0f} mm/s R={self.radius:+.0f} mm"
+            return f"{self.speed:+.0f} mm/s straight{pose}"
+        return f"{self.speed:+.0f} mm/s R={self.radius:+.0f} mm{pose}"
 
 
 def _as_twist(command: Command | Twist | Sequence[float]) -> tuple[float, float]:
@@ -269,6 +283,26 @@ class Limited(NamedTuple):
         return self.scale < 1.0
 
 
+def stride_envelope(start: ArrayLike, twist: Twist | Sequence[float], half_period: float, step_height: float) -> NDArray:
+    """(6, 6, 3) mm: the points a stride under `twist` carries the feet through, in the neutral frame.
+
+    Each foot's stance and swing paths over a phase of `half_period` s, half-way
+    and at the end, both ways from `start` (6, 3), and the lifted mid-swing
+    points `step_height` mm up: what `limit_command` and the pose limiter check
+    against the workspace.
+    """
+    start = np.asarray(start, dtype=float)
+    forward, yaw = float(twist[0]), float(twist[1])
+    times = (np.array([0.5, 1.0]) * half_period)[:, None]
+    ahead = arc_displacement(start[None], (forward, yaw), times)
+    behind = arc_displacement(start[None], (-forward, -yaw), times)
+    lifted = arc_displacement(start, (forward, yaw), 0.5 * half_period)
+    lifted[:, 2] += step_height
+    lifted_back = arc_displacement(start, (-forward, -yaw), 0.5 * half_period)
+    lifted_back[:, 2] += step_height
+    return np.concatenate((ahead, behind, lifted[None], lifted_back[None]))
+
+
 def limit_command(
     command: Command,
     start: ArrayLike,
@@ -281,18 +315,23 @@ def limit_command(
     max_foot_speed: float,
     max_spin: float,
     margin: float = 0.0,
+    pose: BodyPose | None = None,
 ) -> Limited:
     """Scale `command` (speed and yaw rate together, so the radius is kept) until it is feasible.
 
     Feasible: |v| ≤ max_speed (mm/s), |ω| ≤ max_spin (rad/s), no foot faster
     than max_foot_speed (mm/s) anywhere along its stride, and every foot's stance
     and swing path over a phase of `half_period` s stays `margin` mm inside the
-    leg's workspace (SPEC §6: near small radii the thesis' strides leave it).
+    leg's workspace (SPEC §6: near small radii the thesis' strides leave it) —
+    with the body at `pose` over the feet when one is given (a lowered or tilted
+    body walks with shorter strides where its workspace demands). The limited
+    command keeps the command's pose.
     """
     forward, yaw = command.twist
     if forward == 0.0 and yaw == 0.0:
         return Limited(command, 1.0, ())
     start = np.asarray(start, dtype=float)
+    posed = pose is not None and not pose.is_neutral
     scale = 1.0
     reasons: list[str] = []
     if abs(forward) > max_speed:
@@ -302,17 +341,8 @@ def limit_command(
         scale = min(scale, max_spin / abs(yaw))
         reasons.append(f"yaw rate {yaw:.2f} rad/s > max_spin {max_spin:.2f}")
 
-    fractions = np.array([0.5, 1.0])
-
     def stride_points(s: float) -> NDArray:
-        tw = (forward * s, yaw * s)
-        ahead = arc_displacement(start[None], tw, (fractions * half_period)[:, None])
-        behind = arc_displacement(start[None], (-tw[0], -tw[1]), (fractions * half_period)[:, None])
-        lifted = arc_displacement(start, tw, 0.5 * half_period)
-        lifted[:, 2] += step_height
-        lifted_back = arc_displacement(start, (-tw[0], -tw[1]), 0.5 * half_period)
-        lifted_back[:, 2] += step_height
-        return np.concatenate((ahead, behind, lifted[None], lifted_back[None]))
+        return stride_envelope(start, (forward * s, yaw * s), half_period, step_height)
 
     points = stride_points(scale)
     fastest = float(np.max(np.linalg.norm(foot_velocities(points, (forward * scale, yaw * scale)), axis=-1)))
@@ -321,7 +351,10 @@ def limit_command(
         reasons.append(f"fastest foot {fastest:.0f} mm/s > max_foot_speed {max_foot_speed:.0f}")
 
     def feasible(s: float) -> bool:
-        return bool(np.all(in_workspace(body_to_leg(stride_points(s), origins), geometry, margin)))
+        points = stride_points(s)
+        if posed:
+            points = pose.feet_in_body(np.concatenate((start[None], points)))
+        return bool(np.all(in_workspace(body_to_leg(points, origins), geometry, margin)))
 
     if not feasible(scale):
         lo, hi = 0.0, scale
@@ -329,10 +362,10 @@ def limit_command(
             mid = 0.5 * (lo + hi)
             lo, hi = (mid, hi) if feasible(mid) else (lo, mid)
         scale = lo
-        reasons.append("stride would leave the workspace")
+        reasons.append("stride would leave the workspace" + (f" with the body at {pose.describe()}" if posed else ""))
     if scale >= 1.0:
         return Limited(command, 1.0, ())
-    return Limited(Command.from_twist(Twist(forward * scale, yaw * scale)), scale, tuple(reasons))
+    return Limited(Command.from_twist(Twist(forward * scale, yaw * scale), pose=command.pose), scale, tuple(reasons))
 
 
 class GaitStep(NamedTuple):
@@ -343,7 +376,7 @@ class GaitStep(NamedTuple):
     swing: (6,) bool, the legs in swing during the tick.
     tick: index of the tick in its period (0 … 2n−1).
     period_end: whether this tick completed a gait period (or ended the walk, at a phase boundary).
-    twist: the (rate-limited) twist the tick executed.
+    twist: the (rate-limited) twist the tick executed; (0, 0) once moved into a posed body frame (`in_body`).
     """
 
     positions: NDArray
@@ -352,6 +385,20 @@ class GaitStep(NamedTuple):
     tick: int
     period_end: bool
     twist: Twist
+
+    def in_body(self, previous_pose: BodyPose, pose: BodyPose) -> GaitStep:
+        """This tick's planned feet moved from the neutral frame into the posed body frame.
+
+        `previous` goes through the pose at the tick's start, `positions` through
+        the pose at its end (`BodyPose.feet_in_body`). The twist of a posed step
+        is (0, 0): its feet no longer follow the twist's velocity field in the
+        body frame, so the jacobian integration takes the planned chords as its
+        increments. With both poses neutral the step is returned as it is.
+        """
+        if previous_pose.is_neutral and pose.is_neutral:
+            return self
+        return self._replace(positions=pose.feet_in_body(self.positions),
+                             previous=previous_pose.feet_in_body(self.previous), twist=Twist(0.0, 0.0))
 
 
 @dataclass
@@ -398,7 +445,7 @@ class GaitPlanner:
     _liftoff: NDArray = field(init=False)
     _nominal: list = field(init=False)
     _latched: Twist = field(init=False, default=Twist(0.0, 0.0))
-    _limit_cache: tuple[Command, Limited] | None = field(init=False, default=None)
+    _limit_cache: tuple[tuple[Command, BodyPose | None], Limited] | None = field(init=False, default=None)
 
     def __post_init__(self) -> None:
         self.start = np.array(self.start, dtype=float)
@@ -449,17 +496,22 @@ class GaitPlanner:
         """Stepping out a stop: the target is zero but the feet are not all home yet."""
         return self.active and self.target.command.is_stop
 
-    def set_command(self, command: Command) -> Limited:
-        """Set the target command; returns it as limited (scale < 1 says it was scaled down)."""
-        if self._limit_cache is not None and self._limit_cache[0] == command:
+    def set_command(self, command: Command, pose: BodyPose | None = None) -> Limited:
+        """Set the target command; returns it as limited (scale < 1 says it was scaled down).
+
+        `pose`: the body pose being executed over the planned feet (the pose
+        limiter's output), for the workspace check of the stride; None = neutral.
+        """
+        key = (command, pose)
+        if self._limit_cache is not None and self._limit_cache[0] == key:
             self.target = self._limit_cache[1]
             return self.target
         limited = limit_command(
             command, self.start, self.origins, self.geometry, half_period=self.half_period,
             step_height=self.step_height, max_speed=self.max_speed, max_foot_speed=self.max_foot_speed,
-            max_spin=self.max_spin, margin=self.workspace_margin,
+            max_spin=self.max_spin, margin=self.workspace_margin, pose=pose,
         )
-        self._limit_cache = (command, limited)
+        self._limit_cache = (key, limited)
         self.target = limited
         return limited
 

@@ -25,11 +25,24 @@ into a `Command`:
   have been back in neutral; ``deadman_button`` (≥ 0) must be held to move
   (releasing it stops; pressing it again moves at the sticks' position).
   The turn stick alone (speed stick centred) does not move the robot.
+* **Body pose** (`Command.pose`, see `BodyPose`): while ``pose_button`` (RB)
+  is held the robot does not walk and the sticks set the pose, absolute and
+  proportional to deflection: the speed and turn sticks (left stick) shift the
+  body y and x by up to ±max_shift ([pose]), ``roll_axis`` rolls it (stick
+  right = right side down) and ``pitch_axis`` pitches it (stick forward = nose
+  down) by up to ±max_tilt. On release the pose holds and is carried into
+  walking; walking waits until the sticks have been centred (no lurch from a
+  stick still deflected). ``height_hat`` (the D-pad) up/down raises/lowers the
+  body by ``height_step`` mm per press, within ±max_height; ``pose_reset_button``
+  (Back) sets the whole pose back to neutral (the robot moves there at its
+  [pose] rate limits). A stop, a lost pad and the stop button stop the walk
+  but leave the pose as it is.
 
 **Loss.** The pad counts as lost when SDL removes it (JOYDEVICEREMOVED) or,
 while the command is not a stop, when no event at all has come from it for
 ``timeout`` s (some wireless receivers freeze with no removal: that looks like
-a held stick). A lost pad gives `Command.stop()` and ``connected`` is False. A
+a held stick). A lost pad gives a stop (the body pose holds) and ``connected``
+is False. A
 pad that appears again (or a frozen one that sends events again) is used
 without a restart, but it only drives again once all three sticks have been
 seen in neutral: no lurch on reconnect. The same neutral gate applies at
@@ -54,9 +67,10 @@ from collections.abc import Callable
 from types import ModuleType
 from typing import Any
 
-from hexapod.config import ConfigError, GaitConfig, GamepadConfig, RobotConfig
+from hexapod.config import ConfigError, GaitConfig, GamepadConfig, PoseConfig, RobotConfig
 from hexapod.gait import Command
 from hexapod.inputs.base import InputError
+from hexapod.model.body_pose import BodyPose
 
 __all__ = ["AxisValues", "Gamepad", "list_gamepads", "map_sticks", "setup_sdl", "shape_axis"]
 
@@ -133,8 +147,9 @@ class Gamepad:
     """The first SDL joystick present, as an input source (see the module docstring).
 
     config: the robot description (its [gamepad] section and gait.max_speed /
-    gait.max_spin), or a bare `GamepadConfig` with max_speed (mm/s) and
-    max_spin (rad/s) given (default: the GaitConfig defaults).
+    gait.max_spin, and [pose] for the pose mode), or a bare `GamepadConfig`
+    with max_speed (mm/s) and max_spin (rad/s) given (default: the GaitConfig
+    defaults; the pose limits then are the PoseConfig defaults).
     clock: monotonic time in seconds, used for the frozen-receiver timeout.
     """
 
@@ -145,9 +160,11 @@ class Gamepad:
             self._file = config.path
             max_speed = config.gait.max_speed if max_speed is None else max_speed
             max_spin = config.gait.max_spin if max_spin is None else max_spin
+            self._pose_limits = config.pose
         else:
             self._cfg = config
             self._file = "<gamepad config>"
+            self._pose_limits = PoseConfig()
             max_speed = GaitConfig().max_speed if max_speed is None else max_speed
             max_spin = GaitConfig().max_spin if max_spin is None else max_spin
         if self._cfg.turn_mapping == "linear" and self._cfg.max_radius <= self._cfg.min_radius:
@@ -164,6 +181,9 @@ class Gamepad:
         self._armed = False  # sticks seen in neutral since the pad (re)appeared or stop was pressed
         self._frozen = False
         self._walking = False
+        self._pose = BodyPose()  # the operator's pose: held between pose-mode sessions and while walking
+        self._posing = False  # the pose button was held at the last update
+        self._hat_y = 0
         self._last_activity = clock()
         self._last_raw: tuple = ()
         self._events: list[str] = []
@@ -184,10 +204,15 @@ class Gamepad:
         pad = self._pads.get(self._active) if self._active is not None else None
         return pad.get_name() if pad is not None else None
 
+    @property
+    def pose(self) -> BodyPose:
+        """The body pose the pad asks for (mm, rad)."""
+        return self._pose
+
     def poll(self) -> Command:
         """Pump SDL's events and return the command to act on now (never blocks)."""
         if self._closed:
-            return Command.stop()
+            return Command.stop(pose=self._pose)
         now = self._clock()
         for event in self._get_events(now):
             self._handle(event, now)
@@ -266,19 +291,24 @@ class Gamepad:
         self._frozen = False
         self._last_activity = now
         self._last_raw = ()
+        self._hat_y = 0
         cfg = self._cfg
-        needed = max(cfg.speed_axis, cfg.turn_axis, cfg.spin_axis)
+        needed = max(cfg.speed_axis, cfg.turn_axis, cfg.spin_axis, cfg.roll_axis, cfg.pitch_axis)
         log.info("gamepad connected: %s (instance %d, %d axes, %d buttons); "
                  "walking starts once the sticks are centred", pad.get_name(), iid,
                  pad.get_numaxes(), pad.get_numbuttons())
         if needed >= pad.get_numaxes():
             log.error("gamepad %s has %d axes but [gamepad] uses axis %d: that axis reads 0",
                       pad.get_name(), pad.get_numaxes(), needed)
-        buttons = [b for b in (cfg.stand_button, cfg.stop_button, cfg.deadman_button) if b >= pad.get_numbuttons()]
+        buttons = [b for b in (cfg.stand_button, cfg.stop_button, cfg.deadman_button, cfg.pose_button,
+                               cfg.pose_reset_button) if b >= pad.get_numbuttons()]
         if buttons:
             log.error("gamepad %s has %d buttons; [gamepad] button(s) %s never read as pressed%s",
                       pad.get_name(), pad.get_numbuttons(), buttons,
                       " (the deadman button: it cannot walk)" if cfg.deadman_button in buttons else "")
+        if cfg.height_hat >= pad.get_numhats():
+            log.error("gamepad %s has %d hats; [gamepad] height_hat = %d never moves the body up or down",
+                      pad.get_name(), pad.get_numhats(), cfg.height_hat)
 
     def _remove(self, iid: int, why: str, now: float) -> None:
         pad = self._pads.pop(iid, None)
@@ -327,6 +357,9 @@ class Gamepad:
                 if self._armed:
                     log.info("stop button: stopped until the sticks are centred")
                 self._armed = False
+            if event.button == self._cfg.pose_reset_button and not self._pose.is_neutral:
+                log.info("pose reset: back to neutral")
+                self._pose = BodyPose()
 
     def _touch(self, now: float) -> None:
         self._last_activity = now
@@ -344,13 +377,22 @@ class Gamepad:
     def _button(self, pad: Any, button: int) -> bool:
         return 0 <= button < pad.get_numbuttons() and bool(pad.get_button(button))
 
+    def _hat(self, pad: Any, hat: int) -> int:
+        """The vertical position of a hat: +1 up, −1 down, 0 centred (or no such hat)."""
+        if not 0 <= hat < pad.get_numhats():
+            return 0
+        return int(pad.get_hat(hat)[1])
+
     def _update(self, now: float) -> Command:
+        stop = Command.stop(pose=self._pose)
         if self._active is None:
-            return Command.stop()
+            return stop
         pad = self._pads[self._active]
         cfg = self._cfg
         raw = (self._axis(pad, cfg.speed_axis), self._axis(pad, cfg.turn_axis), self._axis(pad, cfg.spin_axis),
-               self._button(pad, cfg.deadman_button), self._button(pad, cfg.stop_button))
+               self._button(pad, cfg.deadman_button), self._button(pad, cfg.stop_button),
+               self._button(pad, cfg.pose_button), self._axis(pad, cfg.roll_axis), self._axis(pad, cfg.pitch_axis),
+               self._hat(pad, cfg.height_hat))
         if raw != self._last_raw:
             # A change is activity even when its event was lost (SystemError); not at (re)connect.
             if self._last_raw:
@@ -360,24 +402,48 @@ class Gamepad:
         turn = shape_axis(raw[1], cfg.deadzone, cfg.invert_turn)
         spin = shape_axis(raw[2], cfg.deadzone, cfg.invert_spin)
         if self._frozen:
-            return Command.stop()
+            return stop
+        self._height_press(raw[8])
+        stop = Command.stop(pose=self._pose)
         if self._walking and now - self._last_activity >= cfg.timeout:
             self._frozen = True
             self._armed = False
             log.warning("gamepad %s: no input for %.2f s while walking (frozen receiver?); stopping",
                         pad.get_name(), now - self._last_activity)
-            return Command.stop()
+            return stop
         if raw[4]:  # stop button held
             self._armed = False
-            return Command.stop()
+            return stop
         if not self._armed:
             if speed == 0.0 and turn == 0.0 and spin == 0.0:
                 self._armed = True
                 log.debug("gamepad sticks centred: armed")
-            return Command.stop()
+            return stop
         if cfg.deadman_button >= 0 and not raw[3]:
-            return Command.stop()
-        return map_sticks(speed, turn, spin, cfg, max_speed=self._max_speed, max_spin=self._max_spin)
+            return stop
+        if raw[5]:  # pose mode: the sticks set the pose, nothing walks
+            self._posing = True
+            limits = self._pose_limits
+            self._pose = self._pose.replace(
+                x=turn * limits.max_shift, y=speed * limits.max_shift,
+                roll=shape_axis(raw[6], cfg.deadzone, cfg.invert_roll) * limits.max_tilt,
+                pitch=-shape_axis(raw[7], cfg.deadzone, cfg.invert_pitch) * limits.max_tilt)
+            return Command.stop(pose=self._pose)
+        if self._posing:  # just released: the pose holds; walking waits for centred sticks
+            self._posing = False
+            self._armed = False
+            log.info("pose mode left at %s; walking resumes once the sticks are centred", self._pose.describe())
+            return stop
+        return map_sticks(speed, turn, spin, cfg, max_speed=self._max_speed,
+                          max_spin=self._max_spin).with_pose(self._pose)
+
+    def _height_press(self, hat_y: int) -> None:
+        """A D-pad press up or down (a change to ±1) moves the pose's height one step, within ±max_height."""
+        if hat_y != self._hat_y and hat_y != 0:
+            limit = self._pose_limits.max_height
+            z = max(-limit, min(limit, self._pose.z + hat_y * self._cfg.height_step))
+            self._pose = self._pose.replace(z=z)
+        self._hat_y = hat_y
 
 
 def list_gamepads() -> list[str]:

@@ -21,9 +21,11 @@ import numpy as np
 from numpy.typing import NDArray
 
 from hexapod.config import JOINT_NAMES, RobotConfig
+from hexapod.control.pose import PoseLimiter
 from hexapod.drivers.servo import ServoArray
 from hexapod.gait import Command, GaitPlanner, JointIntegrator, Limited, Twist, unwrap_coxa
 from hexapod.kinematics import SingularPoseError, UnreachableError, leg_forward, leg_to_body
+from hexapod.model.body_pose import NEUTRAL_POSE, BodyPose
 from hexapod.model.poses import POSE_NAMES, named_pose
 
 __all__ = ["POSE_NAMES", "STATES", "Leg", "Robot", "Servo", "TickReport", "pose_joint_angles"]
@@ -65,7 +67,12 @@ class Leg:
 
 @dataclass(frozen=True)
 class TickReport:
-    """What one `Robot.step` did. Angles rad, positions mm (body frame), counts PCA9685."""
+    """What one `Robot.step` did. Angles rad, positions mm (body frame), counts PCA9685.
+
+    pose: the body pose executed (mm, rad), on its way to the command's within
+    the [pose] limits; pose_scale: the factor in [0, 1] the workspace shrank
+    the (clamped) commanded pose by (1 = not at all).
+    """
 
     state: str
     command: Command
@@ -75,6 +82,8 @@ class TickReport:
     q: NDArray
     feet: NDArray
     counts: NDArray | None
+    pose: BodyPose = NEUTRAL_POSE
+    pose_scale: float = 1.0
 
 
 def pose_joint_angles(config: RobotConfig, name: str) -> NDArray:
@@ -139,6 +148,9 @@ class Robot:
         self.servos = servos if servos is not None else ServoArray(
             config, bus, retries=config.i2c.retries, health_interval=config.i2c.health_interval)
         self.planner = GaitPlanner.from_config(config, responsiveness=responsiveness)
+        self.pose_limiter = PoseLimiter(config.pose, self.planner)
+        self.pose_offset = BodyPose()
+        """Added to every commanded pose before the limits (a levelling controller's correction), mm and rad."""
         names = [leg.name for leg in config.legs]
         self.integrator = JointIntegrator(integration or config.timing.integration, config.geometry,
                                           config.origins, self.dt, leg_names=names)
@@ -185,6 +197,11 @@ class Robot:
     def twist(self) -> Twist:
         """The twist being executed (forward mm/s, yaw rate rad/s)."""
         return self.planner.twist
+
+    @property
+    def pose(self) -> BodyPose:
+        """The body pose being executed over the feet (mm, rad; neutral in the staged moves)."""
+        return self.pose_limiter.pose
 
     @property
     def limited(self) -> Limited:
@@ -246,8 +263,12 @@ class Robot:
             self._pending = f"pose:{name}"
             self.stop()
             return
+        if self._state == "standing" and not self.pose.is_neutral:
+            self._pending = f"pose:{name}"  # the body pose returns to neutral first
+            return
         self._pending = None
         self.planner.reset()
+        self.pose_limiter.reset()
         then = {"stand": "standing", "sit": "sitting"}.get(name, "posing-done")
         self._begin_move(name, then=then, state="posing")
 
@@ -260,6 +281,8 @@ class Robot:
         if self._state in ("walking", "stopping"):
             self._pending = what
             self.stop()
+        elif self._state == "standing" and not self.pose.is_neutral:
+            self._pending = what  # carried out once the body pose is back at neutral (see step)
         elif self._state in ("standing", "posing", "standing-up", "sitting") or self._motion is not None:
             self._pending = None
             self._finish_request(what)
@@ -304,6 +327,7 @@ class Robot:
             self._state = then
             if then == "standing":
                 self.planner.reset()
+                self.pose_limiter.reset()
                 self.integrator.q = self._stand_q.copy()
 
     # -- the tick --------------------------------------------------------------------------------------
@@ -328,10 +352,17 @@ class Robot:
             return self._report(command, counts)
 
         wanted = Command.stop() if self._pending is not None else command
-        self._last = self.planner.set_command(wanted)
+        before, pose = self._limit_pose(wanted)
+        self._last = self.planner.set_command(wanted, pose=None if pose.is_neutral else pose)
         step = self.planner.step()
+        posed = not (before.is_neutral and pose.is_neutral)
+        if posed:
+            pose = self.pose_limiter.secure(step.positions)
+            step = step.in_body(before, pose)
         try:
-            q = self.integrator.step(step)
+            # Standing, a pose change moves every foot in the body frame: exact inverse kinematics, as the
+            # staged moves do (Jacobian increments would accumulate with no period-end reset to clear them).
+            q = self.integrator.reset(step.positions) if posed and not self.planner.active else self.integrator.step(step)
             if not np.all(np.isfinite(q)):
                 raise UnreachableError("joint integration produced a non-finite angle")
         except (UnreachableError, SingularPoseError) as exc:
@@ -343,10 +374,22 @@ class Robot:
         for leg in self.legs:
             leg.in_swing = bool(step.swing[leg.index])
         counts = self._write(q)
-        if self._state == "standing" and self._pending is not None:
+        if self._state == "standing" and self._pending is not None and self.pose.is_neutral:
             what, self._pending = self._pending, None
             self._finish_request(what)
         return self._report(command, counts)
+
+    def _limit_pose(self, wanted: Command) -> tuple[BodyPose, BodyPose]:
+        """(pose at the tick's start, pose for its end): the target is neutral while a request waits."""
+        before = self.pose_limiter.pose
+        if self._pending is not None:
+            target = BodyPose()
+        else:
+            target = wanted.pose if self.pose_offset.is_neutral else wanted.pose + self.pose_offset
+        walking = self.planner.active or not wanted.is_stop
+        limited = self.pose_limiter.step(target, walking=walking, twist=self.planner.twist,
+                                         positions=self.planner.positions)
+        return before, limited.pose
 
     def _recover(self, planned: NDArray, exc: Exception) -> NDArray:
         """A tick the Jacobian could not take: fall back to inverse kinematics, else hold and stop."""
@@ -370,7 +413,8 @@ class Robot:
 
     def _report(self, command: Command, counts) -> TickReport:
         return TickReport(self._state, command, self._last.command, self._last.scale, self.planner.phase,
-                          self.integrator.q.copy(), self.foot_positions, counts)
+                          self.integrator.q.copy(), self.foot_positions, counts, self.pose_limiter.pose,
+                          self.pose_limiter.last.scale)
 
     def describe_joint(self, leg: int, joint: int) -> str:
         return f"{self.legs[leg].name} {JOINT_NAMES[joint]}"

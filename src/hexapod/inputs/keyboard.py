@@ -10,11 +10,12 @@ import select
 import sys
 import termios
 import time
-from typing import IO
+from typing import IO, ClassVar
 
 from hexapod.config import RobotConfig
 from hexapod.gait import Command
 from hexapod.inputs.base import Clock, InputError
+from hexapod.model.body_pose import BodyPose
 
 # -- keyboard ---------------------------------------------------------------------
 
@@ -25,6 +26,15 @@ _KEYS = {
     "w": "up", "s": "down", "a": "left", "d": "right",
     "q": "spin-left", "e": "spin-right", " ": "stop",
     "x": "toggle-stand", "\r": "toggle-stand", "\n": "toggle-stand",
+    "r": "raise", "f": "lower", "i": "shift-forward", "k": "shift-back", "j": "shift-left", "l": "shift-right",
+    "t": "nose-up", "g": "nose-down", "u": "roll-left", "o": "roll-right", "n": "yaw-left", "m": "yaw-right",
+    "c": "centre",
+}
+# Pose keys: (component, direction); each press moves that component one step (see KeyboardInput.POSE_STEPS).
+_POSE_KEYS = {
+    "raise": ("z", 1), "lower": ("z", -1), "shift-forward": ("y", 1), "shift-back": ("y", -1),
+    "shift-left": ("x", -1), "shift-right": ("x", 1), "nose-up": ("pitch", 1), "nose-down": ("pitch", -1),
+    "roll-left": ("roll", -1), "roll-right": ("roll", 1), "yaw-left": ("yaw", 1), "yaw-right": ("yaw", -1),
 }
 _MAX_SEQUENCE = 16  # bytes; a longer "escape sequence" is garbage
 
@@ -42,10 +52,24 @@ class KeyboardInput:
                               min_radius = 150 mm the arcs are 450, 225 and 150 mm
     q / e                     spin in place counter-clockwise / clockwise, one step of
                               max_spin / SPIN_STEPS each press (25 % of gait.max_spin)
-    space                     stop (speed, turn and spin back to zero)
+    space                     stop (speed, turn and spin back to zero; the pose holds)
+    r / f                     body pose: raise / lower the body one step (max_height / 4)
+    i / k, j / l              body pose: shift forward / back, left / right one step
+                              (max_shift / 4)
+    t / g                     body pose: pitch nose up / down one step (max_tilt / 3)
+    u / o                     body pose: roll the left / right side down one step
+                              (max_tilt / 3)
+    n / m                     body pose: yaw left / right one step (max_yaw / 4)
+    c                         body pose back to neutral (the robot moves it there at
+                              the [pose] rate limits)
     Enter / x                 "toggle-stand" event (stand up / sit down)
     Ctrl-C / Ctrl-D           "quit" event, and stop
     ========================  ==========================================================
+
+    With the [pose] defaults a step is 10 mm of shift or height, 5° of tilt
+    or yaw; each component stops at its [pose] limit. The pose is held while
+    standing and carried into walking (the robot halves the limits while it
+    walks).
 
     Walking keys cancel a spin and spin keys cancel walking (speed and turn back
     to zero): the robot either walks on an arc or turns in place. Turning with
@@ -66,6 +90,8 @@ class KeyboardInput:
     SPEED_STEPS = 5
     TURN_STEPS = 3
     SPIN_STEPS = 4
+    # Key presses from neutral to each pose component's [pose] limit.
+    POSE_STEPS: ClassVar[dict[str, int]] = {"x": 4, "y": 4, "z": 4, "roll": 3, "pitch": 3, "yaw": 4}
     ESCAPE_WAIT = 0.2  # s to wait for the rest of an escape sequence before dropping it
 
     def __init__(self, config: RobotConfig, stdin_fd: int | IO | None = None, *, clock: Clock = time.monotonic,
@@ -86,6 +112,11 @@ class KeyboardInput:
         self._max_speed = config.gait.max_speed
         self._max_spin = config.gait.max_spin
         self._min_radius = config.gamepad.min_radius
+        p = config.pose
+        self._pose_limits = {"x": p.max_shift, "y": p.max_shift, "z": p.max_height, "roll": p.max_tilt,
+                             "pitch": p.max_tilt, "yaw": p.max_yaw}
+        self._pose_levels = dict.fromkeys(self._pose_limits, 0)
+        self._pose = BodyPose()
         self._log = logging.getLogger(__name__)
         self._speed = 0  # levels, see the class docstring
         self._turn = 0
@@ -106,7 +137,8 @@ class KeyboardInput:
         mode[6][termios.VTIME] = 0
         termios.tcsetattr(fd, termios.TCSANOW, mode)
         atexit.register(self._restore)
-        self._log.info("keyboard: ↑↓/ws speed, ←→/ad turn, q/e spin, space stop, Enter/x stand/sit, Ctrl-C quit")
+        self._log.info("keyboard: ↑↓/ws speed, ←→/ad turn, q/e spin, space stop, Enter/x stand/sit, Ctrl-C quit; "
+                       "pose: r/f height, i/k j/l shift, t/g pitch, u/o roll, n/m yaw, c centre")
 
     @property
     def connected(self) -> bool:
@@ -159,14 +191,15 @@ class KeyboardInput:
             termios.tcsetattr(self._fd, termios.TCSANOW, self._saved)
 
     def _command(self) -> Command:
+        pose = self._pose
         if self._spin:
-            return Command.spin(self._spin / self.SPIN_STEPS * self._max_spin)
+            return Command.spin(self._spin / self.SPIN_STEPS * self._max_spin, pose=pose)
         if self._speed:
             speed = self._speed / self.SPEED_STEPS * self._max_speed
             if not self._turn:
-                return Command(speed=speed)
-            return Command(speed=speed, radius=self.TURN_STEPS * self._min_radius / self._turn)
-        return Command.stop()
+                return Command(speed=speed, pose=pose)
+            return Command(speed=speed, radius=self.TURN_STEPS * self._min_radius / self._turn, pose=pose)
+        return Command.stop(pose=pose)
 
     def _read(self, now: float) -> None:
         while not self._eof:
@@ -261,6 +294,8 @@ class KeyboardInput:
         self._last_key = now
         if key == "toggle-stand":
             self._events.append("toggle-stand")
+        elif key in _POSE_KEYS or key == "centre":
+            self._pose_key(key)
         elif key == "stop":
             self._speed = self._turn = self._spin = 0
         elif key in ("up", "down"):
@@ -276,4 +311,12 @@ class KeyboardInput:
             step = 1 if key == "spin-left" else -1
             self._spin = max(-self.SPIN_STEPS, min(self.SPIN_STEPS, self._spin + step))
 
-
+    def _pose_key(self, key: str) -> None:
+        if key == "centre":
+            self._pose_levels = dict.fromkeys(self._pose_levels, 0)
+        else:
+            axis, step = _POSE_KEYS[key]
+            n = self.POSE_STEPS[axis]
+            self._pose_levels[axis] = max(-n, min(n, self._pose_levels[axis] + step))
+        self._pose = BodyPose(**{axis: level / self.POSE_STEPS[axis] * self._pose_limits[axis]
+                                 for axis, level in self._pose_levels.items()})

@@ -12,28 +12,35 @@ from pathlib import Path
 from hexapod.config import ConfigError, RobotConfig, read_toml
 from hexapod.gait import Command
 from hexapod.inputs.base import EVENTS, Clock
+from hexapod.model.body_pose import POSE_AXES, BodyPose
 
 # -- script -----------------------------------------------------------------------
 
 
 @dataclass(frozen=True)
 class ScriptEntry:
-    """One [[commands]] entry: from ``at`` (s) on, ``command`` (None: unchanged), plus an optional event."""
+    """One [[commands]] entry: from ``at`` (s) on, ``command`` (None: unchanged), plus an optional event.
+
+    pose: the body pose components the entry sets, ((name, value), …) in mm and
+    rad; the others keep their values.
+    """
 
     at: float
     command: Command | None
     action: str | None
     line: int
+    pose: tuple[tuple[str, float], ...] = ()
 
 
-_ENTRY_KEYS = ("at", "speed", "radius", "spin", "action")
+_ENTRY_KEYS = ("at", "speed", "radius", "spin", *POSE_AXES, "action")
 _HEADER = re.compile(r"^\s*\[\[\s*commands\s*\]\]")
 
 
 def load_script(path: str | os.PathLike, config: RobotConfig | None = None) -> list[ScriptEntry]:
     """Read and validate a command timeline (see `ScriptInput`); errors raise ConfigError.
 
-    With a config, speeds and spin rates are checked against gait.max_speed / max_spin.
+    With a config, speeds and spin rates are checked against gait.max_speed / max_spin, and the
+    pose components against the [pose] limits (max_shift, max_height, max_tilt, max_yaw).
     """
     path = Path(path)
     file = str(path)
@@ -102,14 +109,32 @@ def load_script(path: str | os.PathLike, config: RobotConfig | None = None) -> l
                 raise error(f"{name}.spin", f"{rate} rad/s exceeds gait.max_spin = {config.gait.max_spin} "
                             f"rad/s of {config.path}", index)
             command = Command.spin(rate) if rate else Command.stop()
+        pose = []
+        for axis in POSE_AXES:
+            if axis in entry:
+                value = number(entry, axis, index)
+                if config is not None:
+                    limit, key, unit = _pose_limit(config, axis)
+                    if abs(value) > limit:
+                        raise error(f"{name}.{axis}", f"{value} {unit} exceeds ±pose.{key} = {limit:.4g} {unit} of "
+                                    f"{config.path}", index)
+                pose.append((axis, value))
         action = entry.get("action")
         if action is not None and action not in EVENTS:
             raise error(f"{name}.action", f"must be one of {', '.join(map(repr, EVENTS))}, got {action!r}", index)
-        if command is None and action is None:
-            raise error(name, "does nothing: give speed (and radius), spin or action", index)
+        if command is None and action is None and not pose:
+            raise error(name, "does nothing: give speed (and radius), spin, a pose (x, y, z, roll, pitch, yaw) or "
+                        "action", index)
         entries.append(ScriptEntry(at=at, command=command, action=action,
-                                   line=lines[index] if index < len(lines) else 0))
+                                   line=lines[index] if index < len(lines) else 0, pose=tuple(pose)))
     return entries
+
+
+def _pose_limit(config: RobotConfig, axis: str) -> tuple[float, str, str]:
+    """(limit, [pose] key, unit) of one pose component."""
+    key = {"x": "max_shift", "y": "max_shift", "z": "max_height", "roll": "max_tilt", "pitch": "max_tilt",
+           "yaw": "max_yaw"}[axis]
+    return getattr(config.pose, key), key, "mm" if axis in ("x", "y", "z") else "rad"
 
 
 class ScriptInput:
@@ -127,14 +152,24 @@ class ScriptInput:
         spin = 0.4          # rad/s in place, + counter-clockwise
 
         [[commands]]
+        at = 9.0
+        z = -20.0           # body pose (optional, any of): x, y, z in mm (x + right,
+        pitch = 0.087       # y + forward, z + up), roll, pitch, yaw in rad (roll + =
+                            # right side down, pitch + = nose up, yaw + = left)
+
+        [[commands]]
         at = 12.0
         action = "sit"      # optional event: "stand", "sit", "toggle-stand" or "quit"
 
     Each entry's motion holds until the next entry with a motion; the last one
-    holds until the end of the run; before the first, the command is a stop. An
-    entry may combine a motion with an action. ``at`` must be ≥ 0 and not
-    decrease; unknown keys, speed and spin together, radius without speed, and
-    non-finite numbers are errors (ConfigError naming the file and the entry).
+    holds until the end of the run; before the first, the command is a stop.
+    Each pose component holds until an entry sets it again (all start at 0);
+    the pose travels with whatever motion holds, and the controller moves the
+    body there within the [pose] limits. An entry may combine a motion, a pose
+    and an action. ``at`` must be ≥ 0 and not decrease; unknown keys, speed and
+    spin together, radius without speed, a pose component beyond its [pose]
+    limit and non-finite numbers are errors (ConfigError naming the file and
+    the entry).
 
     Time base: the script's time 0 is the first `poll()` / `pop_events()` or an
     explicit `start()`, read from ``clock`` (pass the simulated time to run in
@@ -150,6 +185,8 @@ class ScriptInput:
         self._clock = clock
         self._t0: float | None = None
         self._next = 0
+        self._motion = Command.stop()
+        self._pose = BodyPose()
         self._command = Command.stop()
         self._events: list[str] = []
         self._closed = False
@@ -177,6 +214,8 @@ class ScriptInput:
         """Set the script's time 0 to now (otherwise the first poll does)."""
         self._t0 = self._clock()
         self._next = 0
+        self._motion = Command.stop()
+        self._pose = BodyPose()
         self._command = Command.stop()
         self._events.clear()
 
@@ -202,7 +241,11 @@ class ScriptInput:
         while self._next < len(self.entries) and self.entries[self._next].at <= t + self.TOLERANCE:
             entry = self.entries[self._next]
             if entry.command is not None:
-                self._command = entry.command
+                self._motion = entry.command
+            if entry.pose:
+                self._pose = self._pose.replace(**dict(entry.pose))
+            if entry.command is not None or entry.pose:
+                self._command = self._motion.with_pose(self._pose)
             if entry.action is not None:
                 self._events.append(entry.action)
             self._next += 1

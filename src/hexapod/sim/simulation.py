@@ -216,7 +216,9 @@ class SimRecord:
     limp); torque (n, 6, 3) N·m actuator torques; qpos (n, nq) MuJoCo's raw
     state (for rendering). With a robot attached: state (n,) str; commanded
     and executed (n, 2) twists (forward mm/s, yaw rad/s); swing (n, 6) bool;
-    planned (n, 6, 3) mm the controller's feet in the body frame.
+    planned (n, 6, 3) mm the controller's feet in the body frame; pose and
+    pose_command (n, 6) the body pose executed and commanded (x, y, z mm,
+    roll, pitch, yaw rad; see `BodyPose`).
     """
 
     t: NDArray
@@ -234,6 +236,8 @@ class SimRecord:
     executed: NDArray
     swing: NDArray
     planned: NDArray
+    pose: NDArray
+    pose_command: NDArray
 
     def __len__(self) -> int:
         return len(self.t)
@@ -272,6 +276,8 @@ class _Rows:
     executed: list = field(default_factory=list)
     swing: list = field(default_factory=list)
     planned: list = field(default_factory=list)
+    pose: list = field(default_factory=list)
+    pose_command: list = field(default_factory=list)
 
 
 def _rpy(quat: NDArray) -> tuple[float, float, float]:
@@ -514,12 +520,16 @@ class Simulation:
             rows.executed.append(tuple(robot.twist))
             rows.swing.append([leg.in_swing for leg in robot.legs])
             rows.planned.append(robot.foot_positions)
+            rows.pose.append(robot.pose.as_array())
+            rows.pose_command.append(robot.limited.command.pose.as_array())
         else:
             rows.state.append("")
             rows.commanded.append((math.nan, math.nan))
             rows.executed.append((math.nan, math.nan))
             rows.swing.append([False] * 6)
             rows.planned.append(np.full((6, 3), np.nan))
+            rows.pose.append(np.full(6, np.nan))
+            rows.pose_command.append(np.full(6, np.nan))
 
     # -- read-outs --------------------------------------------------------------------------------------
     @property
@@ -560,7 +570,8 @@ class Simulation:
             target=np.array(r.target), torque=np.array(r.torque), qpos=np.array(r.qpos),
             state=np.array(r.state, dtype=object), commanded=np.array(r.commanded, dtype=float),
             executed=np.array(r.executed, dtype=float), swing=np.array(r.swing, dtype=bool),
-            planned=np.array(r.planned, dtype=float))
+            planned=np.array(r.planned, dtype=float), pose=np.array(r.pose, dtype=float).reshape(-1, 6),
+            pose_command=np.array(r.pose_command, dtype=float).reshape(-1, 6))
 
     @property
     def real_time_factor(self) -> float:

@@ -1,0 +1,212 @@
+"""The pose limiter: the body pose executed tick by tick on the way to the commanded one.
+
+The operator's `Command.pose`, plus any offset another controller adds (the
+robot's `pose_offset`, e.g. a levelling correction), is the target. Each tick
+`PoseLimiter.step`:
+
+1. clamps every component to its absolute limit ([pose] max_shift for x and y,
+   max_height for z, max_tilt for roll and pitch, max_yaw), times
+   walking_fraction (0.5: halved) while walking;
+2. scales the clamped target as a whole (all six components by one factor, so
+   its direction is kept) until every foot keeps `workspace_margin` mm from the
+   edge of its workspace, at the start positions and along the current stride
+   (`stride_envelope` of the twist being executed). That factor is the
+   reported scale; the scaled target is the goal;
+3. moves the executed pose towards the goal along a straight line in pose space
+   as fast as max_linear_rate (mm/s, the norm of the x, y, z change) and
+   max_angular_rate (rad/s, of the roll, pitch, yaw change) allow.
+
+While the pose moves, it is also checked where the feet are now. A pose that
+got out of the workspace anyway (the stride grew under it, the feet are still
+out on a stride being walked out) is cut back at once, faster than the rate
+limits: reachable feet come first, and the reason is reported; `secure`
+checks the planned feet of the tick itself (margin 0) before they reach the
+inverse kinematics. The gait's limiter, in turn, shortens the stride to fit
+the executed pose (`limit_command(pose=…)`): whichever moved first is kept,
+and the other gives way.
+
+Units: mm, rad, mm/s, rad/s, s. The pose is that of the body over its neutral
+standing frame (`hexapod.model.body_pose`).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from typing import NamedTuple
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from hexapod.config import PoseConfig, RobotConfig
+from hexapod.gait import GaitPlanner, Twist, stride_envelope
+from hexapod.kinematics import body_to_leg, in_workspace
+from hexapod.model.body_pose import NEUTRAL_POSE, POSE_AXES, BodyPose
+
+__all__ = ["PoseLimited", "PoseLimiter"]
+
+_FIT_ITERATIONS = 14  # bisection steps of the workspace factor: resolution 1/16384
+
+
+class PoseLimited(NamedTuple):
+    """One tick of the pose limiter.
+
+    pose: the executed pose. goal: where it is heading — the target within the
+    absolute limits and scaled into the workspace. scale: that workspace factor
+    in [0, 1] (1 = the clamped target fits). reasons: why it differs from the
+    target ("" when it does not).
+    """
+
+    pose: BodyPose
+    goal: BodyPose
+    scale: float
+    reasons: tuple[str, ...]
+
+
+_NEUTRAL = PoseLimited(NEUTRAL_POSE, NEUTRAL_POSE, 1.0, ())
+
+
+class PoseLimiter:
+    """The [pose] limits applied to a target body pose, one Δt at a time (see the module docstring).
+
+    limits: the [pose] section; planner: the gait planner whose feet the pose
+    carries — its start positions, mounts, geometry, Δt and stride shape (half
+    period, step height) are the ones checked.
+    """
+
+    def __init__(self, limits: PoseConfig, planner: GaitPlanner) -> None:
+        self.limits = limits
+        self.planner = planner
+        self.dt = planner.dt
+        self.pose = NEUTRAL_POSE
+        """The executed pose (mm, rad)."""
+        self.last = _NEUTRAL
+        self._envelope: tuple[tuple[float, float], NDArray] | None = None
+        self._goal: tuple[tuple, tuple[BodyPose, float, tuple[str, ...]]] | None = None
+
+    @classmethod
+    def from_config(cls, config: RobotConfig, planner: GaitPlanner | None = None) -> PoseLimiter:
+        """The limiter of a robot description, for `planner` (default: a new one from the same description)."""
+        return cls(config.pose, planner if planner is not None else GaitPlanner.from_config(config))
+
+    def reset(self) -> None:
+        """Back to the neutral pose at once (after a staged move put the body there)."""
+        self.pose = NEUTRAL_POSE
+        self.last = _NEUTRAL
+
+    # -- the three limits ------------------------------------------------------------------------------
+    def bounds(self, walking: bool) -> NDArray:
+        """(6,) the largest |x|, |y|, |z| (mm), |roll|, |pitch|, |yaw| (rad) allowed now."""
+        lim = self.limits
+        bounds = np.array([lim.max_shift, lim.max_shift, lim.max_height, lim.max_tilt, lim.max_tilt, lim.max_yaw])
+        return bounds * lim.walking_fraction if walking else bounds
+
+    def clamp(self, target: BodyPose, walking: bool) -> tuple[BodyPose, list[str]]:
+        """The target with each component within its absolute limit, and what was clamped."""
+        values = target.as_array()
+        bounds = self.bounds(walking)
+        clamped = np.clip(values, -bounds, bounds)
+        reasons = [f"{name} {_fmt(name, v)} beyond ±{_fmt(name, b)}{' (walking)' if walking else ''}"
+                   for name, v, c, b in zip(POSE_AXES, values, clamped, bounds, strict=True) if v != c]
+        return (BodyPose.from_array(clamped) if reasons else target), reasons
+
+    def feasible(self, pose: BodyPose, points: ArrayLike, margin: float | None = None) -> bool:
+        """Whether the neutral-frame points (..., 6, 3) mm, under `pose`, all keep `margin` (default the [pose] one)."""
+        margin = self.limits.workspace_margin if margin is None else margin
+        body = pose.feet_in_body(points)
+        return bool(np.all(in_workspace(body_to_leg(body, self.planner.origins), self.planner.geometry, margin)))
+
+    def fit(self, pose: BodyPose, points: ArrayLike, margin: float | None = None) -> float:
+        """The largest factor s in [0, 1] with `pose.scaled(s)` feasible for the points (0 if none is)."""
+        if self.feasible(pose, points, margin):
+            return 1.0
+        lo, hi = 0.0, 1.0
+        for _ in range(_FIT_ITERATIONS):
+            mid = 0.5 * (lo + hi)
+            lo, hi = (mid, hi) if self.feasible(pose.scaled(mid), points, margin) else (lo, mid)
+        return lo
+
+    def rate_limited(self, goal: BodyPose) -> BodyPose:
+        """The executed pose one tick closer to `goal`, along the straight line, within both rate limits."""
+        here = self.pose.as_array()
+        delta = goal.as_array() - here
+        linear, angular = math.hypot(*delta[:3]), math.hypot(*delta[3:])
+        factor = 1.0
+        if linear > 0.0:
+            factor = min(factor, self.limits.max_linear_rate * self.dt / linear)
+        if angular > 0.0:
+            factor = min(factor, self.limits.max_angular_rate * self.dt / angular)
+        return goal if factor >= 1.0 else BodyPose.from_array(here + factor * delta)
+
+    # -- the tick --------------------------------------------------------------------------------------
+    def check_points(self, twist: Twist | Sequence[float], positions: ArrayLike | None = None) -> NDArray:
+        """(k, 6, 3) mm neutral-frame points the pose must keep reachable: start, the stride of `twist`, `positions`.
+
+        The stride's envelope is computed once per twist (it changes only while the twist ramps).
+        """
+        key = (float(twist[0]), float(twist[1]))
+        if self._envelope is None or self._envelope[0] != key:
+            p = self.planner
+            envelope = p.start[None] if key == (0.0, 0.0) else np.concatenate(
+                (p.start[None], stride_envelope(p.start, key, p.half_period, p.step_height)))
+            self._envelope = (key, envelope)
+        points = self._envelope[1]
+        if positions is not None:
+            points = np.concatenate((points, np.asarray(positions, dtype=float)[None]))
+        return points
+
+    def step(self, target: BodyPose, *, walking: bool, twist: Twist | Sequence[float] = (0.0, 0.0),
+             positions: ArrayLike | None = None) -> PoseLimited:
+        """Advance the executed pose one Δt towards `target`; returns what was done.
+
+        walking: the robot is stepping (the absolute limits shrink by
+        walking_fraction). twist: the twist being executed (forward mm/s, yaw
+        rad/s), whose stride the pose must leave room for. positions: (6, 3) mm
+        the planned feet now, in the neutral frame, checked while the pose moves.
+        """
+        if target.is_neutral and self.pose.is_neutral:
+            self.last = _NEUTRAL
+            return _NEUTRAL
+        stride = (float(twist[0]), float(twist[1]))
+        key = (target, walking, stride)
+        if self._goal is not None and self._goal[0] == key:
+            goal, scale, reasons = self._goal[1]
+        else:
+            clamped, clamp_reasons = self.clamp(target, walking)
+            scale = self.fit(clamped, self.check_points(stride))
+            goal = clamped if scale >= 1.0 else clamped.scaled(scale)
+            if scale < 1.0:
+                clamp_reasons.append(f"scaled by {scale:.3f}: a foot would come within "
+                                     f"{self.limits.workspace_margin:g} mm of the edge of its workspace")
+            reasons = tuple(clamp_reasons)
+            self._goal = (key, (goal, scale, reasons))
+        pose = goal
+        if goal != self.pose:
+            pose = self.rate_limited(goal)
+            points = self.check_points(stride, positions)
+            if not self.feasible(pose, points):
+                # The stride grew under the pose, or the feet are off their stride: reachability comes first.
+                pose = pose.scaled(self.fit(pose, points))
+                reasons = (*reasons, "cut back faster than the rate limits: the feet were leaving their workspace")
+        self.pose = pose
+        self.last = PoseLimited(pose, goal, scale, reasons)
+        return self.last
+
+    def secure(self, positions: ArrayLike) -> BodyPose:
+        """The executed pose, scaled back at once if the tick's planned feet (6, 3) mm would be out of reach under it.
+
+        The last line of defence before inverse kinematics (margin 0): the
+        planned feet always stay reachable, and the cut is reported.
+        """
+        if self.pose.is_neutral or self.feasible(self.pose, positions, margin=0.0):
+            return self.pose
+        factor = self.fit(self.pose, positions, margin=0.0)
+        self.pose = self.pose.scaled(factor)
+        last = self.last
+        self.last = PoseLimited(self.pose, last.goal, last.scale * factor,
+                                (*last.reasons, "cut back at once: a planned foot was out of reach"))
+        return self.pose
+
+
+def _fmt(name: str, value: float) -> str:
+    return f"{value:+.1f} mm" if name in ("x", "y", "z") else f"{math.degrees(value):+.1f}°"

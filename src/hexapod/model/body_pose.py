@@ -1,0 +1,137 @@
+"""The body pose: where the body sits over its feet, relative to its neutral standing frame.
+
+`BodyPose(x, y, z, roll, pitch, yaw)` in mm and rad, all zero by default. It is
+the pose of the body relative to the neutral standing frame, the frame in which
+the feet's start positions (and the gait's planned feet) are given:
+
+- x + shifts the body to the right, y + forward, z + raises it;
+- R = Rz(yaw)·Rx(pitch)·Ry(roll), right-handed about the body axes: roll about
+  y (+ = right side down), pitch about x (+ = nose up), yaw about z (+ =
+  counter-clockwise seen from above).
+
+A foot at p in the neutral frame is at Rᵀ(p − t) in the body frame
+(`feet_in_body`), t = (x, y, z): feet that stay put in the neutral frame stay
+put in the world while the body moves over them. docs/model.md, "Body pose".
+
+Not to be confused with `hexapod.kinematics.body_pose`, the thesis' 4×4 pose K
+of the body in the world (its own rotation order).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+__all__ = ["NEUTRAL_POSE", "POSE_AXES", "BodyPose", "pose_rotation"]
+
+POSE_AXES = ("x", "y", "z", "roll", "pitch", "yaw")
+"""The six components in order: three lengths (mm), three angles (rad)."""
+
+
+def pose_rotation(roll: float, pitch: float, yaw: float) -> NDArray:
+    """(3, 3) R = Rz(yaw)·Rx(pitch)·Ry(roll), angles in rad (see the module docstring for the signs)."""
+    cr, sr = math.cos(roll), math.sin(roll)
+    cp, sp = math.cos(pitch), math.sin(pitch)
+    cy, sy = math.cos(yaw), math.sin(yaw)
+    # Rz·Rx·Ry multiplied out.
+    return np.array([
+        [cy * cr - sy * sp * sr, -sy * cp, cy * sr + sy * sp * cr],
+        [sy * cr + cy * sp * sr, cy * cp, sy * sr - cy * sp * cr],
+        [-cp * sr, sp, cp * cr],
+    ])
+
+
+@dataclass(frozen=True)
+class BodyPose:
+    """The body's pose over its neutral standing frame: x, y, z in mm, roll, pitch, yaw in rad (module docstring)."""
+
+    x: float = 0.0
+    y: float = 0.0
+    z: float = 0.0
+    roll: float = 0.0
+    pitch: float = 0.0
+    yaw: float = 0.0
+
+    def __post_init__(self) -> None:
+        for name in POSE_AXES:
+            value = getattr(self, name)
+            if type(value) is not float:
+                if isinstance(value, bool) or not isinstance(value, (int, float, np.number)):
+                    raise TypeError(f"BodyPose.{name} must be a number ({'mm' if name in 'xyz' else 'rad'}), "
+                                    f"got {value!r}")
+                value = float(value)
+                object.__setattr__(self, name, value)
+            if not math.isfinite(value):
+                raise ValueError(f"BodyPose.{name} must be finite, got {value!r}")
+
+    # -- construction --------------------------------------------------------------------------------
+    @classmethod
+    def from_array(cls, values: ArrayLike) -> BodyPose:
+        """From (x, y, z, roll, pitch, yaw) in mm and rad."""
+        values = np.asarray(values, dtype=float).reshape(6)
+        return cls(*values.tolist())
+
+    def as_array(self) -> NDArray:
+        """(6,) x, y, z (mm), roll, pitch, yaw (rad)."""
+        return np.array([self.x, self.y, self.z, self.roll, self.pitch, self.yaw])
+
+    def replace(self, **changes: float) -> BodyPose:
+        """This pose with some components changed."""
+        values = {name: getattr(self, name) for name in POSE_AXES}
+        values.update(changes)
+        return BodyPose(**values)
+
+    def __add__(self, other: BodyPose) -> BodyPose:
+        """Component-wise sum: a pose offset (e.g. a levelling correction) added to a commanded pose."""
+        if not isinstance(other, BodyPose):
+            return NotImplemented
+        return BodyPose.from_array(self.as_array() + other.as_array())
+
+    def scaled(self, factor: float) -> BodyPose:
+        """Every component times `factor` (the pose `factor` of the way from neutral)."""
+        return BodyPose.from_array(self.as_array() * float(factor))
+
+    # -- properties ----------------------------------------------------------------------------------
+    @property
+    def is_neutral(self) -> bool:
+        return not any((self.x, self.y, self.z, self.roll, self.pitch, self.yaw))
+
+    @property
+    def translation(self) -> NDArray:
+        """(3,) t = (x, y, z) in mm."""
+        return np.array([self.x, self.y, self.z])
+
+    @property
+    def rotation(self) -> NDArray:
+        """(3, 3) R = Rz(yaw)·Rx(pitch)·Ry(roll): body axes in the neutral frame."""
+        return pose_rotation(self.roll, self.pitch, self.yaw)
+
+    # -- the maths -----------------------------------------------------------------------------------
+    def feet_in_body(self, points: ArrayLike) -> NDArray:
+        """Neutral-frame points p (mm, shape (..., 3), e.g. (6, 3)) in the body frame: Rᵀ(p − t)."""
+        points = np.asarray(points, dtype=float)
+        if self.is_neutral:
+            return points.copy()
+        return (points - self.translation) @ self.rotation  # row-vector form of Rᵀ(p − t)
+
+    def feet_in_neutral(self, points: ArrayLike) -> NDArray:
+        """Body-frame points s (mm, (..., 3)) in the neutral frame: R·s + t, the inverse of `feet_in_body`."""
+        points = np.asarray(points, dtype=float)
+        if self.is_neutral:
+            return points.copy()
+        return points @ self.rotation.T + self.translation
+
+    def describe(self) -> str:
+        """Short form of the non-zero components, e.g. 'z +30 mm, roll +10.0°'; 'neutral' when all are zero."""
+        parts = [f"{name} {value:+.0f} mm" for name, value in zip("xyz", (self.x, self.y, self.z), strict=True)
+                 if value]
+        parts += [f"{name} {math.degrees(value):+.1f}°" for name, value in
+                  zip(("roll", "pitch", "yaw"), (self.roll, self.pitch, self.yaw), strict=True) if value]
+        return ", ".join(parts) if parts else "neutral"
+
+
+NEUTRAL_POSE = BodyPose()
+"""The neutral pose (all zero): the body standing on its start positions."""

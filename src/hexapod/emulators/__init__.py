@@ -4,6 +4,7 @@
 `--bus fake` and the simulation's `SimBus` all use it.
 """
 
+from hexapod.emulators.mpu6050 import FakeMPU6050
 from hexapod.emulators.pca9685 import FakeBus
 
-__all__ = ["FakeBus"]
+__all__ = ["FakeBus", "FakeMPU6050"]

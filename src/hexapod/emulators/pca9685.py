@@ -39,7 +39,7 @@ import os
 import random
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 from numpy.typing import NDArray
@@ -76,7 +76,7 @@ from hexapod.pca9685 import (
     TESTMODE,
 )
 
-__all__ = ["FakeBus", "FakePCA9685", "Transaction"]
+__all__ = ["EmulatedDevice", "FakeBus", "FakePCA9685", "Transaction"]
 
 _I2C_M_RD = 0x0001
 _SMBUS_BLOCK_MAX = 32
@@ -84,6 +84,25 @@ _FUNCS_I2C = 0x00000001
 _FUNCS_SMBUS_EMUL = 0x0EFF0008  # what an I2C adapter with the kernel's SMBus emulation reports
 _LED_END = LAST_LED_REGISTER + 1
 _PWM_BYTES = _LED_END - LED0_ON_L  # 64
+
+
+class EmulatedDevice(Protocol):
+    """What `FakeBus` needs of a chip on it: the bus side of a register-pointer I2C device."""
+
+    address: int
+    pointer: int
+
+    def write(self, data: bytes) -> None:
+        """One write message (register pointer, then data); OSError to NACK."""
+
+    def read(self, length: int) -> bytes:
+        """`length` bytes from the register pointer."""
+
+    def stop(self) -> bool:
+        """The STOP ending a transfer; True when the chip's outputs may have changed."""
+
+    def reset(self) -> None:
+        """The power-on state (a general-call software reset)."""
 
 
 def _nack(code: int = errno_codes.EREMOTEIO) -> OSError:
@@ -335,6 +354,7 @@ class FakeBus:
                  plain_i2c: bool = True, record: bool = True, log_limit: int | None = 200_000) -> None:
         self.bus_number = bus_number
         self.devices: dict[int, FakePCA9685] = {}
+        self.sensors: dict[int, EmulatedDevice] = {}
         for address in addresses:
             osc = oscillator_hz.get(address, 25e6) if isinstance(oscillator_hz, Mapping) else oscillator_hz
             self.add_device(address, osc)
@@ -363,9 +383,17 @@ class FakeBus:
         self.devices[address] = device = FakePCA9685(address, oscillator_hz)
         return device
 
+    def attach(self, device: EmulatedDevice) -> EmulatedDevice:
+        """Connect another emulated chip (an IMU, a battery monitor) at its own address."""
+        if device.address in self.devices or device.address in self.sensors:
+            raise ValueError(f"address 0x{device.address:02X} is already taken on the emulated bus")
+        self.sensors[device.address] = device
+        return device
+
     def remove_device(self, address: int) -> None:
         """Disconnect a chip: its address NACKs from now on."""
         self.devices.pop(address, None)
+        self.sensors.pop(address, None)
 
     def device(self, address: int) -> FakePCA9685:
         try:
@@ -425,7 +453,7 @@ class FakeBus:
                 del log[:drop]
                 self._dropped += drop
 
-    def _targets(self, address: int, read: bool) -> list[FakePCA9685] | None:
+    def _targets(self, address: int, read: bool) -> list[EmulatedDevice] | None:
         for failure in self._failures:
             if failure[2] is None or failure[2] == address:
                 failure[0] -= 1
@@ -436,8 +464,8 @@ class FakeBus:
                 and self.rng.random() < self.nack_probability:
             raise _nack()
         if address == GENERAL_CALL_ADDRESS:
-            return None if read else list(self.devices.values())
-        device = self.devices.get(address)
+            return None if read else list(self.devices.values())  # PCA9685s obey the software reset
+        device = self.devices.get(address) or self.sensors.get(address)
         if device is not None:
             return [device]
         # The ALLCALL address (0x70 at power-on) reaches every chip whose MODE1.ALLCALL bit is set (writes only).
@@ -455,7 +483,7 @@ class FakeBus:
             raise OSError(errno_codes.EBADF, "I2C bus is closed")
         seq = self._seq
         self._seq += 1
-        touched: dict[int, FakePCA9685] = {}
+        touched: dict[int, EmulatedDevice] = {}
         results: list[bytes] = []
         try:
             for address, read, payload in messages:

@@ -6,10 +6,13 @@ summary; mujoco itself is imported only when a `Simulation` is built.
 
 from hexapod.sim.simulation import (
     KGCM_TO_NM,
+    TOUCH_THRESHOLD,
     Segment,
     SimBus,
     SimRecord,
     Simulation,
+    Terrain,
+    TerrainKind,
     body_extent,
     build_mjcf,
     command_segments,
@@ -25,10 +28,13 @@ from hexapod.sim.simulation import (
 
 __all__ = [
     "KGCM_TO_NM",
+    "TOUCH_THRESHOLD",
     "Segment",
     "SimBus",
     "SimRecord",
     "Simulation",
+    "Terrain",
+    "TerrainKind",
     "body_extent",
     "build_mjcf",
     "command_segments",

@@ -25,21 +25,25 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from enum import StrEnum
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 from hexapod.config import JOINT_NAMES, RobotConfig
-from hexapod.emulators import FakeBus
+from hexapod.emulators import FakeBus, FakeMPU6050
 from hexapod.model.servo_mapping import joint_to_servo_degrees, servo_degrees_to_joint
 from hexapod.robot import pose_joint_angles
 
 __all__ = [
     "KGCM_TO_NM",
+    "TOUCH_THRESHOLD",
     "SimBus",
     "SimRecord",
     "Simulation",
+    "Terrain",
+    "TerrainKind",
     "build_mjcf",
     "fit_circle",
 ]
@@ -53,6 +57,110 @@ MM = 1e-3
 _BODY_TOP = 25.0  # mm above the mount plane: the plate with the electronics on top
 _LINK_RADII = (12.0, 10.0, 8.0)  # mm, capsules of coxa, femur, tibia (the tibia's stays inside the foot sphere)
 _FOOT_MASS_SHARE = 0.1  # of the tibia mass, in the foot sphere
+
+
+TOUCH_THRESHOLD = 0.5
+"""N: a foot's touch sensor above this counts as a pressed contact switch."""
+
+_GROUND = 'contype="1" conaffinity="2"'
+
+
+class TerrainKind(StrEnum):
+    """The ground the simulated robot stands on."""
+
+    FLAT = "flat"
+    SLOPE = "slope"
+    STEP = "step"
+    ROUGH = "rough"
+
+
+@dataclass(frozen=True)
+class Terrain:
+    """The ground: flat; a slope of `value` degrees rising to the robot's left (walking forward crosses it;
+    standing on it rolls the body right side down); a step of `value` mm up whose edge is 300 mm ahead
+    of the body centre's start (100 mm before the default front feet), across the whole path; or rough
+    ground of ±`value` mm bumps on 40 mm cells (a seeded height field, level within 350 mm of the start).
+    """
+
+    kind: TerrainKind = TerrainKind.FLAT
+    value: float = 0.0
+    seed: int = 0
+
+    STEP_AHEAD_MM = 300.0
+    ROUGH_CLEAR_MM = 350.0
+
+    @classmethod
+    def parse(cls, text: str) -> Terrain:
+        """``flat``, ``slope:DEG``, ``step:MM`` or ``rough:MM``; ValueError saying what is accepted."""
+        name, _, value = text.partition(":")
+        try:
+            kind = TerrainKind(name)
+        except ValueError:
+            raise ValueError(f"unknown terrain {text!r}: use flat, slope:DEG, step:MM or rough:MM") from None
+        if kind is TerrainKind.FLAT:
+            if value:
+                raise ValueError(f"terrain 'flat' takes no value, got {text!r}")
+            return cls()
+        try:
+            number = float(value)
+        except ValueError:
+            raise ValueError(f"terrain {text!r} needs a number, e.g. {kind.value}:{_EXAMPLE[kind]}") from None
+        low, high = _RANGE[kind]
+        if not (math.isfinite(number) and low <= number <= high):
+            raise ValueError(f"terrain {kind.value} must be within [{low:g}, {high:g}] "
+                             f"({'deg' if kind is TerrainKind.SLOPE else 'mm'}), got {value}")
+        return cls(kind, number)
+
+    def __str__(self) -> str:
+        return self.kind.value if self.kind is TerrainKind.FLAT else f"{self.kind.value}:{self.value:g}"
+
+    def mjcf(self, floor_friction: float) -> tuple[list[str], list[str]]:
+        """(asset lines, worldbody lines) of the ground geoms, all named ground*."""
+        friction = f'friction="{_f(floor_friction)} 0.005 0.0001"'
+        if self.kind is TerrainKind.SLOPE:
+            a = math.radians(self.value)
+            quat = _f(math.cos(a / 2), 0.0, math.sin(a / 2), 0.0)
+            return [], [f'    <geom name="ground" type="plane" size="0 0 0.05" quat="{quat}" material="floor" '
+                        f'{_GROUND} {friction}/>']
+        floor = f'    <geom name="ground" type="plane" size="0 0 0.05" material="floor" {_GROUND} {friction}/>'
+        if self.kind is TerrainKind.STEP:
+            h = self.value * MM
+            y0 = self.STEP_AHEAD_MM * MM
+            return [], [floor, f'    <geom name="ground_step" type="box" pos="0 {_f(y0 + 2.0)} {_f(h / 2)}" '
+                               f'size="{_f(2.0, 2.0, h / 2)}" material="floor" {_GROUND} {friction}/>']
+        if self.kind is TerrainKind.ROUGH:
+            n, half = 101, 2.0  # a 4 m square, 40 mm cells
+            elevation = self.heights(n, half)
+            h = self.value * MM
+            data = " ".join(f"{e:.4f}" for e in elevation.ravel())
+            return ([f'    <hfield name="rough" nrow="{n}" ncol="{n}" size="{_f(half, half, 2 * h, 0.05)}" '
+                     f'elevation="{data}"/>'],
+                    [f'    <geom name="ground" type="hfield" hfield="rough" pos="0 0 {_f(-h)}" material="floor" '
+                     f'{_GROUND} {friction}/>'])
+        return [], [floor]
+
+    def height(self, x: NDArray, y: NDArray) -> NDArray:
+        """Ground height (mm) at world x, y (mm), exact for flat, slope and step; 0 near the rough start."""
+        x, y = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
+        if self.kind is TerrainKind.SLOPE:
+            return -x * math.tan(math.radians(self.value))
+        if self.kind is TerrainKind.STEP:
+            return np.where(y >= self.STEP_AHEAD_MM, self.value, 0.0)
+        return np.zeros(np.broadcast(x, y).shape)
+
+    def heights(self, n: int, half: float) -> NDArray:
+        """(n, n) elevation in [0, 1] (0.5 = level) of the rough field, rows along y, on a 2·half m square."""
+        rng = np.random.default_rng(self.seed)
+        e = rng.uniform(0.0, 1.0, (n, n))
+        e[0, 0], e[0, 1] = 0.0, 1.0  # MuJoCo normalises by the extremes: pin them so ±value is exact
+        axis = np.linspace(-half, half, n)
+        near = np.hypot(*np.meshgrid(axis, axis)) < self.ROUGH_CLEAR_MM * MM
+        e[near] = 0.5
+        return e
+
+
+_EXAMPLE = {TerrainKind.SLOPE: "8", TerrainKind.STEP: "25", TerrainKind.ROUGH: "15"}
+_RANGE = {TerrainKind.SLOPE: (-30.0, 30.0), TerrainKind.STEP: (0.0, 100.0), TerrainKind.ROUGH: (0.0, 50.0)}
 
 
 def _torques(config: RobotConfig) -> tuple[float, float, float]:
@@ -85,15 +193,18 @@ def _f(*values: float) -> str:
     return " ".join(f"{v:.9g}" for v in values)
 
 
-def build_mjcf(config: RobotConfig, *, as_built: RobotConfig | None = None) -> str:
-    """The MJCF text of the robot on a flat floor (SI units).
+def build_mjcf(config: RobotConfig, *, as_built: RobotConfig | None = None, terrain: Terrain | None = None) -> str:
+    """The MJCF text of the robot on its terrain (flat by default; SI units).
 
     Names: body "torso" (free joint "root"); per leg NAME the bodies
     NAME_coxa, NAME_femur, NAME_tibia with hinge joints of the same names,
     position actuators of the same names, the foot geom NAME_foot and the site
     NAME_foot at the tibia's tip (the kinematic foot point, the sphere's
     centre). Joint ranges are the servos' travel in `as_built`'s calibration.
+    Sensors: "imu_gyro" and "imu_accel" at the site "imu" (the body centre,
+    body axes), and a touch sensor NAME_touch on a site just enclosing each foot.
     """
+    terrain = terrain or Terrain()
     as_built = as_built or config
     s = config.sim
     g = config.geometry
@@ -118,6 +229,7 @@ def build_mjcf(config: RobotConfig, *, as_built: RobotConfig | None = None) -> s
         '    <material name="body" rgba="0.20 0.35 0.60 1"/>',
         '    <material name="link" rgba="0.85 0.55 0.15 1"/>',
         '    <material name="foot" rgba="0.15 0.15 0.15 1"/>',
+        *terrain.mjcf(s.floor_friction)[0],
         "  </asset>",
         "  <default>",
         # Robot parts touch the floor but not each other: contype 2 / conaffinity 1 vs the floor's 1 / 2.
@@ -125,8 +237,7 @@ def build_mjcf(config: RobotConfig, *, as_built: RobotConfig | None = None) -> s
         f'    <joint type="hinge" axis="0 0 1" damping="{_f(s.joint_damping)}" armature="{_f(s.servo_armature)}"/>',
         "  </default>",
         "  <worldbody>",
-        f'    <geom name="floor" type="plane" size="0 0 0.05" material="floor" contype="1" conaffinity="2" '
-        f'friction="{_f(s.floor_friction)} 0.005 0.0001"/>',
+        *terrain.mjcf(s.floor_friction)[1],
         '    <body name="torso" pos="0 0 0.3">',
         '      <freejoint name="root"/>',
         # The light follows the robot, so its shadow map always covers it (pictures only).
@@ -163,6 +274,7 @@ def build_mjcf(config: RobotConfig, *, as_built: RobotConfig | None = None) -> s
             f'            <geom name="{n}_foot" type="sphere" pos="{_f(l3)} 0 0" size="{_f(r_foot)}" '
             f'mass="{_f(foot_mass)}" material="foot"/>',
             f'            <site name="{n}_foot" pos="{_f(l3)} 0 0" size="0.004"/>',
+            f'            <site name="{n}_touch" pos="{_f(l3)} 0 0" size="{_f(r_foot * 1.25)}" rgba="0 0 0 0"/>',
             "          </body>",
             "        </body>",
             "      </body>",
@@ -171,7 +283,10 @@ def build_mjcf(config: RobotConfig, *, as_built: RobotConfig | None = None) -> s
             actuators.append(
                 f'    <position name="{n}_{joint}" joint="{n}_{joint}" kp="{_f(s.servo_kp)}" kv="{_f(s.servo_damping)}" '
                 f'forcerange="{_f(-torques[j], torques[j])}"/>')
-    lines += ["    </body>", "  </worldbody>", "  <actuator>", *actuators, "  </actuator>", "</mujoco>"]
+    sensors = ['    <gyro name="imu_gyro" site="imu"/>', '    <accelerometer name="imu_accel" site="imu"/>',
+               *(f'    <touch name="{leg.name}_touch" site="{leg.name}_touch"/>' for leg in config.legs)]
+    lines += ["    </body>", "  </worldbody>", "  <actuator>", *actuators, "  </actuator>",
+              "  <sensor>", *sensors, "  </sensor>", "</mujoco>"]
     return "\n".join(lines) + "\n"
 
 
@@ -324,7 +439,7 @@ class Simulation:
     """
 
     def __init__(self, config: RobotConfig, *, as_built: RobotConfig | None = None,
-                 timestep: float | None = None) -> None:
+                 timestep: float | None = None, terrain: Terrain | None = None) -> None:
         try:
             import mujoco
         except ImportError as exc:  # pragma: no cover - depends on the extra
@@ -341,7 +456,8 @@ class Simulation:
                              f"{config.timing.dt:g} s into whole physics steps")
         self.config = config
         self.as_built = as_built or config
-        self.xml = build_mjcf(config, as_built=self.as_built)
+        self.terrain = terrain or Terrain()
+        self.xml = build_mjcf(config, as_built=self.as_built, terrain=self.terrain)
         self.model = mujoco.MjModel.from_xml_string(self.xml)
         self.data = mujoco.MjData(self.model)
         m = self.model
@@ -353,7 +469,12 @@ class Simulation:
         self._foot_sites = np.array([m.site(f"{n}_foot").id for n in names])
         self._tibias = np.array([m.body(f"{n}_tibia").id for n in names])
         self._torso = m.body("torso").id
-        self._floor = m.geom("floor").id
+        self._ground = np.zeros(m.ngeom, dtype=bool)
+        self._ground[[i for i in range(m.ngeom) if (m.geom(i).name or "").startswith("ground")]] = True
+        self._gyro = slice(m.sensor("imu_gyro").adr[0], m.sensor("imu_gyro").adr[0] + 3)
+        self._accel = slice(m.sensor("imu_accel").adr[0], m.sensor("imu_accel").adr[0] + 3)
+        self._touch = np.array([m.sensor(f"{n}_touch").adr[0] for n in names])
+        self._pins: list[tuple[int, Any]] = []
         self._foot_of_geom = np.full(m.ngeom, -1)
         self._foot_of_geom[self._foot_geoms] = np.arange(6)
         self._gain = m.actuator_gainprm[:, 0].copy()
@@ -376,6 +497,8 @@ class Simulation:
         self._wall_last = 0.0
         self.closed = False
         self.bus = SimBus(self, self.as_built)
+        self.imu = self.bus.attach(FakeMPU6050())
+        """The emulated MPU6050 (0x68 on the robot's bus), fed from the model's gyro and accelerometer."""
         self._place_at_rest()
         self._sample()
 
@@ -393,9 +516,12 @@ class Simulation:
         d.ctrl[self._act] = q
         self._targets = q.copy()
         mj.mj_kinematics(m, d)
-        feet_low = float(np.min(d.site_xpos[self._foot_sites, 2])) - self._foot_radius
-        _, _, bottom, _ = body_extent(self.config)
-        lowest = min(feet_low - float(d.qpos[2]), bottom * MM)
+        feet = d.site_xpos[self._foot_sites] / MM
+        feet_low = float(np.min(feet[:, 2] - self.terrain.height(feet[:, 0], feet[:, 1]))) * MM - self._foot_radius
+        half_x, half_y, bottom, _ = body_extent(self.config)
+        under_body = float(np.max(self.terrain.height(np.array([-half_x, half_x, -half_x, half_x]),
+                                                      np.array([-half_y, -half_y, half_y, half_y]))))
+        lowest = min(feet_low - float(d.qpos[2]), (bottom - under_body) * MM)
         d.qpos[2] = -lowest + 0.5 * MM
         self._apply_limp(self._limp)
         mj.mj_forward(m, d)
@@ -474,9 +600,10 @@ class Simulation:
             self._contact = np.zeros(6, dtype=bool)
             return
         pairs = d.contact.geom[:n]
-        floor = self._floor
-        on_floor = (pairs[:, 0] == floor) | (pairs[:, 1] == floor)
-        feet = self._foot_of_geom[pairs[on_floor].sum(axis=1) - floor]
+        ground = self._ground[pairs]
+        on_ground = ground[:, 0] ^ ground[:, 1]
+        other = np.where(ground[:, 0], pairs[:, 1], pairs[:, 0])[on_ground]
+        feet = self._foot_of_geom[other]
         contact = np.zeros(6, dtype=bool)
         contact[feet[feet >= 0]] = True
         self._contact = contact
@@ -489,9 +616,37 @@ class Simulation:
         vy = lin[:, 1] + w[:, 2] * arm[:, 0] - w[:, 0] * arm[:, 2]
         self._slip += np.where(contact, np.hypot(vx, vy), 0.0) * (self.timestep / MM)
 
+    def _feed_sensors(self) -> None:
+        """Hand the model's sensor readings to the emulated chips and pins (every control Δt)."""
+        d = self.data
+        self.imu.set_motion(d.sensordata[self._accel] / 9.81, np.degrees(d.sensordata[self._gyro]))
+        if self._pins:
+            touch = d.sensordata[self._touch]
+            for leg, pin in self._pins:
+                if touch[leg] > TOUCH_THRESHOLD:
+                    pin.drive_low()
+                else:
+                    pin.drive_high()
+
+    def connect_contact_pins(self, pin_factory: Any, pins: Sequence[int | None]) -> None:
+        """Drive these BCM pins of a gpiozero `MockFactory` from the feet's touch sensors.
+
+        A foot pressing harder than TOUCH_THRESHOLD pulls its pin low (a pull-up
+        switch to ground, pressed = low), as the robot's switches do. pins: one
+        per leg (legs 1–6), None for a leg without a switch.
+        """
+        self._pins = [(leg, pin_factory.pin(pin)) for leg, pin in enumerate(pins) if pin is not None]
+        self._feed_sensors()
+
+    @property
+    def touch_forces(self) -> NDArray:
+        """(6,) N: each foot's touch sensor (normal force on the foot) now."""
+        return self.data.sensordata[self._touch].copy()
+
     def _sample(self) -> None:
         mj, m, d = self._mj, self.model, self.data
         mj.mj_kinematics(m, d)
+        self._feed_sensors()
         rows = self._rows
         rows.t.append(self.clock())
         rows.body.append(d.qpos[:3] / MM)

@@ -1,0 +1,38 @@
+"""The walk's joints and I2C bytes are those recorded before the architecture work (tests/data/walk_trace.npz).
+
+Refactoring the model, the states or the servo path must not change what the
+robot does: joints within 1e-12 rad, every written byte identical.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from tests.walk_trace import TICKS, TRACE, record
+
+
+@pytest.fixture(scope="module")
+def golden():
+    with np.load(TRACE) as data:
+        return {key: data[key] for key in data.files}
+
+
+@pytest.mark.parametrize("mode", ["jacobian", "exact"])
+def test_walk_matches_the_golden_trace(golden, mode):
+    now = record(mode)
+    q_then = golden[f"{mode}_q"]
+    assert q_then.shape == now["q"].shape == (TICKS, 6, 3)
+    assert np.max(np.abs(now["q"] - q_then)) <= 1e-12
+    for key in ("address", "register", "length", "data"):
+        assert np.array_equal(now[key], golden[f"{mode}_{key}"]), key
+    assert str(now["state"][0]) == str(golden[f"{mode}_state"][0])
+
+
+def test_the_trace_is_a_walk(golden):
+    """The recording covers real motion: the joints sweep, both boards get thousands of bytes."""
+    q = golden["jacobian_q"]
+    assert np.ptp(q[:, :, 0], axis=0).min() > 0.2  # every coxa swung
+    assert set(golden["jacobian_address"].tolist()) == {0x40, 0x41}
+    assert golden["jacobian_data"].size > 40_000
+    assert not np.allclose(golden["jacobian_q"], golden["exact_q"])

@@ -27,6 +27,7 @@ import pytest
 
 from hexapod.app.backend import open_input
 from hexapod.config import ConfigError, RobotConfig
+from hexapod.control.state import Request
 from hexapod.gait import Command
 from hexapod.gamepad import Gamepad, list_gamepads, setup_sdl
 from hexapod.inputs import InputSource
@@ -342,13 +343,13 @@ def test_stand_button_gives_one_toggle_per_press(pad_and_gamepad):
     pad.button(STAND, True)
     gp.poll()
     gp.poll()
-    assert gp.pop_events() == ["toggle-stand"]
+    assert gp.pop_events() == [Request.TOGGLE_STAND]
     assert gp.pop_events() == []
     pad.button(STAND, False)
     gp.poll()
     pad.button(STAND, True)
     gp.poll()
-    assert gp.pop_events() == ["toggle-stand"]
+    assert gp.pop_events() == [Request.TOGGLE_STAND]
 
 
 def test_stop_button_stops_until_the_sticks_are_centred(pad_and_gamepad):

@@ -18,6 +18,7 @@ import time
 import pytest
 
 from hexapod.app.backend import open_input
+from hexapod.control.state import Request
 from hexapod.gait import Command
 from hexapod.inputs import InputError, InputSource, KeyboardInput
 
@@ -176,11 +177,11 @@ def test_enter_and_x_toggle_stand_ctrl_c_quits(keyboard):
     type_keys(kb, master, b"\r")
     type_keys(kb, master, b"x")
     type_keys(kb, master, b"\r\n")  # CR LF from a paste is one Enter
-    assert kb.pop_events() == ["toggle-stand", "toggle-stand", "toggle-stand"]
+    assert kb.pop_events() == [Request.TOGGLE_STAND] * 3
     type_keys(kb, master, b"ww")
     command = type_keys(kb, master, b"\x03")
     assert command.is_stop
-    assert kb.pop_events() == ["quit"]
+    assert kb.pop_events() == [Request.QUIT]
     assert kb.pop_events() == []
 
 
@@ -191,7 +192,7 @@ def test_pop_events_reads_pending_keys_itself(keyboard):
     events: list[str] = []
     while not events and time.monotonic() < deadline:
         events = kb.pop_events()
-    assert events == ["toggle-stand"]
+    assert events == [Request.TOGGLE_STAND]
 
 
 def test_optional_timeout_stops_a_latched_command(terminal, config, clock):
@@ -242,6 +243,7 @@ def test_non_tty_stdin_is_a_clear_error(config):
 CHILD = textwrap.dedent("""
     import sys, signal, time
     from hexapod.config import load_config
+    from hexapod.control.state import Request
     from hexapod.inputs import KeyboardInput
     mode = sys.argv[1]
     if mode == "plain":  # control case: no KeyboardInput, the terminal stays cooked
@@ -261,7 +263,7 @@ CHILD = textwrap.dedent("""
         if command.speed and not reported:
             print("SPEED", command.speed, flush=True)
             reported = True
-        if "quit" in events:
+        if Request.QUIT in events:
             print("QUIT", flush=True)
             if mode == "raise":
                 raise RuntimeError("crash after quit")

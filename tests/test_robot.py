@@ -94,7 +94,7 @@ def test_arc_turns_the_right_way_in_the_stance_feet(config):
     for _ in range(5):
         robot.step(Command(80.0, 500.0))
     before = robot.foot_positions
-    stance = [leg.index for leg in robot.legs if not leg.in_swing]
+    stance = np.flatnonzero(~robot.swing).tolist()
     robot.step(Command(80.0, 500.0))
     after = robot.foot_positions
     centre = np.array([-500.0, 0.0])
@@ -143,7 +143,7 @@ def test_a_stop_request_mid_swing_ends_with_all_feet_down(config):
     run_until(robot, Command(100.0, 300.0), "walking")
     for _ in range(40):
         robot.step(Command(100.0, 300.0))
-    assert any(leg.in_swing for leg in robot.legs) and robot.foot_positions[:, 2].max() > -95.0
+    assert robot.swing.any() and robot.foot_positions[:, 2].max() > -95.0
     robot.stop()
     run_until(robot, Command(100.0, 300.0), "standing")
     np.testing.assert_allclose(robot.foot_positions[:, 2], config.start_positions[:, 2], atol=1e-6)

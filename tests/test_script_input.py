@@ -10,6 +10,7 @@ import pytest
 
 from hexapod.app.backend import open_input
 from hexapod.config import ConfigError
+from hexapod.control.state import Request
 from hexapod.gait import Command
 from hexapod.inputs import InputError, InputSource, NullInput, ScriptInput, load_script
 
@@ -66,7 +67,7 @@ def test_timeline_holds_each_command_until_the_next(tmp_path, config):
         (0.99, Command.stop(), []),
         (1.0, Command(speed=80.0), []),
         (2.99, Command(speed=80.0), []),
-        (3.0, Command(speed=-40.0, radius=-300.0), ["stand", "toggle-stand"]),
+        (3.0, Command(speed=-40.0, radius=-300.0), [Request.STAND, Request.TOGGLE_STAND]),
         (4.0, Command(speed=-40.0, radius=-300.0), []),
         (5.0, Command.spin(-0.3), []),
         (7.5, Command.stop(), []),
@@ -104,7 +105,7 @@ def test_explicit_start_and_restart(tmp_path, config):
     script.start()
     clock.t += 5.0
     assert script.poll() == Command.spin(-0.3)
-    assert script.pop_events() == ["stand", "toggle-stand"]  # passed entries still report their events
+    assert script.pop_events() == [Request.STAND, Request.TOGGLE_STAND]  # passed entries still report their events
     script.start()
     assert script.poll().is_stop
     clock.t += 1.0

@@ -305,3 +305,34 @@ def test_demo_writes_the_summary_and_the_pictures(tmp_path, capsys):
 def test_a_physics_step_that_does_not_divide_the_control_period_is_refused(config):
     with pytest.raises(ValueError, match=r"\[sim\] timestep = 0.003 s must divide \[timing\] dt = 0.02 s"):
         Simulation(config, timestep=0.003)
+
+
+# -- health checks in robot time ------------------------------------------------------------------------
+
+def test_a_brownout_in_the_simulation_is_restored_in_robot_time_without_a_fall(config):
+    """The right board resets mid-walk (MODE1 0x11, outputs off, legs 4–6 limp): the health check on
+    the robot's own clock restores it within one health interval of simulated time, and the body does
+    not roll over (with the wall-clock interval the model stepped faster than real time fell: roll 0.3 rad)."""
+    sim = Simulation(config)
+    robot = Robot(config, sim.bus)
+    stand_up(sim, robot)
+    step_lockstep(sim, robot, Command(80.0), 2.0)
+    t_brownout = sim.clock()
+    sim.bus.brownout(config.boards["right"].address)
+    assert np.isnan(sim.targets[3:]).all() and np.isfinite(sim.targets[:3]).all()  # legs 4–6 go limp
+    restored = None
+    while sim.clock() - t_brownout < 1.0:
+        robot.step(Command(80.0))
+        sim.advance(robot.dt)
+        if restored is None and np.isfinite(sim.targets).all():
+            restored = sim.clock() - t_brownout
+    assert restored is not None and restored <= config.i2c.health_interval + robot.dt + 1e-9
+    assert np.allclose(sim.bus.decode_pulses_us(config), robot.servos.pulses_us, rtol=0.0, atol=1e-9)
+    step_lockstep(sim, robot, Command(80.0), 1.0)
+    record = sim.record
+    after = record.t >= t_brownout
+    roll = np.abs(record.rpy[after, 0])
+    tilted = float(np.sum(roll > 0.1)) * robot.dt  # s the body leaned more than 0.1 rad (5.7°)
+    assert roll.max() < 0.3 and tilted <= 0.4, (roll.max(), tilted)
+    assert roll[-10:].max() < 0.02 and record.body[-1, 2] > 0.95 * sim.standing_height  # walking upright again
+    assert robot.state == "walking" and robot.servos.recoveries == 1

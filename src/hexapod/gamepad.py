@@ -20,7 +20,7 @@ into a `Command`:
 * **Spin** (``spin_axis``, stick right = clockwise): `Command.spin` at
   −a·max_spin rad/s. The spin stick acts only while the speed stick is in its
   deadzone; while walking it is ignored (an arc is steered with the turn stick).
-* **Buttons**: ``stand_button`` pressed → a ``"toggle-stand"`` event;
+* **Buttons**: ``stand_button`` pressed → `Request.TOGGLE_STAND`;
   ``stop_button`` pressed → stop, and walking stays stopped until the sticks
   have been back in neutral; ``deadman_button`` (≥ 0) must be held to move
   (releasing it stops; pressing it again moves at the sticks' position).
@@ -55,6 +55,7 @@ from types import ModuleType
 from typing import Any
 
 from hexapod.config import ConfigError, GaitConfig, GamepadConfig, RobotConfig
+from hexapod.control.state import Request
 from hexapod.gait import Command
 from hexapod.inputs.base import InputError
 
@@ -166,7 +167,7 @@ class Gamepad:
         self._walking = False
         self._last_activity = clock()
         self._last_raw: tuple = ()
-        self._events: list[str] = []
+        self._events: list[Request] = []
         self._system_errors = 0
         self._closed = False
         self._enumerate(self._last_activity)
@@ -195,8 +196,8 @@ class Gamepad:
         self._walking = not command.is_stop
         return command
 
-    def pop_events(self) -> list[str]:
-        """Discrete requests since the last call: "toggle-stand", and "quit" if SDL asked to quit."""
+    def pop_events(self) -> list[Request]:
+        """Discrete requests since the last call: `Request.TOGGLE_STAND`, and `Request.QUIT` if SDL asked to quit."""
         events, self._events = self._events, []
         return events
 
@@ -313,7 +314,7 @@ class Gamepad:
                 self._remove(event.instance_id, "removed", now)
             return
         if kind == pg.QUIT:
-            self._events.append("quit")
+            self._events.append(Request.QUIT)
             return
         if getattr(event, "instance_id", None) != self._active or self._active is None:
             return
@@ -322,7 +323,7 @@ class Gamepad:
         self._touch(now)
         if kind == pg.JOYBUTTONDOWN:
             if event.button == self._cfg.stand_button:
-                self._events.append("toggle-stand")
+                self._events.append(Request.TOGGLE_STAND)
             if event.button == self._cfg.stop_button:
                 if self._armed:
                     log.info("stop button: stopped until the sticks are centred")

@@ -1,73 +1,44 @@
-"""The robot: the structures of SPEC §9 and the state machine that ties gait, kinematics and servos together.
+"""The robot: the state machine that ties gait, kinematics and servos together.
 
 `Robot(config, bus)` owns the servo boards on `bus` (an smbus2.SMBus-like
 object). `robot.step(command)` advances exactly one Δt and never sleeps; the
 caller owns the clock (the real-time loop in loop.py, the simulation, tests).
+The robot keeps its own time, ticks × Δt (`Robot.time`): everything timed
+inside the controller (the boards' health checks) counts it, so a robot
+stepped faster or slower than real time behaves the same.
 
-States: "off" → start() → "standing-up" → "standing" ⇄ "walking" → "stopping"
-→ "standing" …; sit() / shutdown() → "sitting-down" → "sitting" (sit) or
-"off" (shutdown, servos released or held as configured); pose moves run in
-"posing". Units: rad for joints, mm for feet (body frame: x right, y forward,
-z up).
+States (`RobotState`): OFF → start() → STANDING_UP → STANDING ⇄ WALKING →
+STOPPING → STANDING …; sit() / shutdown() → SITTING_DOWN → SITTING (sit) or
+OFF (shutdown, servos released or held as configured); pose moves run in
+POSING. Discrete requests arrive as `Request` values (`Robot.request`).
+Units: rad for joints, mm for feet (body frame: x right, y forward, z up).
 """
 
 from __future__ import annotations
 
 import logging
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
 
 from hexapod.config import JOINT_NAMES, RobotConfig
+from hexapod.control.state import Action, Request, RobotState
 from hexapod.drivers.servo import ServoArray
 from hexapod.gait import Command, GaitPlanner, JointIntegrator, Limited, Twist, unwrap_coxa
 from hexapod.kinematics import SingularPoseError, UnreachableError, leg_forward, leg_to_body
 from hexapod.model.poses import POSE_NAMES, named_pose
 
-__all__ = ["POSE_NAMES", "STATES", "Leg", "Robot", "Servo", "TickReport", "pose_joint_angles"]
+__all__ = ["POSE_NAMES", "Request", "Robot", "RobotState", "TickReport", "pose_joint_angles"]
 
 log = logging.getLogger(__name__)
-
-STATES = ("off", "standing-up", "standing", "walking", "stopping", "sitting-down", "sitting", "posing")
-
-
-@dataclass
-class Servo:
-    """One servo (SPEC §9): its board channel, limits and the last commanded servo angle (deg)."""
-
-    board: str
-    channel: int
-    min: float
-    max: float
-    offset: float
-    direction: int
-    angle: float = math.nan
-
-
-@dataclass
-class Leg:
-    """One leg (SPEC §9): where it is mounted, its three servos and its joint state (rad, mm)."""
-
-    name: str
-    index: int
-    side: str
-    mount: str
-    board: str
-    origin: NDArray
-    start_position: NDArray
-    start_q: NDArray
-    servos: tuple[Servo, Servo, Servo]
-    q: NDArray = field(default_factory=lambda: np.zeros(3))
-    in_swing: bool = False
-
 
 @dataclass(frozen=True)
 class TickReport:
     """What one `Robot.step` did. Angles rad, positions mm (body frame), counts PCA9685."""
 
-    state: str
+    state: RobotState
     command: Command
     executed: Command
     scale: float
@@ -142,29 +113,27 @@ class Robot:
         names = [leg.name for leg in config.legs]
         self.integrator = JointIntegrator(integration or config.timing.integration, config.geometry,
                                           config.origins, self.dt, leg_names=names)
-        stand = pose_joint_angles(config, "stand")
-        self.legs = [
-            Leg(name=lc.name, index=lc.index, side=lc.side, mount=lc.name.split("_")[1], board=lc.board,
-                origin=np.array([*lc.origin, 0.0]), start_position=np.array(lc.start), start_q=stand[lc.index],
-                servos=tuple(Servo(lc.board, j.channel, j.min, j.max, j.offset, j.direction)
-                             for j in lc.joints))
-            for lc in config.legs
-        ]
-        self._stand_q = stand
-        self._state = "off"
+        self._stand_q = pose_joint_angles(config, "stand")
+        self._state = RobotState.OFF
         self._motion: _Motion | None = None
-        self._after_motion = "standing"
-        self._pending: str | None = None
+        self._after_motion = RobotState.STANDING
+        self._pending: Request | None = None
         self._shutdown = False
         self._last = Limited(Command.stop(), 1.0, ())
+        self._swing = np.zeros(6, dtype=bool)
         self.faults = 0
         self.ticks = 0
         self.integrator.q = pose_joint_angles(config, config.safety.power_on_pose)
 
     # -- read-only state -------------------------------------------------------------------------------
     @property
-    def state(self) -> str:
+    def state(self) -> RobotState:
         return self._state
+
+    @property
+    def time(self) -> float:
+        """Robot time in s: ticks stepped × Δt. The controller's own timers (health checks) count this."""
+        return self.ticks * self.dt
 
     @property
     def joint_angles(self) -> NDArray:
@@ -175,6 +144,11 @@ class Robot:
     def foot_positions(self) -> NDArray:
         """(6, 3) feet in the body frame (mm), by forward kinematics of the commanded joints."""
         return self.integrator.feet  # the same forward kinematics (config geometry and origins), in floats
+
+    @property
+    def swing(self) -> NDArray:
+        """(6,) bool: the legs in swing during the last walking tick (all False before the first step)."""
+        return self._swing.copy()
 
     @property
     def phase(self) -> float:
@@ -193,7 +167,7 @@ class Robot:
 
     @property
     def is_off(self) -> bool:
-        return self._state == "off"
+        return self._state is RobotState.OFF
 
     # -- requests --------------------------------------------------------------------------------------
     def start(self, q0: NDArray | None = None) -> None:
@@ -207,79 +181,125 @@ class Robot:
         """
         q0 = pose_joint_angles(self.config, self.config.safety.power_on_pose) if q0 is None else np.array(q0, dtype=float)
         self.integrator.q = q0
-        self.servos.begin(q0)  # the pulses are preloaded before the boards wake: no pulse of another pose
+        self.servos.begin(q0, now=self.time)  # the pulses are preloaded before the boards wake: no other pose
         self._write(q0)
         self._shutdown = False
-        self._begin_move("stand", then="standing", state="standing-up")
+        self._begin_move("stand", then=RobotState.STANDING, state=RobotState.STANDING_UP)
+
+    def request(self, request: Request) -> None:
+        """Carry out a discrete request from an input source or a caller.
+
+        STAND, SIT, POSE and HOLD are `stand()`, `sit()`, `move_to_pose()` and
+        `hold()`; TOGGLE_STAND sits down unless sitting (or on the way down), in
+        which case it stands up; QUIT is `shutdown()`.
+        """
+        match request.action:
+            case Action.STAND:
+                self.stand()
+            case Action.SIT:
+                self.sit()
+            case Action.TOGGLE_STAND:
+                if self._state in (RobotState.SITTING, RobotState.SITTING_DOWN):
+                    self.stand()
+                else:
+                    self.sit()
+            case Action.POSE:
+                self.move_to_pose(request.pose)
+            case Action.HOLD:
+                self.hold()
+            case Action.QUIT:
+                self.shutdown()
 
     def stand(self) -> None:
         """Stand up (from sitting) — a no-op while standing or walking."""
-        if self._state in ("sitting", "sitting-down"):
-            self._begin_move("stand", then="standing", state="standing-up")
+        if self._state in (RobotState.SITTING, RobotState.SITTING_DOWN):
+            self._begin_move("stand", then=RobotState.STANDING, state=RobotState.STANDING_UP)
 
     def stop(self) -> None:
         """Walk out the current steps to a full stance (all six feet down at their start positions).
 
         Commands are ignored until the robot stands; after that they act again.
         """
-        if self._state in ("walking", "stopping"):
-            self._pending = self._pending or "stand"
+        if self._state in (RobotState.WALKING, RobotState.STOPPING):
+            self._pending = self._pending or Request.STAND
             self.planner.set_command(Command.stop())
-            self._state = "stopping"
+            self._state = RobotState.STOPPING
+
+    def hold(self) -> None:
+        """Stop walking (the steps are walked out, as by `stop`) and hold the stance; otherwise a no-op.
+
+        A pending sit, pose or shutdown is dropped in favour of the hold.
+        """
+        if self._state in (RobotState.WALKING, RobotState.STOPPING) and not self._shutdown:
+            self._pending = Request.HOLD
+            self.stop()
 
     def sit(self) -> None:
         """Stop walking, then lower the body onto the floor and keep holding the servos."""
-        self._request("sit")
+        self._request(Request.SIT)
 
     def shutdown(self) -> None:
         """Stop, sit down (if [safety] sit_on_exit) and release or hold the servos ([safety] on_exit).
 
-        A request, carried out by the following `step` calls; `state` is "off" when done.
+        A request, carried out by the following `step` calls; `state` is OFF when done.
         """
         self._shutdown = True
-        self._request("sit" if self.config.safety.sit_on_exit else "off")
+        self._request(Request.QUIT)
 
     def move_to_pose(self, name: str) -> None:
-        """Move to a named pose (see `pose_joint_angles`) at [safety] joint_speed; state "posing"."""
+        """Move to a named pose (see `pose_joint_angles`) at [safety] joint_speed; state POSING."""
         pose_joint_angles(self.config, name)  # validate the name before anything moves
-        if self._state in ("walking", "stopping"):
-            self._pending = f"pose:{name}"
+        if self._state in (RobotState.WALKING, RobotState.STOPPING):
+            self._pending = Request.to_pose(name)
             self.stop()
             return
         self._pending = None
         self.planner.reset()
-        then = {"stand": "standing", "sit": "sitting"}.get(name, "posing-done")
-        self._begin_move(name, then=then, state="posing")
+        then = {"stand": RobotState.STANDING, "sit": RobotState.SITTING}.get(name, RobotState.POSING)
+        self._begin_move(name, then=then, state=RobotState.POSING)
 
     def release(self) -> None:
         """Every channel full OFF now: the servos go limp."""
         self.servos.off()
-        self._state = "off"
+        self._state = RobotState.OFF
 
-    def _request(self, what: str) -> None:
-        if self._state in ("walking", "stopping"):
-            self._pending = what
+    def _request(self, request: Request) -> None:
+        """SIT or QUIT: at once where the robot stands still or moves a pose, after the steps when walking."""
+        if self._state in (RobotState.WALKING, RobotState.STOPPING):
+            self._pending = request
             self.stop()
-        elif self._state in ("standing", "posing", "standing-up", "sitting") or self._motion is not None:
+        elif self._state in (RobotState.STANDING, RobotState.POSING, RobotState.STANDING_UP,
+                             RobotState.SITTING) or self._motion is not None:
             self._pending = None
-            self._finish_request(what)
-        elif self._state == "off":
+            self._finish_request(request)
+        elif self._state is RobotState.OFF:
             self._pending = None
 
-    def _finish_request(self, what: str) -> None:
-        if what == "sit":
-            then = "off" if self._shutdown else "sitting"
-            if self._state == "sitting":
-                self._motion = None
-                self._end_motion(then)
-            else:
-                self._begin_move("sit", then=then, state="sitting-down")
-        elif what == "off":
-            self._end_motion("off")
-        elif what.startswith("pose:"):
-            self.move_to_pose(what[5:])
+    def _finish_request(self, request: Request) -> None:
+        """What a request left pending by a walk does once the robot stands."""
+        match request.action:
+            case Action.SIT:
+                self._sit_down(then=RobotState.OFF if self._shutdown else RobotState.SITTING)
+            case Action.QUIT:
+                if self.config.safety.sit_on_exit:
+                    self._sit_down(then=RobotState.OFF)
+                else:
+                    self._end_motion(RobotState.OFF)
+            case Action.POSE:
+                self.move_to_pose(request.pose)
+            case Action.STAND | Action.HOLD:
+                pass  # a walk stopped for these ends standing, where the robot now is
+            case _:
+                raise ValueError(f"request {request} cannot be left pending")
 
-    def _begin_move(self, pose: str, *, then: str, state: str) -> None:
+    def _sit_down(self, *, then: RobotState) -> None:
+        if self._state is RobotState.SITTING:
+            self._motion = None
+            self._end_motion(then)
+        else:
+            self._begin_move("sit", then=then, state=RobotState.SITTING_DOWN)
+
+    def _begin_move(self, pose: str, *, then: RobotState, state: RobotState) -> None:
         q_to = pose_joint_angles(self.config, pose)
         feet = None
         if pose in ("sit", "stand"):
@@ -292,19 +312,15 @@ class Robot:
         self._after_motion = then
         self._state = state
 
-    def _end_motion(self, then: str) -> None:
+    def _end_motion(self, then: RobotState) -> None:
         self._motion = None
-        if then == "off":
+        self._state = then
+        if then is RobotState.OFF:
             if self.config.safety.on_exit == "release":
                 self.servos.off()
-            self._state = "off"
-        elif then == "posing-done":
-            self._state = "posing"
-        else:
-            self._state = then
-            if then == "standing":
-                self.planner.reset()
-                self.integrator.q = self._stand_q.copy()
+        elif then is RobotState.STANDING:
+            self.planner.reset()
+            self.integrator.q = self._stand_q.copy()
 
     # -- the tick --------------------------------------------------------------------------------------
     def step(self, command: Command | None = None) -> TickReport:
@@ -315,7 +331,7 @@ class Robot:
         """
         command = command if command is not None else Command.stop()
         self.ticks += 1
-        if self._state == "off":
+        if self._state is RobotState.OFF:
             return self._report(command, None)
         if self._motion is not None:
             q = self.integrator.q = self._motion.next()
@@ -323,7 +339,7 @@ class Robot:
             if self._motion.done:
                 self._end_motion(self._after_motion)
             return self._report(command, counts)
-        if self._state in ("sitting", "posing"):
+        if self._state in (RobotState.SITTING, RobotState.POSING):
             counts = self._write(self.integrator.q)
             return self._report(command, counts)
 
@@ -337,15 +353,15 @@ class Robot:
         except (UnreachableError, SingularPoseError) as exc:
             q = self._recover(step.positions, exc)
         if self.planner.active:
-            self._state = "walking" if self.planner.walking and self._pending is None else "stopping"
+            walking = self.planner.walking and self._pending is None
+            self._state = RobotState.WALKING if walking else RobotState.STOPPING
         else:
-            self._state = "standing"
-        for leg in self.legs:
-            leg.in_swing = bool(step.swing[leg.index])
+            self._state = RobotState.STANDING
+        self._swing = step.swing
         counts = self._write(q)
-        if self._state == "standing" and self._pending is not None:
-            what, self._pending = self._pending, None
-            self._finish_request(what)
+        if self._state is RobotState.STANDING and self._pending is not None:
+            request, self._pending = self._pending, None
+            self._finish_request(request)
         return self._report(command, counts)
 
     def _recover(self, planned: NDArray, exc: Exception) -> NDArray:
@@ -358,14 +374,12 @@ class Robot:
         except UnreachableError as exc2:
             log.error("planned feet unreachable (%s): holding the joints and stopping", exc2)
             self.planner.set_command(Command.stop())
-            self._pending = self._pending or "hold"
+            self._pending = self._pending or Request.HOLD
             return self.integrator.q
 
     def _write(self, q: NDArray) -> NDArray:
         counts = self.servos.write(q)
-        for leg in self.legs:
-            leg.q = q[leg.index].copy()
-        self.servos.health_check()
+        self.servos.health_check(self.time)
         return counts
 
     def _report(self, command: Command, counts) -> TickReport:
@@ -373,4 +387,5 @@ class Robot:
                           self.integrator.q.copy(), self.foot_positions, counts)
 
     def describe_joint(self, leg: int, joint: int) -> str:
-        return f"{self.legs[leg].name} {JOINT_NAMES[joint]}"
+        """"left_front coxa": the leg's name and the joint's."""
+        return f"{self.config.legs[leg].name} {JOINT_NAMES[joint]}"

@@ -32,6 +32,7 @@ from hexapod.app.backend import open_bus, open_input
 from hexapod.app.systemd import Notifier
 from hexapod.config import RobotConfig
 from hexapod.control.loop import LoopStats, run_loop
+from hexapod.control.state import Action
 from hexapod.gait import Command
 from hexapod.inputs import InputError
 from hexapod.pca9685 import HardwareError
@@ -132,14 +133,11 @@ def run(config: RobotConfig, options: RunOptions, *, out=sys.stdout, bus=None) -
         def tick(k: int) -> bool:
             nonlocal stop_deadline, last_status
             now = clock()
-            for event in source.pop_events():
-                if event == "quit":
+            for request in source.pop_events():
+                if request.action is Action.QUIT:
                     signals.received = signals.received or -1
-                elif event in ("stand", "sit", "toggle-stand"):
-                    if event == "sit" or (event == "toggle-stand" and robot.state not in ("sitting", "sitting-down")):
-                        robot.sit()
-                    else:
-                        robot.stand()
+                else:
+                    robot.request(request)
             if options.duration is not None and now - t_start >= options.duration and signals.received is None:
                 signals.received = -2
             if signals.received is not None and math.isinf(stop_deadline):

@@ -231,10 +231,11 @@ class ServoArray:
 
     # -- output ------------------------------------------------------------------------------
 
-    def begin(self, q: ArrayLike | None = None) -> None:
+    def begin(self, q: ArrayLike | None = None, *, now: float | None = None) -> None:
         """Initialise every board; with q, the first pulses are already q's (preloaded before the wake-up).
 
-        Without q every channel starts full OFF (servos limp).
+        Without q every channel starts full OFF (servos limp). `now` (s) starts the
+        health-check interval on the caller's clock (the robot's time; default `clock`).
         """
         if q is not None:
             alpha = self._limit(self.servo_degrees_for(q))
@@ -242,7 +243,7 @@ class ServoArray:
         for board in self.boards.values():
             board.begin()
         self._begun = True
-        self._last_health = self._clock()
+        self._last_health = self._clock() if now is None else now
 
     def write(self, q: ArrayLike) -> NDArray[np.int64]:
         """Drive the servos to joint angles q (rad, (6, 3)); returns the (6, 3) counts commanded.
@@ -420,8 +421,11 @@ class ServoArray:
     def health_check(self, now: float | None = None) -> bool:
         """Call every tick: at most every `health_interval` s (at once after a retried bus error) read MODE1.
 
-        Each board found reset (brown-out) is re-initialised with the latest
-        commanded counts. Returns False when a board had to be recovered.
+        `now` (s) is the caller's clock: the robot passes its own time (ticks × Δt),
+        so the interval counts control time in simulation, tests and replays as on
+        the robot; without it, `clock`. Each board found reset (brown-out) is
+        re-initialised with the latest commanded counts. Returns False when a
+        board had to be recovered.
         """
         if not self._begun:
             return True

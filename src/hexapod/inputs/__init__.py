@@ -1,9 +1,9 @@
 """Input sources: what the daemon asks, once per control tick, for the command to act on.
 
 Every source implements `InputSource`: ``poll()`` (the `Command` to act on now;
-never blocks), ``pop_events()`` (discrete requests since the last call, among
-``"stand"``, ``"sit"``, ``"toggle-stand"``, ``"quit"``), ``connected`` and
-``close()``. `open_input(spec, config)` builds one from the ``--input`` option:
+never blocks), ``pop_events()`` (the discrete `Request` values since the last
+call: stand, sit, toggle-stand, hold, quit), ``connected`` and ``close()``.
+`open_input(spec, config)` builds one from the ``--input`` option:
 
 * ``gamepad`` — `hexapod.gamepad.Gamepad`, an SDL2 joystick through pygame;
 * ``keyboard`` — `KeyboardInput`, raw keys from the controlling terminal (ssh);

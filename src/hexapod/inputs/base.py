@@ -1,4 +1,4 @@
-"""What every input source is: the `InputSource` protocol, its events and `InputError`.
+"""What every input source is: the `InputSource` protocol, its requests and `InputError`.
 
 Speeds are mm/s, yaw rates rad/s, radii mm (+ turns left), times s.
 """
@@ -8,10 +8,11 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Protocol, runtime_checkable
 
+from hexapod.control.state import Action, Request
 from hexapod.gait import Command
 
-EVENTS = ("stand", "sit", "toggle-stand", "quit")
-"""The discrete requests an input source can make."""
+EVENTS = tuple(action.value for action in Action if action is not Action.POSE)
+"""The names of the requests a script's ``action`` can make ("stand", "sit", "toggle-stand", "hold", "quit")."""
 
 INPUT_SPECS = ("gamepad", "keyboard", "script:FILE", "none")
 
@@ -35,8 +36,8 @@ class InputSource(Protocol):
         """The command to act on now; `Command.stop()` when lost, released or not connected."""
         ...
 
-    def pop_events(self) -> list[str]:
-        """Discrete requests since the last call, in order, each one of `EVENTS`."""
+    def pop_events(self) -> list[Request]:
+        """Discrete requests since the last call, in order."""
         ...
 
     def close(self) -> None:
@@ -53,7 +54,7 @@ class NullInput:
     def poll(self) -> Command:
         return Command.stop()
 
-    def pop_events(self) -> list[str]:
+    def pop_events(self) -> list[Request]:
         return []
 
     def close(self) -> None:

@@ -13,6 +13,7 @@ import time
 from typing import IO
 
 from hexapod.config import RobotConfig
+from hexapod.control.state import Request
 from hexapod.gait import Command
 from hexapod.inputs.base import Clock, InputError
 
@@ -43,8 +44,8 @@ class KeyboardInput:
     q / e                     spin in place counter-clockwise / clockwise, one step of
                               max_spin / SPIN_STEPS each press (25 % of gait.max_spin)
     space                     stop (speed, turn and spin back to zero)
-    Enter / x                 "toggle-stand" event (stand up / sit down)
-    Ctrl-C / Ctrl-D           "quit" event, and stop
+    Enter / x                 `Request.TOGGLE_STAND` (stand up / sit down)
+    Ctrl-C / Ctrl-D           `Request.QUIT`, and stop
     ========================  ==========================================================
 
     Walking keys cancel a spin and spin keys cancel walking (speed and turn back
@@ -54,7 +55,7 @@ class KeyboardInput:
     stops the robot (for a link that may hang).
 
     The terminal's ISIG flag is cleared, so Ctrl-C arrives as a byte and becomes
-    the "quit" event at a tick boundary instead of a KeyboardInterrupt in the
+    `Request.QUIT` at a tick boundary instead of a KeyboardInterrupt in the
     middle of a servo update (Ctrl-Z and Ctrl-\\ do nothing either: a suspended
     controller would leave the servos holding). The terminal is restored by
     `close()`, by leaving a ``with`` block (also on an exception) and at
@@ -93,7 +94,7 @@ class KeyboardInput:
         self._buffer = bytearray()
         self._last_byte = 0
         self._pending_since: float | None = None
-        self._events: list[str] = []
+        self._events: list[Request] = []
         self._last_key = clock()
         self._eof = False
         self._closed = False
@@ -134,7 +135,7 @@ class KeyboardInput:
             self._log.info("keyboard: %s", command.describe())
         return command
 
-    def pop_events(self) -> list[str]:
+    def pop_events(self) -> list[Request]:
         if not self._closed:
             self._read(self._clock())
         events, self._events = self._events, []
@@ -250,7 +251,7 @@ class KeyboardInput:
     def _key_byte(self, byte: int, now: float) -> None:
         if byte in (_CTRL_C, _CTRL_D):
             self._speed = self._turn = self._spin = 0
-            self._events.append("quit")
+            self._events.append(Request.QUIT)
             self._last_key = now
             return
         key = _KEYS.get(chr(byte).lower()) if byte < 0x80 else None
@@ -260,7 +261,7 @@ class KeyboardInput:
     def _action(self, key: str, now: float) -> None:
         self._last_key = now
         if key == "toggle-stand":
-            self._events.append("toggle-stand")
+            self._events.append(Request.TOGGLE_STAND)
         elif key == "stop":
             self._speed = self._turn = self._spin = 0
         elif key in ("up", "down"):

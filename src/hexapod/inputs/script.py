@@ -10,6 +10,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from hexapod.config import ConfigError, RobotConfig, read_toml
+from hexapod.control.state import Request
 from hexapod.gait import Command
 from hexapod.inputs.base import EVENTS, Clock
 
@@ -18,11 +19,11 @@ from hexapod.inputs.base import EVENTS, Clock
 
 @dataclass(frozen=True)
 class ScriptEntry:
-    """One [[commands]] entry: from ``at`` (s) on, ``command`` (None: unchanged), plus an optional event."""
+    """One [[commands]] entry: from ``at`` (s) on, ``command`` (None: unchanged), plus an optional request."""
 
     at: float
     command: Command | None
-    action: str | None
+    action: Request | None
     line: int
 
 
@@ -107,7 +108,7 @@ def load_script(path: str | os.PathLike, config: RobotConfig | None = None) -> l
             raise error(f"{name}.action", f"must be one of {', '.join(map(repr, EVENTS))}, got {action!r}", index)
         if command is None and action is None:
             raise error(name, "does nothing: give speed (and radius), spin or action", index)
-        entries.append(ScriptEntry(at=at, command=command, action=action,
+        entries.append(ScriptEntry(at=at, command=command, action=None if action is None else Request(action),
                                    line=lines[index] if index < len(lines) else 0))
     return entries
 
@@ -128,7 +129,7 @@ class ScriptInput:
 
         [[commands]]
         at = 12.0
-        action = "sit"      # optional event: "stand", "sit", "toggle-stand" or "quit"
+        action = "sit"      # optional request: "stand", "sit", "toggle-stand", "hold" or "quit"
 
     Each entry's motion holds until the next entry with a motion; the last one
     holds until the end of the run; before the first, the command is a stop. An
@@ -151,7 +152,7 @@ class ScriptInput:
         self._t0: float | None = None
         self._next = 0
         self._command = Command.stop()
-        self._events: list[str] = []
+        self._events: list[Request] = []
         self._closed = False
 
     @property
@@ -186,7 +187,7 @@ class ScriptInput:
         self._advance()
         return self._command
 
-    def pop_events(self) -> list[str]:
+    def pop_events(self) -> list[Request]:
         if not self._closed:
             self._advance()
         events, self._events = self._events, []

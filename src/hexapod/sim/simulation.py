@@ -31,6 +31,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from hexapod.config import JOINT_NAMES, RobotConfig
+from hexapod.control.state import RobotState
 from hexapod.emulators import FakeBus
 from hexapod.model.servo_mapping import joint_to_servo_degrees, servo_degrees_to_joint
 from hexapod.robot import pose_joint_angles
@@ -308,7 +309,7 @@ def fit_circle(xy: NDArray) -> tuple[float, float, float, float]:
     return float(cx + mean[0]), float(cy + mean[1]), r, float(np.sqrt(np.mean(residual**2)))
 
 
-_ACTIVE_STATES = ("standing", "walking", "stopping")
+_ACTIVE_STATES = (RobotState.STANDING, RobotState.WALKING, RobotState.STOPPING)
 
 
 class Simulation:
@@ -512,7 +513,7 @@ class Simulation:
             rows.state.append(robot.state)
             rows.commanded.append(tuple(robot.limited.command.twist))
             rows.executed.append(tuple(robot.twist))
-            rows.swing.append([leg.in_swing for leg in robot.legs])
+            rows.swing.append(robot.swing)
             rows.planned.append(robot.foot_positions)
         else:
             rows.state.append("")
@@ -657,7 +658,7 @@ def summarize(record: SimRecord, standing_height: float, start: float | None = N
     commanded = record.commanded[idx[1:]]
     executed = record.executed[idx[1:]]
     known = np.isfinite(commanded[:, 0])
-    walking = np.isin(record.state[idx], ("walking", "stopping"))
+    walking = np.isin(record.state[idx], (RobotState.WALKING, RobotState.STOPPING))
     if walking.any():
         planned_stance = ~record.swing[idx][walking]
         agreement = float(np.mean(record.contact[idx][walking] == planned_stance))
@@ -775,7 +776,7 @@ def stand_up(sim: Simulation, robot: Any, *, timeout: float = 20.0, settle: floa
     robot.start()
     dt = robot.dt
     deadline = sim.clock() + timeout
-    while robot.state != "standing":
+    while robot.state != RobotState.STANDING:
         if sim.clock() > deadline:
             raise RuntimeError(f"the robot did not stand up within {timeout:g} s (state {robot.state!r})")
         robot.step(None)

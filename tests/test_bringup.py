@@ -12,6 +12,7 @@ import sys
 import numpy as np
 import pytest
 
+from hexapod.app.backend import Backend
 from hexapod.app.bringup import (
     UsageError,
     check_servo_angle,
@@ -88,7 +89,7 @@ def test_servo_angle_outside_its_range_names_leg_board_and_key(config):
 def test_pose_outputs_are_the_pose_through_the_calibration(config, name):
     bus = RecordingBus(config)
     out = io.StringIO()
-    result = run_pose(config, bus, name, out=out)
+    result = run_pose(config, Backend.emulated(bus), name, out=out)
     target = pose_joint_angles(config, name)
     counts = bus.decode_counts(config)
     for leg in config.legs:
@@ -102,7 +103,7 @@ def test_pose_outputs_are_the_pose_through_the_calibration(config, name):
 
 def test_pose_moves_at_the_limited_joint_speed(config):
     bus = RecordingBus(config)
-    result = run_pose(config, bus, "transport", out=io.StringIO())
+    result = run_pose(config, Backend.emulated(bus), "transport", out=io.StringIO())
     dt, speed = config.timing.dt, config.safety.joint_speed
     frames = [f for f in bus.frames if np.all(np.isfinite(f))]
     steps = np.max(np.abs(wrapped(np.diff(frames, axis=0))), axis=(1, 2))
@@ -115,11 +116,12 @@ def test_pose_moves_at_the_limited_joint_speed(config):
 
 def test_a_second_pose_starts_where_the_boards_hold_the_first(config):
     bus = RecordingBus(config)
-    run_pose(config, bus, "stand", out=io.StringIO())
+    run_pose(config, Backend.emulated(bus), "stand", out=io.StringIO())
     stand_frame = bus.frames[-1]
     n = len(bus.frames)
     out = io.StringIO()
-    result = run_pose(config, bus, "sit", out=out)  # a new process would do the same: a new Robot on the same boards
+    # A new process would do the same: a new Robot on the same boards.
+    result = run_pose(config, Backend.emulated(bus), "sit", out=out)
     assert "every servo's position read back" in out.getvalue()
     assert np.all(np.isfinite(result.known))
     assert np.max(np.abs(wrapped(result.known - pose_joint_angles(config, "stand")))) <= QUANTUM / 2 + 1e-9
@@ -133,7 +135,7 @@ def test_a_second_pose_starts_where_the_boards_hold_the_first(config):
 def test_pose_release(config):
     bus = FakeBus([b.address for b in config.boards.values()])
     out = io.StringIO()
-    assert run_pose(config, bus, "stand", release=True, out=out).released
+    assert run_pose(config, Backend.emulated(bus), "stand", release=True, out=out).released
     assert (bus.decode_counts(config) == -1).all() and "released" in out.getvalue()
 
 
@@ -143,7 +145,7 @@ def test_pose_lockstep_with_the_simulation(config):
 
     sim = Simulation(config)
     try:
-        result = run_pose(config, sim.bus, "stand", out=io.StringIO())
+        result = run_pose(config, Backend.simulated(sim), "stand", out=io.StringIO())
         assert sim.clock() == pytest.approx(result.ticks * config.timing.dt, abs=2 * config.timing.dt)
         sim.advance(0.5)
         assert sim.body_position[2] == pytest.approx(sim.standing_height, rel=0.15)
@@ -159,7 +161,7 @@ def test_read_back_trusts_only_boards_set_up_as_described(config):
     bus = FakeBus([b.address for b in config.boards.values()])
     rb = read_back(config, bus)
     assert not rb["left"].running and "asleep" in rb["left"].reason
-    run_servo(config, bus, 0, 1, 120.0, out=io.StringIO())
+    run_servo(config, Backend.emulated(bus), 0, 1, 120.0, out=io.StringIO())
     rb = read_back(config, bus)
     assert rb["left"].running and rb["left"].counts[1] == expected_counts(120.0)
     assert [c for ch, c in enumerate(rb["left"].counts) if ch != 1] == [None] * 15
@@ -177,13 +179,13 @@ def test_read_back_trusts_only_boards_set_up_as_described(config):
 
 def test_servo_on_a_standing_robot_moves_only_that_servo_smoothly(config):
     bus = RecordingBus(config)
-    run_pose(config, bus, "stand", out=io.StringIO())
+    run_pose(config, Backend.emulated(bus), "stand", out=io.StringIO())
     before = bus.decode_counts(config)
     alpha0 = expected_alpha(pose_joint_angles(config, "stand")[4, 2], config.legs[4].joints[2])
     mark = bus.mark()
     n = len(bus.frames)
     out = io.StringIO()
-    counts = run_servo(config, bus, 4, 2, 170.0, out=out)
+    counts = run_servo(config, Backend.emulated(bus), 4, 2, 170.0, out=out)
     after = bus.decode_counts(config)
     assert counts == after[4, 2] == expected_counts(170.0)
     others = np.ones_like(after, dtype=bool)
@@ -204,7 +206,7 @@ def test_servo_on_a_standing_robot_moves_only_that_servo_smoothly(config):
 def test_servo_on_fresh_boards_drives_only_that_channel(config):
     bus = FakeBus([b.address for b in config.boards.values()])
     out = io.StringIO()
-    run_servo(config, bus, 3, 1, 100.0, out=out)
+    run_servo(config, Backend.emulated(bus), 3, 1, 100.0, out=out)
     counts = bus.decode_counts(config)
     assert counts[3, 1] == expected_counts(100.0)
     assert (np.delete(counts.ravel(), 3 * 3 + 1) == -1).all()
@@ -217,7 +219,7 @@ def test_servo_on_fresh_boards_drives_only_that_channel(config):
 
 def test_off_releases_every_servo(config):
     bus = FakeBus([b.address for b in config.boards.values()])
-    run_pose(config, bus, "stand", out=io.StringIO())
+    run_pose(config, Backend.emulated(bus), "stand", out=io.StringIO())
     assert (bus.decode_counts(config) >= 0).all()
     out = io.StringIO()
     assert run_off(config, bus, out=out) == []
@@ -229,7 +231,7 @@ def test_off_releases_every_servo(config):
 
 def test_off_tries_every_board_and_names_the_one_that_fails(config):
     bus = FakeBus([b.address for b in config.boards.values()])
-    run_pose(config, bus, "stand", out=io.StringIO())
+    run_pose(config, Backend.emulated(bus), "stand", out=io.StringIO())
     bus.remove_device(0x40)
     out = io.StringIO()
     errors = run_off(config, bus, out=out)

@@ -9,6 +9,7 @@ import sys
 import pytest
 
 from hexapod.app import check as check_module
+from hexapod.app.backend import Backend
 from hexapod.app.cli import main
 from hexapod.emulators.pca9685 import FakeBus
 
@@ -24,7 +25,8 @@ def test_check_against_the_emulator_finds_both_boards():
 
 
 def test_a_missing_board_is_diagnosed(monkeypatch, capsys):
-    monkeypatch.setattr(check_module, "open_bus", lambda kind, config, stack: FakeBus(addresses=[0x40]))
+    monkeypatch.setattr(check_module, "open_backend",
+                        lambda kind, config, stack: Backend.emulated(FakeBus(addresses=[0x40])))
     status = main(["check", "--bus", "fake"])
     out = capsys.readouterr().out
     assert status == 1

@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 
 from hexapod.app import daemon
+from hexapod.app.backend import Backend, BusKind
 from hexapod.app.cli import main
 from hexapod.app.daemon import RunOptions, run
 from hexapod.emulators.pca9685 import FakeBus
@@ -105,7 +106,7 @@ def test_bad_config_exits_2_naming_the_key_before_any_bus_traffic(tmp_path, conf
     path = tmp_path / "robot.toml"
     path.write_text(edit_config(config_text, pattern, replacement), encoding="utf-8")
     opened = []
-    monkeypatch.setattr(daemon, "open_bus", lambda *a, **k: opened.append(a) or FakeBus())
+    monkeypatch.setattr(daemon, "open_backend", lambda *a, **k: opened.append(a) or Backend.emulated(FakeBus()))
     status = main(["run", "--bus", "fake", "--input", "none", "--config", str(path), "--duration", "1"])
     assert status == 2
     err = capsys.readouterr().err
@@ -136,7 +137,8 @@ def test_persistent_bus_fault_exits_nonzero_after_a_safe_stop_attempt(config, tm
         return original(*msgs)
 
     bus.i2c_rdwr = failing
-    status = run(config, RunOptions(bus="fake", input=f"script:{script}", duration=20.0), bus=bus)
+    status = run(config, RunOptions(bus=BusKind.FAKE, input=f"script:{script}", duration=20.0),
+                 backend=Backend.emulated(bus, virtual_time=False))
     assert status == 1
     err = capsys.readouterr().err
     assert "hardware error" in err and ("0x40" in err or "0x41" in err)

@@ -363,3 +363,37 @@ def test_probe_reads_mode1_and_changes_nothing():
     assert [t.read for t in bus.transactions] == [False, True]
     with pytest.raises(HardwareError, match=r"does not answer(.|\n)*i2cdetect -y 1"):
         PCA9685(bus, 0x42, name="spare", bus_number=1, sleep=no_sleep).probe()
+
+
+# -- reading a board back ----------------------------------------------------------------------------------------
+
+
+def test_read_back_of_a_fresh_board_reads_only_the_mode_registers():
+    bus = FakeBus()
+    state = board(bus).read_back()
+    assert (state.mode1, state.mode2, state.prescale) == (0x11, OUTDRV, 0x1E)  # power-on values
+    assert not state.awake and not state.running and "asleep" in state.reason
+    assert state.counts == (None,) * 16
+    assert all(t.read or t.register in (MODE1, MODE2, PRE_SCALE) for t in bus.transactions)
+    assert [t.read for t in bus.transactions] == [False, True] * 3  # three register reads, nothing written
+
+
+def test_read_back_of_a_running_board_decodes_every_channel():
+    bus = FakeBus()
+    chip = board(bus)
+    chip.begin({0: 307, 5: 250, 15: 410})
+    chip.write_counts({5: None})  # full OFF: no position
+    mark = bus.mark()
+    state = board(bus).read_back()  # a new driver (a new process) on the same chip
+    assert state.awake and state.running and state.reason == ""
+    assert state.mode1 & ~RESTART == AI and state.prescale == state.expected_prescale == 121
+    assert state.counts == tuple({0: 307, 15: 410}.get(ch) for ch in range(16))
+    assert not [t for t in bus.transactions_since(mark) if not t.read and t.data], "read_back writes nothing"
+    # A board set up for another oscillator is not trusted: its registers are not the pulses this one means.
+    other = PCA9685(bus, A, oscillator_hz=27e6, sleep=no_sleep).read_back()
+    assert not other.running and "PRE_SCALE 121" in other.reason and other.counts == (None,) * 16
+
+
+def test_read_back_of_a_missing_board_names_it():
+    with pytest.raises(HardwareError, match=r"'left' at 0x40 on I2C bus 1(.|\n)*does not answer(.|\n)*i2cdetect"):
+        board(FakeBus(addresses=[0x41])).read_back()

@@ -1,4 +1,4 @@
-"""PCA9685 16-channel PWM controller over any `smbus2.SMBus`-like bus.
+"""PCA9685 16-channel PWM controller over any bus with smbus2.SMBus's methods (`SMBusLike`).
 
 Facts from the NXP datasheet (Rev. 4; summarised in HARDWARE.md): registers
 MODE1 0x00, MODE2 0x01, LEDn_ON_L/H = 0x06+4n/0x07+4n, LEDn_OFF_L/H =
@@ -23,7 +23,8 @@ import logging
 import numbers
 import time
 from collections.abc import Callable, Mapping, Sequence
-from typing import Any
+from dataclasses import dataclass, replace
+from typing import Any, Protocol, runtime_checkable
 
 from smbus2 import i2c_msg
 
@@ -59,10 +60,13 @@ __all__ = [
     "SLEEP",
     "SWRST_BYTE",
     "HardwareError",
+    "Readback",
+    "SMBusLike",
     "actual_frequency",
     "bus_supports_i2c",
     "call_with_retries",
     "channel_bytes",
+    "channel_counts",
     "led_register",
     "open_i2c_bus",
     "prescale_for",
@@ -124,8 +128,33 @@ RETRY_ERRNOS = frozenset({errno.EREMOTEIO, errno.EIO, errno.ETIMEDOUT, errno.ENX
 """Bus errors worth retrying: NACK (121), I/O error (5), clock-stretch timeout, no such device."""
 
 _I2C_FUNC_I2C = 0x00000001  # smbus2.I2cFunc.I2C: the adapter can do plain I2C (I2C_RDWR)
-_SMBUS_BLOCK_MAX = 32  # smbus2's write_i2c_block_data limit (data bytes)
+_SMBUS_BLOCK_MAX = 32  # smbus2's write/read_i2c_block_data limit (data bytes)
 _UNKNOWN = object()  # a channel whose register contents are not known
+
+
+@runtime_checkable
+class SMBusLike(Protocol):
+    """The part of `smbus2.SMBus` this driver uses: what a bus backend must offer.
+
+    `smbus2.SMBus` (the real /dev/i2c-N), `hexapod.emulators.FakeBus` and the
+    simulation's `SimBus` all are one. Addresses are 7-bit, registers 8-bit;
+    `funcs` is the adapter's I2C_FUNCS bit mask (bit 0: plain I2C messages,
+    i.e. `i2c_rdwr`, are supported).
+    """
+
+    funcs: int
+
+    def read_byte_data(self, i2c_addr: int, register: int) -> int: ...
+
+    def write_byte_data(self, i2c_addr: int, register: int, value: int) -> None: ...
+
+    def read_i2c_block_data(self, i2c_addr: int, register: int, length: int) -> list[int]: ...
+
+    def write_i2c_block_data(self, i2c_addr: int, register: int, data: Sequence[int]) -> None: ...
+
+    def i2c_rdwr(self, *i2c_msgs: i2c_msg) -> None: ...
+
+    def close(self) -> None: ...
 
 
 def led_register(channel: int) -> int:
@@ -191,7 +220,7 @@ def _no_answer_causes(address: int, bus_number: int | None) -> str:
     )
 
 
-def open_i2c_bus(bus_number: int) -> Any:
+def open_i2c_bus(bus_number: int) -> SMBusLike:
     """Open /dev/i2c-N as an `smbus2.SMBus`; a missing device or permission problem raises HardwareError."""
     import smbus2  # the real bus only where asked for
 
@@ -231,25 +260,74 @@ def call_with_retries(fn: Callable[..., Any], args: Sequence[Any], retries: int,
                 sleep(delay)
 
 
-def bus_supports_i2c(bus: Any) -> bool:
+def bus_supports_i2c(bus: SMBusLike) -> bool:
     """Whether the bus can carry plain I2C messages (i2c_rdwr); an SMBus-only adapter cannot."""
-    if not hasattr(bus, "i2c_rdwr"):
-        return False
-    funcs = getattr(bus, "funcs", None)
-    return True if not isinstance(funcs, int) else bool(funcs & _I2C_FUNC_I2C)
+    return bool(bus.funcs & _I2C_FUNC_I2C)
+
+
+def channel_counts(registers: Sequence[int]) -> int | None:
+    """The high time (counts) of the pulse a channel's four registers ON_L, ON_H, OFF_L, OFF_H give.
+
+    None for full OFF, full ON or a zero-length pulse: nothing a servo reads as a position.
+    """
+    on_l, on_h, off_l, off_h = registers
+    if off_h & FULL_BIT or on_h & FULL_BIT:
+        return None
+    high = ((off_l | (off_h & 0x0F) << 8) - (on_l | (on_h & 0x0F) << 8)) % COUNTS_PER_PERIOD
+    return high if high > 0 else None
+
+
+@dataclass(frozen=True)
+class Readback:
+    """What a board holds now, as `PCA9685.read_back()` found it in its registers.
+
+    mode1, mode2, prescale: the registers. expected_prescale: the PRE_SCALE this
+    driver's oscillator and frequency give. counts: per channel 0…15 the high
+    counts of its pulse (None: full OFF, or not a pulse); the channels are read
+    only when the board is `running`, else every entry is None.
+    """
+
+    mode1: int
+    mode2: int
+    prescale: int
+    expected_prescale: int
+    counts: tuple[int | None, ...] = (None,) * CHANNELS
+
+    @property
+    def awake(self) -> bool:
+        """The oscillator runs (MODE1.SLEEP clear)."""
+        return not self.mode1 & SLEEP
+
+    @property
+    def reason(self) -> str:
+        """Why the board is not `running` ("" when it is)."""
+        if self.mode1 & ~EXTCLK != AI:
+            return f"MODE1 0x{self.mode1:02X}: " + ("asleep (just powered on?)" if not self.awake else
+                                                     "not initialised by this program")
+        if self.mode2 != OUTDRV:
+            return f"MODE2 0x{self.mode2:02X}, not 0x{OUTDRV:02X}"
+        if self.prescale != self.expected_prescale:
+            return f"PRE_SCALE {self.prescale}, this description gives {self.expected_prescale}"
+        return ""
+
+    @property
+    def running(self) -> bool:
+        """Set up as `begin()` sets it (awake, auto-increment, no RESTART pending, totem-pole outputs, the
+        expected PRE_SCALE): the channel registers are then the pulses the servos get."""
+        return not self.reason
 
 
 class PCA9685:
     """One PCA9685 board.
 
-    Constructing it touches nothing on the bus; `begin()` initialises the chip.
-    `bus` is any object with smbus2.SMBus's methods. `name` and `bus_number`
+    Constructing it touches nothing on the bus; `begin()` initialises the chip
+    and `read_back()` reads what it holds. `bus` is any `SMBusLike`. `name` and `bus_number`
     only label error messages. Bus errors of RETRY_ERRNOS are retried up to
     `retries` times within the call (`retry_delay` s apart, via `sleep`); a
     persistent failure raises HardwareError naming the board.
     """
 
-    def __init__(self, bus: Any, address: int, oscillator_hz: float = 25_000_000, frequency: float = 50.0,
+    def __init__(self, bus: SMBusLike, address: int, oscillator_hz: float = 25_000_000, frequency: float = 50.0,
                  name: str = "", bus_number: int | None = None, *, retries: int = 3, retry_delay: float = 0.0005,
                  sleep: Callable[[float], Any] = time.sleep) -> None:
         if isinstance(address, bool) or not isinstance(address, int) or not 0x03 <= address <= 0x77:
@@ -391,6 +469,24 @@ class PCA9685:
         mode1, failures = self._first_contact(self.bus.read_byte_data, (self.address, MODE1))
         self.errors += failures
         return mode1
+
+    def read_back(self) -> Readback:
+        """Read MODE1, MODE2, PRE_SCALE and, when the board is running, its 16 channels; nothing is written.
+
+        A board that does not answer raises HardwareError naming bus and
+        address with the likely causes (as `probe()` does).
+        """
+        mode1, failures = self._first_contact(self.bus.read_byte_data, (self.address, MODE1))
+        self.errors += failures
+        state = Readback(mode1, self._read_register(MODE2), self._read_register(PRE_SCALE), self._prescale)
+        if not state.running:
+            return state
+        registers: list[int] = []
+        for first in (0, CHANNELS // 2):  # 2 × 8 channels: an SMBus block holds 32 bytes
+            registers += self._call("reading the channels", self.bus.read_i2c_block_data, self.address,
+                                    led_register(first), _SMBUS_BLOCK_MAX)
+        counts = tuple(channel_counts(registers[4 * ch:4 * ch + 4]) for ch in range(CHANNELS))
+        return replace(state, counts=counts)
 
     def _first_contact(self, fn: Callable[..., Any], args: Sequence[Any]) -> tuple[Any, int]:
         """The first access to a board: a NACK here means nobody is at the address, so say why that may be."""

@@ -1,38 +1,113 @@
-"""What the command line opens: the bus backend (i2c | fake | sim) and the input source."""
+"""What the command line opens: the bus backend (i2c | fake | sim) and the input source.
+
+`open_backend` is the one place a `--bus` choice becomes hardware: it returns
+a `Backend` carrying the bus (an `SMBusLike`), the clock the robot runs on, and
+the register-level emulator or the MuJoCo simulation behind the bus, if any.
+"""
 
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from contextlib import ExitStack
+from dataclasses import dataclass
+from enum import StrEnum
 from typing import IO
 
 from hexapod.config import RobotConfig
 from hexapod.emulators import FakeBus
 from hexapod.gamepad import Gamepad
 from hexapod.inputs import INPUT_SPECS, Clock, InputError, InputSource, KeyboardInput, NullInput, ScriptInput
-from hexapod.pca9685 import open_i2c_bus
+from hexapod.pca9685 import SMBusLike, open_i2c_bus
 from hexapod.sim import Simulation
 
-__all__ = ["open_bus", "open_input"]
+__all__ = ["Backend", "BusKind", "open_backend", "open_input"]
 
 
-def open_bus(kind: str, config: RobotConfig, stack: ExitStack):
-    """The bus for `--bus`: "i2c" (smbus2 on /dev/i2c-N), "fake" (the register-level emulator), "sim" (MuJoCo)."""
-    if kind == "i2c":
+class BusKind(StrEnum):
+    """`--bus`: the real boards, the built-in register-level emulator, or the MuJoCo simulation."""
 
-        bus = open_i2c_bus(config.i2c_bus)  # HardwareError saying what to fix when /dev/i2c-N is missing
+    I2C = "i2c"
+    FAKE = "fake"
+    SIM = "sim"
+
+
+class _VirtualTime:
+    """A clock that moves only when slept on: an emulated robot's moves take no wall-clock time."""
+
+    def __init__(self) -> None:
+        self.t = 0.0
+
+    def clock(self) -> float:
+        return self.t
+
+    def sleep(self, seconds: float) -> None:
+        self.t += seconds
+
+
+@dataclass(frozen=True)
+class Backend:
+    """An opened bus backend.
+
+    bus: where the boards are. clock (s) and sleep: the time the robot runs
+    in — the wall clock on real boards, the physics' time with a simulation
+    (sleeping advances it), and on the emulator either the wall clock or a
+    virtual clock. emulator: the `FakeBus` behind `bus` (the simulation's
+    `SimBus` is one), to decode what the servos would get; None on real
+    boards. simulation: the MuJoCo model, or None.
+    """
+
+    kind: BusKind
+    bus: SMBusLike
+    clock: Callable[[], float] = time.monotonic
+    sleep: Callable[[float], None] = time.sleep
+    emulator: FakeBus | None = None
+    simulation: Simulation | None = None
+
+    @classmethod
+    def hardware(cls, bus: SMBusLike) -> Backend:
+        """Real boards on `bus`, on the wall clock."""
+        return cls(BusKind.I2C, bus)
+
+    @classmethod
+    def emulated(cls, bus: FakeBus, *, virtual_time: bool = True) -> Backend:
+        """The emulator `bus`; with `virtual_time` its clock moves only when slept on (moves finish at once)."""
+        if not virtual_time:
+            return cls(BusKind.FAKE, bus, emulator=bus)
+        t = _VirtualTime()
+        return cls(BusKind.FAKE, bus, t.clock, t.sleep, emulator=bus)
+
+    @classmethod
+    def simulated(cls, simulation: Simulation) -> Backend:
+        """The simulation's boards, in lockstep with its physics (sleeping advances it)."""
+        return cls(BusKind.SIM, simulation.bus, simulation.clock, simulation.advance, emulator=simulation.bus,
+                   simulation=simulation)
+
+
+def open_backend(kind: BusKind | str, config: RobotConfig, stack: ExitStack, *, virtual_time: bool = False) -> Backend:
+    """Open the backend for `--bus KIND`; `stack` closes it.
+
+    i2c: smbus2 on /dev/i2c-N (HardwareError saying what to fix when it is
+    missing); fake: the register-level emulator, with `virtual_time` on a clock
+    that moves only when slept on (the real boards always run on the wall
+    clock); sim: the MuJoCo model, in lockstep with its physics.
+    """
+    try:
+        kind = BusKind(kind)
+    except ValueError:
+        raise ValueError(f"unknown bus {kind!r}: use i2c, fake or sim") from None
+    if kind is BusKind.I2C:
+        bus = open_i2c_bus(config.i2c_bus)
         stack.callback(bus.close)
-        return bus
-    if kind == "fake":
-
-        return FakeBus(addresses=[b.address for b in config.boards.values()],
+        return Backend.hardware(bus)
+    if kind is BusKind.FAKE:
+        fake = FakeBus(addresses=[b.address for b in config.boards.values()],
                        oscillator_hz={b.address: b.oscillator_hz for b in config.boards.values()},
                        bus_number=config.i2c_bus)
-    if kind == "sim":
-        sim = Simulation(config)
-        stack.callback(sim.close)
-        return sim.bus
-    raise ValueError(f"unknown bus {kind!r}: use i2c, fake or sim")
+        return Backend.emulated(fake, virtual_time=virtual_time)
+    sim = Simulation(config)
+    stack.callback(sim.close)
+    return Backend.simulated(sim)
 
 
 def open_input(spec: str, config: RobotConfig, *, clock: Clock = time.monotonic,

@@ -23,18 +23,19 @@ from __future__ import annotations
 
 import math
 import sys
-import time
 from collections.abc import Callable
 from contextlib import ExitStack
 from dataclasses import dataclass
-from typing import IO, Any
+from typing import IO
 
 import numpy as np
 from numpy.typing import NDArray
 
-from hexapod.app.backend import open_bus
-from hexapod.config import JOINT_NAMES, RobotConfig, find_config, load_config
+from hexapod.app.backend import Backend, BusKind, open_backend
+from hexapod.app.exitcode import ExitCode
+from hexapod.config import JOINT_NAMES, RobotConfig
 from hexapod.control.loop import run_loop
+from hexapod.emulators import FakeBus
 from hexapod.model.servo_mapping import (
     counts_to_pulse_us,
     pulse_us_to_counts,
@@ -42,28 +43,10 @@ from hexapod.model.servo_mapping import (
     servo_degrees_to_joint,
     servo_degrees_to_pulse_us,
 )
-from hexapod.pca9685 import (
-    AI,
-    CHANNELS,
-    COUNTS_PER_PERIOD,
-    EXTCLK,
-    FULL_BIT,
-    LED0_ON_L,
-    MODE1,
-    MODE2,
-    OUTDRV,
-    PCA9685,
-    PRE_SCALE,
-    HardwareError,
-    call_with_retries,
-    prescale_for,
-)
+from hexapod.pca9685 import PCA9685, HardwareError, Readback, SMBusLike, actual_frequency
 from hexapod.robot import POSE_NAMES, Robot, pose_joint_angles
 
 __all__ = [
-    "EXIT_HARDWARE",
-    "EXIT_USAGE",
-    "BoardReadback",
     "PoseResult",
     "UsageError",
     "check_servo_angle",
@@ -79,10 +62,6 @@ __all__ = [
     "run_servo",
     "servo",
 ]
-
-EXIT_OK = 0
-EXIT_HARDWARE = 1
-EXIT_USAGE = 2
 
 
 class UsageError(ValueError):
@@ -124,76 +103,20 @@ def _servo_label(config: RobotConfig, leg: int, joint: int) -> str:
 # -- reading the boards back ----------------------------------------------------------------------------------
 
 
-@dataclass(frozen=True)
-class BoardReadback:
-    """What one board holds now.
-
-    running: awake, auto-increment on, no RESTART pending and PRE_SCALE as this
-    description gives it — the channel registers are then the pulses the
-    servos get. counts: per channel 0…15 the high counts, None for full OFF
-    (or anything that is not a servo pulse). reason: why it is not running.
-    """
-
-    name: str
-    address: int
-    running: bool
-    counts: tuple[int | None, ...]
-    mode1: int
-    prescale: int
-    reason: str = ""
-
-
-def _board(config: RobotConfig, bus: Any, name: str) -> PCA9685:
+def _board(config: RobotConfig, bus: SMBusLike, name: str) -> PCA9685:
     b = config.boards[name]
     return PCA9685(bus, b.address, b.oscillator_hz, config.pwm.frequency, name=name, bus_number=config.i2c_bus)
 
 
-def _read(board: PCA9685, what: str, fn: Callable[..., Any], *args: Any) -> Any:
-    try:
-        return call_with_retries(fn, args, board.retries, time.sleep, board.retry_delay)[0]
-    except OSError as exc:
-        raise HardwareError(f"{board.label}: {what}: [Errno {exc.errno}] {exc.strerror or exc}. Check the wiring "
-                            f"and `i2cdetect -y {board.bus_number if board.bus_number is not None else 1}`",
-                            board=board.name, address=board.address, bus_number=board.bus_number,
-                            errno=exc.errno) from exc
-
-
-def read_back(config: RobotConfig, bus: Any) -> dict[str, BoardReadback]:
-    """Read every board's MODE1, MODE2, PRE_SCALE and its 16 channels (reads only; nothing is written).
+def read_back(config: RobotConfig, bus: SMBusLike) -> dict[str, Readback]:
+    """Every board's registers by board name (`PCA9685.read_back`: reads only, nothing is written).
 
     A board that does not answer raises HardwareError naming it.
     """
-    out = {}
-    for name in config.boards:
-        board = _board(config, bus, name)
-        mode1 = _read(board, "reading MODE1", bus.read_byte_data, board.address, MODE1)
-        mode2 = _read(board, "reading MODE2", bus.read_byte_data, board.address, MODE2)
-        prescale = _read(board, "reading PRE_SCALE", bus.read_byte_data, board.address, PRE_SCALE)
-        expected = prescale_for(board.oscillator_hz, config.pwm.frequency)
-        reason = ""
-        if mode1 & ~EXTCLK != AI:
-            reason = (f"MODE1 0x{mode1:02X}: " + ("asleep (just powered on?)" if mode1 & 0x10 else
-                                                  "not initialised by this program"))
-        elif mode2 != OUTDRV:
-            reason = f"MODE2 0x{mode2:02X}, not 0x{OUTDRV:02X}"
-        elif prescale != expected:
-            reason = f"PRE_SCALE {prescale}, this description gives {expected}"
-        counts: list[int | None] = [None] * CHANNELS
-        if not reason:
-            regs: list[int] = []
-            for first in (LED0_ON_L, LED0_ON_L + 32):  # 2 × 8 channels: SMBus blocks hold 32 bytes
-                regs += _read(board, "reading the channels", bus.read_i2c_block_data, board.address, first, 32)
-            for ch in range(CHANNELS):
-                on_l, on_h, off_l, off_h = regs[4 * ch:4 * ch + 4]
-                if off_h & FULL_BIT or on_h & FULL_BIT:
-                    continue
-                high = ((off_l | (off_h & 0x0F) << 8) - (on_l | (on_h & 0x0F) << 8)) % COUNTS_PER_PERIOD
-                counts[ch] = high if high > 0 else None
-        out[name] = BoardReadback(name, board.address, not reason, tuple(counts), mode1, prescale, reason)
-    return out
+    return {name: _board(config, bus, name).read_back() for name in config.boards}
 
 
-def known_joint_angles(config: RobotConfig, readback: dict[str, BoardReadback]) -> NDArray:
+def known_joint_angles(config: RobotConfig, readback: dict[str, Readback]) -> NDArray:
     """(6, 3) joint angles (rad) the servos are held at per the boards' registers; NaN where not known."""
     q = np.full((len(config.legs), 3), np.nan)
     for leg in config.legs:
@@ -201,7 +124,7 @@ def known_joint_angles(config: RobotConfig, readback: dict[str, BoardReadback]) 
         if not rb.running:
             continue
         b = config.boards[leg.board]
-        frequency = b.oscillator_hz / (COUNTS_PER_PERIOD * (rb.prescale + 1))
+        frequency = actual_frequency(b.oscillator_hz, rb.prescale)
         for j, joint in enumerate(leg.joints):
             counts = rb.counts[joint.channel]
             if counts is None:
@@ -215,12 +138,12 @@ def known_joint_angles(config: RobotConfig, readback: dict[str, BoardReadback]) 
 # -- output --------------------------------------------------------------------------------------------------
 
 
-def format_outputs(config: RobotConfig, bus: Any, *, only: tuple[int, int] | None = None) -> str:
-    """The servos' outputs as decoded from an emulated bus (FakeBus / SimBus): counts, µs, servo and joint angle."""
-    counts = bus.decode_counts(config)
-    pulses = bus.decode_pulses_us(config)
-    alpha = bus.decode_servo_degrees(config)
-    q = np.degrees(bus.decode_joint_angles(config))
+def format_outputs(config: RobotConfig, emulator: FakeBus, *, only: tuple[int, int] | None = None) -> str:
+    """The servos' outputs as decoded from the emulator's registers: counts, µs, servo and joint angle."""
+    counts = emulator.decode_counts(config)
+    pulses = emulator.decode_pulses_us(config)
+    alpha = emulator.decode_servo_degrees(config)
+    q = np.degrees(emulator.decode_joint_angles(config))
     lines = [f"{'leg':<15}{'joint':<7}{'board':>7}{'ch':>4}{'counts':>8}{'pulse µs':>10}{'servo °':>9}{'joint °':>9}"]
     for leg in config.legs:
         for j, joint in enumerate(leg.joints):
@@ -233,38 +156,6 @@ def format_outputs(config: RobotConfig, bus: Any, *, only: tuple[int, int] | Non
                 values = f"{counts[i, j]:8d}{pulses[i, j]:10.1f}{alpha[i, j]:9.1f}{q[i, j]:9.1f}"
             lines.append(f"{leg.index + 1} {leg.name:<13}{JOINT_NAMES[j]:<7}{leg.board:>7}{joint.channel:>4}{values}")
     return "\n".join(lines)
-
-
-def _emulated(bus: Any) -> bool:
-    return hasattr(bus, "decode_counts")
-
-
-def _clock_for(bus: Any) -> tuple[Callable[[], float] | None, Callable[[float], None] | None]:
-    """(clock, sleep) for run_loop: the physics for a SimBus, a virtual clock for the emulator, else real time."""
-    sim = getattr(bus, "simulation", None)
-    if sim is not None:
-        return sim.clock, sim.advance
-    if _emulated(bus):
-        t = [0.0]
-
-        def clock() -> float:
-            return t[0]
-
-        def sleep(seconds: float) -> None:
-            t[0] += seconds
-
-        return clock, sleep
-    return None, None
-
-
-def _loop(tick: Callable[[int], bool], dt: float, bus: Any, clock=None, sleep=None, max_ticks: int | None = None):
-    default_clock, default_sleep = _clock_for(bus)
-    kwargs = {}
-    if (clock or default_clock) is not None:
-        kwargs["clock"] = clock or default_clock
-    if (sleep or default_sleep) is not None:
-        kwargs["sleep"] = sleep or default_sleep
-    return run_loop(tick, dt, max_ticks=max_ticks, **kwargs)
 
 
 # -- pose ---------------------------------------------------------------------------------------------------
@@ -287,19 +178,19 @@ def _wrapped(q: NDArray) -> NDArray:
     return (q + math.pi) % (2 * math.pi) - math.pi
 
 
-def run_pose(config: RobotConfig, bus: Any, name: str, *, release: bool = False, out: IO[str] = sys.stdout,
-             clock: Callable[[], float] | None = None, sleep: Callable[[float], None] | None = None) -> PoseResult:
+def run_pose(config: RobotConfig, backend: Backend, name: str, *, release: bool = False,
+             out: IO[str] = sys.stdout) -> PoseResult:
     """Move to a named pose at [safety] joint_speed, then hold (default) or release the servos.
 
     The move starts from the read-back joint angles where the boards hold them,
     from the power-on pose elsewhere (module docstring). Steps run on
-    `run_loop`: real time on a real bus, lockstep with the physics on a SimBus,
-    a virtual clock on the emulator (or the given clock/sleep).
+    `run_loop` on the backend's clock: real time on real boards, lockstep with
+    the physics in a simulation, the emulator's (virtual) clock.
     """
     if name not in POSE_NAMES:
         raise UsageError(f"unknown pose {name!r}; poses: {', '.join(POSE_NAMES)}")
     target = pose_joint_angles(config, name)
-    known = known_joint_angles(config, read_back(config, bus))
+    known = known_joint_angles(config, read_back(config, backend.bus))
     power_on = config.safety.power_on_pose
     q0 = np.where(np.isfinite(known), known, pose_joint_angles(config, power_on))
     n_known = int(np.isfinite(known).sum())
@@ -310,7 +201,7 @@ def run_pose(config: RobotConfig, bus: Any, name: str, *, release: bool = False,
         what = "every servo" if n_known == 0 else f"{len(assumed)} servos ({', '.join(assumed)})"
         print(f"start: {what} released or unknown, assumed in the power-on pose '{power_on}' "
               f"([safety] power_on_pose); {n_known} read back from the boards", file=out)
-    robot = Robot(config, bus)
+    robot = Robot(config, backend.bus)
     robot.start(q0)
     robot.move_to_pose(name)
     dt = config.timing.dt
@@ -333,7 +224,7 @@ def run_pose(config: RobotConfig, bus: Any, name: str, *, release: bool = False,
         return True
 
     try:
-        _loop(tick, dt, bus, clock, sleep)
+        run_loop(tick, dt, clock=backend.clock, sleep=backend.sleep)
     except KeyboardInterrupt:
         print(f"\ninterrupted after {ticks} ticks: the servos hold where they are (`hexapod off` releases them)",
               file=out)
@@ -348,14 +239,16 @@ def run_pose(config: RobotConfig, bus: Any, name: str, *, release: bool = False,
     return PoseResult(name, ticks, duration, peak, robot.joint_angles, known, release)
 
 
-def _open_and_run(args: Any, what: str, run: Callable[[RobotConfig, Any], int]) -> int:
-    config = load_config(find_config(getattr(args, "config", None)))
-    kind = "sim" if getattr(args, "sim", False) else getattr(args, "bus", "i2c")
+def _open_and_run(config: RobotConfig, bus: BusKind, what: str, run: Callable[[Backend], ExitCode], *,
+                  only: tuple[int, int] | None = None) -> ExitCode:
+    """Open the backend (an emulator on its virtual clock), run, then show what the emulated boards output."""
     with ExitStack() as stack:
         try:
-            bus = open_bus(kind, config, stack)
-            code = run(config, bus)
-            sim = getattr(bus, "simulation", None)
+            backend = open_backend(bus, config, stack, virtual_time=True)
+            code = run(backend)
+            if backend.emulator is not None:
+                print(format_outputs(config, backend.emulator, only=only))
+            sim = backend.simulation
             if sim is not None:
                 sim.advance(0.5)
                 z = sim.body_position[2]
@@ -364,25 +257,20 @@ def _open_and_run(args: Any, what: str, run: Callable[[RobotConfig, Any], int]) 
             return code
         except HardwareError as exc:
             print(f"hexapod {what}: {exc}", file=sys.stderr)
-            return EXIT_HARDWARE
+            return ExitCode.HARDWARE
         except UsageError as exc:
             print(f"hexapod {what}: {exc}", file=sys.stderr)
-            return EXIT_USAGE
+            return ExitCode.CONFIG
 
 
-def pose(args: Any) -> int:
-    """`hexapod pose NAME [--hold | --release]`: exit status 0, 1 (hardware), 2 (usage)."""
-    if getattr(args, "hold", False) and getattr(args, "release", False):
-        print("hexapod pose: --hold and --release exclude each other", file=sys.stderr)
-        return EXIT_USAGE
+def pose(config: RobotConfig, bus: BusKind, name: str, *, release: bool = False) -> ExitCode:
+    """`hexapod pose NAME [--hold | --release]`: exit status OK, HARDWARE or CONFIG (bad usage)."""
 
-    def run(config: RobotConfig, bus: Any) -> int:
-        run_pose(config, bus, args.name, release=bool(getattr(args, "release", False)))
-        if _emulated(bus):
-            print(format_outputs(config, bus))
-        return EXIT_OK
+    def run(backend: Backend) -> ExitCode:
+        run_pose(config, backend, name, release=release)
+        return ExitCode.OK
 
-    return _open_and_run(args, "pose", run)
+    return _open_and_run(config, bus, "pose", run)
 
 
 # -- one servo ----------------------------------------------------------------------------------------------------
@@ -396,8 +284,8 @@ def check_servo_angle(config: RobotConfig, leg: int, joint: int, degrees: float)
                          f"[{jc.min:g}, {jc.max:g}]° (legs.{config.legs[leg].name}.joints[{joint}] min/max)")
 
 
-def run_servo(config: RobotConfig, bus: Any, leg: int, joint: int, degrees: float, *, out: IO[str] = sys.stdout,
-              clock: Callable[[], float] | None = None, sleep: Callable[[float], None] | None = None) -> int:
+def run_servo(config: RobotConfig, backend: Backend, leg: int, joint: int, degrees: float, *,
+              out: IO[str] = sys.stdout) -> int:
     """Move one servo to a servo angle (deg); returns the counts sent.
 
     A board that is running (see `read_back`) keeps every other channel as it
@@ -409,8 +297,8 @@ def run_servo(config: RobotConfig, bus: Any, leg: int, joint: int, degrees: floa
     lc = config.legs[leg]
     channel = lc.joints[joint].channel
     label = _servo_label(config, leg, joint)
-    board = _board(config, bus, lc.board)
-    rb = read_back(config, bus)[lc.board]
+    board = _board(config, backend.bus, lc.board)
+    rb = read_back(config, backend.bus)[lc.board]
     frequency = board.actual_frequency
 
     def counts_for(alpha: float) -> int:
@@ -441,7 +329,7 @@ def run_servo(config: RobotConfig, bus: Any, leg: int, joint: int, degrees: floa
                 board.confirm()
             return k + 1 < ticks
 
-        _loop(tick, config.timing.dt, bus, clock, sleep, max_ticks=ticks)
+        run_loop(tick, config.timing.dt, clock=backend.clock, sleep=backend.sleep, max_ticks=ticks)
         print(f"{label}: {alpha0:.1f}° → {degrees:g}° in {ticks * config.timing.dt:.2f} s "
               f"(≤ {speed:.0f}°/s, [safety] joint_speed)", file=out)
     pulse = float(counts_to_pulse_us(target, frequency))
@@ -449,29 +337,26 @@ def run_servo(config: RobotConfig, bus: Any, leg: int, joint: int, degrees: floa
     return target
 
 
-def servo(args: Any) -> int:
-    """`hexapod servo LEG JOINT DEGREES`: exit status 0, 1 (hardware), 2 (usage: bad leg, joint or angle)."""
-    config = load_config(find_config(getattr(args, "config", None)))
+def servo(config: RobotConfig, bus: BusKind, leg: str, joint: str, degrees: float) -> ExitCode:
+    """`hexapod servo LEG JOINT DEGREES`: exit status OK, HARDWARE, or CONFIG (bad leg, joint or angle)."""
     try:
-        leg, joint = parse_leg(args.leg, config), parse_joint(args.joint)
-        check_servo_angle(config, leg, joint, float(args.degrees))
+        i, j = parse_leg(leg, config), parse_joint(joint)
+        check_servo_angle(config, i, j, degrees)
     except UsageError as exc:
         print(f"hexapod servo: {exc}", file=sys.stderr)
-        return EXIT_USAGE
+        return ExitCode.CONFIG
 
-    def run(config: RobotConfig, bus: Any) -> int:
-        run_servo(config, bus, leg, joint, float(args.degrees))
-        if _emulated(bus):
-            print(format_outputs(config, bus, only=(leg, joint)))
-        return EXIT_OK
+    def run(backend: Backend) -> ExitCode:
+        run_servo(config, backend, i, j, degrees)
+        return ExitCode.OK
 
-    return _open_and_run(args, "servo", run)
+    return _open_and_run(config, bus, "servo", run, only=(i, j))
 
 
 # -- off ---------------------------------------------------------------------------------------------------------
 
 
-def run_off(config: RobotConfig, bus: Any, *, out: IO[str] = sys.stdout) -> list[HardwareError]:
+def run_off(config: RobotConfig, bus: SMBusLike, *, out: IO[str] = sys.stdout) -> list[HardwareError]:
     """ALL_LED_OFF full OFF on every board (servos limp), each board tried even if another fails.
 
     Reads each board back afterwards and reports how many channels are off.
@@ -482,7 +367,7 @@ def run_off(config: RobotConfig, bus: Any, *, out: IO[str] = sys.stdout) -> list
         board = _board(config, bus, name)
         try:
             board.transfer([board.off_message()], "switching all outputs off")
-            rb = _read_one(config, bus, name)
+            rb = board.read_back()
         except HardwareError as exc:
             errors.append(exc)
             print(f"board {name} (0x{board.address:02X}): FAILED: {exc}", file=out)
@@ -497,23 +382,15 @@ def run_off(config: RobotConfig, bus: Any, *, out: IO[str] = sys.stdout) -> list
     return errors
 
 
-def _read_one(config: RobotConfig, bus: Any, name: str) -> BoardReadback:
-    only = config.replace(boards={name: config.boards[name]})
-    return read_back(only, bus)[name]
+def off(config: RobotConfig, bus: BusKind) -> ExitCode:
+    """`hexapod off`: every servo released; exit status OK, or HARDWARE naming each board that failed."""
 
-
-def off(args: Any) -> int:
-    """`hexapod off`: every servo released; exit status 0, or 1 naming each board that failed."""
-
-    def run(config: RobotConfig, bus: Any) -> int:
-        errors = run_off(config, bus)
-        if _emulated(bus):
-            print(format_outputs(config, bus))
+    def run(backend: Backend) -> ExitCode:
+        errors = run_off(config, backend.bus)
         if errors:
             print(f"hexapod off: {len(errors)} board(s) could not be switched off: "
                   + "; ".join(e.board for e in errors), file=sys.stderr)
-            return EXIT_HARDWARE
-        return EXIT_OK
+            return ExitCode.HARDWARE
+        return ExitCode.OK
 
-    return _open_and_run(args, "off", run)
-
+    return _open_and_run(config, bus, "off", run)

@@ -50,7 +50,8 @@ from typing import IO, Any
 
 import numpy as np
 
-from hexapod.app.backend import open_bus
+from hexapod.app.backend import BusKind, open_backend
+from hexapod.app.exitcode import ExitCode
 from hexapod.config import (
     JOINT_NAMES,
     BoardConfig,
@@ -58,13 +59,14 @@ from hexapod.config import (
     JointConfig,
     RobotConfig,
     default_config_path,
-    find_config,
     load_config,
 )
 from hexapod.drivers.servo import ServoArray
+from hexapod.emulators import FakeBus
 from hexapod.model.servo_mapping import joint_to_servo_degrees, servo_degrees_to_joint
-from hexapod.pca9685 import COUNTS_PER_PERIOD, HardwareError, actual_frequency, prescale_for
+from hexapod.pca9685 import COUNTS_PER_PERIOD, HardwareError, SMBusLike, actual_frequency, prescale_for
 from hexapod.robot import POSE_NAMES, pose_joint_angles
+from hexapod.sim import Simulation
 
 __all__ = [
     "REFERENCE_DESCRIPTION",
@@ -352,15 +354,18 @@ class CalibrationSession:
     """Calibrate the 18 servos one at a time.
 
     `config` is the robot description as loaded (its `path` is where `save()`
-    writes); `bus` any smbus2.SMBus-like object (the real bus, a FakeBus, the
-    simulator's bus). Call `begin()` to initialise the boards (every servo
+    writes); `bus` any `SMBusLike` (the real bus, a FakeBus, the simulator's
+    bus); `emulator` the FakeBus behind it, if any, whose decoded outputs the
+    status then shows. Call `begin()` to initialise the boards (every servo
     released), `close()` to release them all again. Methods raise
     CalibrationError (and HardwareError from the bus) with a message for the user.
     """
 
-    def __init__(self, config: RobotConfig, bus: Any, *, path: str | os.PathLike | None = None) -> None:
+    def __init__(self, config: RobotConfig, bus: SMBusLike, *, path: str | os.PathLike | None = None,
+                 emulator: FakeBus | None = None) -> None:
         self.config = config
         self.bus = bus
+        self.emulator = emulator
         self.path = Path(path if path is not None else config.path)
         self.saved = Calibration.from_config(config)
         self.cal = self.saved.copy()
@@ -452,10 +457,10 @@ class CalibrationSession:
         if self.driven():
             q = float(np.degrees(servo_degrees_to_joint(alpha, self.cal.joints(self.config, i))[j])) + 0.0  # no −0.0
         bus_counts = bus_pulse = None
-        if hasattr(self.bus, "decode_counts"):
-            c = int(self.bus.decode_counts(self.config)[i, j])
+        if self.emulator is not None:
+            c = int(self.emulator.decode_counts(self.config)[i, j])
             bus_counts = None if c < 0 else c
-            p = float(self.bus.decode_pulses_us(self.config)[i, j])
+            p = float(self.emulator.decode_pulses_us(self.config)[i, j])
             bus_pulse = None if math.isnan(p) else p
         counts = int(self.servos.counts[i, j])
         return ServoStatus(
@@ -791,13 +796,15 @@ class CalibrationTUI:
     `idle(seconds)` is called about every `idle_interval` s while waiting for
     keys (the simulation advances its physics there); the screen is then
     redrawn every REDRAW_INTERVAL s. Without `idle` it is redrawn once per key.
+    With a `simulation`, the screen shows its joint angles too.
     """
 
     REDRAW_INTERVAL = 0.25
 
     def __init__(self, session: CalibrationSession, terminal: Terminal, *, idle: Callable[[float], None] | None = None,
-                 idle_interval: float = 0.05) -> None:
+                 idle_interval: float = 0.05, simulation: Simulation | None = None) -> None:
         self.session = session
+        self.simulation = simulation
         self.term = terminal
         self.message = ("Every servo is released. Moving one drives it, first to its reference angle. "
                         "Body on a stand, legs free.")
@@ -826,10 +833,10 @@ class CalibrationTUI:
         counts = st.counts if st.counts >= 0 else None
         out.append(f"  output  counts {_fmt(counts, 'd', 'OFF')}  pulse {_fmt(st.pulse_us, '.1f')} µs   board "
                    f"{st.board}: {st.oscillator_hz / 1e6:.4f} MHz, prescale {st.prescale}, {st.frequency:.2f} Hz")
-        if hasattr(s.bus, "decode_counts"):
+        if s.emulator is not None:
             out.append(f"  emulator counts {_fmt(st.bus_counts, 'd', 'OFF')}  pulse {_fmt(st.bus_pulse_us, '.1f')} µs"
                        "   (decoded from the bus emulator's registers)")
-        sim = getattr(s.bus, "simulation", None)
+        sim = self.simulation
         if sim is not None:
             out.append(f"  simulated joint {math.degrees(sim.joint_angles[st.leg_index, st.joint]):7.1f}°   (MuJoCo, "
                        f"t = {sim.clock():.1f} s)")
@@ -983,38 +990,36 @@ class CalibrationTUI:
 # -- the command ---------------------------------------------------------------------------------------------------
 
 
-def calibrate(args: Any, *, stdin: IO | None = None, stdout: IO[str] | None = None) -> int:
-    """`hexapod calibrate [--config FILE] [--bus i2c|fake|sim] [--sim]`; returns the exit status.
+def calibrate(path: str | os.PathLike, bus: BusKind, *, stdin: IO | None = None,
+              stdout: IO[str] | None = None) -> int:
+    """`hexapod calibrate [--config FILE] [--bus i2c|fake|sim] [--sim]` on the description at `path`.
 
-    0 after a normal quit (saved or not), 1 on a hardware error, 2 without a
-    terminal or with a bad description, 128 + signal on SIGTERM/SIGHUP (the
-    servos are released and nothing is saved).
+    Returns the exit status: OK after a normal quit (saved or not), HARDWARE on
+    a hardware error or a terminal that closed, CONFIG without a terminal or
+    with a bad description, 128 + signal on SIGTERM/SIGHUP (the servos are
+    released and nothing is saved).
     """
-    from contextlib import ExitStack
-
     stdin = stdin if stdin is not None else sys.stdin
     stdout = stdout if stdout is not None else sys.stdout
     if not os.isatty(stdin.fileno()):
         print("hexapod calibrate: needs an interactive terminal (over ssh: ssh -t)", file=sys.stderr)
-        return 2
-    path = find_config(getattr(args, "config", None))
+        return ExitCode.CONFIG
     config = load_config(path)
-    kind = "sim" if getattr(args, "sim", False) else getattr(args, "bus", "i2c")
-    with ExitStack() as stack:
+    with contextlib.ExitStack() as stack:
         try:
-            bus = open_bus(kind, config, stack)
-            session = CalibrationSession(config, bus, path=path)
+            backend = open_backend(bus, config, stack)
+            session = CalibrationSession(config, backend.bus, path=path, emulator=backend.emulator)
             session.begin()
         except HardwareError as exc:
             print(f"hexapod calibrate: {exc}", file=sys.stderr)
-            return 1
-        sim = getattr(bus, "simulation", None)
+            return ExitCode.HARDWARE
+        sim = backend.simulation
         idle = sim.advance if sim is not None else None
-        code = 0
+        code = ExitCode.OK
         summary = ""
         try:
             with Terminal(stdin.fileno(), stdout) as term:
-                tui = CalibrationTUI(session, term, idle=idle)
+                tui = CalibrationTUI(session, term, idle=idle, simulation=sim)
                 if Path(path).resolve() == default_config_path().resolve():
                     tui.message = ("Note: this is the packaged default description; copy it to /etc/hexapod/robot.toml "
                                    "(or use --config) so that the calibration survives reinstalls. " + tui.message)
@@ -1023,7 +1028,7 @@ def calibrate(args: Any, *, stdin: IO | None = None, stdout: IO[str] | None = No
             code = 128 + exc.signum
             summary = f"stopped by {exc}: "
         except EOFError:
-            code = 1
+            code = ExitCode.HARDWARE
             summary = "the terminal closed: "
         finally:
             try:

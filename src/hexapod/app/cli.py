@@ -1,6 +1,6 @@
-"""The `hexapod` command line.
+"""The `hexapod` command line: parses the arguments once, then calls the library functions with typed values.
 
-Exit status: 0 done, 1 hardware error, 2 bad configuration or usage.
+Exit status (`ExitCode`): 0 done, 1 hardware error, 2 bad configuration or usage.
 """
 
 from __future__ import annotations
@@ -8,11 +8,14 @@ from __future__ import annotations
 import argparse
 import logging
 import math
+import signal
 import sys
 from pathlib import Path
 
 import numpy as np
 
+from hexapod.app.backend import BusKind
+from hexapod.app.exitcode import ExitCode
 from hexapod.app.tables import format_velocity_table
 from hexapod.config import ConfigError, RobotConfig, find_config, load_config
 from hexapod.gait import Command
@@ -20,8 +23,13 @@ from hexapod.gait import Command
 __all__ = ["main"]
 
 
-def _load(args) -> RobotConfig:
-    return load_config(find_config(getattr(args, "config", None)))
+def _load(args: argparse.Namespace) -> RobotConfig:
+    return load_config(find_config(args.config))
+
+
+def _bus(args: argparse.Namespace) -> BusKind:
+    """The backend `--bus KIND` / `--sim` name (--sim wins)."""
+    return BusKind.SIM if args.sim else BusKind(args.bus)
 
 
 def cmd_plan(args) -> int:
@@ -69,9 +77,9 @@ def cmd_run(args) -> int:
     config = _load(args)
     from hexapod.app.daemon import RunOptions, run
 
-    bus = "sim" if args.sim else args.bus
+    bus = _bus(args)
     options = RunOptions(bus=bus, input=args.input, duration=args.duration, record=args.record,
-                         realtime=args.realtime if bus == "sim" else True, integration=args.integration,
+                         realtime=args.realtime if bus is BusKind.SIM else True, integration=args.integration,
                          responsiveness=args.responsiveness)
     return run(config, options)
 
@@ -79,7 +87,7 @@ def cmd_run(args) -> int:
 def cmd_check(args) -> int:
     from hexapod.app.check import check
 
-    return check(args)
+    return check(find_config(args.config), _bus(args))
 
 
 def cmd_demo(args) -> int:
@@ -91,25 +99,28 @@ def cmd_demo(args) -> int:
 def cmd_pose(args) -> int:
     from hexapod.app.bringup import pose
 
-    return pose(args)
+    if args.hold and args.release:
+        print("hexapod pose: --hold and --release exclude each other", file=sys.stderr)
+        return ExitCode.CONFIG
+    return pose(_load(args), _bus(args), args.name, release=args.release)
 
 
 def cmd_servo(args) -> int:
     from hexapod.app.bringup import servo
 
-    return servo(args)
+    return servo(_load(args), _bus(args), args.leg, args.joint, args.degrees)
 
 
 def cmd_off(args) -> int:
     from hexapod.app.bringup import off
 
-    return off(args)
+    return off(_load(args), _bus(args))
 
 
 def cmd_calibrate(args) -> int:
     from hexapod.app.calibrate import calibrate
 
-    return calibrate(args)
+    return calibrate(find_config(args.config), _bus(args))
 
 
 def _radius(text: str) -> float:
@@ -192,6 +203,6 @@ def main(argv: list[str] | None = None) -> int:
         return int(args.func(args) or 0)
     except ConfigError as exc:
         print(f"hexapod: configuration error: {exc}", file=sys.stderr)
-        return 2
+        return ExitCode.CONFIG
     except KeyboardInterrupt:
-        return 130
+        return 128 + signal.SIGINT

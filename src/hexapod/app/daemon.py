@@ -22,33 +22,38 @@ import math
 import signal
 import sys
 import time
+from collections.abc import Callable
 from contextlib import ExitStack
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from hexapod.app.backend import open_bus, open_input
+from hexapod.app.backend import Backend, BusKind, open_backend, open_input
+from hexapod.app.exitcode import ExitCode
 from hexapod.app.systemd import Notifier
 from hexapod.config import RobotConfig
 from hexapod.control.loop import LoopStats, run_loop
 from hexapod.gait import Command
-from hexapod.inputs import InputError
+from hexapod.inputs import InputError, InputSource
 from hexapod.pca9685 import HardwareError
 from hexapod.robot import Robot
+from hexapod.sim import Simulation
 
-__all__ = ["EXIT_CONFIG", "EXIT_HARDWARE", "RunOptions", "open_bus", "run"]
+__all__ = ["RunOptions", "run"]
 
 log = logging.getLogger(__name__)
-
-EXIT_OK = 0
-EXIT_HARDWARE = 1
-EXIT_CONFIG = 2
 
 
 @dataclass
 class RunOptions:
-    bus: str = "i2c"
+    """How to run: the bus backend, the input (`open_input` spec), when to stop (s), where to record.
+
+    realtime: with a simulation, pace it at wall-clock speed (else it runs as
+    fast as the CPU allows, in lockstep). status_line: None = when `out` is a terminal.
+    """
+
+    bus: BusKind = BusKind.I2C
     input: str = "gamepad"
     duration: float | None = None
     record: Path | None = None
@@ -90,27 +95,27 @@ def _record_line(t: float, report, stats: LoopStats) -> str:
     })
 
 
-def run(config: RobotConfig, options: RunOptions, *, out=sys.stdout, bus=None) -> int:
+def run(config: RobotConfig, options: RunOptions, *, out=sys.stdout, backend: Backend | None = None) -> ExitCode:
     """Run the robot until a signal, a quit, or the duration; returns the exit status.
 
-    `bus` overrides options.bus with a ready smbus2.SMBus-like object (tests, users' scripts).
+    `backend` is an opened backend (tests, users' scripts); None opens options.bus.
     """
     notifier = Notifier()
     with ExitStack() as stack:
         try:
-            bus = bus if bus is not None else open_bus(options.bus, config, stack)
+            backend = backend if backend is not None else open_backend(options.bus, config, stack)
         except HardwareError as exc:
             print(f"hexapod: {exc}", file=sys.stderr)
-            return EXIT_HARDWARE
-        sim = getattr(bus, "simulation", None)
-        clock = sim.clock if sim is not None else time.monotonic
+            return ExitCode.HARDWARE
+        sim = backend.simulation
+        clock = backend.clock
         try:
             source = open_input(options.input, config, clock=clock)
         except InputError as exc:  # nothing has been sent to the boards yet
             print(f"hexapod: {exc}", file=sys.stderr)
-            return EXIT_CONFIG
+            return ExitCode.CONFIG
         stack.callback(source.close)
-        robot = Robot(config, bus, integration=options.integration, responsiveness=options.responsiveness)
+        robot = Robot(config, backend.bus, integration=options.integration, responsiveness=options.responsiveness)
         if sim is not None:
             sim.attach(robot)  # the summary compares the walk with the commanded twist
         signals = stack.enter_context(_Signals())
@@ -120,13 +125,13 @@ def run(config: RobotConfig, options: RunOptions, *, out=sys.stdout, bus=None) -
         t_start = clock()
         stop_deadline = math.inf
         last_status = 0.0
-        exit_code = EXIT_OK
+        exit_code = ExitCode.OK
         try:
             robot.start()
         except HardwareError as exc:
             print(f"hexapod: {exc}", file=sys.stderr)
             _safe_release(robot)
-            return EXIT_HARDWARE
+            return ExitCode.HARDWARE
         notifier.ready(status="standing up")
 
         def tick(k: int) -> bool:
@@ -165,17 +170,15 @@ def run(config: RobotConfig, options: RunOptions, *, out=sys.stdout, bus=None) -
             return True
 
         try:
-            if sim is not None and not options.realtime:
-                run_loop(tick, config.timing.dt, clock=sim.clock, sleep=sim.advance, stats=stats)
-            elif sim is not None:
+            if sim is not None and options.realtime:
                 run_loop(tick, config.timing.dt, sleep=_paced(sim), stats=stats)
             else:
-                run_loop(tick, config.timing.dt, stats=stats)
+                run_loop(tick, config.timing.dt, clock=backend.clock, sleep=backend.sleep, stats=stats)
         except HardwareError as exc:
             print(f"\nhexapod: fatal hardware error: {exc}", file=sys.stderr)
             notifier.stopping(status=f"hardware error: {exc}")
             _safe_release(robot)
-            exit_code = EXIT_HARDWARE
+            exit_code = ExitCode.HARDWARE
         if status:
             out.write("\n")
         print(stats.format(), file=out)
@@ -187,7 +190,7 @@ def run(config: RobotConfig, options: RunOptions, *, out=sys.stdout, bus=None) -
         return exit_code
 
 
-def _paced(sim):
+def _paced(sim: Simulation) -> Callable[[float], None]:
     """Sleep for real, then advance the physics to the wall-clock time elapsed (--realtime).
 
     Advancing by the time slept alone would lose each tick's own run time, and
@@ -208,11 +211,11 @@ def _safe_release(robot: Robot) -> None:
         log.error("could not release the servos: %s", exc)
 
 
-def _status_text(robot: Robot, report, source, stats: LoopStats) -> str:
+def _status_text(robot: Robot, report, source: InputSource, stats: LoopStats) -> str:
     forward, yaw = robot.twist
     radius = forward / yaw if yaw else math.inf
     err = stats.errors[-50:] if stats.errors else [0.0]
     r = "straight" if math.isinf(radius) else f"R {radius:+.0f} mm"
-    pad = "" if getattr(source, "connected", True) else " [input lost]"
+    pad = "" if source.connected else " [input lost]"
     return (f"{robot.state:<12} v {forward:+6.1f} mm/s  ω {yaw:+.2f} rad/s  {r:<12} phase {robot.phase:.2f}  "
             f"loop err p99 {np.percentile(np.asarray(err) * 1e3, 99):.2f} ms  overruns {stats.overruns}{pad}")

@@ -15,6 +15,7 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+from smbus2 import i2c_msg
 
 from hexapod.config import JOINT_NAMES, RobotConfig
 from hexapod.model.servo_mapping import (
@@ -23,7 +24,7 @@ from hexapod.model.servo_mapping import (
     pulse_us_to_counts,
     servo_degrees_to_pulse_us,
 )
-from hexapod.pca9685 import PCA9685, HardwareError, bus_supports_i2c, call_with_retries, open_i2c_bus
+from hexapod.pca9685 import PCA9685, HardwareError, SMBusLike, bus_supports_i2c, call_with_retries, open_i2c_bus
 
 __all__ = ["ServoArray"]
 
@@ -36,8 +37,8 @@ log = logging.getLogger(__name__)
 class ServoArray:
     """The robot's servos on its PCA9685 boards: (6, 3) joint angles in, PWM counts out.
 
-    One `PCA9685` per `config.boards` entry, on the same `bus` (an smbus2.SMBus,
-    or a `FakeBus`). For each servo (SPEC §8): α = joint_to_servo_degrees(q)
+    One `PCA9685` per `config.boards` entry, on the same `bus` (any `SMBusLike`:
+    an smbus2.SMBus, a `FakeBus`, the simulation's `SimBus`). For each servo (SPEC §8): α = joint_to_servo_degrees(q)
     clamped to [min, max]; pulse = min_pulse_us + α/travel_deg·(max − min);
     counts = round(pulse · f_actual · 4096 / 10⁶) with f_actual the frequency
     its board's prescale really gives for that board's oscillator.
@@ -52,7 +53,7 @@ class ServoArray:
     can be injected for tests.
     """
 
-    def __init__(self, config: RobotConfig, bus: Any, *, retries: int = 3, retry_delay: float = 0.0005,
+    def __init__(self, config: RobotConfig, bus: SMBusLike, *, retries: int = 3, retry_delay: float = 0.0005,
                  health_interval: float = 0.5, clock: Callable[[], float] = time.monotonic,
                  sleep: Callable[[float], Any] = time.sleep) -> None:
         self.config = config
@@ -97,7 +98,7 @@ class ServoArray:
         self.health_checks = 0
 
     @classmethod
-    def from_config(cls, config: RobotConfig, bus: Any | None = None, **kwargs: Any) -> ServoArray:
+    def from_config(cls, config: RobotConfig, bus: SMBusLike | None = None, **kwargs: Any) -> ServoArray:
         """A ServoArray on `bus`, or on the real /dev/i2c-N of config.i2c_bus when bus is None."""
         if bus is None:
             bus = open_i2c_bus(config.i2c_bus)
@@ -348,7 +349,7 @@ class ServoArray:
         self._counts[i, j] = -1 if counts is None else counts
         self._alpha[i, j] = alpha
 
-    def _send(self, staged: list[tuple[PCA9685, Any]]) -> None:
+    def _send(self, staged: list[tuple[PCA9685, i2c_msg]]) -> None:
         if not staged:
             return
         if len(staged) > 1 and self._combined:

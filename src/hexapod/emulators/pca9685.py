@@ -37,13 +37,15 @@ import ctypes
 import errno as errno_codes
 import os
 import random
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import DTypeLike, NDArray
+from smbus2 import i2c_msg
 
+from hexapod.config import RobotConfig
 from hexapod.model.servo_mapping import pulse_us_to_servo_degrees, servo_degrees_to_joint
 from hexapod.pca9685 import (
     AI,
@@ -318,7 +320,7 @@ class FakePCA9685:
 
 
 class FakeBus:
-    """smbus2.SMBus look-alike over emulated PCA9685 chips.
+    """smbus2.SMBus look-alike over emulated PCA9685 chips: an `SMBusLike` (and the rest of SMBus's methods).
 
     `oscillator_hz` is one value for every chip or {address: Hz}. NACKs are
     injected with `nack_probability` per message (from `random.Random(seed)`),
@@ -535,7 +537,7 @@ class FakeBus:
             raise ValueError(f"Data length cannot exceed {_SMBUS_BLOCK_MAX} bytes")
         self.transfer([(i2c_addr, False, bytes((register, *data)))], "write_i2c_block_data")
 
-    def i2c_rdwr(self, *i2c_msgs: Any) -> None:
+    def i2c_rdwr(self, *i2c_msgs: i2c_msg) -> None:
         """Messages (smbus2.i2c_msg: .addr, .flags, .len, .buf) in one transfer; read buffers are filled in."""
         if not self.plain_i2c:
             raise OSError(errno_codes.EOPNOTSUPP, "I2C_RDWR is not supported by this adapter")
@@ -565,7 +567,7 @@ class FakeBus:
 
     # -- decoding a robot ------------------------------------------------------------------
 
-    def decode_pulses_us(self, config: Any) -> NDArray[np.float64]:
+    def decode_pulses_us(self, config: RobotConfig) -> NDArray[np.float64]:
         """(6, 3) µs each servo receives now (NaN when its channel is off or its board asleep/absent).
 
         Uses each emulated chip's own oscillator and PRE_SCALE register, so a
@@ -573,7 +575,8 @@ class FakeBus:
         """
         return self._per_servo(config, lambda chip, channel: chip.pulse_us(channel), np.nan, float)
 
-    def _per_servo(self, config: Any, read: Any, missing: float, dtype: Any) -> NDArray:
+    def _per_servo(self, config: RobotConfig, read: Callable[[FakePCA9685, int], float | int | None], missing: float,
+                   dtype: DTypeLike) -> NDArray:
         """(6, 3) of read(chip, channel) for every servo; `missing` where it gives None or the board is absent."""
         out = np.full((len(config.legs), 3), missing, dtype=dtype)
         for leg in config.legs:
@@ -586,15 +589,15 @@ class FakeBus:
                     out[leg.index, j] = value
         return out
 
-    def decode_counts(self, config: Any) -> NDArray[np.int64]:
+    def decode_counts(self, config: RobotConfig) -> NDArray[np.int64]:
         """(6, 3) high counts per frame of each servo's channel, latched (−1 when full OFF)."""
         return self._per_servo(config, lambda chip, channel: chip.high_counts(channel), -1, np.int64)
 
-    def decode_servo_degrees(self, config: Any) -> NDArray[np.float64]:
+    def decode_servo_degrees(self, config: RobotConfig) -> NDArray[np.float64]:
         """(6, 3) servo angles α (deg) the pulses stand for (SPEC §8), NaN where there is no pulse."""
         return pulse_us_to_servo_degrees(self.decode_pulses_us(config), config.pwm)
 
-    def decode_joint_angles(self, config: Any) -> NDArray[np.float64]:
+    def decode_joint_angles(self, config: RobotConfig) -> NDArray[np.float64]:
         """(6, 3) joint angles q (rad) the servos are driven to, NaN where there is no pulse.
 
         q comes from `servo_degrees_to_joint`, i.e. in each servo's window

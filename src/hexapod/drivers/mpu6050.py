@@ -23,7 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from hexapod.pca9685 import HardwareError
+from hexapod.pca9685 import HardwareError, SMBusLike
 
 __all__ = [
     "ACCEL_CONFIG",
@@ -114,11 +114,11 @@ class ImuSample:
 class MPU6050:
     """The IMU at `address` on `bus`. Nothing is sent before `begin()`.
 
-    bus: an smbus2.SMBus-like bus (the robot's, shared with the PCA9685 boards).
+    bus: an `SMBusLike` (the robot's, shared with the PCA9685 boards).
     axes: see `parse_axes`.
     """
 
-    def __init__(self, bus, address: int = MPU6050_ADDRESS, *, axes: Sequence[str] = AXES_DEFAULT,
+    def __init__(self, bus: SMBusLike, address: int = MPU6050_ADDRESS, *, axes: Sequence[str] = AXES_DEFAULT,
                  bus_number: int | None = None) -> None:
         self.bus = bus
         self.address = address

@@ -37,13 +37,15 @@ import ctypes
 import errno as errno_codes
 import os
 import random
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import DTypeLike, NDArray
+from smbus2 import i2c_msg
 
+from hexapod.config import RobotConfig
 from hexapod.model.servo_mapping import pulse_us_to_servo_degrees, servo_degrees_to_joint
 from hexapod.pca9685 import (
     AI,
@@ -76,7 +78,7 @@ from hexapod.pca9685 import (
     TESTMODE,
 )
 
-__all__ = ["FakeBus", "FakePCA9685", "Transaction"]
+__all__ = ["EmulatedDevice", "FakeBus", "FakePCA9685", "Transaction"]
 
 _I2C_M_RD = 0x0001
 _SMBUS_BLOCK_MAX = 32
@@ -84,6 +86,25 @@ _FUNCS_I2C = 0x00000001
 _FUNCS_SMBUS_EMUL = 0x0EFF0008  # what an I2C adapter with the kernel's SMBus emulation reports
 _LED_END = LAST_LED_REGISTER + 1
 _PWM_BYTES = _LED_END - LED0_ON_L  # 64
+
+
+class EmulatedDevice(Protocol):
+    """What `FakeBus` needs of a chip on it: the bus side of a register-pointer I2C device."""
+
+    address: int
+    pointer: int
+
+    def write(self, data: bytes) -> None:
+        """One write message (register pointer, then data); OSError to NACK."""
+
+    def read(self, length: int) -> bytes:
+        """`length` bytes from the register pointer."""
+
+    def stop(self) -> bool:
+        """The STOP ending a transfer; True when the chip's outputs may have changed."""
+
+    def reset(self) -> None:
+        """The power-on state (a general-call software reset)."""
 
 
 def _nack(code: int = errno_codes.EREMOTEIO) -> OSError:
@@ -318,7 +339,7 @@ class FakePCA9685:
 
 
 class FakeBus:
-    """smbus2.SMBus look-alike over emulated PCA9685 chips.
+    """smbus2.SMBus look-alike over emulated PCA9685 chips: an `SMBusLike` (and the rest of SMBus's methods).
 
     `oscillator_hz` is one value for every chip or {address: Hz}. NACKs are
     injected with `nack_probability` per message (from `random.Random(seed)`),
@@ -335,6 +356,7 @@ class FakeBus:
                  plain_i2c: bool = True, record: bool = True, log_limit: int | None = 200_000) -> None:
         self.bus_number = bus_number
         self.devices: dict[int, FakePCA9685] = {}
+        self.sensors: dict[int, EmulatedDevice] = {}
         for address in addresses:
             osc = oscillator_hz.get(address, 25e6) if isinstance(oscillator_hz, Mapping) else oscillator_hz
             self.add_device(address, osc)
@@ -363,9 +385,17 @@ class FakeBus:
         self.devices[address] = device = FakePCA9685(address, oscillator_hz)
         return device
 
+    def attach(self, device: EmulatedDevice) -> EmulatedDevice:
+        """Connect another emulated chip (an IMU, a battery monitor) at its own address."""
+        if device.address in self.devices or device.address in self.sensors:
+            raise ValueError(f"address 0x{device.address:02X} is already taken on the emulated bus")
+        self.sensors[device.address] = device
+        return device
+
     def remove_device(self, address: int) -> None:
         """Disconnect a chip: its address NACKs from now on."""
         self.devices.pop(address, None)
+        self.sensors.pop(address, None)
 
     def device(self, address: int) -> FakePCA9685:
         try:
@@ -425,7 +455,7 @@ class FakeBus:
                 del log[:drop]
                 self._dropped += drop
 
-    def _targets(self, address: int, read: bool) -> list[FakePCA9685] | None:
+    def _targets(self, address: int, read: bool) -> list[EmulatedDevice] | None:
         for failure in self._failures:
             if failure[2] is None or failure[2] == address:
                 failure[0] -= 1
@@ -436,8 +466,8 @@ class FakeBus:
                 and self.rng.random() < self.nack_probability:
             raise _nack()
         if address == GENERAL_CALL_ADDRESS:
-            return None if read else list(self.devices.values())
-        device = self.devices.get(address)
+            return None if read else list(self.devices.values())  # PCA9685s obey the software reset
+        device = self.devices.get(address) or self.sensors.get(address)
         if device is not None:
             return [device]
         # The ALLCALL address (0x70 at power-on) reaches every chip whose MODE1.ALLCALL bit is set (writes only).
@@ -455,7 +485,7 @@ class FakeBus:
             raise OSError(errno_codes.EBADF, "I2C bus is closed")
         seq = self._seq
         self._seq += 1
-        touched: dict[int, FakePCA9685] = {}
+        touched: dict[int, EmulatedDevice] = {}
         results: list[bytes] = []
         try:
             for address, read, payload in messages:
@@ -535,7 +565,7 @@ class FakeBus:
             raise ValueError(f"Data length cannot exceed {_SMBUS_BLOCK_MAX} bytes")
         self.transfer([(i2c_addr, False, bytes((register, *data)))], "write_i2c_block_data")
 
-    def i2c_rdwr(self, *i2c_msgs: Any) -> None:
+    def i2c_rdwr(self, *i2c_msgs: i2c_msg) -> None:
         """Messages (smbus2.i2c_msg: .addr, .flags, .len, .buf) in one transfer; read buffers are filled in."""
         if not self.plain_i2c:
             raise OSError(errno_codes.EOPNOTSUPP, "I2C_RDWR is not supported by this adapter")
@@ -565,7 +595,7 @@ class FakeBus:
 
     # -- decoding a robot ------------------------------------------------------------------
 
-    def decode_pulses_us(self, config: Any) -> NDArray[np.float64]:
+    def decode_pulses_us(self, config: RobotConfig) -> NDArray[np.float64]:
         """(6, 3) µs each servo receives now (NaN when its channel is off or its board asleep/absent).
 
         Uses each emulated chip's own oscillator and PRE_SCALE register, so a
@@ -573,7 +603,8 @@ class FakeBus:
         """
         return self._per_servo(config, lambda chip, channel: chip.pulse_us(channel), np.nan, float)
 
-    def _per_servo(self, config: Any, read: Any, missing: float, dtype: Any) -> NDArray:
+    def _per_servo(self, config: RobotConfig, read: Callable[[FakePCA9685, int], float | int | None], missing: float,
+                   dtype: DTypeLike) -> NDArray:
         """(6, 3) of read(chip, channel) for every servo; `missing` where it gives None or the board is absent."""
         out = np.full((len(config.legs), 3), missing, dtype=dtype)
         for leg in config.legs:
@@ -586,15 +617,15 @@ class FakeBus:
                     out[leg.index, j] = value
         return out
 
-    def decode_counts(self, config: Any) -> NDArray[np.int64]:
+    def decode_counts(self, config: RobotConfig) -> NDArray[np.int64]:
         """(6, 3) high counts per frame of each servo's channel, latched (−1 when full OFF)."""
         return self._per_servo(config, lambda chip, channel: chip.high_counts(channel), -1, np.int64)
 
-    def decode_servo_degrees(self, config: Any) -> NDArray[np.float64]:
+    def decode_servo_degrees(self, config: RobotConfig) -> NDArray[np.float64]:
         """(6, 3) servo angles α (deg) the pulses stand for (SPEC §8), NaN where there is no pulse."""
         return pulse_us_to_servo_degrees(self.decode_pulses_us(config), config.pwm)
 
-    def decode_joint_angles(self, config: Any) -> NDArray[np.float64]:
+    def decode_joint_angles(self, config: RobotConfig) -> NDArray[np.float64]:
         """(6, 3) joint angles q (rad) the servos are driven to, NaN where there is no pulse.
 
         q comes from `servo_degrees_to_joint`, i.e. in each servo's window

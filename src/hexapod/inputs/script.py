@@ -10,6 +10,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from hexapod.config import ConfigError, RobotConfig, read_toml
+from hexapod.control.state import Request
 from hexapod.gait import Command
 from hexapod.inputs.base import EVENTS, Clock
 from hexapod.model.body_pose import POSE_AXES, BodyPose
@@ -19,7 +20,7 @@ from hexapod.model.body_pose import POSE_AXES, BodyPose
 
 @dataclass(frozen=True)
 class ScriptEntry:
-    """One [[commands]] entry: from ``at`` (s) on, ``command`` (None: unchanged), plus an optional event.
+    """One [[commands]] entry: from ``at`` (s) on, ``command`` (None: unchanged), plus an optional request.
 
     pose: the body pose components the entry sets, ((name, value), …) in mm and
     rad; the others keep their values.
@@ -27,7 +28,7 @@ class ScriptEntry:
 
     at: float
     command: Command | None
-    action: str | None
+    action: Request | None
     line: int
     pose: tuple[tuple[str, float], ...] = ()
 
@@ -125,7 +126,7 @@ def load_script(path: str | os.PathLike, config: RobotConfig | None = None) -> l
         if command is None and action is None and not pose:
             raise error(name, "does nothing: give speed (and radius), spin, a pose (x, y, z, roll, pitch, yaw) or "
                         "action", index)
-        entries.append(ScriptEntry(at=at, command=command, action=action,
+        entries.append(ScriptEntry(at=at, command=command, action=None if action is None else Request(action),
                                    line=lines[index] if index < len(lines) else 0, pose=tuple(pose)))
     return entries
 
@@ -159,7 +160,7 @@ class ScriptInput:
 
         [[commands]]
         at = 12.0
-        action = "sit"      # optional event: "stand", "sit", "toggle-stand" or "quit"
+        action = "sit"      # optional request: "stand", "sit", "toggle-stand", "hold" or "quit"
 
     Each entry's motion holds until the next entry with a motion; the last one
     holds until the end of the run; before the first, the command is a stop.
@@ -188,7 +189,7 @@ class ScriptInput:
         self._motion = Command.stop()
         self._pose = BodyPose()
         self._command = Command.stop()
-        self._events: list[str] = []
+        self._events: list[Request] = []
         self._closed = False
 
     @property
@@ -225,7 +226,7 @@ class ScriptInput:
         self._advance()
         return self._command
 
-    def pop_events(self) -> list[str]:
+    def pop_events(self) -> list[Request]:
         if not self._closed:
             self._advance()
         events, self._events = self._events, []

@@ -10,12 +10,14 @@ in the I2C section, not here. Garbage collection stays on, as in the daemon.
 
 from __future__ import annotations
 
+import math
 import time
 from typing import Any
 
 from common import ARC, default_config, percentiles, stand_up
 from hexapod.emulators.pca9685 import FakeBus
 from hexapod.gait import Command
+from hexapod.model.body_pose import BodyPose
 from hexapod.robot import Robot
 
 CASES = (
@@ -27,12 +29,21 @@ CASES = (
 """(integration, responsiveness) pairs timed while walking; the first two are the issue's two integration modes."""
 
 
-def time_ticks(robot: Robot, command: Command | None, ticks: int) -> dict[str, Any]:
-    """Step `robot` `ticks` times with `command`; per-tick wall and CPU time statistics in µs."""
+POSES = (BodyPose(z=-20.0, pitch=math.radians(5.0)), BodyPose(x=10.0, z=10.0, roll=math.radians(-5.0)))
+"""The body poses of the posed cases: walking with the first held, and walking while it moves between the two."""
+POSE_SWITCH = 50
+"""Ticks between pose changes in the "pose moving" case: each change takes 0.5–0.8 s at the rate limits."""
+
+
+def time_ticks(robot: Robot, command: Command | None, ticks: int, *, commands: tuple[Command, ...] = (),
+               switch: int = POSE_SWITCH) -> dict[str, Any]:
+    """Step `robot` `ticks` times with `command` (or `commands` in turn, `switch` ticks each); wall and CPU µs."""
     wall = [0] * ticks
     cpu = [0] * ticks
     clock, cpu_clock, step = time.perf_counter_ns, time.thread_time_ns, robot.step
     for i in range(ticks):
+        if commands:
+            command = commands[i // switch % len(commands)]
         c0 = cpu_clock()
         t0 = clock()
         step(command)
@@ -43,15 +54,19 @@ def time_ticks(robot: Robot, command: Command | None, ticks: int) -> dict[str, A
     return {"ticks": ticks, "wall_us": percentiles(wall, 1e-3), "cpu_us": percentiles(cpu, 1e-3)}
 
 
-def measure_case(integration: str, responsiveness: str, ticks: int, command: Command | None = ARC) -> dict[str, Any]:
-    """Stand up, walk one gait period to settle, then time `ticks` ticks of `command` (None = standing still)."""
+def measure_case(integration: str, responsiveness: str, ticks: int, command: Command | None = ARC, *,
+                 commands: tuple[Command, ...] = ()) -> dict[str, Any]:
+    """Stand up, walk one gait period to settle, then time `ticks` ticks of `command` (None = standing still),
+    or of `commands` taking turns every POSE_SWITCH ticks."""
     config = default_config()
     robot = Robot(config, FakeBus(record=False), integration=integration, responsiveness=responsiveness)
     stand_up(robot)
     warmup = 2 * round(config.timing.gait_period / config.timing.dt)
     for _ in range(warmup):
-        robot.step(command)
-    result = time_ticks(robot, command, ticks)
+        robot.step(commands[0] if commands else command)
+    result = time_ticks(robot, command, ticks, commands=commands)
+    if commands:
+        command = commands[0]
     result.update({
         "integration": integration,
         "responsiveness": responsiveness,
@@ -95,10 +110,15 @@ def cold_ticks(ticks: int, gaps_ms: tuple[float, ...] = GAPS_MS) -> dict[str, An
 
 
 def run(ticks: int, cold: int = 500) -> dict[str, Any]:
-    """All cases, plus standing still; keys '<integration>/<responsiveness>' and 'standing'; 'cold'."""
+    """All cases, plus standing still; keys '<integration>/<responsiveness>', 'standing', 'posed' (the arc with the
+    body lowered and nose up), 'pose moving' (the arc while the pose moves between POSES); 'cold'."""
     out: dict[str, Any] = {}
     for integration, responsiveness in CASES:
         out[f"{integration}/{responsiveness}"] = measure_case(integration, responsiveness, ticks)
     out["standing"] = measure_case("jacobian", "tick", ticks, command=None)
+    out["posed"] = measure_case("jacobian", "tick", ticks, command=ARC.with_pose(POSES[0]))
+    moving = measure_case("jacobian", "tick", ticks, commands=tuple(ARC.with_pose(p) for p in POSES))
+    moving["command"] += f" ⇄ {POSES[1].describe()}"
+    out["pose moving"] = moving
     out["cold"] = cold_ticks(cold)
     return out

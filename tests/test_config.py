@@ -59,6 +59,12 @@ BAD = [
     (r"^\[legs.right_rear\]", "[legs.right_back]", "legs.right_back", "unknown key"),
     (r"^retries = 3", "retries = -1", "i2c.retries", "at least 0"),
     (r"^bus = 1 ", "bus = true ", "i2c.bus", "must be an integer"),
+    (r"^max_tilt = 0.2618", "max_tilt = 2.0", "pose.max_tilt", "at most"),
+    (r"^max_linear_rate = ", "max_rate = ", "pose.max_rate", "did you mean 'max_linear_rate'"),
+    (r"^walking_fraction = 0.5", "walking_fraction = 1.5", "pose.walking_fraction", "at most 1"),
+    (r"^max_angular_rate = 0.5236", "max_angular_rate = 0", "pose.max_angular_rate", "positive"),
+    (r"^pose_button = 5", "pose_button = 64", "gamepad.pose_button", "at most 63"),
+    (r"^height_step = 10.0", "height_step = -10.0", "gamepad.height_step", "positive"),
 ]
 
 

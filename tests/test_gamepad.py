@@ -36,6 +36,9 @@ SDL_JOYSTICK_TYPE_GAMECONTROLLER = 1
 FULL = 32767
 SPEED, TURN, SPIN = 1, 0, 2
 STAND, STOP, DEADMAN = 7, 1, 4
+PITCH = 3  # the virtual pad's right stick vertical; its horizontal (2) is the spin and the roll axis
+POSE, POSE_RESET = 5, 6  # RB, Back
+HAT_UP, HAT_DOWN = 1, 4
 
 
 class Clock:
@@ -71,6 +74,7 @@ class SDL:
             "SDL_NumJoysticks": ([], c_int),
             "SDL_JoystickSetVirtualAxis": ([c_void_p, c_int, ctypes.c_int16], c_int),
             "SDL_JoystickSetVirtualButton": ([c_void_p, c_int, ctypes.c_uint8], c_int),
+            "SDL_JoystickSetVirtualHat": ([c_void_p, c_int, ctypes.c_uint8], c_int),
             "SDL_GetError": ([], ctypes.c_char_p),
         }
         for name, (args, res) in signatures.items():
@@ -84,11 +88,11 @@ class SDL:
 
 
 class VirtualPad:
-    """One SDL virtual game controller (6 axes, 17 buttons), held open so it can be driven."""
+    """One SDL virtual game controller (6 axes, 17 buttons, one hat: the D-pad), held open so it can be driven."""
 
     def __init__(self, sdl: SDL) -> None:
         self.sdl = sdl
-        index = sdl.check(sdl.lib.SDL_JoystickAttachVirtual(SDL_JOYSTICK_TYPE_GAMECONTROLLER, 6, 17, 0),
+        index = sdl.check(sdl.lib.SDL_JoystickAttachVirtual(SDL_JOYSTICK_TYPE_GAMECONTROLLER, 6, 17, 1),
                           "SDL_JoystickAttachVirtual")
         assert sdl.lib.SDL_JoystickIsVirtual(index)
         self.handle = sdl.lib.SDL_JoystickOpen(index)
@@ -102,6 +106,10 @@ class VirtualPad:
     def button(self, button: int, pressed: bool) -> None:
         self.sdl.check(self.sdl.lib.SDL_JoystickSetVirtualButton(self.handle, button, int(pressed)),
                        "SetVirtualButton")
+
+    def hat(self, value: int) -> None:
+        """The D-pad: SDL_HAT_CENTERED 0, UP 1, DOWN 4."""
+        self.sdl.check(self.sdl.lib.SDL_JoystickSetVirtualHat(self.handle, 0, value), "SetVirtualHat")
 
     def centre(self) -> None:
         for axis in (0, 1, 2, 3):
@@ -167,7 +175,8 @@ def clock() -> Clock:
 def make_config(config: RobotConfig, **gamepad) -> RobotConfig:
     base = dict(speed_axis=SPEED, turn_axis=TURN, spin_axis=SPIN, invert_speed=True, invert_turn=False,
                 invert_spin=False, deadzone=0.1, min_radius=150.0, stand_button=STAND, stop_button=STOP,
-                deadman_button=-1, timeout=1.0)
+                deadman_button=-1, timeout=1.0, roll_axis=SPIN, pitch_axis=PITCH, invert_roll=False,
+                invert_pitch=True, pose_button=POSE, pose_reset_button=POSE_RESET, height_hat=0, height_step=10.0)
     base.update(gamepad)
     return config.replace(gamepad=dataclasses.replace(config.gamepad, **base))
 
@@ -601,3 +610,129 @@ def test_robot_driven_by_the_pad_stops_with_all_feet_down_when_the_pad_is_lost(p
     np.testing.assert_allclose(robot.foot_positions, config.start_positions, atol=1e-6)
     decoded = bus.decode_joint_angles(config)
     assert np.all(np.isfinite(decoded))  # still holding the stance: powered, feet down
+
+
+# -- the body pose -------------------------------------------------------------------------------------------
+
+def test_pose_mode_sticks_set_the_pose_and_nothing_walks(pad_and_gamepad, config):
+    pad, gp = pad_and_gamepad()
+    limits = config.pose
+    pad.button(POSE, True)
+    pad.axis(SPEED, -FULL)  # left stick forward: shift forward
+    pad.axis(TURN, 16384)  # half right: shift right
+    pad.axis(SPIN, FULL)  # right stick right: right side down
+    pad.axis(PITCH, -16384)  # right stick half forward: nose down
+    command = gp.poll()
+    assert command.is_stop  # walking commands are zero in pose mode
+    half = expected_shape(16384, 0.1, False)
+    assert command.pose.y == pytest.approx(limits.max_shift)
+    assert command.pose.x == pytest.approx(half * limits.max_shift)
+    assert command.pose.roll == pytest.approx(limits.max_tilt)
+    assert command.pose.pitch == pytest.approx(-half * limits.max_tilt)
+    assert command.pose.z == 0.0 and command.pose.yaw == 0.0
+    pad.axis(SPIN, -FULL - 1)  # absolute: the stick's position now, not an accumulation
+    pad.axis(PITCH, 0)
+    command = gp.poll()
+    assert command.pose.roll == pytest.approx(-limits.max_tilt) and command.pose.pitch == 0.0
+
+
+def test_pose_holds_on_release_and_walking_waits_for_centred_sticks(pad_and_gamepad, config):
+    pad, gp = pad_and_gamepad()
+    pad.button(POSE, True)
+    pad.axis(TURN, -FULL)  # shift left
+    pad.axis(SPEED, FULL)  # and back
+    held = gp.poll().pose
+    assert held.x == pytest.approx(-config.pose.max_shift) and held.y == pytest.approx(-config.pose.max_shift)
+    pad.button(POSE, False)  # released with the stick still deflected: no walking off backwards
+    for _ in range(3):
+        command = gp.poll()
+        assert command.is_stop and command.pose == held
+    pad.axis(TURN, 0)
+    pad.axis(SPEED, 0)
+    assert gp.poll().pose == held  # centred: the pose stays
+    pad.axis(SPEED, -FULL)
+    command = gp.poll()
+    assert command.speed == pytest.approx(config.gait.max_speed) and command.pose == held  # carried into walking
+
+
+def test_dpad_moves_the_height_one_step_per_press_within_the_limit(pad_and_gamepad, config):
+    pad, gp = pad_and_gamepad()
+    for expected in (10.0, 20.0):
+        pad.hat(HAT_UP)
+        assert gp.poll().pose.z == pytest.approx(expected)
+        assert gp.poll().pose.z == pytest.approx(expected)  # held down: one press, one step
+        pad.hat(0)
+        gp.poll()
+    for _ in range(8):
+        pad.hat(HAT_DOWN)
+        gp.poll()
+        pad.hat(0)
+        gp.poll()
+    assert gp.poll().pose.z == pytest.approx(-config.pose.max_height)  # 20 − 80 mm, held at −40
+    pad.axis(SPEED, -FULL)
+    command = gp.poll()
+    assert command.speed > 0 and command.pose.z == pytest.approx(-config.pose.max_height)  # walking lowered
+
+
+def test_back_returns_the_pose_to_neutral(pad_and_gamepad):
+    pad, gp = pad_and_gamepad()
+    pad.hat(HAT_UP)
+    pad.button(POSE, True)
+    pad.axis(SPIN, FULL)
+    assert not gp.poll().pose.is_neutral
+    pad.button(POSE, False)
+    pad.axis(SPIN, 0)
+    pad.hat(0)
+    gp.poll()
+    pad.button(POSE_RESET, True)
+    assert gp.poll().pose.is_neutral
+    pad.button(POSE_RESET, False)
+    assert gp.poll().pose.is_neutral
+
+
+def test_stop_button_and_a_lost_pad_keep_the_pose(pad_and_gamepad, sdl):
+    pad, gp = pad_and_gamepad()
+    pad.hat(HAT_UP)
+    gp.poll()
+    pad.axis(SPEED, -FULL)
+    assert gp.poll().speed > 0
+    pad.button(STOP, True)
+    command = gp.poll()
+    assert command.is_stop and command.pose.z == pytest.approx(10.0)
+    pad.detach()
+    command = gp.poll()
+    assert not gp.connected and command.is_stop and command.pose.z == pytest.approx(10.0)
+
+
+def test_robot_follows_the_pads_pose_and_sits_level(pad_and_gamepad, config, clock):
+    """Virtual pad → Gamepad → Robot → emulated boards: RB + right stick tilts the body; Start sits it down level."""
+    from hexapod.emulators.pca9685 import FakeBus
+    from hexapod.robot import Robot
+
+    pad, gp = pad_and_gamepad()
+    bus = FakeBus(addresses=[b.address for b in config.boards.values()])
+    robot = Robot(config, bus)
+    robot.start()
+
+    def tick(n: int = 1):
+        for _ in range(n):
+            clock.t += config.timing.dt
+            for request in gp.pop_events():
+                robot.request(request)
+            robot.step(gp.poll())
+
+    while robot.state != "standing":
+        tick()
+    pad.button(POSE, True)
+    pad.axis(SPIN, FULL)  # full roll: right side down
+    tick(40)  # 0.8 s, more than the 0.5 s 15° takes at 30°/s
+    assert robot.pose.roll == pytest.approx(config.pose.max_tilt)
+    feet = robot.pose.feet_in_neutral(robot.foot_positions)
+    np.testing.assert_allclose(feet, config.start_positions, atol=1e-6)  # the feet stayed where they stood
+    pad.button(POSE, False)
+    pad.axis(SPIN, 0)
+    pad.button(STAND, True)  # Start: sit down
+    tick()
+    assert robot.state == "standing"  # the pose goes back to neutral first
+    tick(40)
+    assert robot.state == "sitting-down" and robot.pose.is_neutral

@@ -195,6 +195,29 @@ def test_pop_events_reads_pending_keys_itself(keyboard):
     assert events == [Request.TOGGLE_STAND]
 
 
+def test_pose_keys_step_height_shift_tilt_and_yaw_within_the_limits(keyboard, config):
+    kb, master = keyboard
+    p = config.pose
+    pose = type_keys(kb, master, b"r").pose
+    assert pose.z == pytest.approx(p.max_height / 4) and not type_keys(kb, master, b"").pose.is_neutral
+    pose = type_keys(kb, master, b"r" * 10 + b"f").pose  # held at the limit, then one step down
+    assert pose.z == pytest.approx(p.max_height * 3 / 4)
+    pose = type_keys(kb, master, b"iijl").pose  # forward twice, left and right again
+    assert (pose.x, pose.y) == pytest.approx((0.0, p.max_shift / 2))
+    pose = type_keys(kb, master, b"tOu").pose  # nose up; caps: o = right side down, then u undoes it
+    assert pose.pitch == pytest.approx(p.max_tilt / 3) and pose.roll == pytest.approx(0.0)
+    pose = type_keys(kb, master, b"oooo").pose
+    assert pose.roll == pytest.approx(p.max_tilt)
+    pose = type_keys(kb, master, b"gggg" + b"n").pose
+    assert pose.pitch == pytest.approx(-p.max_tilt) and pose.yaw == pytest.approx(p.max_yaw / 4)
+    assert type_keys(kb, master, b"m").pose.yaw == pytest.approx(0.0)
+    command = type_keys(kb, master, b"w")  # walking carries the pose
+    assert command.speed > 0 and command.pose.z == pytest.approx(p.max_height * 3 / 4)
+    command = type_keys(kb, master, b" ")  # stop: the walk ends, the pose holds
+    assert command.is_stop and command.pose.roll == pytest.approx(p.max_tilt)
+    assert type_keys(kb, master, b"c").pose.is_neutral
+
+
 def test_optional_timeout_stops_a_latched_command(terminal, config, clock):
     master, slave = terminal
     with KeyboardInput(config, slave, clock=clock, timeout=2.0) as kb:

@@ -13,6 +13,7 @@ from hexapod.config import ConfigError
 from hexapod.control.state import Request
 from hexapod.gait import Command
 from hexapod.inputs import InputError, InputSource, NullInput, ScriptInput, load_script
+from hexapod.model.body_pose import BodyPose
 
 TOUR = Path(__file__).resolve().parents[1] / "examples" / "tour.toml"
 
@@ -114,7 +115,7 @@ def test_explicit_start_and_restart(tmp_path, config):
 
 def test_example_tour(config):
     script = ScriptInput(TOUR, config, clock=Clock())
-    assert 25.0 <= script.duration <= 35.0
+    assert 35.0 <= script.duration <= 45.0
     kinds = []
     for entry in script.entries:
         command = entry.command
@@ -129,8 +130,19 @@ def test_example_tour(config):
         else:
             kinds.append("left" if command.radius > 0 else "right")
     assert kinds[:5] == ["straight", "left", "right", "spin", "stop"]
-    assert set(kinds[5:]) <= {"stop"}
     assert script.entries[-1].command.is_stop
+    # The pose segment: standing raised and rolled, then pitched, a walk lowered and nose up, back to neutral.
+    clock = Clock()
+    script = ScriptInput(TOUR, config, clock=clock)
+    script.start()
+    poses = {}
+    for t in (30.0, 33.0, 36.0, 40.0):
+        clock.t = 50.0 + t
+        poses[t] = script.poll()
+    assert poses[30.0].is_stop and poses[30.0].pose == BodyPose(z=30.0, roll=0.1745)
+    assert poses[33.0].is_stop and poses[33.0].pose == BodyPose(z=30.0, pitch=-0.1396)
+    assert poses[36.0].speed > 0 and poses[36.0].pose == BodyPose(z=-20.0, pitch=0.0873)
+    assert poses[40.0].is_stop and poses[40.0].pose.is_neutral
 
 
 BAD = [
@@ -216,6 +228,22 @@ BAD = [
         at = 0
         spin = -5
      """, r"commands\[0\]\.spin: -5\.0 rad/s exceeds gait\.max_spin"),
+    ("pitch beyond max_tilt", """
+        [[commands]]
+        at = 0
+        pitch = 0.5
+     """, r"commands\[0\]\.pitch: 0\.5 rad exceeds ±pose\.max_tilt = 0\.2618 rad"),
+    ("shift beyond max_shift", """
+        [[commands]]
+        at = 0
+        speed = 10
+        x = -60
+     """, r"commands\[0\]\.x: -60\.0 mm exceeds ±pose\.max_shift = 40 mm"),
+    ("string z", """
+        [[commands]]
+        at = 0
+        z = "up"
+     """, r"commands\[0\]\.z: must be a number"),
     ("unknown action", """
         [[commands]]
         at = 0
@@ -247,6 +275,42 @@ def test_malformed_scripts_name_the_file_and_entry(tmp_path, config, text, patte
     with pytest.raises(ConfigError, match=pattern) as info:
         ScriptInput(path, config)
     assert str(info.value).startswith(f"{path}: ")
+
+
+def test_pose_components_hold_until_set_again_and_travel_with_the_motion(tmp_path, config):
+    clock = Clock()
+    script = ScriptInput(write(tmp_path, """
+        [[commands]]
+        at = 0.0
+        z = 25.0            # standing raised
+
+        [[commands]]
+        at = 1.0
+        speed = 60.0        # walks on raised
+        pitch = -0.05
+
+        [[commands]]
+        at = 2.0
+        z = 0.0             # lowered again, pitch held, still walking
+
+        [[commands]]
+        at = 3.0
+        spin = 0.3
+        x = 10.0
+        action = "hold"
+    """), config, clock=clock)
+    command = script.poll()
+    assert command.is_stop and command.pose == BodyPose(z=25.0)
+    clock.t += 1.0
+    command = script.poll()
+    assert command.speed == 60.0 and command.pose == BodyPose(z=25.0, pitch=-0.05)
+    clock.t += 1.0
+    command = script.poll()
+    assert command.speed == 60.0 and command.pose == BodyPose(pitch=-0.05)
+    clock.t += 1.0
+    command = script.poll()
+    assert command.twist == (0.0, 0.3) and command.pose == BodyPose(x=10.0, pitch=-0.05)
+    assert script.pop_events() == [Request.HOLD]
 
 
 def test_limits_are_checked_only_with_a_config(tmp_path):

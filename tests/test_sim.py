@@ -287,7 +287,8 @@ def test_demo_writes_the_summary_and_the_pictures(tmp_path, capsys):
 
     from hexapod.app.demo import TOUR, demo
 
-    assert [name.split()[0] for name, _, _ in TOUR] == ["straight", "arc", "arc", "spin", "stop"]
+    assert [name.split()[0] for name, _, _ in TOUR] == ["straight", "arc", "arc", "spin", "stop", "pose", "pose",
+                                                        "walk", "level,"]
     assert demo(SimpleNamespace(config=None, out=str(tmp_path), video=False)) == 0
     out = capsys.readouterr().out
     for name, _, _ in TOUR:
@@ -298,6 +299,15 @@ def test_demo_writes_the_summary_and_the_pictures(tmp_path, capsys):
     assert segments["arc left R=+500"]["heading_change"] > 0.5 > -0.5 > segments["arc right R=-500"]["heading_change"]
     assert segments["spin +0.5 rad/s"]["heading_change"] > 2.0
     assert not any(s["fell"] for name, s in segments.items() if name not in ("stand up", "sit down"))
+    # The pose segments: the body rolls, pitches, rises and walks lowered (the physics' attitude and height).
+    level = segments["stop"]["height_mean"]
+    rolled, pitched = segments["pose z +30 mm roll +10°"], segments["pose z +30 mm pitch -8°"]
+    assert math.degrees(rolled["max_roll"]) == pytest.approx(10.0, abs=1.0)
+    assert rolled["height_mean"] > level + 15.0 and pitched["height_mean"] == pytest.approx(level + 30.0, abs=3.0)
+    assert math.degrees(pitched["max_pitch"]) == pytest.approx(8.0, abs=1.0) and pitched["pitch_mean"] < 0
+    lowered = segments["walk z -20 mm pitch +5°"]
+    assert lowered["forward"] > 0.7 * 80.0 * 6.0 and lowered["pitch_mean"] > 0
+    assert segments["level, stop"]["max_roll"] < 0.02
     for picture in ("sim_path", "sim_feet", "sim_joints", "sim_body", "fig5_1_velocities_R100"):
         assert (tmp_path / f"{picture}.png").stat().st_size > 20_000
 

@@ -287,20 +287,24 @@ def stride_envelope(start: ArrayLike, twist: Twist | Sequence[float], half_perio
     """(6, 6, 3) mm: the points a stride under `twist` carries the feet through, in the neutral frame.
 
     Each foot's stance and swing paths over a phase of `half_period` s, half-way
-    and at the end, both ways from `start` (6, 3), and the lifted mid-swing
-    points `step_height` mm up: what `limit_command` and the pose limiter check
-    against the workspace.
+    and at the end, both ways from `start` (6, 3) — ahead at T/4 and T/2, behind
+    at T/4 and T/2 — and the lifted mid-swing points `step_height` mm up, ahead
+    and behind: what `limit_command` and the pose limiter check against the
+    workspace. The motion is `arc_displacement`'s, in one broadcast.
     """
     start = np.asarray(start, dtype=float)
     forward, yaw = float(twist[0]), float(twist[1])
-    times = (np.array([0.5, 1.0]) * half_period)[:, None]
-    ahead = arc_displacement(start[None], (forward, yaw), times)
-    behind = arc_displacement(start[None], (-forward, -yaw), times)
-    lifted = arc_displacement(start, (forward, yaw), 0.5 * half_period)
-    lifted[:, 2] += step_height
-    lifted_back = arc_displacement(start, (-forward, -yaw), 0.5 * half_period)
-    lifted_back[:, 2] += step_height
-    return np.concatenate((ahead, behind, lifted[None], lifted_back[None]))
+    k = np.array([_arc_coefficients(sign * forward, sign * yaw, share * half_period)
+                  for sign, share in ((1.0, 0.5), (1.0, 1.0), (-1.0, 0.5), (-1.0, 1.0))])
+    c, s, ex, ey = (k[:, i, None] for i in range(4))
+    x, y = start[:, 0], start[:, 1]
+    moved = np.empty((4, *start.shape))
+    moved[..., 0] = c * x - s * y + ex
+    moved[..., 1] = s * x + c * y + ey
+    moved[..., 2] = start[:, 2]
+    lifted = moved[[0, 2]]
+    lifted[..., 2] += step_height
+    return np.concatenate((moved, lifted))
 
 
 def limit_command(
@@ -349,14 +353,15 @@ def limit_command(
     if fastest > max_foot_speed:
         scale *= max_foot_speed / fastest
         reasons.append(f"fastest foot {fastest:.0f} mm/s > max_foot_speed {max_foot_speed:.0f}")
+        points = None
 
-    def feasible(s: float) -> bool:
-        points = stride_points(s)
+    def feasible(s: float, points: NDArray | None = None) -> bool:
+        points = stride_points(s) if points is None else points
         if posed:
             points = pose.feet_in_body(np.concatenate((start[None], points)))
         return bool(np.all(in_workspace(body_to_leg(points, origins), geometry, margin)))
 
-    if not feasible(scale):
+    if not feasible(scale, points):
         lo, hi = 0.0, scale
         for _ in range(20):
             mid = 0.5 * (lo + hi)

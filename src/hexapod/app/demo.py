@@ -1,11 +1,13 @@
 """`make demo` / `hexapod demo`: the controller walks a scripted tour in the MuJoCo simulation.
 
-The tour — straight, arc left, arc right, spin in place, stop — runs the real
-`Robot` on the simulated PCA9685 boards (`hexapod.sim`) in lockstep with the
-physics, faster than real time. It prints the summary per segment and writes
-into --out: summary.json, the pictures (sim_path.png: body path against the
-commanded arcs; sim_feet.png: foot trajectories; sim_joints.png: joint
-angles, servo target vs simulated; sim_body.png: height, attitude, speed and
+The tour — straight, arc left, arc right, spin in place, stop, then the body
+pose: standing raised and rolled, pitched nose down, a walk lowered and nose
+up, and back to level — runs the real `Robot` on the simulated PCA9685 boards
+(`hexapod.sim`) in lockstep with the physics, faster than real time. It
+prints the summary per segment and writes into --out: summary.json, the
+pictures (sim_path.png: body path against the commanded arcs; sim_feet.png:
+foot trajectories; sim_joints.png: joint angles, servo target vs simulated;
+sim_body.png: height, attitude (against the executed body pose), speed and
 yaw rate over time), sim_walk.gif where an OpenGL context can be had
 (MUJOCO_GL=egl or osmesa), and the thesis' figures 5.1–5.5 with its velocity
 tables.
@@ -28,6 +30,7 @@ import numpy as np
 from hexapod.app.tables import format_velocity_table
 from hexapod.config import LEG_NAMES, RobotConfig, find_config, load_config
 from hexapod.gait import Command
+from hexapod.model.body_pose import BodyPose
 
 __all__ = ["TOUR", "demo", "pick_gl_backend", "plot_body", "plot_feet", "plot_joints", "plot_path", "run_tour",
            "write_gif"]
@@ -38,10 +41,15 @@ TOUR = (
     ("arc right R=-500", Command(80.0, -500.0), 10.0),
     ("spin +0.5 rad/s", Command.spin(0.5), 6.0),
     ("stop", Command.stop(), 3.0),
+    ("pose z +30 mm roll +10°", Command.stop(pose=BodyPose(z=30.0, roll=math.radians(10.0))), 3.0),
+    ("pose z +30 mm pitch -8°", Command.stop(pose=BodyPose(z=30.0, pitch=math.radians(-8.0))), 3.0),
+    ("walk z -20 mm pitch +5°", Command(80.0, pose=BodyPose(z=-20.0, pitch=math.radians(5.0))), 6.0),
+    ("level, stop", Command.stop(), 3.0),
 )
 """(name, command, seconds) of the demo tour, after standing up; it sits down afterwards."""
 
-_SEGMENT_COLOURS = ("tab:blue", "tab:green", "tab:red", "tab:purple", "tab:gray", "tab:olive", "tab:cyan")
+_SEGMENT_COLOURS = ("tab:blue", "tab:green", "tab:red", "tab:purple", "tab:gray", "tab:olive", "tab:cyan", "tab:pink",
+                    "tab:brown", "tab:orange")
 _LEG_COLOURS = ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown")
 
 
@@ -212,8 +220,12 @@ def _shade(ax, windows) -> None:
 
 
 def _label_segments(ax, windows) -> None:
+    """Each segment's name above the axes; short neighbours take turns on two rows."""
+    span = max(b for _, _, b in windows) - min(a for _, a, _ in windows)
+    row = 0
     for name, a, b in windows:
-        ax.text(0.5 * (a + b), 1.02, name, transform=ax.get_xaxis_transform(), ha="center", fontsize=7)
+        row = 1 - row if (b - a) < 0.1 * span else 0
+        ax.text(0.5 * (a + b), 1.02 + 0.07 * row, name, transform=ax.get_xaxis_transform(), ha="center", fontsize=7)
 
 
 def plot_joints(config: RobotConfig, record, windows, path: Path, *, legs=(0, 3), zoom: float = 2.4) -> Path:
@@ -258,7 +270,8 @@ def _moving_average(x: np.ndarray, n: int) -> np.ndarray:
 
 
 def plot_body(config: RobotConfig, record, windows, path: Path, *, standing_height: float) -> Path:
-    """Body height, roll and pitch, forward speed and yaw rate (averaged over a gait period) against the command."""
+    """Body height, roll and pitch against the body pose; forward speed and yaw rate (averaged over a gait period) against
+    the command."""
     plt = _pyplot()
     t = record.t
     dt = np.diff(t)
@@ -272,15 +285,18 @@ def plot_body(config: RobotConfig, record, windows, path: Path, *, standing_heig
     fig, axes = plt.subplots(4, 1, figsize=(12, 9), sharex=True)
     ax = axes[0]
     ax.plot(t, record.body[:, 2], color="tab:blue", lw=1.0, label="body centre height")
-    ax.axhline(standing_height, color="k", ls="--", lw=0.8, label="standing height (commanded)")
+    ax.plot(t, standing_height + record.pose[:, 2], color="k", ls="--", lw=0.8,
+            label="standing height + body pose z (commanded, rate-limited)")
     ax.axhline(standing_height / 2, color="tab:red", ls=":", lw=0.8, label="fall threshold")
     ax.set_ylabel("height [mm]")
     ax.legend(fontsize=7, loc="lower center", ncol=3)
     ax = axes[1]
-    ax.plot(t, np.degrees(record.rpy[:, 0]), lw=0.9, label="roll (about forward y)")
-    ax.plot(t, np.degrees(record.rpy[:, 1]), lw=0.9, label="pitch (about right x)")
+    ax.plot(t, np.degrees(record.rpy[:, 0]), color="tab:blue", lw=0.9, label="roll (about forward y)")
+    ax.plot(t, np.degrees(record.rpy[:, 1]), color="tab:orange", lw=0.9, label="pitch (about right x)")
+    ax.plot(t, np.degrees(record.pose[:, 3]), color="tab:blue", ls="--", lw=0.8, label="body pose roll (executed)")
+    ax.plot(t, np.degrees(record.pose[:, 4]), color="tab:orange", ls="--", lw=0.8, label="body pose pitch (executed)")
     ax.set_ylabel("attitude [deg]")
-    ax.legend(fontsize=7, loc="upper left", ncol=2)
+    ax.legend(fontsize=7, loc="upper left", ncol=4)
     ax = axes[2]
     ax.plot(tm, _moving_average(speed, n), color="tab:blue", lw=1.2, label="simulated (one-period average)")
     ax.plot(t, record.commanded[:, 0], "k--", lw=0.9, label="commanded")

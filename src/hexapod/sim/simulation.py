@@ -751,7 +751,7 @@ class Simulation:
         least-squares circle fit of the body path) with radius_rms,
         drift (largest distance from the start point), mean_speed (along the
         heading) and commanded_speed, height_mean / height_std, max_roll /
-        max_pitch, foot_slip (total, all feet) and slip_speed (mean per foot in
+        max_pitch (absolute) and roll_mean / pitch_mean (signed), foot_slip (total, all feet) and slip_speed (mean per foot in
         contact, mm/s), contact_agreement (fraction of samples where contact
         matches the planned stance), tracking_rms (joint error, rad), fell and
         fell_reason, real_time_factor.
@@ -779,7 +779,7 @@ class Simulation:
 
 
 FALL_TILT = 0.3
-"""rad: a body rolled or pitched further than this has fallen (issue 6)."""
+"""rad: a body rolled or pitched further than this from its commanded body pose has fallen (issue 6)."""
 
 
 def summarize(record: SimRecord, standing_height: float, start: float | None = None, end: float | None = None,
@@ -833,7 +833,9 @@ def summarize(record: SimRecord, standing_height: float, start: float | None = N
     err = record.q[idx] - record.target[idx]
     err = err[np.isfinite(err)]
     low = height < standing_height / 2
-    tilted = (roll > FALL_TILT) | (pitch > FALL_TILT)
+    # Tilted: against the body pose the controller executed (a commanded roll is not a fall).
+    posed = np.nan_to_num(record.pose[idx, 3:5])
+    tilted = (np.abs(record.rpy[idx, 0] - posed[:, 0]) > FALL_TILT) | (np.abs(record.rpy[idx, 1] - posed[:, 1]) > FALL_TILT)
     reason = ""
     if low.any():
         reason = f"body {height.min():.0f} mm above the floor at t = {t[np.argmax(low)]:.2f} s (standing: " \
@@ -855,6 +857,7 @@ def summarize(record: SimRecord, standing_height: float, start: float | None = N
         "executed_yaw_rate": float(np.mean(executed[known, 1])) if known.any() else math.nan,
         "height_mean": float(height.mean()), "height_std": float(height.std()),
         "max_roll": float(roll.max()), "max_pitch": float(pitch.max()),
+        "roll_mean": float(np.mean(record.rpy[idx, 0])), "pitch_mean": float(np.mean(record.rpy[idx, 1])),
         "foot_slip": float(slip.sum()), "slip_speed": float(slip.sum() / contact_time) if contact_time > 0 else 0.0,
         "contact_agreement": agreement,
         "tracking_rms": float(np.sqrt(np.mean(err**2))) if err.size else math.nan,
@@ -890,8 +893,8 @@ def format_summary(s: dict[str, Any], *, title: str = "simulation", fit: bool = 
         f"fitted radius {radius_text}",
         f"  mean speed {_num(s['mean_speed'], '+.1f')} mm/s vs commanded {_num(s['commanded_speed'], '+.1f')} mm/s; "
         f"yaw rate {_num(s['yaw_rate'], '+.3f')} rad/s vs commanded {_num(s['commanded_yaw_rate'], '+.3f')} rad/s",
-        f"  body height {s['height_mean']:.1f} ± {s['height_std']:.1f} mm; max |roll| {s['max_roll']:.3f} rad, "
-        f"max |pitch| {s['max_pitch']:.3f} rad",
+        f"  body height {s['height_mean']:.1f} ± {s['height_std']:.1f} mm; roll {s['roll_mean']:+.3f} rad mean, "
+        f"max |roll| {s['max_roll']:.3f} rad; pitch {s['pitch_mean']:+.3f} rad mean, max |pitch| {s['max_pitch']:.3f} rad",
         f"  foot slip {s['foot_slip']:.1f} mm in total ({s['slip_speed']:.2f} mm/s per foot on the ground); "
         f"contact matches the planned stance {_num(100 * s['contact_agreement'], '.0f')}% of the time; "
         f"joint tracking error {_num(math.degrees(s['tracking_rms']), '.2f')}° rms",

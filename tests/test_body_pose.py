@@ -1,0 +1,269 @@
+"""The body pose: its maths, the pose limiter's three limits, and the robot carrying it (on the emulated boards)."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from hexapod import BodyPose
+from hexapod.control.pose import PoseLimiter
+from hexapod.emulators.pca9685 import FakeBus
+from hexapod.gait import Command, GaitPlanner
+from hexapod.kinematics import body_to_leg, in_workspace, leg_forward, leg_to_body
+from hexapod.robot import Robot, RobotState
+
+DEG = math.pi / 180
+
+
+def rx(a):
+    return np.array([[1, 0, 0], [0, math.cos(a), -math.sin(a)], [0, math.sin(a), math.cos(a)]])
+
+
+def ry(a):
+    return np.array([[math.cos(a), 0, math.sin(a)], [0, 1, 0], [-math.sin(a), 0, math.cos(a)]])
+
+
+def rz(a):
+    return np.array([[math.cos(a), -math.sin(a), 0], [math.sin(a), math.cos(a), 0], [0, 0, 1]])
+
+
+def with_pose_limits(config, **changes):
+    return config.replace(pose=dataclasses.replace(config.pose, **changes))
+
+
+def make(config, **kw):
+    bus = FakeBus(addresses=[b.address for b in config.boards.values()])
+    return Robot(config, bus, **kw), bus
+
+
+def standing(config, **kw):
+    robot, bus = make(config, **kw)
+    robot.start()
+    while robot.state is not RobotState.STANDING:
+        robot.step()
+    return robot, bus
+
+
+def world_feet(config, report):
+    """The feet the written joint angles put down, in the neutral (world) frame: R·FK(q) + t."""
+    body = leg_to_body(leg_forward(report.q, config.geometry), config.origins)
+    return report.pose.feet_in_neutral(body)
+
+
+def random_pose(rng, limits, fraction=1.0):
+    bounds = np.array([limits.max_shift, limits.max_shift, limits.max_height, limits.max_tilt, limits.max_tilt,
+                       limits.max_yaw]) * fraction
+    return BodyPose.from_array(rng.uniform(-bounds, bounds))
+
+
+# -- the maths ---------------------------------------------------------------------------------------------
+
+def test_rotation_is_rz_rx_ry_and_the_signs_are_the_documented_ones():
+    rng = np.random.default_rng(1)
+    for roll, pitch, yaw in rng.uniform(-1.0, 1.0, (50, 3)):
+        r = BodyPose(roll=roll, pitch=pitch, yaw=yaw).rotation
+        np.testing.assert_allclose(r, rz(yaw) @ rx(pitch) @ ry(roll), atol=1e-15)
+        np.testing.assert_allclose(r @ r.T, np.eye(3), atol=1e-14)
+    right, forward = np.array([1.0, 0, 0]), np.array([0, 1.0, 0])
+    assert (BodyPose(roll=0.1).rotation @ right)[2] < 0  # roll + : right side down
+    assert (BodyPose(pitch=0.1).rotation @ forward)[2] > 0  # pitch + : nose up
+    assert (BodyPose(yaw=0.1).rotation @ right)[1] > 0  # yaw + : counter-clockwise from above
+
+
+def test_feet_in_body_is_rt_of_p_minus_t_and_inverts():
+    rng = np.random.default_rng(2)
+    feet = rng.uniform(-250, 250, (6, 3))
+    pose = BodyPose(12.0, -7.0, 25.0, 0.2, -0.1, 0.3)
+    expected = np.array([pose.rotation.T @ (p - pose.translation) for p in feet])
+    np.testing.assert_allclose(pose.feet_in_body(feet), expected, atol=1e-12)
+    np.testing.assert_allclose(pose.feet_in_neutral(pose.feet_in_body(feet)), feet, atol=1e-12)
+    # z + raises the body: the feet end up lower in the body frame; x + shifts it right: the feet go left.
+    assert np.all(BodyPose(z=30).feet_in_body(feet)[:, 2] == pytest.approx(feet[:, 2] - 30))
+    assert np.all(BodyPose(x=10).feet_in_body(feet)[:, 0] == pytest.approx(feet[:, 0] - 10))
+
+
+def test_bad_poses_are_refused_naming_the_component():
+    with pytest.raises(ValueError, match=r"BodyPose\.pitch must be finite"):
+        BodyPose(pitch=math.nan)
+    with pytest.raises(TypeError, match=r"BodyPose\.z must be a number \(mm\)"):
+        BodyPose(z="up")
+    with pytest.raises(TypeError, match=r"BodyPose\.roll must be a number \(rad\)"):
+        BodyPose(roll=True)
+    with pytest.raises(TypeError, match=r"Command\.pose must be a BodyPose"):
+        Command(80.0, pose=(0, 0, 30))
+
+
+def test_the_pose_travels_in_the_command():
+    pose = BodyPose(z=-20.0, pitch=5 * DEG)
+    assert Command().pose.is_neutral and Command.stop().pose.is_neutral
+    assert Command.stop(pose=pose).pose == pose and Command.stop(pose=pose).is_stop
+    assert Command.spin(0.3, pose=pose).pose == pose
+    assert Command(80.0, 500.0, pose=pose).with_pose(BodyPose()).pose.is_neutral
+    assert Command(80.0, pose=pose).describe() == "+80 mm/s straight; pose z -20 mm, pitch +5.0°"
+    assert (pose + BodyPose(roll=0.1)) == BodyPose(z=-20.0, roll=0.1, pitch=5 * DEG)
+
+
+@pytest.mark.parametrize("mode", ["jacobian", "exact"])
+def test_1000_random_poses_keep_the_stance_feet_at_their_world_positions(config, mode):
+    """Feet from the written joint angles, taken back through the executed pose, are the start positions to 1e-6 mm."""
+    fast = with_pose_limits(config, max_linear_rate=1e6, max_angular_rate=1e6)  # each tick a new pose
+    robot, _ = standing(fast, integration=mode)
+    rng = np.random.default_rng(13)
+    worst, full = 0.0, 0
+    for _ in range(1000):
+        target = random_pose(rng, config.pose)
+        report = robot.step(Command.stop(pose=target))
+        assert report.state is RobotState.STANDING
+        full += report.pose == target
+        worst = max(worst, float(np.max(np.abs(world_feet(config, report) - config.start_positions))))
+    assert worst < 1e-6
+    assert full > 900  # nearly all of them within the workspace as asked; the others scaled, and still exact
+    assert robot.faults == 0
+
+
+# -- the limits --------------------------------------------------------------------------------------------
+
+def test_the_per_tick_change_never_exceeds_the_rate_limits(config):
+    robot, _ = standing(config)
+    rng = np.random.default_rng(5)
+    limits, dt = config.pose, config.timing.dt
+    previous = robot.pose
+    reached = 0
+    commands = [Command.stop(), Command(80.0), Command(60.0, 400.0), Command.spin(0.4)]
+    for k in range(1600):
+        if k % 100 == 0:  # a new pose every 2 s, a new motion every 4 s
+            target = random_pose(rng, limits)
+            motion = commands[(k // 200) % len(commands)]
+        report = robot.step(motion.with_pose(target))
+        step = report.pose.as_array() - previous.as_array()
+        assert math.hypot(*step[:3]) <= limits.max_linear_rate * dt * (1 + 1e-9)
+        assert math.hypot(*step[3:]) <= limits.max_angular_rate * dt * (1 + 1e-9)
+        reached += report.pose == robot.pose_limiter.last.goal
+        previous = report.pose
+        assert not any("cut back" in why for why in robot.pose_limiter.last.reasons)
+    assert reached > 400  # it does get there, not only slowly
+    assert robot.faults == 0
+
+
+def test_absolute_limits_clamp_each_component_and_halve_while_walking(config):
+    robot, _ = standing(config)
+    p = config.pose
+    wild = BodyPose(x=-90.0, y=10.0, z=100.0, roll=0.6, pitch=-0.6, yaw=1.0)
+    for _ in range(150):
+        report = robot.step(Command.stop(pose=wild))
+    assert report.pose == pytest.approx(BodyPose(x=-p.max_shift, y=10.0, z=p.max_height, roll=p.max_tilt,
+                                                 pitch=-p.max_tilt, yaw=p.max_yaw).scaled(report.pose_scale))
+    for _ in range(150):
+        report = robot.step(Command(60.0, pose=wild))
+    assert report.state is RobotState.WALKING
+    half = p.walking_fraction
+    assert report.pose == pytest.approx(BodyPose(x=-p.max_shift * half, y=10.0, z=p.max_height * half,
+                                                 roll=p.max_tilt * half, pitch=-p.max_tilt * half,
+                                                 yaw=p.max_yaw * half).scaled(report.pose_scale))
+    assert any("beyond" in why and "(walking)" in why for why in robot.pose_limiter.last.reasons)
+
+
+def test_a_pose_beyond_the_workspace_is_scaled_and_its_feet_keep_the_margin(config):
+    roomy = with_pose_limits(config, max_height=200.0, max_shift=200.0)  # only the workspace limits now
+    robot, _ = standing(roomy)
+    margin = roomy.pose.workspace_margin
+    for target in (BodyPose(z=150.0), BodyPose(x=-120.0, roll=-0.2), BodyPose(y=-120.0, yaw=0.3)):
+        for _ in range(400):
+            report = robot.step(Command.stop(pose=target))
+        assert 0.0 < report.pose_scale < 1.0
+        assert report.pose == pytest.approx(target.scaled(report.pose_scale), abs=1e-9)
+        legs = body_to_leg(report.feet, roomy.origins)
+        assert np.all(in_workspace(legs, roomy.geometry, margin - 1e-6))  # the margin is kept …
+        assert not np.all(in_workspace(legs, roomy.geometry, margin + 0.5))  # … and not given away
+        np.testing.assert_allclose(world_feet(roomy, report), roomy.start_positions, atol=1e-6)
+    assert robot.faults == 0
+
+
+def test_the_limiter_alone_scales_the_whole_pose_and_keeps_its_direction(config):
+    limits = with_pose_limits(config, max_height=300.0).pose
+    limiter = PoseLimiter(limits, GaitPlanner.from_config(config))
+    target = BodyPose(z=200.0, roll=0.1)
+    result = limiter.step(target, walking=False)
+    assert 0.0 < result.scale < 1.0 and "scaled by" in result.reasons[-1]
+    assert result.goal == pytest.approx(target.scaled(result.scale))
+    assert result.goal.roll / result.goal.z == pytest.approx(target.roll / target.z)
+    goal, dt = result.goal.as_array(), config.timing.dt  # one tick from neutral towards it, on the straight line
+    factor = min(limits.max_linear_rate * dt / math.hypot(*goal[:3]), limits.max_angular_rate * dt / math.hypot(*goal[3:]))
+    assert result.pose.as_array() == pytest.approx(goal * factor)
+
+
+def test_an_executed_pose_out_of_the_workspace_is_cut_back_at_once(config):
+    limiter = PoseLimiter(with_pose_limits(config, max_height=300.0).pose, GaitPlanner.from_config(config))
+    target = BodyPose(z=200.0, roll=0.1)
+    limiter.pose = target  # as if the stride had grown under it
+    result = limiter.step(target, walking=False)
+    assert "cut back faster than the rate limits" in result.reasons[-1]
+    assert limiter.feasible(result.pose, limiter.check_points((0.0, 0.0)))
+    assert result.pose.z < 200.0 and result.pose.roll / result.pose.z == pytest.approx(0.1 / 200.0)
+
+
+def test_a_shifted_raised_and_tilted_body_still_walks_more_slowly_where_the_workspace_demands(config):
+    robot, _ = standing(config)
+    p = config.pose
+    posed = BodyPose(x=-p.max_shift, z=p.max_height, roll=-p.max_tilt, pitch=-p.max_tilt)
+    for _ in range(100):
+        robot.step(Command.stop(pose=posed))
+    for _ in range(250):
+        report = robot.step(Command(120.0, pose=posed))  # walking: the pose limits halve
+        legs = body_to_leg(report.feet, config.origins)
+        assert np.all(in_workspace(legs, config.geometry, 0.0))
+    assert report.state is RobotState.WALKING
+    assert report.pose == pytest.approx(posed.scaled(p.walking_fraction))
+    assert 0.5 < report.scale < 0.95 and robot.twist.forward == pytest.approx(120.0 * report.scale)  # slower
+    assert any("with the body at x -20 mm, z +20 mm" in why for why in robot.limited.reasons)
+    neutral, _ = standing(config)
+    for _ in range(250):
+        neutral.step(Command(120.0))
+    assert neutral.limited.scale == 1.0  # the same walk without the pose is not limited
+    assert robot.faults == 0
+
+
+# -- staged moves ------------------------------------------------------------------------------------------
+
+@pytest.mark.parametrize("request_it", ["sit", "shutdown", "transport"])
+def test_the_pose_returns_to_neutral_before_a_staged_move(config, request_it):
+    robot, _ = standing(config)
+    posed = BodyPose(y=20.0, z=30.0, roll=10 * DEG)
+    for _ in range(80):
+        robot.step(Command.stop(pose=posed))
+    assert robot.pose == posed
+    {"sit": robot.sit, "shutdown": robot.shutdown, "transport": lambda: robot.move_to_pose("transport")}[request_it]()
+    ticks = 0
+    while robot.state is RobotState.STANDING:
+        report = robot.step(Command.stop(pose=posed))  # the operator still asks for the pose: it waits
+        ticks += 1
+        assert ticks < 200
+    # Back to neutral at the rate limits first (10° at 30°/s, 36 mm at 40 mm/s: 0.9 s), then the move.
+    assert ticks >= math.hypot(20.0, 30.0) / config.pose.max_linear_rate / config.timing.dt - 1
+    assert report.pose.is_neutral and robot.pose.is_neutral
+    np.testing.assert_allclose(report.feet, config.start_positions, atol=1e-6)
+    assert robot.state in (RobotState.SITTING_DOWN, RobotState.POSING)
+    for _ in range(400):
+        report = robot.step()
+        if report.state is RobotState.SITTING_DOWN:  # the staged sit-down as ever: feet straight down
+            np.testing.assert_allclose(report.feet[:, :2], config.start_positions[:, :2], atol=0.5)
+    expected = {"sit": RobotState.SITTING, "shutdown": RobotState.OFF, "transport": RobotState.POSING}[request_it]
+    assert robot.state is expected
+
+
+def test_standing_up_again_starts_neutral(config):
+    robot, _ = standing(config)
+    for _ in range(60):
+        robot.step(Command.stop(pose=BodyPose(z=-30.0)))
+    robot.sit()
+    while robot.state is not RobotState.SITTING:
+        robot.step()
+    robot.stand()
+    while robot.state is not RobotState.STANDING:
+        report = robot.step(Command.stop(pose=BodyPose(z=-30.0)))  # ignored until standing
+        assert report.pose.is_neutral
+    report = robot.step(Command.stop(pose=BodyPose(z=-30.0)))
+    assert report.pose.z == pytest.approx(-config.pose.max_linear_rate * config.timing.dt)

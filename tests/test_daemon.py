@@ -176,3 +176,53 @@ def test_hexapod_run_on_a_tty_shows_a_live_status_line(tmp_path):
     assert any(state in status[-1] for state in ("standing", "walking", "stopping", "sitting-down"))
     assert "mm/s" in status[-1] and "loop err p99" in status[-1] and "\x1b[K" in status[-1]
     assert "loop:" in text
+
+
+POSED = """
+[[commands]]
+at = 0.0
+action = "stand"
+
+[[commands]]
+at = 0.1
+z = 30.0
+roll = 0.17
+"""
+
+
+def test_sigterm_while_posed_levels_the_body_before_sitting_down(tmp_path, config):
+    script = tmp_path / "posed.toml"
+    script.write_text(POSED, encoding="utf-8")
+    record = tmp_path / "rec.jsonl"
+    proc = subprocess.Popen([sys.executable, "-m", "hexapod", "run", "--bus", "fake", "--input", f"script:{script}",
+                             "--record", str(record)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline:
+            rows = _records(record)
+            if rows and rows[-1]["pose"] == pytest.approx([0, 0, 30.0, 0.17, 0, 0]):
+                break
+            time.sleep(0.02)
+        else:
+            pytest.fail("the body never reached its pose")
+        proc.send_signal(signal.SIGTERM)
+        out, err = proc.communicate(timeout=30)
+    finally:
+        proc.kill()
+    assert proc.returncode == 0, err
+    rows = _records(record)
+    states = [r["state"] for r in rows]
+    assert states[-1] == "off"
+    first_sit = states.index("sitting-down")
+    assert rows[first_sit]["pose"] == [0.0] * 6  # level and at the standing height before the sit-down began
+    np.testing.assert_allclose(np.array(rows[first_sit]["feet"]), config.start_positions, atol=1e-3)
+    posed = [k for k, r in enumerate(rows) if r["pose"] == pytest.approx([0, 0, 30.0, 0.17, 0, 0])]
+    levelling = rows[posed[-1]:first_sit]
+    assert all(r["state"] == "standing" for r in levelling)
+    dt, lim = config.timing.dt, config.pose
+    for a, b in zip(levelling, levelling[1:], strict=False):  # back to neutral at the rate limits
+        step = np.subtract(b["pose"], a["pose"])
+        assert np.linalg.norm(step[:3]) <= lim.max_linear_rate * dt * 1.001
+        assert np.linalg.norm(step[3:]) <= lim.max_angular_rate * dt * 1.001
+    assert len(levelling) >= 30.0 / lim.max_linear_rate / dt - 1
+    assert all(r["pose_scale"] == 1.0 for r in rows)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import contextlib
+import os
 import re
 from pathlib import Path
 
@@ -37,3 +39,13 @@ def write_config(tmp_path):
         return path
 
     return write
+
+
+@pytest.fixture()
+def terminal():
+    """(master, slave) of a fresh pty; the slave plays the operator's terminal."""
+    master, slave = os.openpty()
+    yield master, slave
+    for fd in (master, slave):
+        with contextlib.suppress(OSError):
+            os.close(fd)

@@ -2,11 +2,8 @@
 
 from __future__ import annotations
 
-import atexit
-import contextlib
 import logging
 import os
-import select
 import sys
 import termios
 import time
@@ -15,18 +12,15 @@ from typing import IO
 from hexapod.config import RobotConfig
 from hexapod.gait import Command
 from hexapod.inputs.base import Clock, InputError
+from hexapod.inputs.terminal import ESCAPE_TIMEOUT, RawTerminal
 
 # -- keyboard ---------------------------------------------------------------------
 
-_ESC = 0x1B
-_CTRL_C, _CTRL_D = 0x03, 0x04
-_ARROWS = {ord("A"): "up", ord("B"): "down", ord("C"): "right", ord("D"): "left"}
-_KEYS = {
-    "w": "up", "s": "down", "a": "left", "d": "right",
-    "q": "spin-left", "e": "spin-right", " ": "stop",
-    "x": "toggle-stand", "\r": "toggle-stand", "\n": "toggle-stand",
+_ACTIONS = {
+    "up": "up", "w": "up", "down": "down", "s": "down", "left": "left", "a": "left", "right": "right", "d": "right",
+    "q": "spin-left", "e": "spin-right", " ": "stop", "x": "toggle-stand", "enter": "toggle-stand",
 }
-_MAX_SEQUENCE = 16  # bytes; a longer "escape sequence" is garbage
+"""Key (`KeyDecoder` name, letters in lower case) → action."""
 
 
 class KeyboardInput:
@@ -53,12 +47,12 @@ class KeyboardInput:
     the next key; if ``timeout`` (s) is given, no key for that long while moving
     stops the robot (for a link that may hang).
 
-    The terminal's ISIG flag is cleared, so Ctrl-C arrives as a byte and becomes
-    the "quit" event at a tick boundary instead of a KeyboardInterrupt in the
-    middle of a servo update (Ctrl-Z and Ctrl-\\ do nothing either: a suspended
-    controller would leave the servos holding). The terminal is restored by
-    `close()`, by leaving a ``with`` block (also on an exception) and at
-    interpreter exit (atexit); the daemon's SIGTERM handler must call `close()`.
+    The terminal is in raw mode (`RawTerminal`), so Ctrl-C arrives as a key and
+    becomes the "quit" event at a tick boundary instead of a KeyboardInterrupt
+    in the middle of a servo update (Ctrl-Z and Ctrl-\\ do nothing either: a
+    suspended controller would leave the servos holding). The terminal is
+    restored by `close()`, by leaving a ``with`` block (also on an exception)
+    and at interpreter exit (atexit); the daemon's SIGTERM handler must call `close()`.
     EOF on the terminal (the session went away) makes ``connected`` False and
     the command a stop.
     """
@@ -66,7 +60,7 @@ class KeyboardInput:
     SPEED_STEPS = 5
     TURN_STEPS = 3
     SPIN_STEPS = 4
-    ESCAPE_WAIT = 0.2  # s to wait for the rest of an escape sequence before dropping it
+    ESCAPE_WAIT = ESCAPE_TIMEOUT  # s to wait for the rest of an escape sequence before dropping it
 
     def __init__(self, config: RobotConfig, stdin_fd: int | IO | None = None, *, clock: Clock = time.monotonic,
                  timeout: float | None = None) -> None:
@@ -90,22 +84,15 @@ class KeyboardInput:
         self._speed = 0  # levels, see the class docstring
         self._turn = 0
         self._spin = 0
-        self._buffer = bytearray()
-        self._last_byte = 0
-        self._pending_since: float | None = None
         self._events: list[str] = []
         self._last_key = clock()
         self._eof = False
         self._closed = False
-        self._saved = termios.tcgetattr(fd)
-        mode = termios.tcgetattr(fd)
-        mode[0] &= ~(termios.IXON | termios.ICRNL)  # Ctrl-S must not freeze the terminal; Enter reads as CR
-        mode[3] &= ~(termios.ICANON | termios.ECHO | termios.ISIG | termios.IEXTEN)
-        mode[6] = list(mode[6])
-        mode[6][termios.VMIN] = 1
-        mode[6][termios.VTIME] = 0
-        termios.tcsetattr(fd, termios.TCSANOW, mode)
-        atexit.register(self._restore)
+        self._terminal = RawTerminal(fd, clock=clock, escape_timeout=self.ESCAPE_WAIT)
+        try:
+            self._terminal.open()
+        except termios.error as exc:
+            raise InputError(f"--input keyboard: cannot set up the terminal: {exc}") from exc
         self._log.info("keyboard: ↑↓/ws speed, ←→/ad turn, q/e spin, space stop, Enter/x stand/sit, Ctrl-C quit")
 
     @property
@@ -145,18 +132,13 @@ class KeyboardInput:
         if self._closed:
             return
         self._closed = True
-        self._restore()
-        atexit.unregister(self._restore)
+        self._terminal.close()
 
     def __enter__(self) -> KeyboardInput:
         return self
 
     def __exit__(self, *exc) -> None:
         self.close()
-
-    def _restore(self) -> None:
-        with contextlib.suppress(termios.error, OSError):  # the terminal may already be gone
-            termios.tcsetattr(self._fd, termios.TCSANOW, self._saved)
 
     def _command(self) -> Command:
         if self._spin:
@@ -169,93 +151,33 @@ class KeyboardInput:
         return Command.stop()
 
     def _read(self, now: float) -> None:
-        while not self._eof:
-            try:
-                ready, _, _ = select.select([self._fd], [], [], 0)
-            except (OSError, ValueError):
-                ready = None
-            if ready is None:
-                self._lose("the terminal is gone")
-                break
-            if not ready:
-                break
-            try:
-                data = os.read(self._fd, 1024)
-            except BlockingIOError:
-                break
-            except OSError as exc:  # EIO: the pty's other side closed
-                self._lose(f"read error: {exc.strerror or exc}")
-                break
-            if not data:
-                self._lose("end of input")
-                break
-            self._buffer += data
-            self._pending_since = None
-        self._parse(now)
+        if self._eof:
+            return
+        try:
+            keys = self._terminal.keys()
+        except EOFError:
+            self._lose("end of input")
+            return
+        except (OSError, ValueError) as exc:  # EIO: the pty's other side closed; ValueError: a closed fd
+            self._lose(f"the terminal is gone: {exc}")
+            return
+        for key in keys:
+            self._key(key, now)
 
     def _lose(self, why: str) -> None:
         self._eof = True
         self._speed = self._turn = self._spin = 0
         self._log.warning("keyboard lost (%s); stopping", why)
 
-    def _parse(self, now: float) -> None:
-        buf = self._buffer
-        i = 0
-        while i < len(buf):
-            byte = buf[i]
-            if byte != _ESC:
-                if not (byte == 0x0A and self._last_byte == 0x0D):  # CR LF is one Enter
-                    self._key_byte(byte, now)
-                self._last_byte = byte
-                i += 1
-                continue
-            # An escape sequence: ESC [ params… final (CSI) or ESC O final (SS3).
-            if i + 1 >= len(buf):
-                break
-            intro = buf[i + 1]
-            if intro == ord("["):
-                j = i + 2
-                while j < len(buf) and 0x20 <= buf[j] <= 0x3F and j - i < _MAX_SEQUENCE:
-                    j += 1
-                if j >= len(buf):
-                    break
-                self._last_byte = _ESC
-                if 0x40 <= buf[j] <= 0x7E:
-                    self._sequence(buf[j], now)
-                    i = j + 1
-                else:  # not a sequence after all: drop the ESC [ and read on
-                    i += 2
-            elif intro == ord("O"):
-                if i + 2 >= len(buf):
-                    break
-                self._last_byte = _ESC
-                self._sequence(buf[i + 2], now)
-                i += 3
-            else:  # a lone ESC (or Alt+key): ignore the ESC
-                i += 1
-        del buf[:i]
-        if buf:
-            # An incomplete sequence waits for its rest; a lone ESC key is dropped after a while.
-            if self._pending_since is None:
-                self._pending_since = now
-            elif now - self._pending_since >= self.ESCAPE_WAIT:
-                buf.clear()
-                self._pending_since = None
-
-    def _sequence(self, final: int, now: float) -> None:
-        key = _ARROWS.get(final)
-        if key is not None:
-            self._action(key, now)
-
-    def _key_byte(self, byte: int, now: float) -> None:
-        if byte in (_CTRL_C, _CTRL_D):
+    def _key(self, key: str, now: float) -> None:
+        if key in ("ctrl-c", "ctrl-d"):
             self._speed = self._turn = self._spin = 0
             self._events.append("quit")
             self._last_key = now
             return
-        key = _KEYS.get(chr(byte).lower()) if byte < 0x80 else None
-        if key is not None:
-            self._action(key, now)
+        action = _ACTIONS.get(key.lower() if len(key) == 1 else key)
+        if action is not None:
+            self._action(action, now)
 
     def _action(self, key: str, now: float) -> None:
         self._last_key = now

@@ -10,6 +10,7 @@ import time
 from typing import IO
 
 from hexapod.config import RobotConfig
+from hexapod.control.state import Request
 from hexapod.gait import Command
 from hexapod.inputs.base import Clock, InputError
 from hexapod.inputs.terminal import ESCAPE_TIMEOUT, RawTerminal
@@ -37,8 +38,8 @@ class KeyboardInput:
     q / e                     spin in place counter-clockwise / clockwise, one step of
                               max_spin / SPIN_STEPS each press (25 % of gait.max_spin)
     space                     stop (speed, turn and spin back to zero)
-    Enter / x                 "toggle-stand" event (stand up / sit down)
-    Ctrl-C / Ctrl-D           "quit" event, and stop
+    Enter / x                 `Request.TOGGLE_STAND` (stand up / sit down)
+    Ctrl-C / Ctrl-D           `Request.QUIT`, and stop
     ========================  ==========================================================
 
     Walking keys cancel a spin and spin keys cancel walking (speed and turn back
@@ -48,7 +49,7 @@ class KeyboardInput:
     stops the robot (for a link that may hang).
 
     The terminal is in raw mode (`RawTerminal`), so Ctrl-C arrives as a key and
-    becomes the "quit" event at a tick boundary instead of a KeyboardInterrupt
+    becomes `Request.QUIT` at a tick boundary instead of a KeyboardInterrupt
     in the middle of a servo update (Ctrl-Z and Ctrl-\\ do nothing either: a
     suspended controller would leave the servos holding). The terminal is
     restored by `close()`, by leaving a ``with`` block (also on an exception)
@@ -84,7 +85,7 @@ class KeyboardInput:
         self._speed = 0  # levels, see the class docstring
         self._turn = 0
         self._spin = 0
-        self._events: list[str] = []
+        self._events: list[Request] = []
         self._last_key = clock()
         self._eof = False
         self._closed = False
@@ -121,7 +122,7 @@ class KeyboardInput:
             self._log.info("keyboard: %s", command.describe())
         return command
 
-    def pop_events(self) -> list[str]:
+    def pop_events(self) -> list[Request]:
         if not self._closed:
             self._read(self._clock())
         events, self._events = self._events, []
@@ -172,7 +173,7 @@ class KeyboardInput:
     def _key(self, key: str, now: float) -> None:
         if key in ("ctrl-c", "ctrl-d"):
             self._speed = self._turn = self._spin = 0
-            self._events.append("quit")
+            self._events.append(Request.QUIT)
             self._last_key = now
             return
         action = _ACTIONS.get(key.lower() if len(key) == 1 else key)
@@ -182,7 +183,7 @@ class KeyboardInput:
     def _action(self, key: str, now: float) -> None:
         self._last_key = now
         if key == "toggle-stand":
-            self._events.append("toggle-stand")
+            self._events.append(Request.TOGGLE_STAND)
         elif key == "stop":
             self._speed = self._turn = self._spin = 0
         elif key in ("up", "down"):

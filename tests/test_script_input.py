@@ -282,3 +282,20 @@ def test_open_input_specs(tmp_path, config):
         open_input("script:", config)
     with pytest.raises(ConfigError, match=r"missing\.toml"):
         open_input(f"script:{tmp_path / 'missing.toml'}", config)
+
+
+def test_scripts_are_checked_by_the_robot_descriptions_reader(tmp_path, config):
+    # The same TomlReader: a misspelt key gets the same suggestion as in robot.toml, with the entry's line.
+    path = write(tmp_path, """
+        [[commands]]
+        at = 0
+        sped = 50
+    """)
+    with pytest.raises(ConfigError, match=r"commands\[0\]\.sped: unknown key; did you mean 'speed'\? \(entry at line 2\)"):
+        ScriptInput(path, config)
+    path = write(tmp_path, """
+        [[commands]]
+        speed = 50
+    """)
+    with pytest.raises(ConfigError, match=r"commands\[0\]\.at: missing key \(when this entry starts, in seconds\)"):
+        ScriptInput(path, config)

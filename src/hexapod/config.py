@@ -16,6 +16,7 @@ import difflib
 import math
 import os
 import tomllib
+import types
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
@@ -41,11 +42,13 @@ __all__ = [
     "SafetyConfig",
     "SimConfig",
     "TimingConfig",
+    "TomlReader",
     "default_config_path",
     "find_config",
     "load_config",
     "parse_config",
     "read_toml",
+    "setting",
 ]
 
 LEG_NAMES = ("left_front", "left_middle", "left_rear", "right_front", "right_middle", "right_rear")
@@ -58,24 +61,26 @@ class ConfigError(ValueError):
     """A robot description that cannot be used; the message names file and key."""
 
 
-def _spec(doc: str = "", *, positive: bool = False, nonnegative: bool = False,
-          choices: tuple | None = None, lo: float | None = None, hi: float | None = None) -> dict:
-    return {"doc": doc, "positive": positive, "nonnegative": nonnegative, "choices": choices,
-            "lo": lo, "hi": hi}
+def setting(default: Any = dataclasses.MISSING, doc: str = "", *, positive: bool = False, nonnegative: bool = False,
+            choices: tuple | None = None, lo: float | None = None, hi: float | None = None) -> Any:
+    """A dataclass field that is a key of a TOML table, checked by `TomlReader`.
 
-
-def _f(default, doc: str = "", **checks):
-    return field(default=default, metadata=_spec(doc, **checks))
+    default: the value when the key is absent (none: the key is required);
+    doc: what it is, with its unit; the checks: positive, nonnegative, one of
+    `choices`, at least `lo`, at most `hi`.
+    """
+    return field(default=default, metadata={"doc": doc, "positive": positive, "nonnegative": nonnegative,
+                                            "choices": choices, "lo": lo, "hi": hi})
 
 
 @dataclass(frozen=True)
 class TimingConfig:
     """[timing]: the fixed control period and the gait period."""
 
-    dt: float = _f(0.02, "s, control period Δt", positive=True)
-    gait_period: float = _f(1.2, "s, gait period T (two phases of T/2)", positive=True)
-    responsiveness: str = _f("tick", "when a new command acts", choices=("tick", "period"))
-    integration: str = _f("jacobian", "joint integration mode", choices=("jacobian", "exact"))
+    dt: float = setting(0.02, "s, control period Δt", positive=True)
+    gait_period: float = setting(1.2, "s, gait period T (two phases of T/2)", positive=True)
+    responsiveness: str = setting("tick", "when a new command acts", choices=("tick", "period"))
+    integration: str = setting("jacobian", "joint integration mode", choices=("jacobian", "exact"))
 
     @property
     def half_period_ticks(self) -> int:
@@ -87,24 +92,24 @@ class TimingConfig:
 class GaitConfig:
     """[gait]: stride shape and the limits the planner enforces."""
 
-    step_height: float = _f(30.0, "mm, swing height h", nonnegative=True)
-    max_speed: float = _f(120.0, "mm/s, body-centre speed", positive=True)
-    max_foot_speed: float = _f(200.0, "mm/s, fastest foot relative to the body", positive=True)
-    max_spin: float = _f(0.6, "rad/s, yaw rate", positive=True)
-    max_acceleration: float = _f(250.0, "mm/s², rate limit on body speed (tick mode)", positive=True)
-    max_yaw_acceleration: float = _f(2.0, "rad/s², rate limit on yaw rate (tick mode)", positive=True)
-    workspace_margin: float = _f(10.0, "mm kept from the edge of a leg's workspace", nonnegative=True)
+    step_height: float = setting(30.0, "mm, swing height h", nonnegative=True)
+    max_speed: float = setting(120.0, "mm/s, body-centre speed", positive=True)
+    max_foot_speed: float = setting(200.0, "mm/s, fastest foot relative to the body", positive=True)
+    max_spin: float = setting(0.6, "rad/s, yaw rate", positive=True)
+    max_acceleration: float = setting(250.0, "mm/s², rate limit on body speed (tick mode)", positive=True)
+    max_yaw_acceleration: float = setting(2.0, "rad/s², rate limit on yaw rate (tick mode)", positive=True)
+    workspace_margin: float = setting(10.0, "mm kept from the edge of a leg's workspace", nonnegative=True)
 
 
 @dataclass(frozen=True)
 class JointConfig:
     """One servo: its channel and its calibration (SPEC §8)."""
 
-    channel: int = _f(0, "PCA9685 channel 0–15", lo=0, hi=15)
-    offset: float = _f(135.0, "deg, servo angle at q = 0")
-    direction: int = _f(1, "+1 or −1", choices=(1, -1))
-    min: float = _f(0.0, "deg, lowest servo angle allowed")
-    max: float = _f(270.0, "deg, highest servo angle allowed")
+    channel: int = setting(0, "PCA9685 channel 0–15", lo=0, hi=15)
+    offset: float = setting(135.0, "deg, servo angle at q = 0")
+    direction: int = setting(1, "+1 or −1", choices=(1, -1))
+    min: float = setting(0.0, "deg, lowest servo angle allowed")
+    max: float = setting(270.0, "deg, highest servo angle allowed")
 
 
 @dataclass(frozen=True)
@@ -128,17 +133,17 @@ class BoardConfig:
     """[boards.NAME]: one PCA9685."""
 
     name: str = ""
-    address: int = _f(0x40, "7-bit I2C address", lo=0x03, hi=0x77)
-    oscillator_hz: float = _f(25_000_000.0, "Hz, measured internal oscillator", lo=20e6, hi=30e6)
+    address: int = setting(0x40, "7-bit I2C address", lo=0x03, hi=0x77)
+    oscillator_hz: float = setting(25_000_000.0, "Hz, measured internal oscillator", lo=20e6, hi=30e6)
 
 
 @dataclass(frozen=True)
 class I2cConfig:
     """[i2c]: the bus both boards share and how bus faults are handled."""
 
-    bus: int = _f(1, "/dev/i2c-N", lo=0, hi=255)
-    retries: int = _f(3, "times a NACKed (errno 121/5) transfer is retried within the tick", lo=0, hi=20)
-    health_interval: float = _f(0.5, "s between MODE1 reads that detect a board reset by a brown-out",
+    bus: int = setting(1, "/dev/i2c-N", lo=0, hi=255)
+    retries: int = setting(3, "times a NACKed (errno 121/5) transfer is retried within the tick", lo=0, hi=20)
+    health_interval: float = setting(0.5, "s between MODE1 reads that detect a board reset by a brown-out",
                                 lo=0.02, hi=1.0)
 
 
@@ -146,51 +151,51 @@ class I2cConfig:
 class PwmConfig:
     """[pwm]: the servo pulse convention, shared by all servos."""
 
-    frequency: float = _f(50.0, "Hz, PWM frame rate", lo=24.0, hi=400.0)
-    min_pulse_us: float = _f(500.0, "µs at 0°", positive=True)
-    max_pulse_us: float = _f(2500.0, "µs at travel_deg", positive=True)
-    travel_deg: float = _f(270.0, "deg, servo travel", positive=True)
+    frequency: float = setting(50.0, "Hz, PWM frame rate", lo=24.0, hi=400.0)
+    min_pulse_us: float = setting(500.0, "µs at 0°", positive=True)
+    max_pulse_us: float = setting(2500.0, "µs at travel_deg", positive=True)
+    travel_deg: float = setting(270.0, "deg, servo travel", positive=True)
 
 
 @dataclass(frozen=True)
 class PosesConfig:
     """[poses]: named poses besides the start (standing) pose."""
 
-    sit_z: float = _f(-30.0, "mm, foot z below the body when sitting (body resting on the floor)")
-    transport: tuple[float, float] = _f((-70.0, 150.0), "deg, femur and tibia angles q2, q3 for packing")
+    sit_z: float = setting(-30.0, "mm, foot z below the body when sitting (body resting on the floor)")
+    transport: tuple[float, float] = setting((-70.0, 150.0), "deg, femur and tibia angles q2, q3 for packing")
 
 
 @dataclass(frozen=True)
 class SafetyConfig:
     """[safety]: start-up, shut-down and loss-of-input behaviour."""
 
-    joint_speed: float = _f(1.0, "rad/s, fastest joint motion when standing up, sitting, posing", positive=True)
-    power_on_pose: str = _f("sit", "pose the robot is assumed to be in when started",
+    joint_speed: float = setting(1.0, "rad/s, fastest joint motion when standing up, sitting, posing", positive=True)
+    power_on_pose: str = setting("sit", "pose the robot is assumed to be in when started",
                             choices=("sit", "transport", "stand"))
-    sit_on_exit: bool = _f(True, "sit down before exiting")
-    on_exit: str = _f("release", "servos after exit: full OFF or keep holding", choices=("release", "hold"))
-    stop_timeout: float = _f(8.0, "s, most time a stop on a signal may take", positive=True)
+    sit_on_exit: bool = setting(True, "sit down before exiting")
+    on_exit: str = setting("release", "servos after exit: full OFF or keep holding", choices=("release", "hold"))
+    stop_timeout: float = setting(8.0, "s, most time a stop on a signal may take", positive=True)
 
 
 @dataclass(frozen=True)
 class GamepadConfig:
     """[gamepad]: axis and button mapping; defaults fit an Xbox 360 pad on Linux."""
 
-    speed_axis: int = _f(1, "axis for forward/backward", lo=0, hi=31)
-    invert_speed: bool = _f(True, "stick forward reads negative on most pads")
-    turn_axis: int = _f(0, "axis for turning on an arc", lo=0, hi=31)
-    invert_turn: bool = _f(False, "flip so that the stick to the right reads positive (turn right)")
-    spin_axis: int = _f(3, "axis for turning in place", lo=0, hi=31)
-    invert_spin: bool = _f(False, "flip so that the stick to the right reads positive (spin clockwise)")
-    deadzone: float = _f(0.12, "fraction of full deflection ignored around centre", lo=0.0, hi=0.9)
-    min_radius: float = _f(150.0, "mm, tightest arc at full turn deflection", positive=True)
-    max_radius: float = _f(2000.0, "mm, widest arc (linear mapping only)", positive=True)
-    turn_mapping: str = _f("curvature", "curvature κ = a/min_radius, or the thesis' linear radius",
+    speed_axis: int = setting(1, "axis for forward/backward", lo=0, hi=31)
+    invert_speed: bool = setting(True, "stick forward reads negative on most pads")
+    turn_axis: int = setting(0, "axis for turning on an arc", lo=0, hi=31)
+    invert_turn: bool = setting(False, "flip so that the stick to the right reads positive (turn right)")
+    spin_axis: int = setting(3, "axis for turning in place", lo=0, hi=31)
+    invert_spin: bool = setting(False, "flip so that the stick to the right reads positive (spin clockwise)")
+    deadzone: float = setting(0.12, "fraction of full deflection ignored around centre", lo=0.0, hi=0.9)
+    min_radius: float = setting(150.0, "mm, tightest arc at full turn deflection", positive=True)
+    max_radius: float = setting(2000.0, "mm, widest arc (linear mapping only)", positive=True)
+    turn_mapping: str = setting("curvature", "curvature κ = a/min_radius, or the thesis' linear radius",
                            choices=("curvature", "linear"))
-    stand_button: int = _f(7, "toggles stand/sit (Start)", lo=-1, hi=63)
-    deadman_button: int = _f(-1, "hold to walk; −1 = none", lo=-1, hi=63)
-    stop_button: int = _f(1, "immediate stop (B)", lo=-1, hi=63)
-    timeout: float = _f(2.0, "s without any event from the pad while walking → treated as lost (frozen receiver)",
+    stand_button: int = setting(7, "toggles stand/sit (Start)", lo=-1, hi=63)
+    deadman_button: int = setting(-1, "hold to walk; −1 = none", lo=-1, hi=63)
+    stop_button: int = setting(1, "immediate stop (B)", lo=-1, hi=63)
+    timeout: float = setting(2.0, "s without any event from the pad while walking → treated as lost (frozen receiver)",
                         positive=True)
 
 
@@ -198,21 +203,22 @@ class GamepadConfig:
 class SimConfig:
     """[sim]: the MuJoCo model's physical parameters."""
 
-    body_mass: float = _f(1.5, "kg", positive=True)
-    coxa_mass: float = _f(0.06, "kg, coxa link with its servo", positive=True)
-    femur_mass: float = _f(0.07, "kg", positive=True)
-    tibia_mass: float = _f(0.05, "kg", positive=True)
-    coxa_torque: float = _f(20.0, "kg·cm, stall torque of the q1 servos", positive=True)
-    femur_torque: float = _f(40.0, "kg·cm, q2 servos", positive=True)
-    tibia_torque: float = _f(40.0, "kg·cm, q3 servos", positive=True)
-    servo_kp: float = _f(60.0, "N·m/rad, position gain: a 40 kg·cm servo reaches stall torque ≈ 4° off target", positive=True)
-    servo_damping: float = _f(0.5, "N·m·s/rad", nonnegative=True)
-    servo_armature: float = _f(0.003, "kg·m², the motor's inertia seen through the gearbox", nonnegative=True)
-    joint_damping: float = _f(0.02, "N·m·s/rad, passive gearbox damping (also of a limp servo)", nonnegative=True)
-    foot_friction: float = _f(1.0, "sliding friction coefficient (TPU on floor)", positive=True)
-    floor_friction: float = _f(0.8, "floor friction; a contact uses the larger of foot and floor", positive=True)
-    foot_radius: float = _f(12.0, "mm", positive=True)
-    timestep: float = _f(0.002, "s, physics step", positive=True)
+    body_mass: float = setting(1.5, "kg", positive=True)
+    coxa_mass: float = setting(0.06, "kg, coxa link with its servo", positive=True)
+    femur_mass: float = setting(0.07, "kg", positive=True)
+    tibia_mass: float = setting(0.05, "kg", positive=True)
+    coxa_torque: float = setting(20.0, "kg·cm, stall torque of the q1 servos", positive=True)
+    femur_torque: float = setting(40.0, "kg·cm, q2 servos", positive=True)
+    tibia_torque: float = setting(40.0, "kg·cm, q3 servos", positive=True)
+    servo_kp: float = setting(60.0, "N·m/rad, position gain: a 40 kg·cm servo reaches stall torque ≈ 4° off target",
+                              positive=True)
+    servo_damping: float = setting(0.5, "N·m·s/rad", nonnegative=True)
+    servo_armature: float = setting(0.003, "kg·m², the motor's inertia seen through the gearbox", nonnegative=True)
+    joint_damping: float = setting(0.02, "N·m·s/rad, passive gearbox damping (also of a limp servo)", nonnegative=True)
+    foot_friction: float = setting(1.0, "sliding friction coefficient (TPU on floor)", positive=True)
+    floor_friction: float = setting(0.8, "floor friction; a contact uses the larger of foot and floor", positive=True)
+    foot_radius: float = setting(12.0, "mm", positive=True)
+    timestep: float = setting(0.002, "s, physics step", positive=True)
 
 
 @dataclass(frozen=True)
@@ -289,7 +295,14 @@ def read_toml(path: str | os.PathLike, what: str) -> tuple[str, dict]:
         raise ConfigError(f"{path}: not valid TOML: {exc}") from exc
 
 
-class _Reader:
+class TomlReader:
+    """Checks a parsed TOML document key by key; every error is a ConfigError naming the file and the key.
+
+    The one validator of the project's TOML files (the robot description, the
+    command scripts): tables become frozen dataclasses whose fields declare
+    their checks with `setting`. Keys are dotted paths (``legs.left_front.joints[2].channel``).
+    """
+
     def __init__(self, file: str) -> None:
         self.file = file
 
@@ -304,6 +317,15 @@ class _Reader:
             return {}
         if not isinstance(value, dict):
             raise self.error(key, f"must be a table, got {type(value).__name__}")
+        return value
+
+    def tables(self, data: dict, key: str, hint: str) -> list[dict]:
+        """The array of tables ``[[key]]`` (at least one); `hint` says what to add when it is missing."""
+        value = data.get(key)
+        if value is None:
+            raise self.error(key, f"missing: {hint}")
+        if not isinstance(value, list) or not value or not all(isinstance(e, dict) for e in value):
+            raise self.error(key, f"must be a non-empty array of tables ([[{key}]] … )")
         return value
 
     def number(self, value: Any, key: str) -> float:
@@ -326,6 +348,7 @@ class _Reader:
                 raise self.error(f"{key}.{name}" if key else name, f"unknown key{hint}")
 
     def dataclass(self, cls, table: dict, key: str, *, skip: tuple[str, ...] = (), **extra):
+        """`cls` built from `table`: unknown keys refused, required keys present, each value checked (`setting`)."""
         hints = get_type_hints(cls)
         fields = [f for f in dataclasses.fields(cls) if f.name not in skip and f.name not in extra]
         self.unknown(table, [f.name for f in fields], key)
@@ -334,12 +357,15 @@ class _Reader:
             k = f"{key}.{f.name}"
             if f.name not in table:
                 if f.default is dataclasses.MISSING:
-                    raise self.error(k, "missing key")
+                    doc = f.metadata.get("doc")
+                    raise self.error(k, "missing key" + (f" ({doc})" if doc else ""))
                 continue
             values[f.name] = self.value(table[f.name], hints[f.name], k, f.metadata)
         return cls(**values)
 
     def value(self, raw: Any, hint, key: str, meta) -> Any:
+        if isinstance(hint, types.UnionType) and type(None) in hint.__args__:  # X | None: TOML has no None
+            (hint,) = (arg for arg in hint.__args__ if arg is not type(None))
         if hint is bool:
             if not isinstance(raw, bool):
                 raise self.error(key, f"must be true or false, got {raw!r}")
@@ -372,11 +398,16 @@ class _Reader:
 
 
 _TOP_KEYS = ("timing", "gait", "geometry", "legs", "i2c", "boards", "pwm", "poses", "safety", "gamepad", "sim")
+_LEG_KEYS = ("origin", "start", "board", "joints")
 
 
 def parse_config(data: dict, file: str = "<robot description>") -> RobotConfig:
-    """Validate an already-parsed TOML document (see `load_config`)."""
-    rd = _Reader(file)
+    """Validate an already-parsed TOML document (see `load_config`).
+
+    First each key on its own (types, ranges: `TomlReader`), then, in
+    `_check_relations`, everything that relates keys to each other.
+    """
+    rd = TomlReader(file)
     rd.unknown(data, _TOP_KEYS, "")
 
     def section(name, cls, required=False):
@@ -406,25 +437,12 @@ def parse_config(data: dict, file: str = "<robot description>") -> RobotConfig:
         boards[name] = rd.dataclass(BoardConfig, table, f"boards.{name}", name=name)
     if not boards:
         raise rd.error("boards", "no boards defined")
-    by_address: dict[int, str] = {}
-    for board in boards.values():
-        if board.address in by_address:
-            raise rd.error(f"boards.{board.name}.address",
-                           f"0x{board.address:02X} is already used by board '{by_address[board.address]}'")
-        if board.address == 0x70:
-            raise rd.error(f"boards.{board.name}.address", "0x70 is the PCA9685 ALLCALL address")
-        by_address[board.address] = board.name
 
     pwm = section("pwm", PwmConfig)
-    if pwm.min_pulse_us >= pwm.max_pulse_us:
-        raise rd.error("pwm.min_pulse_us", f"must be below pwm.max_pulse_us ({pwm.max_pulse_us}), got {pwm.min_pulse_us}")
-    if pwm.max_pulse_us >= 1e6 / pwm.frequency:
-        raise rd.error("pwm.max_pulse_us", f"{pwm.max_pulse_us} µs does not fit in one {pwm.frequency} Hz frame")
 
     legs_table = rd.table(data, "legs", required=True)
     rd.unknown(legs_table, LEG_NAMES, "legs")
     legs = []
-    used: dict[tuple[str, int], str] = {}
     for index, name in enumerate(LEG_NAMES):
         key = f"legs.{name}"
         if name not in legs_table:
@@ -432,15 +450,13 @@ def parse_config(data: dict, file: str = "<robot description>") -> RobotConfig:
         table = legs_table[name]
         if not isinstance(table, dict):
             raise rd.error(key, "must be a table")
-        rd.unknown(table, ("origin", "start", "board", "joints"), key)
-        for k in ("origin", "start", "board", "joints"):
+        rd.unknown(table, _LEG_KEYS, key)
+        for k in _LEG_KEYS:
             if k not in table:
                 raise rd.error(f"{key}.{k}", "missing key")
         origin = rd.vector(table["origin"], f"{key}.origin", 2)
         start = rd.vector(table["start"], f"{key}.start", 3)
-        board = table["board"]
-        if board not in boards:
-            raise rd.error(f"{key}.board", f"unknown board {board!r}; defined: {', '.join(boards)}")
+        board = rd.value(table["board"], str, f"{key}.board", {})
         joints_raw = table["joints"]
         if not isinstance(joints_raw, list) or len(joints_raw) != 3:
             raise rd.error(f"{key}.joints", "must be a list of 3 tables (coxa q1, femur q2, tibia q3)")
@@ -451,17 +467,7 @@ def parse_config(data: dict, file: str = "<robot description>") -> RobotConfig:
                 raise rd.error(jkey, "must be a table { channel = …, offset = …, direction = …, min = …, max = … }")
             if "channel" not in raw:
                 raise rd.error(f"{jkey}.channel", "missing key")
-            joint = rd.dataclass(JointConfig, raw, jkey)
-            if joint.min >= joint.max:
-                raise rd.error(f"{jkey}.min", f"must be below max ({joint.max}), got {joint.min}")
-            if joint.min < 0 or joint.max > pwm.travel_deg:
-                raise rd.error(f"{jkey}.max" if joint.max > pwm.travel_deg else f"{jkey}.min",
-                               f"[min, max] = [{joint.min}, {joint.max}] must lie within the servo travel 0…{pwm.travel_deg}°")
-            slot = (board, joint.channel)
-            if slot in used:
-                raise rd.error(f"{jkey}.channel", f"channel {joint.channel} of board '{board}' is already used by {used[slot]}")
-            used[slot] = jkey
-            joints.append(joint)
+            joints.append(rd.dataclass(JointConfig, raw, jkey))
         legs.append(LegConfig(name=name, index=index, origin=origin, start=start, board=board, joints=tuple(joints)))
 
     config = RobotConfig(
@@ -469,12 +475,47 @@ def parse_config(data: dict, file: str = "<robot description>") -> RobotConfig:
         boards=boards, pwm=pwm, poses=section("poses", PosesConfig), safety=section("safety", SafetyConfig),
         gamepad=section("gamepad", GamepadConfig), sim=section("sim", SimConfig),
     )
-    _check_timing(config, rd)
-    _check_poses(config, rd)
+    _check_relations(config, rd)
     return config
 
 
-def _check_timing(config: RobotConfig, rd: _Reader) -> None:
+def _check_relations(config: RobotConfig, rd: TomlReader) -> None:
+    """Every check that relates keys to each other, in one place (each key on its own is already valid)."""
+    by_address: dict[int, str] = {}
+    for board in config.boards.values():
+        if board.address in by_address:
+            raise rd.error(f"boards.{board.name}.address",
+                           f"0x{board.address:02X} is already used by board '{by_address[board.address]}'")
+        if board.address == 0x70:
+            raise rd.error(f"boards.{board.name}.address", "0x70 is the PCA9685 ALLCALL address")
+        by_address[board.address] = board.name
+    pwm = config.pwm
+    if pwm.min_pulse_us >= pwm.max_pulse_us:
+        raise rd.error("pwm.min_pulse_us", f"must be below pwm.max_pulse_us ({pwm.max_pulse_us}), got {pwm.min_pulse_us}")
+    if pwm.max_pulse_us >= 1e6 / pwm.frequency:
+        raise rd.error("pwm.max_pulse_us", f"{pwm.max_pulse_us} µs does not fit in one {pwm.frequency} Hz frame")
+    used: dict[tuple[str, int], str] = {}
+    for leg in config.legs:
+        key = f"legs.{leg.name}"
+        if leg.board not in config.boards:
+            raise rd.error(f"{key}.board", f"unknown board {leg.board!r}; defined: {', '.join(config.boards)}")
+        for j, joint in enumerate(leg.joints):
+            jkey = f"{key}.joints[{j}]"
+            if joint.min >= joint.max:
+                raise rd.error(f"{jkey}.min", f"must be below max ({joint.max}), got {joint.min}")
+            if joint.min < 0 or joint.max > pwm.travel_deg:
+                raise rd.error(f"{jkey}.max" if joint.max > pwm.travel_deg else f"{jkey}.min",
+                               f"[min, max] = [{joint.min}, {joint.max}] must lie within the servo travel 0…{pwm.travel_deg}°")
+            slot = (leg.board, joint.channel)
+            if slot in used:
+                raise rd.error(f"{jkey}.channel",
+                               f"channel {joint.channel} of board '{leg.board}' is already used by {used[slot]}")
+            used[slot] = jkey
+    _check_timing(config, rd)
+    _check_poses(config, rd)
+
+
+def _check_timing(config: RobotConfig, rd: TomlReader) -> None:
     half = config.timing.gait_period / 2
     ticks = half / config.timing.dt
     if abs(ticks - round(ticks)) > 1e-6 * max(1.0, ticks):
@@ -484,7 +525,7 @@ def _check_timing(config: RobotConfig, rd: _Reader) -> None:
         raise rd.error("timing.gait_period", f"a phase T/2 = {half} s needs at least 2 ticks of Δt = {config.timing.dt} s")
 
 
-def _check_poses(config: RobotConfig, rd: _Reader) -> None:
+def _check_poses(config: RobotConfig, rd: TomlReader) -> None:
     start = config.start_positions
     for leg in config.legs:
         key = f"legs.{leg.name}.start"

@@ -9,7 +9,7 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from hexapod.config import ConfigError, RobotConfig, read_toml
+from hexapod.config import ConfigError, RobotConfig, TomlReader, read_toml, setting
 from hexapod.control.state import Request
 from hexapod.gait import Command
 from hexapod.inputs.base import EVENTS, Clock
@@ -27,7 +27,17 @@ class ScriptEntry:
     line: int
 
 
-_ENTRY_KEYS = ("at", "speed", "radius", "spin", "action")
+@dataclass(frozen=True)
+class _EntryKeys:
+    """The keys of one [[commands]] entry, each checked on its own by `TomlReader`."""
+
+    at: float = setting(doc="when this entry starts, in seconds", nonnegative=True)
+    speed: float | None = setting(None, "mm/s, negative: backwards; 0 = stop")
+    radius: float | None = setting(None, "mm, + turns left")
+    spin: float | None = setting(None, "rad/s in place, + counter-clockwise")
+    action: str | None = setting(None, "a request", choices=EVENTS)
+
+
 _HEADER = re.compile(r"^\s*\[\[\s*commands\s*\]\]")
 
 
@@ -37,80 +47,56 @@ def load_script(path: str | os.PathLike, config: RobotConfig | None = None) -> l
     With a config, speeds and spin rates are checked against gait.max_speed / max_spin.
     """
     path = Path(path)
-    file = str(path)
     text, data = read_toml(path, "the command script")
     lines = [n for n, line in enumerate(text.splitlines(), start=1) if _HEADER.match(line)]
-
-    def error(key: str, what: str, index: int | None = None) -> ConfigError:
-        where = f" (entry at line {lines[index]})" if index is not None and index < len(lines) else ""
-        return ConfigError(f"{file}: {key}: {what}{where}")
-
-    for key in data:
-        if key not in ("commands", "description"):
-            raise error(key, "unknown key; a script has [[commands]] entries and an optional description")
-    if "description" in data and not isinstance(data["description"], str):
-        raise error("description", "must be a string")
-    raw = data.get("commands")
-    if raw is None:
-        raise error("commands", "missing: add [[commands]] entries with at = seconds and speed/radius or spin")
-    if not isinstance(raw, list) or not raw or not all(isinstance(e, dict) for e in raw):
-        raise error("commands", "must be a non-empty array of tables ([[commands]] … )")
-
-    def number(entry: dict, key: str, index: int) -> float:
-        value = entry[key]
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise error(f"commands[{index}].{key}", f"must be a number, got {value!r}", index)
-        if not math.isfinite(value):
-            raise error(f"commands[{index}].{key}", f"must be finite, got {value!r}", index)
-        return float(value)
-
+    rd = TomlReader(str(path))
+    rd.unknown(data, ("commands", "description"), "")
+    if "description" in data:
+        rd.value(data["description"], str, "description", {})
+    tables = rd.tables(data, "commands", "add [[commands]] entries with at = seconds and speed/radius or spin")
     entries: list[ScriptEntry] = []
     previous = 0.0
-    for index, entry in enumerate(raw):
-        name = f"commands[{index}]"
-        for key in entry:
-            if key not in _ENTRY_KEYS:
-                raise error(f"{name}.{key}", f"unknown key; known keys: {', '.join(_ENTRY_KEYS)}", index)
-        if "at" not in entry:
-            raise error(f"{name}.at", "missing: when this entry starts, in seconds", index)
-        at = number(entry, "at", index)
-        if at < 0:
-            raise error(f"{name}.at", f"must not be negative, got {at}", index)
-        if at < previous:
-            raise error(f"{name}.at", f"{at} s is before the previous entry's {previous} s: times must not "
-                        "decrease", index)
-        previous = at
-        if "speed" in entry and "spin" in entry:
-            raise error(f"{name}.spin", "an entry has either speed (with an optional radius) or spin, not both",
-                        index)
-        if "radius" in entry and "speed" not in entry:
-            raise error(f"{name}.radius", "needs a speed (mm/s) in the same entry", index)
-        command: Command | None = None
-        if "speed" in entry:
-            speed = number(entry, "speed", index)
-            if config is not None and abs(speed) > config.gait.max_speed:
-                raise error(f"{name}.speed", f"{speed} mm/s exceeds gait.max_speed = {config.gait.max_speed} "
-                            f"mm/s of {config.path}", index)
-            radius = math.inf
-            if "radius" in entry:
-                radius = number(entry, "radius", index)
-                if radius == 0:
-                    raise error(f"{name}.radius", "0 is turning in place: use spin = rad/s instead", index)
-            command = Command(speed=speed, radius=radius) if speed else Command.stop()
-        elif "spin" in entry:
-            rate = number(entry, "spin", index)
-            if config is not None and abs(rate) > config.gait.max_spin:
-                raise error(f"{name}.spin", f"{rate} rad/s exceeds gait.max_spin = {config.gait.max_spin} "
-                            f"rad/s of {config.path}", index)
-            command = Command.spin(rate) if rate else Command.stop()
-        action = entry.get("action")
-        if action is not None and action not in EVENTS:
-            raise error(f"{name}.action", f"must be one of {', '.join(map(repr, EVENTS))}, got {action!r}", index)
-        if command is None and action is None:
-            raise error(name, "does nothing: give speed (and radius), spin or action", index)
-        entries.append(ScriptEntry(at=at, command=command, action=None if action is None else Request(action),
-                                   line=lines[index] if index < len(lines) else 0))
+    for index, table in enumerate(tables):
+        line = lines[index] if index < len(lines) else 0
+        try:
+            keys = rd.dataclass(_EntryKeys, table, f"commands[{index}]")
+            command = _check_entry(rd, keys, f"commands[{index}]", previous, config)
+        except ConfigError as exc:
+            raise ConfigError(f"{exc} (entry at line {line})" if line else str(exc)) from None
+        previous = keys.at
+        entries.append(ScriptEntry(at=keys.at, command=command,
+                                   action=None if keys.action is None else Request(keys.action), line=line))
     return entries
+
+
+def _check_entry(rd: TomlReader, keys: _EntryKeys, name: str, previous: float,
+                 config: RobotConfig | None) -> Command | None:
+    """Every check that relates an entry's keys to each other, to the previous entry and to the robot;
+    returns the entry's motion (None: it has none)."""
+    if keys.at < previous:
+        raise rd.error(f"{name}.at", f"{keys.at} s is before the previous entry's {previous} s: times must not "
+                       "decrease")
+    if keys.speed is not None and keys.spin is not None:
+        raise rd.error(f"{name}.spin", "an entry has either speed (with an optional radius) or spin, not both")
+    if keys.radius is not None and keys.speed is None:
+        raise rd.error(f"{name}.radius", "needs a speed (mm/s) in the same entry")
+    command: Command | None = None
+    if keys.speed is not None:
+        if config is not None and abs(keys.speed) > config.gait.max_speed:
+            raise rd.error(f"{name}.speed", f"{keys.speed} mm/s exceeds gait.max_speed = {config.gait.max_speed} "
+                           f"mm/s of {config.path}")
+        if keys.radius == 0:
+            raise rd.error(f"{name}.radius", "0 is turning in place: use spin = rad/s instead")
+        radius = math.inf if keys.radius is None else keys.radius
+        command = Command(speed=keys.speed, radius=radius) if keys.speed else Command.stop()
+    elif keys.spin is not None:
+        if config is not None and abs(keys.spin) > config.gait.max_spin:
+            raise rd.error(f"{name}.spin", f"{keys.spin} rad/s exceeds gait.max_spin = {config.gait.max_spin} "
+                           f"rad/s of {config.path}")
+        command = Command.spin(keys.spin) if keys.spin else Command.stop()
+    if command is None and keys.action is None:
+        raise rd.error(name, "does nothing: give speed (and radius), spin or action")
+    return command
 
 
 class ScriptInput:

@@ -305,3 +305,45 @@ def test_demo_writes_the_summary_and_the_pictures(tmp_path, capsys):
 def test_a_physics_step_that_does_not_divide_the_control_period_is_refused(config):
     with pytest.raises(ValueError, match=r"\[sim\] timestep = 0.003 s must divide \[timing\] dt = 0.02 s"):
         Simulation(config, timestep=0.003)
+
+
+def _ground_truth_odometry(record) -> tuple[float, float, float, float]:
+    """The simulated body's pose at the end relative to where it started walking, and the path length.
+
+    REP 103: x forward and y left of the start pose (mm), heading counter-clockwise (rad).
+    """
+    i0, i1 = int(np.flatnonzero(record.state == "walking")[0]) - 1, len(record) - 1
+    dx, dy = record.body[i1, :2] - record.body[i0, :2]
+    h0 = record.rpy[i0, 2]
+    # The body frame's y axis (forward) in the world is (−sin h0, cos h0); its −x axis (left) is (−cos h0, −sin h0).
+    ahead = -math.sin(h0) * dx + math.cos(h0) * dy
+    left = -math.cos(h0) * dx - math.sin(h0) * dy
+    path = float(np.sum(np.linalg.norm(np.diff(record.body[i0:i1 + 1, :2], axis=0), axis=1)))
+    return ahead, left, record.rpy[i1, 2] - h0, path
+
+
+@pytest.mark.parametrize("name", ["straight", "left", "right", "spin"])
+def test_odometry_position_follows_the_simulated_body_within_5_percent(walks, name):
+    """Dead reckoning of the executed twist against MuJoCo's body: ≤ 5 % of the distance walked."""
+    sim, robot, _ = walks("jacobian", name)
+    ahead, left, _, distance = _ground_truth_odometry(sim.record)
+    odo = robot.odometry
+    assert math.hypot(odo.x - ahead, odo.y - left) <= 0.05 * max(distance, 100.0), (odo, (ahead, left), distance)
+
+
+_HEADING_SLIP = ("the simulated robot does not turn as commanded (measured: R −500 turns 7 % short, a spin 2 % short, "
+                 "R +500 1.6 % long — foot slip with the point-symmetric middle legs); dead reckoning of the executed "
+                 "twist cannot see slip")
+
+
+@pytest.mark.parametrize("name", [
+    "straight",
+    pytest.param("left", marks=pytest.mark.xfail(reason=_HEADING_SLIP, strict=False)),
+    pytest.param("right", marks=pytest.mark.xfail(reason=_HEADING_SLIP, strict=False)),
+    pytest.param("spin", marks=pytest.mark.xfail(reason=_HEADING_SLIP, strict=False)),
+])
+def test_odometry_heading_follows_the_simulated_body_within_5_degrees_per_turn(walks, name):
+    sim, robot, _ = walks("jacobian", name)
+    _, _, turned, _ = _ground_truth_odometry(sim.record)
+    # Per 360° turned; a straight walk gets the allowance of a quarter turn (1.25°).
+    assert abs(robot.odometry.heading - turned) <= math.radians(5.0) * max(abs(turned) / (2 * math.pi), 0.25)

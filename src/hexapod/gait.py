@@ -9,6 +9,7 @@ The pieces, each usable alone:
   spin in place; `Twist` is the same as (forward speed, yaw rate).
 - `foot_velocities` — the protraction (swing) velocities of SPEC (2.26)–(2.27).
 - `arc_displacement` — the exact motion of points under a constant twist.
+- `Odometry` — the body's pose by dead reckoning of the executed twist (REP 103 odom frame).
 - `TripodSchedule` — which legs swing at which tick.
 - `limit_command` — scales a command down so no foot is too fast and no stride
   leaves the workspace.
@@ -51,6 +52,7 @@ __all__ = [
     "GaitStep",
     "JointIntegrator",
     "Limited",
+    "Odometry",
     "TripodSchedule",
     "Twist",
     "arc_displacement",
@@ -223,6 +225,26 @@ def _arc_coefficients(forward: float, yaw: float, t: float) -> tuple[float, floa
     else:
         sinc, cosc = math.sin(theta) / theta, (1.0 - math.cos(theta)) / theta
     return math.cos(theta), math.sin(theta), -(forward * t * cosc), forward * t * sinc
+
+
+class Odometry(NamedTuple):
+    """The body's pose in the odom frame by dead reckoning: ROS REP 103, x forward and y left of the start pose.
+
+    x, y: mm; heading: rad, counter-clockwise from the start heading and not
+    wrapped (full turns add up, so a plot of it never jumps).
+    """
+
+    x: float = 0.0
+    y: float = 0.0
+    heading: float = 0.0
+
+    def advance(self, twist: Twist | Sequence[float], t: float) -> Odometry:
+        """The pose after holding `twist` (forward mm/s, yaw rate rad/s) for t s: exactly along its arc."""
+        forward, yaw = float(twist[0]), float(twist[1])
+        _, _, ex, ey = _arc_coefficients(forward, yaw, t)
+        ahead, left = ey, -ex  # the body frame's (x right, y forward) displacement, seen as REP 103's (x, y)
+        c, s = math.cos(self.heading), math.sin(self.heading)
+        return Odometry(self.x + c * ahead - s * left, self.y + s * ahead + c * left, self.heading + yaw * t)
 
 
 def _smoothstep(x: float) -> float:

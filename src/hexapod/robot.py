@@ -22,7 +22,7 @@ from numpy.typing import NDArray
 
 from hexapod.config import JOINT_NAMES, RobotConfig
 from hexapod.drivers.servo import ServoArray
-from hexapod.gait import Command, GaitPlanner, JointIntegrator, Limited, Twist, unwrap_coxa
+from hexapod.gait import Command, GaitPlanner, JointIntegrator, Limited, Odometry, Twist, unwrap_coxa
 from hexapod.kinematics import SingularPoseError, UnreachableError, leg_forward, leg_to_body
 from hexapod.model.poses import POSE_NAMES, named_pose
 
@@ -65,7 +65,14 @@ class Leg:
 
 @dataclass(frozen=True)
 class TickReport:
-    """What one `Robot.step` did. Angles rad, positions mm (body frame), counts PCA9685."""
+    """What one `Robot.step` did. Angles rad, positions mm (body frame), counts PCA9685.
+
+    twist: the twist this tick executed (forward mm/s, yaw rate rad/s): `executed`
+    ramped by the acceleration limits; zero outside standing / walking / stopping.
+    odometry: that twist integrated along its arcs since `start()` —
+    (x mm, y mm, heading rad) in the odom frame, REP 103 (x forward, y left of
+    the start pose, heading counter-clockwise), see `hexapod.gait.Odometry`.
+    """
 
     state: str
     command: Command
@@ -75,6 +82,8 @@ class TickReport:
     q: NDArray
     feet: NDArray
     counts: NDArray | None
+    twist: Twist
+    odometry: Odometry
 
 
 def pose_joint_angles(config: RobotConfig, name: str) -> NDArray:
@@ -159,6 +168,8 @@ class Robot:
         self._last = Limited(Command.stop(), 1.0, ())
         self.faults = 0
         self.ticks = 0
+        self._odometry = Odometry()
+        self._tick_twist = Twist(0.0, 0.0)
         self.integrator.q = pose_joint_angles(config, config.safety.power_on_pose)
 
     # -- read-only state -------------------------------------------------------------------------------
@@ -187,6 +198,11 @@ class Robot:
         return self.planner.twist
 
     @property
+    def odometry(self) -> Odometry:
+        """Dead reckoning of the executed twist since `start()` (odom frame, REP 103; mm, mm, rad)."""
+        return self._odometry
+
+    @property
     def limited(self) -> Limited:
         """The last command as the gait's limits let it through."""
         return self._last
@@ -207,6 +223,7 @@ class Robot:
         """
         q0 = pose_joint_angles(self.config, self.config.safety.power_on_pose) if q0 is None else np.array(q0, dtype=float)
         self.integrator.q = q0
+        self._odometry = Odometry()
         self.servos.begin(q0)  # the pulses are preloaded before the boards wake: no pulse of another pose
         self._write(q0)
         self._shutdown = False
@@ -315,6 +332,7 @@ class Robot:
         """
         command = command if command is not None else Command.stop()
         self.ticks += 1
+        self._tick_twist = Twist(0.0, 0.0)
         if self._state == "off":
             return self._report(command, None)
         if self._motion is not None:
@@ -330,6 +348,8 @@ class Robot:
         wanted = Command.stop() if self._pending is not None else command
         self._last = self.planner.set_command(wanted)
         step = self.planner.step()
+        self._tick_twist = step.twist
+        self._odometry = self._odometry.advance(step.twist, self.dt)
         try:
             q = self.integrator.step(step)
             if not np.all(np.isfinite(q)):
@@ -370,7 +390,8 @@ class Robot:
 
     def _report(self, command: Command, counts) -> TickReport:
         return TickReport(self._state, command, self._last.command, self._last.scale, self.planner.phase,
-                          self.integrator.q.copy(), self.foot_positions, counts)
+                          self.integrator.q.copy(), self.foot_positions, counts, self._tick_twist,
+                          self._odometry)
 
     def describe_joint(self, leg: int, joint: int) -> str:
         return f"{self.legs[leg].name} {JOINT_NAMES[joint]}"

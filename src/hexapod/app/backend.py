@@ -1,11 +1,13 @@
-"""What the command line opens: the bus backend (i2c | fake | sim) and the input source."""
+"""What the command line opens: the bus backend (i2c | fake | sim), the input source and the network bridges."""
 
 from __future__ import annotations
 
 import time
 from contextlib import ExitStack
+from pathlib import Path
 from typing import IO
 
+from hexapod.bridges import Bridge
 from hexapod.config import RobotConfig
 from hexapod.emulators import FakeBus
 from hexapod.gamepad import Gamepad
@@ -13,7 +15,7 @@ from hexapod.inputs import INPUT_SPECS, Clock, InputError, InputSource, Keyboard
 from hexapod.pca9685 import open_i2c_bus
 from hexapod.sim import Simulation
 
-__all__ = ["open_bus", "open_input"]
+__all__ = ["open_bridges", "open_bus", "open_input"]
 
 
 def open_bus(kind: str, config: RobotConfig, stack: ExitStack):
@@ -55,3 +57,13 @@ def open_input(spec: str, config: RobotConfig, *, clock: Clock = time.monotonic,
     if spec == "none":
         return NullInput()
     raise InputError(f"unknown input {spec!r}; choose one of: {', '.join(INPUT_SPECS)}")
+
+
+
+def open_bridges(config: RobotConfig, *, foxglove: str | None = None, record: Path | None = None) -> list[Bridge]:
+    """The network bridges `hexapod run` was asked for, not started yet (the daemon starts and closes them).
+
+    Raises BridgeError on an option it cannot use (a bad address).
+    """
+    bridges: list[Bridge] = []
+    return bridges

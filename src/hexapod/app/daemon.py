@@ -22,18 +22,22 @@ import math
 import signal
 import sys
 import time
+from collections.abc import Sequence
 from contextlib import ExitStack
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from hexapod.app.backend import open_bus, open_input
+from hexapod.app.backend import open_bridges, open_bus, open_input
 from hexapod.app.systemd import Notifier
+from hexapod.bridges import Bridge, BridgeError
 from hexapod.config import RobotConfig
 from hexapod.control.loop import LoopStats, run_loop
+from hexapod.control.telemetry import TelemetryHub
 from hexapod.gait import Command
 from hexapod.inputs import InputError
+from hexapod.inputs.remote import PriorityInput, RemoteTeleop
 from hexapod.pca9685 import HardwareError
 from hexapod.robot import Robot
 
@@ -56,6 +60,8 @@ class RunOptions:
     status_line: bool | None = None
     integration: str | None = None
     responsiveness: str | None = None
+    foxglove: str | None = None
+    """[HOST:]PORT of the Foxglove WebSocket server (None: off)."""
 
 
 class _Signals:
@@ -86,14 +92,17 @@ def _record_line(t: float, report, stats: LoopStats) -> str:
         "executed": report.executed.describe(), "scale": round(report.scale, 4), "phase": round(report.phase, 4),
         "q": np.round(report.q, 6).tolist(), "feet": np.round(report.feet, 3).tolist(),
         "counts": None if report.counts is None else np.asarray(report.counts).astype(int).tolist(),
+        "odometry": [round(report.odometry.x, 3), round(report.odometry.y, 3), round(report.odometry.heading, 6)],
         "period_error_ms": round(stats.errors[-1] * 1e3, 4) if stats.errors else None,
     })
 
 
-def run(config: RobotConfig, options: RunOptions, *, out=sys.stdout, bus=None) -> int:
+def run(config: RobotConfig, options: RunOptions, *, out=sys.stdout, bus=None,
+        bridges: Sequence[Bridge] | None = None) -> int:
     """Run the robot until a signal, a quit, or the duration; returns the exit status.
 
-    `bus` overrides options.bus with a ready smbus2.SMBus-like object (tests, users' scripts).
+    `bus` overrides options.bus with a ready smbus2.SMBus-like object (tests, users' scripts);
+    `bridges` overrides the network bridges the options ask for (see `hexapod.bridges.Bridge`).
     """
     notifier = Notifier()
     with ExitStack() as stack:
@@ -110,11 +119,18 @@ def run(config: RobotConfig, options: RunOptions, *, out=sys.stdout, bus=None) -
             print(f"hexapod: {exc}", file=sys.stderr)
             return EXIT_CONFIG
         stack.callback(source.close)
+        try:
+            bridges = open_bridges(config, foxglove=options.foxglove, record=options.record) if bridges is None else bridges
+            hub, source = _start_bridges(bridges, source, stack)
+        except BridgeError as exc:  # nothing has been sent to the boards yet
+            print(f"hexapod: {exc}", file=sys.stderr)
+            return EXIT_CONFIG
         robot = Robot(config, bus, integration=options.integration, responsiveness=options.responsiveness)
         if sim is not None:
             sim.attach(robot)  # the summary compares the walk with the commanded twist
         signals = stack.enter_context(_Signals())
-        record = stack.enter_context(open(options.record, "w", encoding="utf-8")) if options.record else None
+        jsonl = options.record is not None and options.record.suffix != ".mcap"  # .mcap: the Foxglove bridge records
+        record = stack.enter_context(open(options.record, "w", encoding="utf-8")) if jsonl else None
         status = options.status_line if options.status_line is not None else out.isatty()
         stats = LoopStats(config.timing.dt)
         t_start = clock()
@@ -149,6 +165,8 @@ def run(config: RobotConfig, options: RunOptions, *, out=sys.stdout, bus=None) -
             command = source.poll() if signals.received is None else Command.stop()
             report = robot.step(command)
             notifier.watchdog()
+            if hub is not None:
+                hub.publish(report, now - t_start, **_telemetry_extra(robot, source, stats, sim))
             if record is not None:
                 record.write(_record_line(now - t_start, report, stats) + "\n")
             if status and now - last_status >= 0.2:
@@ -185,6 +203,44 @@ def run(config: RobotConfig, options: RunOptions, *, out=sys.stdout, bus=None) -
             print(f"stopped on {signal.Signals(signals.received).name}", file=out)
         out.flush()
         return exit_code
+
+
+def _start_bridges(bridges: Sequence[Bridge], source, stack: ExitStack):
+    """Start the network bridges; returns (the hub or None, the input the loop polls).
+
+    Each teleop-capable bridge gets its own `RemoteTeleop` channel, ranked
+    behind the local input by `PriorityInput`. Every bridge is closed on every
+    way out of `run` (the hub first, so waiting readers wake up).
+    """
+    if not bridges:
+        return None, source
+    hub = TelemetryHub()
+    remotes = []
+    closing = stack.enter_context(ExitStack())
+    try:
+        for bridge in bridges:
+            teleop = RemoteTeleop(bridge.name) if bridge.teleop else None
+            closing.callback(bridge.close)  # also after a failed start
+            bridge.start(hub, teleop)
+            if teleop is not None:
+                remotes.append(teleop)
+    finally:
+        closing.callback(hub.close)  # registered last, so it runs first
+    return hub, PriorityInput(source, remotes) if remotes else source
+
+
+def _telemetry_extra(robot: Robot, source, stats: LoopStats, sim) -> dict:
+    """What the bridges get per tick beside the TickReport: who drives, the stance legs, loop health, sim contacts."""
+    extra = {
+        "driver": getattr(source, "driver", "local"),
+        "input_connected": bool(source.connected),
+        "swing": tuple(leg.in_swing for leg in robot.legs),
+        "period_error": stats.errors[-1] if stats.errors else 0.0,
+        "overruns": stats.overruns,
+    }
+    if sim is not None:
+        extra["contacts"] = sim.contacts
+    return extra
 
 
 def _paced(sim):

@@ -533,6 +533,11 @@ class Simulation:
         return _rpy(self.data.qpos[3:7])
 
     @property
+    def contacts(self) -> NDArray:
+        """(6,) bool: which feet touch the floor (as of the last physics step)."""
+        return self._contact.copy()
+
+    @property
     def joint_angles(self) -> NDArray:
         """(6, 3) rad the simulated joints (a left q1 near π, in its servo's window)."""
         return self.data.qpos[self._qadr].copy()

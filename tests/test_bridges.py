@@ -7,7 +7,9 @@ import time
 
 import pytest
 
-from hexapod.app.daemon import EXIT_CONFIG, EXIT_HARDWARE, RunOptions, run
+from hexapod.app.backend import Backend
+from hexapod.app.daemon import RunOptions, run
+from hexapod.app.exitcode import ExitCode
 from hexapod.bridges import BridgeError, Endpoint, is_loopback, parse_endpoint
 from hexapod.emulators.pca9685 import FakeBus
 from hexapod.gait import Command
@@ -55,9 +57,13 @@ def _bus(config):
     return FakeBus(addresses=[b.address for b in config.boards.values()])
 
 
+def _backend(bus):
+    return Backend.emulated(bus, virtual_time=False)  # the wall clock: the bridges' threads see real time pass
+
+
 def test_a_remote_operator_drives_through_the_hub_and_the_bridge_is_closed(config, capsys):
     probe, watcher = ProbeBridge(), ProbeBridge("watcher", teleop=False)
-    code = run(config, RunOptions(input="none", duration=4.0, status_line=False), bus=_bus(config),
+    code = run(config, RunOptions(input="none", duration=4.0, status_line=False), backend=_backend(_bus(config)),
                bridges=[probe, watcher])
     assert code == 0
     assert probe.closed == watcher.closed == 1
@@ -79,7 +85,7 @@ def test_the_local_input_keeps_precedence_over_a_remote(config, tmp_path):
     script.write_text('[[commands]]\nat = 0.0\naction = "stand"\n\n[[commands]]\nat = 2.5\nspeed = -60.0\n',
                       encoding="utf-8")
     probe = ProbeBridge()
-    assert run(config, RunOptions(input=f"script:{script}", duration=5.0, status_line=False), bus=_bus(config),
+    assert run(config, RunOptions(input=f"script:{script}", duration=5.0, status_line=False), backend=_backend(_bus(config)),
                bridges=[probe]) == 0
     drivers = [s.extra["driver"] for s in probe.samples if s.report.state == "walking"]
     assert "probe" in drivers and drivers[-1] == "local"  # the script's command takes over from the remote
@@ -89,7 +95,7 @@ def test_the_local_input_keeps_precedence_over_a_remote(config, tmp_path):
 def test_a_bridge_that_cannot_start_exits_2_before_any_byte_and_is_closed(config, capsys):
     bus = _bus(config)
     first, broken = ProbeBridge("first"), ProbeBridge("broken", fail=True)
-    assert run(config, RunOptions(input="none", duration=1.0), bus=bus, bridges=[first, broken]) == EXIT_CONFIG
+    assert run(config, RunOptions(input="none", duration=1.0), backend=_backend(bus), bridges=[first, broken]) == ExitCode.CONFIG
     assert "probe: port 1 is in use" in capsys.readouterr().err
     assert first.closed == broken.closed == 1
     assert bus.message_count == 0, "nothing may reach the boards before the bridges run"
@@ -99,8 +105,8 @@ def test_bridges_are_closed_after_a_fatal_hardware_error(config, capsys):
     bus = _bus(config)
     probe = ProbeBridge()
     threading.Timer(1.5, lambda: setattr(bus, "nack_probability", 1.0)).start()  # the bus dies for good
-    code = run(config, RunOptions(input="none", duration=10.0, status_line=False), bus=bus, bridges=[probe])
-    assert code == EXIT_HARDWARE and probe.closed == 1
+    code = run(config, RunOptions(input="none", duration=10.0, status_line=False), backend=_backend(bus), bridges=[probe])
+    assert code == ExitCode.HARDWARE and probe.closed == 1
     assert probe.samples
 
 

@@ -283,12 +283,12 @@ def test_hexapod_run_sim_follows_a_script_on_the_simulated_clock(tmp_path):
 
 def test_demo_writes_the_summary_and_the_pictures(tmp_path, capsys):
     import json
-    from types import SimpleNamespace
 
     from hexapod.app.demo import TOUR, demo
+    from hexapod.config import find_config, load_config
 
     assert [name.split()[0] for name, _, _ in TOUR] == ["straight", "arc", "arc", "spin", "stop"]
-    assert demo(SimpleNamespace(config=None, out=str(tmp_path), video=False)) == 0
+    assert demo(load_config(find_config(None)), str(tmp_path), video=False) == 0
     out = capsys.readouterr().out
     for name, _, _ in TOUR:
         assert f"{name}: " in out

@@ -1,7 +1,7 @@
 """The robot: the state machine that ties gait, kinematics and servos together.
 
-`Robot(config, bus)` owns the servo boards on `bus` (an smbus2.SMBus-like
-object). `robot.step(command)` advances exactly one Δt and never sleeps; the
+`Robot(config, bus)` owns the servo boards on `bus` (an `SMBusLike`: smbus2.SMBus,
+FakeBus, SimBus). `robot.step(command)` advances exactly one Δt and never sleeps; the
 caller owns the clock (the real-time loop in loop.py, the simulation, tests).
 The robot keeps its own time, ticks × Δt (`Robot.time`): everything timed
 inside the controller (the boards' health checks) counts it, so a robot
@@ -29,6 +29,7 @@ from hexapod.drivers.servo import ServoArray
 from hexapod.gait import Command, GaitPlanner, JointIntegrator, Limited, Odometry, Twist, unwrap_coxa
 from hexapod.kinematics import SingularPoseError, UnreachableError, leg_forward, leg_to_body
 from hexapod.model.poses import POSE_NAMES, named_pose
+from hexapod.pca9685 import SMBusLike
 
 __all__ = ["POSE_NAMES", "Request", "Robot", "RobotState", "TickReport", "pose_joint_angles"]
 
@@ -108,11 +109,11 @@ class _Motion:
 class Robot:
     """The hexapod: six legs, two PCA9685 boards, the tripod gait.
 
-    Parameters: `config` a validated RobotConfig; `bus` an smbus2.SMBus-like
-    object shared by all boards; `servos` lets a caller pass a ready ServoArray.
+    Parameters: `config` a validated RobotConfig; `bus` the `SMBusLike` shared
+    by all boards; `servos` lets a caller pass a ready ServoArray.
     """
 
-    def __init__(self, config: RobotConfig, bus, *, servos: ServoArray | None = None,
+    def __init__(self, config: RobotConfig, bus: SMBusLike, *, servos: ServoArray | None = None,
                  integration: str | None = None, responsiveness: str | None = None) -> None:
         self.config = config
         self.dt = config.timing.dt

@@ -45,7 +45,7 @@ def cmd_plan(args) -> int:
     if args.drift:
         print()
         print(format_drift_table(config, limited.command))
-    return 0
+    return ExitCode.OK
 
 
 def format_drift_table(config: RobotConfig, command: Command) -> str:
@@ -70,7 +70,7 @@ def cmd_plot(args) -> int:
 
     for path in write_thesis_figures(config, Path(args.out)):
         print(f"wrote {path}")
-    return 0
+    return ExitCode.OK
 
 
 def cmd_run(args) -> int:
@@ -93,7 +93,7 @@ def cmd_check(args) -> int:
 def cmd_demo(args) -> int:
     from hexapod.app.demo import demo
 
-    return demo(args)
+    return demo(_load(args), args.out)
 
 
 def cmd_pose(args) -> int:

@@ -25,8 +25,9 @@ from typing import Any
 
 import numpy as np
 
+from hexapod.app.exitcode import ExitCode
 from hexapod.app.tables import format_velocity_table
-from hexapod.config import LEG_NAMES, RobotConfig, find_config, load_config
+from hexapod.config import LEG_NAMES, RobotConfig
 from hexapod.gait import Command
 
 __all__ = ["TOUR", "demo", "pick_gl_backend", "plot_body", "plot_feet", "plot_joints", "plot_path", "run_tour",
@@ -391,11 +392,10 @@ def _jsonable(value: Any) -> Any:
     return value
 
 
-def demo(args) -> int:
-    config = load_config(find_config(args.config))
-    out = Path(args.out)
+def demo(config: RobotConfig, out: str | os.PathLike, *, video: bool = True) -> ExitCode:
+    """`hexapod demo`: the simulated tour, its summary and pictures (and a GIF with `video`) written to `out`."""
+    out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    video = getattr(args, "video", True)
     backend, gl_note = pick_gl_backend() if video else (None, "video not requested")
     logging.getLogger("OpenGL").setLevel(logging.WARNING)  # PyOpenGL's import-time INFO line
 
@@ -408,7 +408,7 @@ def demo(args) -> int:
         sim, _robot, windows, wall = run_tour(config)
     except ImportError as exc:
         print(f"hexapod demo: {exc}", file=sys.stderr)
-        return 1
+        return ExitCode.HARDWARE
     segments = []
     for name, a, b in windows:
         s = sim.summary(a, b)
@@ -452,4 +452,4 @@ def demo(args) -> int:
     paths.extend(write_thesis_figures(config, out))
     for path in paths:
         print(f"wrote {path}")
-    return 0
+    return ExitCode.OK

@@ -31,16 +31,17 @@ from numpy.typing import ArrayLike, NDArray
 from hexapod.config import TimingConfig
 from hexapod.kinematics import (
     LegGeometry,
-    _forward_rows,
-    _inverse_rows,
-    _jacobian_solve_rows,
     body_to_leg,
     in_workspace,
     leg_forward,
+    leg_forward_rows,
     leg_inverse,
+    leg_inverse_rows,
     leg_jacobian_inverse,
+    leg_jacobian_solve_rows,
     leg_to_body,
 )
+from hexapod.model.numeric import smoothstep, wrap_angle
 
 __all__ = [
     "GROUP_A",
@@ -223,11 +224,6 @@ def _arc_coefficients(forward: float, yaw: float, t: float) -> tuple[float, floa
     else:
         sinc, cosc = math.sin(theta) / theta, (1.0 - math.cos(theta)) / theta
     return math.cos(theta), math.sin(theta), -(forward * t * cosc), forward * t * sinc
-
-
-def _smoothstep(x: float) -> float:
-    x = min(max(x, 0.0), 1.0)
-    return x * x * (3.0 - 2.0 * x)
 
 
 @dataclass(frozen=True)
@@ -516,7 +512,7 @@ class GaitPlanner:
 
         t_s = (in_phase + 1) * self.dt
         half = self.half_period
-        blend = _smoothstep(t_s / half)
+        blend = smoothstep(t_s / half)
         height = self.step_height * math.sin(math.pi * min(max(t_s, 0.0), half) / half) if 0.0 <= t_s <= half else 0.0
         # The nominal swing point advances along the field of the twist executed this tick (not the whole
         # arc re-planned with today's twist, which would add t_s·dv/dt to the foot speed while the twist
@@ -560,7 +556,7 @@ class GaitPlanner:
 def unwrap_coxa(q: NDArray, reference: NDArray) -> NDArray:
     """Joint angles (rad, (..., 3)) with each q1 moved by whole turns to within π of the reference's q1."""
     q = q.copy()
-    q[..., 0] = reference[..., 0] + (q[..., 0] - reference[..., 0] + np.pi) % (2 * np.pi) - np.pi
+    q[..., 0] = wrap_angle(q[..., 0], reference[..., 0])
     return q
 
 
@@ -592,15 +588,17 @@ class JointIntegrator:
         self._origin_rows = [(*o, 0.0)[:3] for o in self.origins.tolist()]
 
     def inverse(self, feet_body: ArrayLike) -> NDArray:
-        """Joint angles for body-frame feet (mm), q1 kept continuous with the current angles."""
+        """Joint angles for body-frame feet (mm), q1 kept continuous with the current angles.
+
+        UnreachableError names the leg whose foot is out of reach.
+        """
         feet = np.asarray(feet_body, dtype=float)
         if feet.shape == self.q.shape == (len(self.origins), 3):  # the tick's case, in plain floats
-            rows = _inverse_rows([(x - o[0], y - o[1], z) for (x, y, z), o in zip(feet.tolist(), self._origin_rows, strict=True)],
-                                 self.geometry)
-            if rows is not None:  # else leg_inverse below names the unreachable foot
-                two_pi, pi = 2 * math.pi, math.pi
-                return np.array([(r + (q1 - r + pi) % two_pi - pi, q2, q3)
-                                 for (q1, q2, q3), r in zip(rows, self.q[:, 0].tolist(), strict=True)])
+            rows = leg_inverse_rows([(x - o[0], y - o[1], z) for (x, y, z), o in zip(feet.tolist(), self._origin_rows,
+                                                                                     strict=True)],
+                                    self.geometry, names=self.leg_names)
+            return np.array([(wrap_angle(q1, r), q2, q3) for (q1, q2, q3), r in zip(rows, self.q[:, 0].tolist(),
+                                                                                    strict=True)])
         q = leg_inverse(body_to_leg(feet, self.origins), self.geometry, names=self.leg_names)
         return unwrap_coxa(q, self.q)
 
@@ -618,20 +616,26 @@ class JointIntegrator:
 
     def _feet_rows(self, q_rows: list) -> list[tuple[float, float, float]]:
         return [(x + o[0], y + o[1], z + o[2]) for (x, y, z), o in zip(
-            _forward_rows(q_rows, self.geometry), self._origin_rows, strict=True)]
+            leg_forward_rows(q_rows, self.geometry), self._origin_rows, strict=True)]
 
     def step(self, step: GaitStep) -> NDArray:
-        """Joint angles after one planner tick."""
+        """Joint angles after one planner tick.
+
+        UnreachableError / SingularPoseError name the leg whose foot or joints the tick could not handle.
+        """
         if self.mode == "exact":
             self.q = self.inverse(step.positions)
             return self.q
         if self.q.shape == step.positions.shape == (len(self.origins), 3):
-            q = self._jacobian_step(step)
-            if q is not None:
-                self.q = q
-                if step.period_end and self.reset_each_period:
-                    self.q = self.inverse(step.positions)
-                return self.q
+            self.q = self._jacobian_step_floats(step)
+        else:
+            self.q = self._jacobian_step_arrays(step)
+        if step.period_end and self.reset_each_period:
+            self.q = self.inverse(step.positions)
+        return self.q
+
+    def _jacobian_step_arrays(self, step: GaitStep) -> NDArray:
+        """The thesis' Jacobian increment, q + J⁻¹(q)·Δs, for any number of legs (numpy)."""
         delta = step.positions - step.previous
         if step.twist != (0.0, 0.0):
             # The rectangle method of the thesis: the field part of Δs is v_i·Δt with v_i evaluated at the
@@ -641,16 +645,15 @@ class JointIntegrator:
             twist = np.array(step.twist)
             chord = np.where(sign > 0, arc_displacement(step.previous, twist, self.dt),
                              arc_displacement(step.previous, -twist, self.dt)) - step.previous
-            delta = delta - chord + sign * foot_velocities(self.feet, step.twist) * self.dt
-        if np.any(delta):
-            jinv = leg_jacobian_inverse(self.q, self.geometry)
-            self.q = self.q + np.einsum("nij,nj->ni", jinv, delta)
-        if step.period_end and self.reset_each_period:
-            self.q = self.inverse(step.positions)
-        return self.q
+            feet = leg_to_body(leg_forward(self.q, self.geometry), self.origins)
+            delta = delta - chord + sign * foot_velocities(feet, step.twist) * self.dt
+        if not np.any(delta):
+            return self.q
+        jinv = leg_jacobian_inverse(self.q, self.geometry, names=self.leg_names)
+        return self.q + np.einsum("nij,nj->ni", jinv, delta)
 
-    def _jacobian_step(self, step: GaitStep) -> NDArray | None:
-        """The jacobian step above for six legs in plain floats; None near a singularity (the numpy path raises)."""
+    def _jacobian_step_floats(self, step: GaitStep) -> NDArray:
+        """`_jacobian_step_arrays` for the six legs of a tick, in plain floats."""
         q_rows = self.q.tolist()
         positions, previous = step.positions.tolist(), step.previous.tolist()
         forward, yaw = float(step.twist[0]), float(step.twist[1])
@@ -669,9 +672,7 @@ class JointIntegrator:
                               (z - pz) - (pz - pz) + sign * 0.0 * dt))
         if not any(v != 0.0 for row in delta for v in row):  # NaN counts as a change, as np.any does
             return self.q
-        dq = _jacobian_solve_rows(q_rows, delta, self.geometry)
-        if dq is None:
-            return None
+        dq = leg_jacobian_solve_rows(q_rows, delta, self.geometry, names=self.leg_names)
         return np.array([(q1 + d1, q2 + d2, q3 + d3) for (q1, q2, q3), (d1, d2, d3) in zip(q_rows, dq, strict=True)])
 
 

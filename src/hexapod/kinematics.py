@@ -13,6 +13,7 @@ points the leg along +x), q2 femur pitch (positive lowers the foot), q3 tibia
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -27,9 +28,12 @@ __all__ = [
     "body_to_leg",
     "in_workspace",
     "leg_forward",
+    "leg_forward_rows",
     "leg_inverse",
+    "leg_inverse_rows",
     "leg_jacobian",
     "leg_jacobian_inverse",
+    "leg_jacobian_solve_rows",
     "leg_to_body",
     "mount_transform",
     "planar_pose",
@@ -89,7 +93,7 @@ def leg_forward(q: ArrayLike, geometry: LegGeometry) -> NDArray:
     )
 
 
-def leg_inverse(s: ArrayLike, geometry: LegGeometry, *, names: list[str] | None = None) -> NDArray:
+def leg_inverse(s: ArrayLike, geometry: LegGeometry, *, names: Sequence[str] | None = None) -> NDArray:
     """Joint angles (rad) that put the foot at s (mm, leg frame N_i), knee-down branch.
 
     q1 comes from atan2 and so lies in (−π, π]; callers that need continuity
@@ -107,32 +111,49 @@ def leg_inverse(s: ArrayLike, geometry: LegGeometry, *, names: list[str] | None 
     finite = np.all(np.isfinite(s), axis=-1)
     bad = ~finite | (np.abs(cos_q3) > 1.0) | (horizontal <= 0.0)
     if np.any(bad):
-        _raise_unreachable(s, bad, big_l, cos_q3, geometry, names)
+        index = _first(bad)
+        raise _unreachable(_label(index, names, "target"), *(float(v) for v in s[index]), geometry)
     q3 = np.arccos(cos_q3)
     q2 = np.arctan2(-sz, big_l) - np.arctan2(l3 * np.sin(q3), l2 + l3 * np.cos(q3))
     q1 = np.arctan2(sy, sx)
     return np.stack((q1, q2, q3), axis=-1)
 
 
-def _raise_unreachable(s, bad, big_l, cos_q3, geometry, names) -> None:
-    index = tuple(int(i) for i in np.argwhere(np.atleast_1d(bad))[0]) if np.ndim(bad) else ()
-    target = s[index] if index else s
-    label = names[index[0]] if names is not None and index else (f"target {list(index)}" if index else "target")
-    c = float(cos_q3[index]) if index else float(cos_q3)
-    where = f"{label} at ({target[0]:.1f}, {target[1]:.1f}, {target[2]:.1f}) mm"
-    if not np.all(np.isfinite(target)):
+def _first(bad: NDArray) -> tuple[int, ...]:
+    """Index of the first True in `bad` (() for a scalar)."""
+    return tuple(int(i) for i in np.argwhere(np.atleast_1d(bad))[0]) if np.ndim(bad) else ()
+
+
+def _label(index: tuple[int, ...], names: Sequence[str] | None, what: str) -> str:
+    """The leg's name when known, else the array index: how every error names the leg at fault."""
+    if names is not None and index:
+        return names[index[0]]
+    return f"{what} {list(index)}" if index else what
+
+
+def _unreachable(label: str, x: float, y: float, z: float, geometry: LegGeometry) -> UnreachableError:
+    """The error for a foot target (mm, leg frame) that `label`'s leg cannot reach, saying why."""
+    where = f"{label} at ({x:.1f}, {y:.1f}, {z:.1f}) mm"
+    horizontal = math.hypot(x, y)
+    if not all(math.isfinite(v) for v in (x, y, z)):
         why = "the position is not finite"
-    elif np.hypot(target[0], target[1]) <= 0.0:
+    elif horizontal <= 0.0:
         why = "the foot is on the coxa axis"
     else:
-        distance = float(np.hypot(big_l[index] if index else big_l, target[2]))
-        if c > 1.0:
+        distance = math.hypot(horizontal - geometry.coxa, z)
+        if distance > geometry.reach:
             why = (f"it lies {distance:.1f} mm from the femur joint, beyond the reach "
                    f"femur + tibia = {geometry.reach:.1f} mm")
         else:
             why = (f"it lies {distance:.1f} mm from the femur joint, closer than "
                    f"|femur − tibia| = {abs(geometry.femur - geometry.tibia):.1f} mm")
-    raise UnreachableError(f"{where} is unreachable: {why}")
+    return UnreachableError(f"{where} is unreachable: {why}")
+
+
+def _singular(label: str, q: Sequence[float], s3: float, r: float, tolerance: float) -> SingularPoseError:
+    """The error for joint angles (rad) of `label`'s leg too near a singularity of the Jacobian."""
+    return SingularPoseError(f"joint angles {[round(float(v), 4) for v in q]} rad of {label} are within {tolerance} "
+                             f"of a singularity (sin q3 = {s3:.2e}, r = {r:.2e} mm)")
 
 
 def leg_jacobian(q: ArrayLike, geometry: LegGeometry) -> NDArray:
@@ -154,11 +175,13 @@ def leg_jacobian(q: ArrayLike, geometry: LegGeometry) -> NDArray:
 
 
 def leg_jacobian_inverse(
-    q: ArrayLike, geometry: LegGeometry, *, tolerance: float = SINGULARITY_TOLERANCE
+    q: ArrayLike, geometry: LegGeometry, *, tolerance: float = SINGULARITY_TOLERANCE,
+    names: Sequence[str] | None = None,
 ) -> NDArray:
     """Closed-form J⁻¹(q) of SPEC §5 (rad/mm), shape (..., 3, 3).
 
-    Raises SingularPoseError where |sin q3| < tolerance or r < tolerance mm.
+    Raises SingularPoseError where |sin q3| < tolerance or r < tolerance mm,
+    naming the leg (by `names[i]` when given).
     """
     q1, q2, q3 = _split(q)
     l1, l2, l3 = geometry.coxa, geometry.femur, geometry.tibia
@@ -169,13 +192,9 @@ def leg_jacobian_inverse(
     r = l1 + l2 * c2 + l3 * c23
     singular = (np.abs(s3) < tolerance) | (np.abs(r) < tolerance)
     if np.any(singular):
-        index = tuple(np.argwhere(np.atleast_1d(singular))[0]) if np.ndim(singular) else ()
-        qs = np.asarray(q, dtype=float)[index] if index else np.asarray(q, dtype=float)
-        raise SingularPoseError(
-            f"joint angles {np.round(qs, 4).tolist()} rad{' of leg ' + str(list(index)) if index else ''} "
-            f"are within {tolerance} of a singularity (sin q3 = {float(np.atleast_1d(s3)[index[0] if index else 0]):.2e}, "
-            f"r = {float(np.atleast_1d(r)[index[0] if index else 0]):.2e} mm)"
-        )
+        index = _first(singular)
+        raise _singular(_label(index, names, "leg"), np.asarray(q, dtype=float)[index].tolist(),
+                        float(s3[index]), float(r[index]), tolerance)
     b = l2 * c2 + l3 * c23
     a = l2 * s2 + l3 * s23
     d2 = l2 * s3
@@ -266,13 +285,13 @@ def in_workspace(s: ArrayLike, geometry: LegGeometry, margin: float = 0.0) -> ND
 
 
 # -- plain-float kernels for the control tick ------------------------------------------------------------
-# The same formulas as leg_forward, leg_inverse and leg_jacobian_inverse, one leg at a time in Python floats.
-# On the six legs of one tick numpy's per-call overhead dominates: Δq = J⁻¹(q)·Δs for (6, 3) costs 37 µs
-# through leg_jacobian_inverse + einsum, 21 µs as lean vectorised numpy, 5.6 µs in floats (benchmarks/).
-# Rows are sequences of (q1, q2, q3) or (x, y, z); results are lists of tuples.
+# The same formulas as leg_forward, leg_inverse and leg_jacobian_inverse, one leg at a time in Python floats:
+# on the six legs of one tick numpy's per-call overhead dominates (figures in docs/performance.md). Rows are
+# sequences of (q1, q2, q3) or (x, y, z); results are lists of tuples. tests/test_twins.py holds each one to
+# its numpy twin.
 
 
-def _forward_rows(q_rows, geometry: LegGeometry) -> list[tuple[float, float, float]]:
+def leg_forward_rows(q_rows, geometry: LegGeometry) -> list[tuple[float, float, float]]:
     """Feet (mm, leg frames) for rows of joint angles (rad): `leg_forward` in floats."""
     l1, l2, l3 = geometry.coxa, geometry.femur, geometry.tibia
     cos, sin = math.cos, math.sin
@@ -284,11 +303,12 @@ def _forward_rows(q_rows, geometry: LegGeometry) -> list[tuple[float, float, flo
     return out
 
 
-def _inverse_rows(s_rows, geometry: LegGeometry) -> list[tuple[float, float, float]] | None:
+def leg_inverse_rows(s_rows, geometry: LegGeometry, *,
+                     names: Sequence[str] | None = None) -> list[tuple[float, float, float]]:
     """Joint angles (rad) for rows of leg-frame feet (mm): `leg_inverse` in floats.
 
-    None when any target is unreachable or not finite: the caller then calls
-    `leg_inverse` for its error message.
+    Raises UnreachableError naming the first unreachable or non-finite target's
+    leg (`names[i]`, else its row), as `leg_inverse` does.
     """
     l1, l2, l3 = geometry.coxa, geometry.femur, geometry.tibia
     k = l2 * l2 + l3 * l3
@@ -300,18 +320,18 @@ def _inverse_rows(s_rows, geometry: LegGeometry) -> list[tuple[float, float, flo
         big_l = horizontal - l1
         cos_q3 = (sz * sz + big_l * big_l - k) / d
         if not (abs(cos_q3) <= 1.0 and horizontal > 0.0):  # also catches NaN and inf
-            return None
+            raise _unreachable(_label((len(out),), names, "target"), sx, sy, sz, geometry)
         q3 = math.acos(cos_q3)
         out.append((atan2(sy, sx), atan2(-sz, big_l) - atan2(l3 * sin(q3), l2 + l3 * cos(q3)), q3))
     return out
 
 
-def _jacobian_solve_rows(q_rows, ds_rows, geometry: LegGeometry,
-                         tolerance: float = SINGULARITY_TOLERANCE) -> list[tuple[float, float, float]] | None:
+def leg_jacobian_solve_rows(q_rows, ds_rows, geometry: LegGeometry, *, tolerance: float = SINGULARITY_TOLERANCE,
+                            names: Sequence[str] | None = None) -> list[tuple[float, float, float]]:
     """Δq = J⁻¹(q)·Δs (rad) for rows of joint angles (rad) and foot increments (mm), in floats.
 
-    None when any leg is within `tolerance` of a singularity (as `leg_jacobian_inverse` defines it):
-    the caller then calls `leg_jacobian_inverse` for its error message.
+    Raises SingularPoseError naming the leg within `tolerance` of a singularity
+    (as `leg_jacobian_inverse` defines it).
     """
     l1, l2, l3 = geometry.coxa, geometry.femur, geometry.tibia
     cos, sin = math.cos, math.sin
@@ -322,7 +342,7 @@ def _jacobian_solve_rows(q_rows, ds_rows, geometry: LegGeometry,
         c23, s23, s3 = cos(q23), sin(q23), sin(q3)
         r = l1 + l2 * c2 + l3 * c23
         if not (abs(s3) >= tolerance and abs(r) >= tolerance):
-            return None
+            raise _singular(_label((len(out),), names, "leg"), (q1, q2, q3), s3, r, tolerance)
         b = l2 * c2 + l3 * c23
         a = l2 * s2 + l3 * s23
         d2 = l2 * s3

@@ -28,6 +28,7 @@ from hexapod.control.state import Action, Request, RobotState
 from hexapod.drivers.servo import ServoArray
 from hexapod.gait import Command, GaitPlanner, JointIntegrator, Limited, Twist, unwrap_coxa
 from hexapod.kinematics import SingularPoseError, UnreachableError, leg_forward, leg_to_body
+from hexapod.model.numeric import smoothstep
 from hexapod.model.poses import POSE_NAMES, named_pose
 
 __all__ = ["POSE_NAMES", "Request", "Robot", "RobotState", "TickReport", "pose_joint_angles"]
@@ -87,8 +88,7 @@ class _Motion:
 
     def next(self) -> NDArray:
         self.k = min(self.k + 1, self.ticks)
-        x = self.k / self.ticks
-        u = x * x * (3.0 - 2.0 * x)
+        u = smoothstep(self.k / self.ticks)
         if self.feet is not None and self.k < self.ticks:
             a, b = self.feet
             q = self.robot.integrator.inverse(a + u * (b - a))

@@ -36,6 +36,7 @@ from hexapod.app.exitcode import ExitCode
 from hexapod.config import JOINT_NAMES, RobotConfig
 from hexapod.control.loop import run_loop
 from hexapod.emulators import FakeBus
+from hexapod.model.numeric import smoothstep, wrap_angle
 from hexapod.model.servo_mapping import (
     counts_to_pulse_us,
     pulse_us_to_counts,
@@ -174,10 +175,6 @@ class PoseResult:
     released: bool
 
 
-def _wrapped(q: NDArray) -> NDArray:
-    return (q + math.pi) % (2 * math.pi) - math.pi
-
-
 def run_pose(config: RobotConfig, backend: Backend, name: str, *, release: bool = False,
              out: IO[str] = sys.stdout) -> PoseResult:
     """Move to a named pose at [safety] joint_speed, then hold (default) or release the servos.
@@ -215,9 +212,9 @@ def run_pose(config: RobotConfig, backend: Backend, name: str, *, release: bool 
         robot.step()
         ticks += 1
         q = robot.joint_angles
-        peak = max(peak, float(np.max(np.abs(_wrapped(q - last)))) / dt)
+        peak = max(peak, float(np.max(np.abs(wrap_angle(q - last)))) / dt)
         last = q
-        if np.max(np.abs(_wrapped(q - target))) < 1e-9:
+        if np.max(np.abs(wrap_angle(q - target))) < 1e-9:
             return False
         if ticks >= limit_ticks:
             raise RuntimeError(f"pose '{name}' not reached after {ticks} ticks (state {robot.state})")
@@ -321,8 +318,7 @@ def run_servo(config: RobotConfig, backend: Backend, leg: int, joint: int, degre
         ticks = max(1, math.ceil(1.5 * abs(degrees - alpha0) / speed / config.timing.dt))
 
         def tick(k: int) -> bool:
-            x = (k + 1) / ticks
-            u = x * x * (3.0 - 2.0 * x)
+            u = smoothstep((k + 1) / ticks)
             msg = board.stage({channel: counts_for(alpha0 + u * (degrees - alpha0))})
             if msg is not None:
                 board.transfer([msg])

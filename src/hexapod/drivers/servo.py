@@ -18,6 +18,7 @@ from numpy.typing import ArrayLike, NDArray
 from smbus2 import i2c_msg
 
 from hexapod.config import JOINT_NAMES, RobotConfig
+from hexapod.model.numeric import wrap_angle
 from hexapod.model.servo_mapping import (
     COUNTS_PER_PERIOD,
     counts_to_pulse_us,
@@ -166,7 +167,7 @@ class ServoArray:
     def servo_degrees_for(self, q: ArrayLike) -> NDArray:
         """(6, 3) servo angles α (deg, not clamped) for joint angles q (rad): joint_to_servo_degrees, all legs."""
         q_deg = np.degrees(self._check(q, "joint angle"))
-        wrapped = self._centre + (q_deg - self._centre + 180.0) % 360.0 - 180.0
+        wrapped = wrap_angle(q_deg, self._centre, 360.0)
         return self._offset + self._direction * wrapped
 
     def counts_for_degrees(self, alpha: ArrayLike) -> NDArray[np.int64]:
@@ -259,8 +260,8 @@ class ServoArray:
     def _write_floats(self, q: ArrayLike) -> NDArray[np.int64] | None:
         """write() for the control tick: the mapping of the 18 servos in plain floats (numpy's per-call
         overhead dominates on (6, 3) arrays). Same formulas as servo_degrees_for, _limit and
-        pulse_us_to_counts; None for anything but a plain in-range write of finite angles (the numpy
-        path then raises or does the clamp bookkeeping exactly as before), before any state changed."""
+        pulse_us_to_counts (tests/test_twins.py compares them); None, before any state changed, for
+        anything but a plain in-range write (the numpy path then does the clamp bookkeeping)."""
         if not self._begun or self._clamped.any():  # servos leaving their clamp: _limit logs it
             return None
         array = np.asarray(q, dtype=float)
@@ -275,8 +276,8 @@ class ServoArray:
             alpha_row, count_row = [], []
             for value, (centre, offset, direction, lo, hi, frequency) in zip(q_row, servos, strict=True):
                 if not isfinite(value):
-                    return None
-                alpha = offset + direction * (centre + (degrees(value) - centre + 180.0) % 360.0 - 180.0)
+                    self._check(array, "joint angle")  # raises ValueError naming the leg and joint
+                alpha = offset + direction * wrap_angle(degrees(value), centre, 360.0)
                 if not lo <= alpha <= hi:
                     return None  # clamped: _limit counts and logs it
                 counts = round((p0 + alpha * per_degree) * frequency * k)

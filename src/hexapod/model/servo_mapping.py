@@ -17,6 +17,8 @@ from typing import Protocol
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from hexapod.model.numeric import wrap_angle
+
 __all__ = [
     "COUNTS_PER_PERIOD",
     "JointCalibration",
@@ -89,7 +91,7 @@ def wrap_joint_degrees(q_deg: ArrayLike, joints: Joints) -> NDArray:
     offset, direction, lo, hi = _calibration(joints)
     centre = direction * ((lo + hi) / 2 - offset)
     q_deg = np.asarray(q_deg, dtype=float)
-    return centre + (q_deg - centre + 180.0) % 360.0 - 180.0
+    return wrap_angle(q_deg, centre, 360.0)
 
 
 def joint_to_servo_degrees(q: ArrayLike, joints: Joints) -> NDArray:

@@ -33,6 +33,7 @@ from numpy.typing import NDArray
 from hexapod.config import JOINT_NAMES, RobotConfig
 from hexapod.control.state import RobotState
 from hexapod.emulators import FakeBus
+from hexapod.model.numeric import wrap_angle
 from hexapod.model.servo_mapping import joint_to_servo_degrees, servo_degrees_to_joint
 from hexapod.robot import pose_joint_angles
 
@@ -499,7 +500,7 @@ class Simulation:
         roll, pitch, heading = _rpy(d.qpos[3:7])
         if rows.rpy:
             previous = rows.rpy[-1][2]
-            heading = previous + (heading - previous + math.pi) % (2 * math.pi) - math.pi
+            heading = wrap_angle(heading, previous)
         rows.rpy.append((roll, pitch, heading))
         rows.feet.append(d.site_xpos[self._foot_sites] / MM)
         rows.contact.append(self._contact.copy())

@@ -1,0 +1,246 @@
+"""Each plain-float kernel of the control tick against its numpy twin (docs/model.md states the formulas).
+
+The tick runs the six legs in Python floats because numpy's per-call overhead
+dominates on (6, 3) arrays; the numpy functions are the reference. Hypothesis
+draws the inputs; the two must agree to rounding, and raise the same error,
+naming the same leg, where the input is out of reach or singular.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import assume, given, settings
+from hypothesis import strategies as st
+
+from hexapod.drivers.servo import ServoArray
+from hexapod.emulators.pca9685 import FakeBus
+from hexapod.gait import (
+    GROUP_A,
+    Command,
+    GaitPlanner,
+    GaitStep,
+    JointIntegrator,
+    Twist,
+    _arc_coefficients,
+    arc_displacement,
+    swing_height,
+    unwrap_coxa,
+)
+from hexapod.kinematics import (
+    LegGeometry,
+    SingularPoseError,
+    UnreachableError,
+    body_to_leg,
+    leg_forward,
+    leg_forward_rows,
+    leg_inverse,
+    leg_inverse_rows,
+    leg_jacobian_inverse,
+    leg_jacobian_solve_rows,
+    leg_to_body,
+)
+from hexapod.model.servo_mapping import servo_degrees_to_joint
+from hexapod.robot import pose_joint_angles
+
+NAMES = ["left_front", "left_middle", "left_rear", "right_front", "right_middle", "right_rear"]
+
+geometries = st.builds(LegGeometry, st.floats(10.0, 80.0), st.floats(40.0, 150.0), st.floats(60.0, 220.0))
+angle = st.floats(-math.pi, math.pi)
+joint_rows = st.lists(st.tuples(angle, st.floats(-1.5, 1.5), st.floats(-3.0, 3.0)), min_size=6, max_size=6)
+knee_down_rows = st.lists(st.tuples(angle, st.floats(-1.2, 0.8), st.floats(0.2, 2.6)), min_size=6, max_size=6)
+twists = st.tuples(st.floats(-150.0, 150.0), st.floats(-1.0, 1.0))
+SLOW = settings(max_examples=150, deadline=None)
+
+
+def _r(q, g: LegGeometry) -> float:
+    return g.coxa + g.femur * math.cos(q[1]) + g.tibia * math.cos(q[1] + q[2])
+
+
+# -- kinematics ------------------------------------------------------------------------------------------
+
+@SLOW
+@given(joint_rows, geometries)
+def test_forward_rows_are_leg_forward(q, geometry):
+    np.testing.assert_allclose(leg_forward_rows(q, geometry), leg_forward(np.array(q), geometry), rtol=0, atol=1e-9)
+
+
+@SLOW
+@given(knee_down_rows, geometries)
+def test_inverse_rows_are_leg_inverse(q, geometry):
+    assume(all(_r(row, geometry) > 1.0 for row in q))
+    feet = leg_forward(np.array(q), geometry)
+    np.testing.assert_allclose(leg_inverse_rows(feet.tolist(), geometry), leg_inverse(feet, geometry),
+                               rtol=0, atol=1e-9)
+
+
+@SLOW
+@given(knee_down_rows, geometries, st.integers(0, 5), st.sampled_from(["far", "axis", "nan", "inf"]))
+def test_inverse_rows_raise_what_leg_inverse_raises_naming_the_leg(q, geometry, leg, how):
+    """One foot pushed out of reach (5× as far), onto the coxa axis, or to a non-finite value."""
+    assume(all(_r(row, geometry) > 1.0 for row in q))
+    feet = leg_forward(np.array(q), geometry)
+    if how == "far":
+        feet[leg] *= 5.0
+    elif how == "axis":
+        feet[leg, :2] = 0.0
+    else:
+        feet[leg, 2 if how == "inf" else 0] = math.inf if how == "inf" else math.nan
+    with pytest.raises(UnreachableError) as numpy_error:
+        leg_inverse(feet, geometry, names=NAMES)
+    with pytest.raises(UnreachableError) as float_error:
+        leg_inverse_rows(feet.tolist(), geometry, names=NAMES)
+    assert str(float_error.value) == str(numpy_error.value)
+    assert str(float_error.value).startswith(NAMES[leg] + " at ")
+
+
+@SLOW
+@given(knee_down_rows, st.lists(st.tuples(*[st.floats(-5.0, 5.0)] * 3), min_size=6, max_size=6), geometries)
+def test_jacobian_solve_rows_are_the_inverse_jacobian_times_the_step(q, ds, geometry):
+    assume(all(_r(row, geometry) > 1.0 for row in q))
+    expected = np.einsum("nij,nj->ni", leg_jacobian_inverse(np.array(q), geometry), np.array(ds))
+    np.testing.assert_allclose(leg_jacobian_solve_rows(q, ds, geometry), expected, rtol=1e-12, atol=1e-12)
+
+
+@SLOW
+@given(knee_down_rows, geometries, st.integers(0, 5), st.booleans())
+def test_jacobian_solve_rows_raise_what_the_inverse_jacobian_raises_naming_the_leg(q, geometry, leg, stretched):
+    """One leg put at a singularity: knee stretched (sin q3 = 0) or foot over the coxa axis (r = 0)."""
+    assume(all(_r(row, geometry) > 1.0 for row in q))
+    q = [list(row) for row in q]
+    if stretched:
+        q[leg][2] = 0.0
+    else:
+        c = -(geometry.coxa + geometry.femur) / geometry.tibia
+        assume(abs(c) <= 1.0)
+        q[leg][1:] = [0.0, math.acos(c)]
+    with pytest.raises(SingularPoseError) as numpy_error:
+        leg_jacobian_inverse(np.array(q), geometry, names=NAMES)
+    with pytest.raises(SingularPoseError) as float_error:
+        leg_jacobian_solve_rows(q, [(1.0, 0.0, 0.0)] * 6, geometry, names=NAMES)
+    assert str(float_error.value) == str(numpy_error.value)
+    assert f"rad of {NAMES[leg]} are within" in str(float_error.value)
+
+
+# -- gait: arcs, the planner, the integrator -------------------------------------------------------------
+
+@SLOW
+@given(twists, st.floats(0.0, 2.0), st.lists(st.tuples(*[st.floats(-300.0, 300.0)] * 3), min_size=1, max_size=6))
+def test_arc_coefficients_are_arc_displacement(twist, t, points):
+    c, s, ex, ey = _arc_coefficients(*twist, t)
+    moved = [(c * x - s * y + ex, s * x + c * y + ey, z) for x, y, z in points]
+    np.testing.assert_allclose(moved, arc_displacement(np.array(points), twist, t), rtol=0, atol=1e-9)
+
+
+def thesis_feet(start, twist: Twist, tick: int, ticks_per_phase: int, dt: float, step_height: float):
+    """(6, 3) planned feet after `tick` ticks of a constant twist: the thesis' closed form, in numpy.
+
+    Group A swings ahead along its arc in phase 0 (lifted by h·sin(π·t_s/(T/2))) and comes back in
+    stance in phase 1; group B does the same half a period later, from one half-period's arc behind.
+    """
+    half = ticks_per_phase * dt
+    if tick % (2 * ticks_per_phase) == 0:  # a period end: every foot is back at its start
+        return np.array(start, dtype=float)
+    first = tick <= ticks_per_phase
+    t_s = (tick if first else tick - ticks_per_phase) * dt
+    back = (-twist[0], -twist[1])
+    ahead_of_start = arc_displacement(start, twist, half)
+    behind_start = arc_displacement(start, back, half)
+    feet = np.empty((6, 3))
+    a = np.isin(np.arange(6), GROUP_A)
+    if first:  # A swings from the start, B is in stance from the start
+        feet[a] = arc_displacement(start[a], twist, t_s)
+        feet[a, 2] += swing_height(t_s, half, step_height)
+        feet[~a] = arc_displacement(start[~a], back, t_s)
+    else:  # A in stance from ahead, B swings from behind
+        feet[a] = arc_displacement(ahead_of_start[a], back, t_s)
+        feet[~a] = arc_displacement(behind_start[~a], twist, t_s)
+        feet[~a, 2] += swing_height(t_s, half, step_height)
+    return feet
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.one_of(
+    st.builds(Command, st.floats(-120.0, 120.0).filter(lambda v: abs(v) > 1.0),
+              st.one_of(st.just(math.inf), st.floats(150.0, 3000.0), st.floats(-3000.0, -150.0))),
+    st.builds(Command.spin, st.floats(-0.6, 0.6).filter(lambda w: abs(w) > 0.01)),
+))
+def test_the_planner_tick_follows_the_thesis_closed_form(config, command):
+    """A constant command latched per period: the float planner's feet are the numpy arcs and lift, tick by tick."""
+    planner = GaitPlanner.from_config(config, responsiveness="period")
+    limited = planner.set_command(command).command
+    twist = limited.twist
+    n = planner.schedule.ticks_per_phase
+    for tick in range(1, 2 * n + 1):
+        step = planner.step()
+        expected = thesis_feet(config.start_positions, twist, tick, n, planner.dt, planner.step_height)
+        np.testing.assert_allclose(step.positions, expected, rtol=0, atol=1e-9, err_msg=f"tick {tick}")
+
+
+@pytest.fixture(scope="module")
+def stand(config):
+    return pose_joint_angles(config, "stand")
+
+
+@SLOW
+@given(st.lists(st.tuples(*[st.floats(-0.3, 0.3)] * 3), min_size=6, max_size=6),
+       st.lists(st.tuples(*[st.floats(-4.0, 4.0)] * 3), min_size=6, max_size=6),
+       st.lists(st.booleans(), min_size=6, max_size=6), twists)
+def test_the_integrators_float_jacobian_step_is_its_numpy_step(config, stand, dq, ds, swing, twist):
+    integrator = JointIntegrator("jacobian", config.geometry, config.origins, config.timing.dt, leg_names=NAMES)
+    integrator.q = stand + np.array(dq)
+    previous = integrator.feet
+    step = GaitStep(previous + np.array(ds), previous, np.array(swing), 3, False, Twist(*twist))
+    np.testing.assert_allclose(integrator._jacobian_step_floats(step), integrator._jacobian_step_arrays(step),
+                               rtol=0, atol=1e-12)
+
+
+@SLOW
+@given(st.lists(st.tuples(*[st.floats(-0.4, 0.4)] * 3), min_size=6, max_size=6),
+       st.lists(st.floats(-7.0, 7.0), min_size=6, max_size=6))
+def test_the_integrators_float_inverse_and_feet_are_the_numpy_kinematics(config, stand, dq, turns):
+    """IK with q1 kept continuous (whatever whole turns the current q1 carries), and FK for the report."""
+    integrator = JointIntegrator("exact", config.geometry, config.origins, config.timing.dt, leg_names=NAMES)
+    q = stand + np.array(dq)
+    feet = leg_to_body(leg_forward(q, config.geometry), config.origins)
+    np.testing.assert_allclose(integrator._feet_rows(q.tolist()), feet, rtol=0, atol=1e-9)
+    integrator.q = q.copy()
+    integrator.q[:, 0] += np.round(turns) * 2 * math.pi
+    expected = unwrap_coxa(leg_inverse(body_to_leg(feet, config.origins), config.geometry), integrator.q)
+    np.testing.assert_allclose(integrator.inverse(feet), expected, rtol=0, atol=1e-9)
+    integrator.q = q
+    np.testing.assert_allclose(integrator.feet, feet, rtol=0, atol=1e-9)
+
+
+# -- the servo mapping -----------------------------------------------------------------------------------
+
+@SLOW
+@given(st.lists(st.floats(0.0, 1.0), min_size=18, max_size=18), st.lists(st.integers(-2, 2), min_size=6, max_size=6))
+def test_the_servo_writes_float_mapping_is_the_numpy_mapping(config, fractions, turns):
+    """q → α → µs → counts for 18 servos anywhere in their [min, max] (q1 given with extra whole turns)."""
+    servos = ServoArray(config, FakeBus())
+    servos.begin()
+    u = np.array(fractions).reshape(6, 3)
+    lo = np.array([[j.min for j in leg.joints] for leg in config.legs])
+    hi = np.array([[j.max for j in leg.joints] for leg in config.legs])
+    alpha = lo + u * (hi - lo)
+    q = np.stack([servo_degrees_to_joint(alpha[leg.index], leg) for leg in config.legs])
+    q[:, 0] += np.array(turns) * 2 * math.pi
+    expected_alpha = servos.servo_degrees_for(q)
+    assume(np.all((expected_alpha >= lo) & (expected_alpha <= hi)))  # the round trip may leave [min, max] by an ulp
+    expected = servos.counts_for_degrees(expected_alpha)
+    counts = servos._write_floats(q)
+    assert counts is not None  # in range: the float path did the write
+    np.testing.assert_array_equal(counts, expected)
+    np.testing.assert_allclose(servos.servo_degrees, expected_alpha, rtol=0, atol=1e-9)
+
+
+def test_the_servo_writes_float_path_names_the_leg_and_joint_of_a_nan(config):
+    servos = ServoArray(config, FakeBus())
+    servos.begin()
+    q = pose_joint_angles(config, "stand")
+    q[4, 1] = math.nan
+    with pytest.raises(ValueError, match=r"joint angle q2 \(femur\) of leg right_middle is nan: nothing was written"):
+        servos._write_floats(q)

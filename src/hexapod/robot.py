@@ -26,7 +26,7 @@ from numpy.typing import NDArray
 from hexapod.config import JOINT_NAMES, RobotConfig
 from hexapod.control.state import Action, Request, RobotState
 from hexapod.drivers.servo import ServoArray
-from hexapod.gait import Command, GaitPlanner, JointIntegrator, Limited, Twist, unwrap_coxa
+from hexapod.gait import Command, GaitPlanner, JointIntegrator, Limited, Odometry, Twist, unwrap_coxa
 from hexapod.kinematics import SingularPoseError, UnreachableError, leg_forward, leg_to_body
 from hexapod.model.numeric import smoothstep
 from hexapod.model.poses import POSE_NAMES, named_pose
@@ -37,7 +37,14 @@ log = logging.getLogger(__name__)
 
 @dataclass(frozen=True)
 class TickReport:
-    """What one `Robot.step` did. Angles rad, positions mm (body frame), counts PCA9685."""
+    """What one `Robot.step` did. Angles rad, positions mm (body frame), counts PCA9685.
+
+    twist: the twist this tick executed (forward mm/s, yaw rate rad/s): `executed`
+    ramped by the acceleration limits; zero outside standing / walking / stopping.
+    odometry: that twist integrated along its arcs since `start()` —
+    (x mm, y mm, heading rad) in the odom frame, REP 103 (x forward, y left of
+    the start pose, heading counter-clockwise), see `hexapod.gait.Odometry`.
+    """
 
     state: RobotState
     command: Command
@@ -47,6 +54,8 @@ class TickReport:
     q: NDArray
     feet: NDArray
     counts: NDArray | None
+    twist: Twist
+    odometry: Odometry
 
 
 def pose_joint_angles(config: RobotConfig, name: str) -> NDArray:
@@ -123,6 +132,8 @@ class Robot:
         self._swing = np.zeros(6, dtype=bool)
         self.faults = 0
         self.ticks = 0
+        self._odometry = Odometry()
+        self._tick_twist = Twist(0.0, 0.0)
         self.integrator.q = pose_joint_angles(config, config.safety.power_on_pose)
 
     # -- read-only state -------------------------------------------------------------------------------
@@ -161,6 +172,11 @@ class Robot:
         return self.planner.twist
 
     @property
+    def odometry(self) -> Odometry:
+        """Dead reckoning of the executed twist since `start()` (odom frame, REP 103; mm, mm, rad)."""
+        return self._odometry
+
+    @property
     def limited(self) -> Limited:
         """The last command as the gait's limits let it through."""
         return self._last
@@ -181,6 +197,7 @@ class Robot:
         """
         q0 = pose_joint_angles(self.config, self.config.safety.power_on_pose) if q0 is None else np.array(q0, dtype=float)
         self.integrator.q = q0
+        self._odometry = Odometry()
         self.servos.begin(q0, now=self.time)  # the pulses are preloaded before the boards wake: no other pose
         self._write(q0)
         self._shutdown = False
@@ -331,6 +348,7 @@ class Robot:
         """
         command = command if command is not None else Command.stop()
         self.ticks += 1
+        self._tick_twist = Twist(0.0, 0.0)
         if self._state is RobotState.OFF:
             return self._report(command, None)
         if self._motion is not None:
@@ -346,6 +364,8 @@ class Robot:
         wanted = Command.stop() if self._pending is not None else command
         self._last = self.planner.set_command(wanted)
         step = self.planner.step()
+        self._tick_twist = step.twist
+        self._odometry = self._odometry.advance(step.twist, self.dt)
         try:
             q = self.integrator.step(step)
             if not np.all(np.isfinite(q)):
@@ -384,7 +404,8 @@ class Robot:
 
     def _report(self, command: Command, counts) -> TickReport:
         return TickReport(self._state, command, self._last.command, self._last.scale, self.planner.phase,
-                          self.integrator.q.copy(), self.foot_positions, counts)
+                          self.integrator.q.copy(), self.foot_positions, counts, self._tick_twist,
+                          self._odometry)
 
     def describe_joint(self, leg: int, joint: int) -> str:
         """"left_front coxa": the leg's name and the joint's."""

@@ -218,6 +218,7 @@ def test_a_shifted_raised_and_tilted_body_still_walks_more_slowly_where_the_work
     assert report.state is RobotState.WALKING
     assert report.pose == pytest.approx(posed.scaled(p.walking_fraction))
     assert 0.5 < report.scale < 0.95 and robot.twist.forward == pytest.approx(120.0 * report.scale)  # slower
+    assert report.twist.forward == robot.twist.forward and report.odometry.x > 300.0  # the odometry sees the walk
     assert any("with the body at x -20 mm, z +20 mm" in why for why in robot.limited.reasons)
     neutral, _ = standing(config)
     for _ in range(250):

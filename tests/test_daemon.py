@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import json
 import os
 import signal
@@ -210,6 +211,7 @@ def test_sigterm_while_posed_levels_the_body_before_sitting_down(tmp_path, confi
     finally:
         proc.kill()
     assert proc.returncode == 0, err
+    assert "stopped on SIGTERM" in out
     rows = _records(record)
     states = [r["state"] for r in rows]
     assert states[-1] == "off"
@@ -220,7 +222,7 @@ def test_sigterm_while_posed_levels_the_body_before_sitting_down(tmp_path, confi
     levelling = rows[posed[-1]:first_sit]
     assert all(r["state"] == "standing" for r in levelling)
     dt, lim = config.timing.dt, config.pose
-    for a, b in zip(levelling, levelling[1:], strict=False):  # back to neutral at the rate limits
+    for a, b in itertools.pairwise(levelling):  # back to neutral at the rate limits
         step = np.subtract(b["pose"], a["pose"])
         assert np.linalg.norm(step[:3]) <= lim.max_linear_rate * dt * 1.001
         assert np.linalg.norm(step[3:]) <= lim.max_angular_rate * dt * 1.001

@@ -1,7 +1,7 @@
 """The robot: the state machine that ties gait, kinematics and servos together.
 
-`Robot(config, bus)` owns the servo boards on `bus` (an smbus2.SMBus-like
-object). `robot.step(command)` advances exactly one Δt and never sleeps; the
+`Robot(config, bus)` owns the servo boards on `bus` (an `SMBusLike`: smbus2.SMBus,
+FakeBus, SimBus). `robot.step(command)` advances exactly one Δt and never sleeps; the
 caller owns the clock (the real-time loop in loop.py, the simulation, tests).
 The robot keeps its own time, ticks × Δt (`Robot.time`): everything timed
 inside the controller (the boards' health checks) counts it, so a robot
@@ -27,10 +27,12 @@ from hexapod.config import JOINT_NAMES, RobotConfig
 from hexapod.control.pose import PoseLimiter
 from hexapod.control.state import Action, Request, RobotState
 from hexapod.drivers.servo import ServoArray
-from hexapod.gait import Command, GaitPlanner, JointIntegrator, Limited, Twist, unwrap_coxa
+from hexapod.gait import Command, GaitPlanner, JointIntegrator, Limited, Odometry, Twist, unwrap_coxa
 from hexapod.kinematics import SingularPoseError, UnreachableError, leg_forward, leg_to_body
 from hexapod.model.body_pose import NEUTRAL_POSE, BodyPose
+from hexapod.model.numeric import smoothstep
 from hexapod.model.poses import POSE_NAMES, named_pose
+from hexapod.pca9685 import SMBusLike
 
 __all__ = ["POSE_NAMES", "Request", "Robot", "RobotState", "TickReport", "pose_joint_angles"]
 
@@ -40,6 +42,11 @@ log = logging.getLogger(__name__)
 class TickReport:
     """What one `Robot.step` did. Angles rad, positions mm (body frame), counts PCA9685.
 
+    twist: the twist this tick executed (forward mm/s, yaw rate rad/s): `executed`
+    ramped by the acceleration limits; zero outside standing / walking / stopping.
+    odometry: that twist integrated along its arcs since `start()` —
+    (x mm, y mm, heading rad) in the odom frame, REP 103 (x forward, y left of
+    the start pose, heading counter-clockwise), see `hexapod.gait.Odometry`.
     pose: the body pose executed (mm, rad), on its way to the command's within
     the [pose] limits; pose_scale: the factor in [0, 1] the workspace shrank
     the (clamped) commanded pose by (1 = not at all).
@@ -53,6 +60,8 @@ class TickReport:
     q: NDArray
     feet: NDArray
     counts: NDArray | None
+    twist: Twist
+    odometry: Odometry
     pose: BodyPose = NEUTRAL_POSE
     pose_scale: float = 1.0
 
@@ -96,8 +105,7 @@ class _Motion:
 
     def next(self) -> NDArray:
         self.k = min(self.k + 1, self.ticks)
-        x = self.k / self.ticks
-        u = x * x * (3.0 - 2.0 * x)
+        u = smoothstep(self.k / self.ticks)
         if self.feet is not None and self.k < self.ticks:
             a, b = self.feet
             q = self.robot.integrator.inverse(a + u * (b - a))
@@ -108,11 +116,11 @@ class _Motion:
 class Robot:
     """The hexapod: six legs, two PCA9685 boards, the tripod gait.
 
-    Parameters: `config` a validated RobotConfig; `bus` an smbus2.SMBus-like
-    object shared by all boards; `servos` lets a caller pass a ready ServoArray.
+    Parameters: `config` a validated RobotConfig; `bus` the `SMBusLike` shared
+    by all boards; `servos` lets a caller pass a ready ServoArray.
     """
 
-    def __init__(self, config: RobotConfig, bus, *, servos: ServoArray | None = None,
+    def __init__(self, config: RobotConfig, bus: SMBusLike, *, servos: ServoArray | None = None,
                  integration: str | None = None, responsiveness: str | None = None) -> None:
         self.config = config
         self.dt = config.timing.dt
@@ -135,6 +143,8 @@ class Robot:
         self._swing = np.zeros(6, dtype=bool)
         self.faults = 0
         self.ticks = 0
+        self._odometry = Odometry()
+        self._tick_twist = Twist(0.0, 0.0)
         self.integrator.q = pose_joint_angles(config, config.safety.power_on_pose)
 
     # -- read-only state -------------------------------------------------------------------------------
@@ -178,6 +188,11 @@ class Robot:
         return self.pose_limiter.pose
 
     @property
+    def odometry(self) -> Odometry:
+        """Dead reckoning of the executed twist since `start()` (odom frame, REP 103; mm, mm, rad)."""
+        return self._odometry
+
+    @property
     def limited(self) -> Limited:
         """The last command as the gait's limits let it through."""
         return self._last
@@ -198,6 +213,7 @@ class Robot:
         """
         q0 = pose_joint_angles(self.config, self.config.safety.power_on_pose) if q0 is None else np.array(q0, dtype=float)
         self.integrator.q = q0
+        self._odometry = Odometry()
         self.servos.begin(q0, now=self.time)  # the pulses are preloaded before the boards wake: no other pose
         self._write(q0)
         self._shutdown = False
@@ -358,6 +374,7 @@ class Robot:
         """
         command = command if command is not None else Command.stop()
         self.ticks += 1
+        self._tick_twist = Twist(0.0, 0.0)
         if self._state is RobotState.OFF:
             return self._report(command, None)
         if self._motion is not None:
@@ -374,8 +391,10 @@ class Robot:
         before, pose = self._limit_pose(wanted)
         self._last = self.planner.set_command(wanted, pose=None if pose.is_neutral else pose)
         step = self.planner.step()
+        self._tick_twist = step.twist
+        self._odometry = self._odometry.advance(step.twist, self.dt)
         posed = not (before.is_neutral and pose.is_neutral)
-        if posed:
+        if posed:  # the planned feet into the posed body frame (its step's twist becomes (0, 0): see in_body)
             pose = self.pose_limiter.secure(step.positions)
             step = step.in_body(before, pose)
         try:
@@ -430,8 +449,8 @@ class Robot:
 
     def _report(self, command: Command, counts) -> TickReport:
         return TickReport(self._state, command, self._last.command, self._last.scale, self.planner.phase,
-                          self.integrator.q.copy(), self.foot_positions, counts, self.pose_limiter.pose,
-                          self.pose_limiter.last.scale)
+                          self.integrator.q.copy(), self.foot_positions, counts, self._tick_twist,
+                          self._odometry, self.pose_limiter.pose, self.pose_limiter.last.scale)
 
     def describe_joint(self, leg: int, joint: int) -> str:
         """"left_front coxa": the leg's name and the joint's."""

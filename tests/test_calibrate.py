@@ -42,7 +42,7 @@ PERIOD_COUNTS = 4096
 
 
 def expected_counts(alpha: float, oscillator_hz: float = 25e6, frequency: float = 50.0) -> int:
-    """SPEC §8 + the PCA9685 datasheet: α → pulse µs → counts at the frequency the chip really runs at."""
+    """α → pulse µs → counts at the frequency the chip really runs at (docs/model.md, "Servo mapping"; the datasheet)."""
     prescale = round(oscillator_hz / (PERIOD_COUNTS * frequency)) - 1
     actual = oscillator_hz / (PERIOD_COUNTS * (prescale + 1))
     pulse = 500.0 + alpha / 270.0 * 2000.0

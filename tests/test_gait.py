@@ -1,4 +1,7 @@
-"""Gait planning of SPEC §6–§7: the thesis' tables, the tripod schedule, integration error and limits."""
+"""Gait planning: the thesis' tables, the tripod schedule, integration error and limits.
+
+docs/model.md, "Commands and the velocity field" to "Joint integration, drift and the reset".
+"""
 
 from __future__ import annotations
 
@@ -22,7 +25,7 @@ from hexapod.gait import (
 
 FEET = np.array([[-220, 200, 0], [-250, -50, 0], [-220, -200, 0], [220, 200, 0], [250, 50, 0], [220, -200, 0]], float)
 
-# Thesis Tables 5.1–5.3 (SPEC §6): v = 80 mm/s, (v_x, v_y, |v|) for legs 1…6.
+# Thesis Tables 5.1–5.3 (docs/model.md, "Commands and the velocity field"): v = 80 mm/s, (v_x, v_y, |v|) for legs 1…6.
 TABLES = {
     100.0: [(-160, -96, 186.59), (40, -120, 126.49), (160, -96, 186.59),
             (-160, 256, 301.89), (-40, 280, 282.84), (160, 256, 301.89)],

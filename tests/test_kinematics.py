@@ -1,4 +1,7 @@
-"""Leg kinematics of SPEC §3–§5: forward, inverse (knee-down), Jacobian and its closed-form inverse."""
+"""Leg kinematics: forward, inverse (knee-down), Jacobian and its closed-form inverse.
+
+docs/model.md, "Leg kinematics" and "The Jacobian".
+"""
 
 from __future__ import annotations
 
@@ -35,7 +38,7 @@ def _r(q) -> float:
 
 
 # Knee-down branch, away from the singularities: sin q3 and r (the foot's distance from the coxa axis)
-# bounded away from 0; r < 0 is outside the inverse's domain (SPEC §4).
+# bounded away from 0; r < 0 is outside the inverse's domain (docs/model.md, "Leg kinematics").
 knee_down = st.tuples(
     st.floats(-math.pi + 0.01, math.pi - 0.01),
     st.floats(-1.2, 0.8),
@@ -44,7 +47,7 @@ knee_down = st.tuples(
 
 
 def test_forward_matches_the_dh_product():
-    """s = A1·A2·A3 applied to the origin, with the DH matrices of SPEC §3."""
+    """s = A1·A2·A3 applied to the origin, with the DH matrices of docs/model.md, "Leg kinematics"."""
     def rot_z(a):
         c, s = math.cos(a), math.sin(a)
         return np.array([[c, -s, 0, 0], [s, c, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1.0]])

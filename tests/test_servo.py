@@ -75,7 +75,7 @@ def wrapped_difference(a, b):
 
 def test_pulse_and_count_helpers():
     pwm = CONFIG.pwm
-    # SPEC §8: 0° ↔ 500 µs, 270° ↔ 2500 µs, linear between.
+    # docs/model.md, "Servo mapping": 0° ↔ 500 µs, 270° ↔ 2500 µs, linear between.
     assert servo_degrees_to_pulse_us([0, 135, 270], pwm) == pytest.approx([500, 1500, 2500])
     assert pulse_us_to_servo_degrees([500, 1500, 2500], pwm) == pytest.approx([0, 135, 270])
     # 1500 µs at 50.0288 Hz: 1500 · 50.0288 · 4096 / 1e6 = 1500 · 25/122 = 307.38 → 307.

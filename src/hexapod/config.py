@@ -103,7 +103,7 @@ class GaitConfig:
 
 @dataclass(frozen=True)
 class JointConfig:
-    """One servo: its channel and its calibration (SPEC §8)."""
+    """One servo: its channel and its calibration (docs/model.md, "Servo mapping")."""
 
     channel: int = setting(0, "PCA9685 channel 0–15", lo=0, hi=15)
     offset: float = setting(135.0, "deg, servo angle at q = 0")

@@ -1,4 +1,4 @@
-"""Tripod gait planning (SPEC §6–§7): commands, foot velocities, the schedule and the per-tick update.
+"""Tripod gait planning (docs/model.md, "Commands and the velocity field" to "Joint integration"): the per-tick update.
 
 Units: mm, s, mm/s, rad/s. Body frame: x right, y forward, z up. Positive
 radius turns left (the arc centre is at (−R, 0) in the body frame).
@@ -7,7 +7,7 @@ The pieces, each usable alone:
 
 - `Command` — what the operator wants: body-centre speed and arc radius, or a
   spin in place; `Twist` is the same as (forward speed, yaw rate).
-- `foot_velocities` — the protraction (swing) velocities of SPEC (2.26)–(2.27).
+- `foot_velocities` — the protraction (swing) velocity field u (docs/model.md, "Commands and the velocity field").
 - `arc_displacement` — the exact motion of points under a constant twist.
 - `Odometry` — the body's pose by dead reckoning of the executed twist (REP 103 odom frame).
 - `TripodSchedule` — which legs swing at which tick.
@@ -130,7 +130,7 @@ class Command:
 
     @property
     def twist(self) -> Twist:
-        """(forward speed mm/s, yaw rate rad/s): ω = v / R, SPEC (2.22)."""
+        """(forward speed mm/s, yaw rate rad/s): ω = v / R (docs/model.md, "Commands and the velocity field")."""
         if self.turn_rate is not None:
             return Twist(0.0, self.turn_rate)
         if math.isinf(self.radius) or abs(self.radius) >= STRAIGHT_RADIUS or self.speed == 0.0:
@@ -164,9 +164,9 @@ def _as_twist(command: Command | Twist | Sequence[float]) -> tuple[float, float]
 def foot_velocities(feet: ArrayLike, command: Command | Twist) -> NDArray:
     """Protraction (swing) velocities (mm/s) of feet at body-frame positions `feet` (mm), shape (n, 3).
 
-    v_i = ω ẑ × (s_i + (R, 0, 0)) = (−ω·s_y, v + ω·s_x, 0), SPEC (2.26)–(2.27);
+    v_i = ω ẑ × (s_i + (R, 0, 0)) = (−ω·s_y, v + ω·s_x, 0);
     written with v = ω·R it stays finite for straight lines and spins.
-    Stance (retraction) velocities are the negatives, SPEC (2.28).
+    Stance (retraction) velocities are the negatives (docs/model.md, "Commands and the velocity field").
     """
     forward, yaw = _as_twist(command)
     feet = np.asarray(feet, dtype=float)
@@ -305,7 +305,7 @@ def limit_command(
     Feasible: |v| ≤ max_speed (mm/s), |ω| ≤ max_spin (rad/s), no foot faster
     than max_foot_speed (mm/s) anywhere along its stride, and every foot's stance
     and swing path over a phase of `half_period` s stays `margin` mm inside the
-    leg's workspace (SPEC §6: near small radii the thesis' strides leave it).
+    leg's workspace (docs/model.md, "Limits": near small radii the thesis' strides leave it).
     """
     forward, yaw = command.twist
     if forward == 0.0 and yaw == 0.0:
@@ -381,7 +381,7 @@ class GaitPlanner:
     +v_i with the lift h·sin(π·t_s/(T/2)); group A (legs 1, 3, 5) oscillates
     between its start position and one half-period's arc ahead of it, group B
     between one half-period behind and its start, so every foot is back at its
-    start at the end of each period (SPEC §7).
+    start at the end of each period (docs/model.md, "The tripod gait").
 
     responsiveness "period": the command is latched at the start of a period
     (the thesis). "tick": it is read every tick; the executed twist follows it
@@ -585,7 +585,7 @@ def unwrap_coxa(q: NDArray, reference: NDArray) -> NDArray:
 class JointIntegrator:
     """Turns planned foot positions into joint angles (rad), all six legs at once.
 
-    mode "jacobian" (the thesis, SPEC §7): Δs = v_i·Δt (+ the lift increment),
+    mode "jacobian" (the thesis; docs/model.md, "Joint integration, drift and the reset"): Δs = v_i·Δt (+ the lift increment),
     the rectangle method with v_i evaluated at the foot's current position;
     Δq = J⁻¹(q)·Δs,
     q += Δq; the feet are whatever forward kinematics makes of q, so the

@@ -14,7 +14,7 @@ into a `Command`:
   ``turn_mapping = "curvature"`` — κ = −a/min_radius (1/mm, + = left), radius
   = 1/κ, so the centre is straight ahead (radius = inf), the mapping is
   continuous in κ and full right is radius = −min_radius.
-  ``"linear"`` — the thesis' mapping (SPEC §10): |R| runs linearly from
+  ``"linear"`` — the thesis' mapping: |R| runs linearly from
   max_radius just outside the deadzone to min_radius at full deflection; the
   centre is straight (it jumps from inf to max_radius at the deadzone edge).
 * **Spin** (``spin_axis``, stick right = clockwise): `Command.spin` at

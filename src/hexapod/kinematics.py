@@ -1,11 +1,11 @@
-"""Leg and body kinematics of SPEC §2–§5.
+"""Leg and body kinematics (docs/model.md, "Frames", "Leg kinematics", "The Jacobian").
 
 Units: millimetres and radians. Frames: body frame x to the robot's right,
 y forward, z up; each leg frame N_i sits at the leg's mount point with axes
 parallel to the body's. Every function broadcasts over leading dimensions, so
 the six legs go through one call as arrays of shape (6, 3).
 
-Joint meanings (Denavit–Hartenberg, SPEC §3): q1 coxa yaw about z (q1 = 0
+Joint meanings (Denavit–Hartenberg): q1 coxa yaw about z (q1 = 0
 points the leg along +x), q2 femur pitch (positive lowers the foot), q3 tibia
 (knee) angle; q3 > 0 is the knee-down branch used throughout.
 """
@@ -157,7 +157,7 @@ def _singular(label: str, q: Sequence[float], s3: float, r: float, tolerance: fl
 
 
 def leg_jacobian(q: ArrayLike, geometry: LegGeometry) -> NDArray:
-    """J(q) of SPEC §5 with ṡ = J·q̇ (mm/rad), shape (..., 3, 3)."""
+    """J(q) (docs/model.md, "The Jacobian") with ṡ = J·q̇ (mm/rad), shape (..., 3, 3)."""
     q1, q2, q3 = _split(q)
     l1, l2, l3 = geometry.coxa, geometry.femur, geometry.tibia
     c1, s1 = np.cos(q1), np.sin(q1)
@@ -178,7 +178,7 @@ def leg_jacobian_inverse(
     q: ArrayLike, geometry: LegGeometry, *, tolerance: float = SINGULARITY_TOLERANCE,
     names: Sequence[str] | None = None,
 ) -> NDArray:
-    """Closed-form J⁻¹(q) of SPEC §5 (rad/mm), shape (..., 3, 3).
+    """Closed-form J⁻¹(q) (docs/model.md, "The Jacobian"; rad/mm), shape (..., 3, 3).
 
     Raises SingularPoseError where |sin q3| < tolerance or r < tolerance mm,
     naming the leg (by `names[i]` when given).
@@ -209,7 +209,7 @@ def leg_jacobian_inverse(
 
 
 def planar_pose(x: float, y: float, z: float, heading: float) -> NDArray:
-    """Homogeneous 4×4 body pose of SPEC (2.1): position (mm) and heading θ about z (rad)."""
+    """Homogeneous 4×4 planar body pose (docs/model.md, "Frames"): position (mm) and heading θ about z (rad)."""
     c, s = np.cos(heading), np.sin(heading)
     return np.array([[c, -s, 0.0, x], [s, c, 0.0, y], [0.0, 0.0, 1.0, z], [0.0, 0.0, 0.0, 1.0]])
 
@@ -217,7 +217,7 @@ def planar_pose(x: float, y: float, z: float, heading: float) -> NDArray:
 def body_pose(
     x: float, y: float, z: float, roll: float = 0.0, pitch: float = 0.0, yaw: float = 0.0
 ) -> NDArray:
-    """Homogeneous 4×4 body pose R = Rot(Z, yaw)·Rot(Y, pitch)·Rot(X, roll), SPEC (2.3). mm, rad."""
+    """Homogeneous 4×4 body pose R = Rot(Z, yaw)·Rot(Y, pitch)·Rot(X, roll) (docs/model.md, "Frames"). mm, rad."""
     cr, sr = np.cos(roll), np.sin(roll)
     cp, sp = np.cos(pitch), np.sin(pitch)
     cy, sy = np.cos(yaw), np.sin(yaw)
@@ -233,7 +233,7 @@ def body_pose(
 def mount_transform(origin: ArrayLike) -> NDArray:
     """4×4 transform from a leg frame N_i to the body frame: a pure translation by T_i (mm).
 
-    `origin` is (x, y) or (x, y, z); the leg frame is not rotated (SPEC §1).
+    `origin` is (x, y) or (x, y, z); the leg frame is not rotated (docs/model.md, "Frames").
     """
     o = np.zeros(3)
     given = np.asarray(origin, dtype=float)
@@ -286,7 +286,7 @@ def in_workspace(s: ArrayLike, geometry: LegGeometry, margin: float = 0.0) -> ND
 
 # -- plain-float kernels for the control tick ------------------------------------------------------------
 # The same formulas as leg_forward, leg_inverse and leg_jacobian_inverse, one leg at a time in Python floats:
-# on the six legs of one tick numpy's per-call overhead dominates (figures in docs/performance.md). Rows are
+# on the six legs of one tick numpy's per-call overhead dominates (figures: README, Performance). Rows are
 # sequences of (q1, q2, q3) or (x, y, z); results are lists of tuples. tests/test_twins.py holds each one to
 # its numpy twin.
 

@@ -39,10 +39,11 @@ class ServoArray:
     """The robot's servos on its PCA9685 boards: (6, 3) joint angles in, PWM counts out.
 
     One `PCA9685` per `config.boards` entry, on the same `bus` (any `SMBusLike`:
-    an smbus2.SMBus, a `FakeBus`, the simulation's `SimBus`). For each servo (SPEC §8): α = joint_to_servo_degrees(q)
-    clamped to [min, max]; pulse = min_pulse_us + α/travel_deg·(max − min);
-    counts = round(pulse · f_actual · 4096 / 10⁶) with f_actual the frequency
-    its board's prescale really gives for that board's oscillator.
+    an smbus2.SMBus, a `FakeBus`, the simulation's `SimBus`). For each servo
+    (docs/model.md, "Servo mapping"): α = joint_to_servo_degrees(q) clamped to
+    [min, max]; pulse = min_pulse_us + α/travel_deg·(max − min); counts =
+    round(pulse · f_actual · 4096 / 10⁶) with f_actual the frequency its
+    board's prescale really gives for that board's oscillator.
 
     Every write sends, per board, one auto-increment block over the channels
     that changed, and the blocks of all boards go in ONE `bus.i2c_rdwr` call so

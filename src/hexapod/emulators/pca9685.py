@@ -622,7 +622,7 @@ class FakeBus:
         return self._per_servo(config, lambda chip, channel: chip.high_counts(channel), -1, np.int64)
 
     def decode_servo_degrees(self, config: RobotConfig) -> NDArray[np.float64]:
-        """(6, 3) servo angles α (deg) the pulses stand for (SPEC §8), NaN where there is no pulse."""
+        """(6, 3) servo angles α (deg) the pulses stand for (docs/model.md, "Servo mapping"), NaN where there is no pulse."""
         return pulse_us_to_servo_degrees(self.decode_pulses_us(config), config.pwm)
 
     def decode_joint_angles(self, config: RobotConfig) -> NDArray[np.float64]:

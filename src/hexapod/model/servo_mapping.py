@@ -110,7 +110,7 @@ def servo_degrees_to_joint(alpha: ArrayLike, joints: Joints) -> NDArray:
 
 
 def servo_degrees_to_pulse_us(alpha: ArrayLike, pwm: PulseRange) -> NDArray:
-    """Pulse width (µs) for servo angles α (deg): min_pulse_us + α / travel_deg · (max − min) (SPEC §8)."""
+    """Pulse width (µs) for servo angles α (deg): min_pulse_us + α / travel_deg · (max − min) (docs/model.md, "Servo mapping")."""
     return pwm.min_pulse_us + np.asarray(alpha, dtype=float) * ((pwm.max_pulse_us - pwm.min_pulse_us) / pwm.travel_deg)
 
 

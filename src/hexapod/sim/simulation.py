@@ -1,7 +1,7 @@
 """MuJoCo simulation of the robot, driven by exactly the bytes the real PCA9685 boards would get (extra `sim`).
 
 The model is generated from the robot description (`build_mjcf`): a body
-plate with a free joint, six legs whose joints are exactly SPEC §3's —
+plate with a free joint, six legs whose joints are exactly those of docs/model.md, "Leg kinematics" —
 q1 about the body z axis at the mount point T_i, then DH Rot(X, −π/2), q2
 and q3 about the horizontal axis perpendicular to the leg — foot spheres on
 a flat floor, masses, servo gains, damping and stall torques from [sim].

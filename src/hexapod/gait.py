@@ -1,4 +1,6 @@
-"""Tripod gait planning (docs/model.md, "Commands and the velocity field" to "Joint integration"): the per-tick update.
+"""Tripod gait planning: commands, foot velocities, the schedule and the per-tick update.
+
+The model: docs/model.md, "Commands and the velocity field" to "Joint integration, drift and the reset".
 
 Units: mm, s, mm/s, rad/s. Body frame: x right, y forward, z up. Positive
 radius turns left (the arc centre is at (−R, 0) in the body frame).

@@ -1,4 +1,4 @@
-"""Named poses: the joint angles of sit, stand, transport and zero (docs/model.md, "Named poses").
+"""Named poses: the joint angles of sit, stand, transport and zero (docs/model.md, "Named poses and staged moves").
 
 Pure functions of the geometry: the robot description supplies the numbers
 (`hexapod.robot.pose_joint_angles(config, name)` does that).

@@ -26,11 +26,15 @@ from hexapod.gait import Command, GaitPlanner, JointIntegrator, Limited, Twist, 
 from hexapod.kinematics import SingularPoseError, UnreachableError, leg_forward, leg_to_body
 from hexapod.model.poses import POSE_NAMES, named_pose
 
-__all__ = ["POSE_NAMES", "STATES", "Leg", "Robot", "Servo", "TickReport", "pose_joint_angles"]
+__all__ = ["POSE_NAMES", "STATES", "Leg", "Robot", "RobotStateError", "Servo", "TickReport", "pose_joint_angles"]
 
 log = logging.getLogger(__name__)
 
 STATES = ("off", "standing-up", "standing", "walking", "stopping", "sitting-down", "sitting", "posing")
+
+
+class RobotStateError(RuntimeError):
+    """A request the robot cannot carry out in its current state (e.g. a pose move before `start()`)."""
 
 
 @dataclass
@@ -204,7 +208,14 @@ class Robot:
         resting in that pose does not move; from there it stands up at
         [safety] joint_speed. `q0` (6, 3) rad overrides that start pose with joint
         angles known otherwise (read back from the boards, see bringup.py).
+
+        Only from "off": anywhere else the servos are already driven, and starting
+        again would snap them to the start pose, so the request is ignored (with a
+        warning).
         """
+        if self._state != "off":
+            log.warning("start() ignored: the robot is already running (state %r)", self._state)
+            return
         q0 = pose_joint_angles(self.config, self.config.safety.power_on_pose) if q0 is None else np.array(q0, dtype=float)
         self.integrator.q = q0
         self.servos.begin(q0)  # the pulses are preloaded before the boards wake: no pulse of another pose
@@ -213,7 +224,9 @@ class Robot:
         self._begin_move("stand", then="standing", state="standing-up")
 
     def stand(self) -> None:
-        """Stand up (from sitting) — a no-op while standing or walking."""
+        """Stand up (from sitting) — a no-op while standing or walking, and once a shutdown was asked for."""
+        if self._refused_after_shutdown("stand"):
+            return
         if self._state in ("sitting", "sitting-down"):
             self._begin_move("stand", then="standing", state="standing-up")
 
@@ -222,6 +235,10 @@ class Robot:
 
         Commands are ignored until the robot stands; after that they act again.
         """
+        if not self._refused_after_shutdown("stop"):
+            self._walk_out()
+
+    def _walk_out(self) -> None:
         if self._state in ("walking", "stopping"):
             self._pending = self._pending or "stand"
             self.planner.set_command(Command.stop())
@@ -229,22 +246,39 @@ class Robot:
 
     def sit(self) -> None:
         """Stop walking, then lower the body onto the floor and keep holding the servos."""
+        if self._refused_after_shutdown("sit"):
+            return
         self._request("sit")
 
     def shutdown(self) -> None:
         """Stop, sit down (if [safety] sit_on_exit) and release or hold the servos ([safety] on_exit).
 
         A request, carried out by the following `step` calls; `state` is "off" when done.
+        Final: once asked for, every later request (stand, sit, stop, poses, a second
+        shutdown) is ignored until the robot is off; then only `start()` acts again.
         """
+        if self._refused_after_shutdown("shutdown"):
+            return
         self._shutdown = True
         self._request("sit" if self.config.safety.sit_on_exit else "off")
 
     def move_to_pose(self, name: str) -> None:
-        """Move to a named pose (see `pose_joint_angles`) at [safety] joint_speed; state "posing"."""
+        """Move to a named pose (see `pose_joint_angles`) at [safety] joint_speed; state "posing".
+
+        RobotStateError while the robot is off (`start()` first: the servos are not
+        driven yet); ignored once a shutdown was asked for.
+        """
         pose_joint_angles(self.config, name)  # validate the name before anything moves
+        if self._refused_after_shutdown(f"pose {name!r}"):
+            return
+        if self._state == "off":
+            raise RobotStateError(f"cannot move to pose {name!r} while the robot is off: call start() first")
+        self._move_to(name)
+
+    def _move_to(self, name: str) -> None:
         if self._state in ("walking", "stopping"):
             self._pending = f"pose:{name}"
-            self.stop()
+            self._walk_out()
             return
         self._pending = None
         self.planner.reset()
@@ -256,10 +290,17 @@ class Robot:
         self.servos.off()
         self._state = "off"
 
+    def _refused_after_shutdown(self, what: str) -> bool:
+        """True (and logged) when a shutdown is under way: it is final."""
+        if self._shutdown and self._state != "off":
+            log.info("%s request ignored: shutting down", what)
+            return True
+        return False
+
     def _request(self, what: str) -> None:
         if self._state in ("walking", "stopping"):
             self._pending = what
-            self.stop()
+            self._walk_out()
         elif self._state in ("standing", "posing", "standing-up", "sitting") or self._motion is not None:
             self._pending = None
             self._finish_request(what)
@@ -277,7 +318,7 @@ class Robot:
         elif what == "off":
             self._end_motion("off")
         elif what.startswith("pose:"):
-            self.move_to_pose(what[5:])
+            self._move_to(what[5:])
 
     def _begin_move(self, pose: str, *, then: str, state: str) -> None:
         q_to = pose_joint_angles(self.config, pose)

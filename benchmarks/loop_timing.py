@@ -41,7 +41,7 @@ from typing import Any
 import numpy as np
 
 from common import ARC, default_config, stand_up
-from hexapod.control.loop import run_loop
+from hexapod.control.loop import LoopStats, run_loop
 from hexapod.emulators.pca9685 import FakeBus
 from hexapod.robot import Robot
 
@@ -91,7 +91,7 @@ def run_one(ticks: int) -> dict[str, Any]:
 
     load = os.getloadavg()[0]
     wall0 = time.monotonic()
-    stats = run_loop(tick, dt, max_ticks=ticks)
+    stats = run_loop(tick, dt, max_ticks=ticks, stats=LoopStats(dt, history=ticks))
     wall = time.monotonic() - wall0
     summary: dict[str, Any] = stats.summary()
     errors = np.asarray(stats.errors)

@@ -11,35 +11,116 @@ from __future__ import annotations
 
 import math
 import time
+from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
-import numpy as np
+__all__ = ["LoopStats", "StreamingHistogram", "run_loop"]
 
-__all__ = ["LoopStats", "run_loop"]
+
+class StreamingHistogram:
+    """Counts of values in log-spaced bins: quantiles within ±0.25 % in bounded memory, exact count, min, max.
+
+    Bins are 0.5 % wide in |value| from 10⁻⁷ to 10³ (s, for the loop's
+    timings), one set for each sign; smaller magnitudes count as 0. At most
+    about 9 200 bins exist whatever the number of values (a dict holds the
+    ones in use), so a run of days costs the same as a run of seconds.
+    """
+
+    RELATIVE_WIDTH = 0.005
+    SMALLEST = 1e-7
+    LARGEST = 1e3
+
+    def __init__(self) -> None:
+        self.count = 0
+        self.min = math.inf
+        self.max = -math.inf
+        self.total = 0.0
+        self._bins: dict[int, int] = {}
+        self._log_width = math.log1p(self.RELATIVE_WIDTH)
+        self._top = math.ceil(math.log(self.LARGEST / self.SMALLEST) / self._log_width)
+
+    def add(self, value: float) -> None:
+        self.count += 1
+        self.total += value
+        self.min = min(self.min, value)
+        self.max = max(self.max, value)
+        magnitude = abs(value)
+        if not magnitude >= self.SMALLEST:  # also NaN
+            key = 0
+        else:
+            key = min(self._top, 1 + int(math.log(magnitude / self.SMALLEST) / self._log_width))
+            key = key if value > 0 else -key
+        self._bins[key] = self._bins.get(key, 0) + 1
+
+    def _value(self, key: int) -> float:
+        if key == 0:
+            return 0.0
+        centre = self.SMALLEST * math.exp((abs(key) - 0.5) * self._log_width)
+        return centre if key > 0 else -centre
+
+    def quantile(self, q: float) -> float:
+        """The value below which a fraction q (0…1) of the values lie (the bin's centre; min/max at the ends)."""
+        if self.count == 0:
+            return 0.0
+        if q <= 0.0:
+            return self.min
+        if q >= 1.0:
+            return self.max
+        rank = q * (self.count - 1)
+        seen = 0
+        for key in sorted(self._bins):
+            seen += self._bins[key]
+            if seen > rank:
+                return min(self.max, max(self.min, self._value(key)))
+        return self.max
+
+    @property
+    def bins(self) -> int:
+        """Bins in use (memory is proportional to this, never above ~9 200)."""
+        return len(self._bins)
 
 
 @dataclass
 class LoopStats:
-    """Timing of a run. Period error = how late each tick started after its deadline (s)."""
+    """Timing of a run. Period error = how late each tick started after its deadline (s).
+
+    Kept in bounded memory: streaming histograms for the quantiles, the last
+    `RECENT` period errors for a live display; `history` > 0 also keeps the
+    last `history` errors in full (benchmarks).
+    """
+
+    RECENT = 50
 
     dt: float
+    history: int = 0
     ticks: int = 0
     overruns: int = 0
     skipped: int = 0
-    errors: list[float] = field(default_factory=list)
-    tick_durations: list[float] = field(default_factory=list)
     first_deadline: float = math.nan
     last_start: float = math.nan
     last_deadline: float = math.nan
+    last_error: float = math.nan
+    error_histogram: StreamingHistogram = field(default_factory=StreamingHistogram)
+    duration_histogram: StreamingHistogram = field(default_factory=StreamingHistogram)
+    recent_errors: deque = field(default_factory=lambda: deque(maxlen=LoopStats.RECENT))
+    errors: deque = field(init=False)
+
+    def __post_init__(self) -> None:
+        self.errors = deque(maxlen=max(0, self.history))
 
     def record(self, deadline: float, started: float, duration: float) -> None:
         """A tick that started at `started` (clock s) for `deadline` and worked for `duration` s of CPU-side time."""
         if self.ticks == 0:
             self.first_deadline = deadline
         self.ticks += 1
-        self.errors.append(started - deadline)
-        self.tick_durations.append(duration)
+        error = started - deadline
+        self.last_error = error
+        self.error_histogram.add(error)
+        self.duration_histogram.add(duration)
+        self.recent_errors.append(error)
+        if self.history:
+            self.errors.append(error)
         self.last_start = started
         self.last_deadline = deadline
 
@@ -53,17 +134,16 @@ class LoopStats:
 
     def summary(self) -> dict[str, float]:
         """Period error median / p99 / max and tick duration median / p99, in ms; counts."""
-        errors = np.asarray(self.errors) * 1e3 if self.errors else np.zeros(1)
-        durations = np.asarray(self.tick_durations) * 1e3 if self.tick_durations else np.zeros(1)
+        errors, durations = self.error_histogram, self.duration_histogram
         return {
             "ticks": self.ticks,
             "overruns": self.overruns,
             "skipped": self.skipped,
-            "period_error_median_ms": float(np.median(errors)),
-            "period_error_p99_ms": float(np.percentile(errors, 99)),
-            "period_error_max_ms": float(np.max(errors)),
-            "tick_median_ms": float(np.median(durations)),
-            "tick_p99_ms": float(np.percentile(durations, 99)),
+            "period_error_median_ms": errors.quantile(0.5) * 1e3,
+            "period_error_p99_ms": errors.quantile(0.99) * 1e3,
+            "period_error_max_ms": (errors.max if errors.count else 0.0) * 1e3,
+            "tick_median_ms": durations.quantile(0.5) * 1e3,
+            "tick_p99_ms": durations.quantile(0.99) * 1e3,
             "drift_ms": self.drift * 1e3,
         }
 

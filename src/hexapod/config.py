@@ -23,7 +23,7 @@ from typing import Any, get_type_hints
 
 import numpy as np
 
-from hexapod.kinematics import LegGeometry, UnreachableError, body_to_leg, leg_inverse
+from hexapod.kinematics import LegGeometry, UnreachableError, body_to_leg, in_workspace, leg_inverse
 from hexapod.model.servo_mapping import joint_to_servo_degrees
 
 __all__ = [
@@ -72,8 +72,8 @@ def _f(default, doc: str = "", **checks):
 class TimingConfig:
     """[timing]: the fixed control period and the gait period."""
 
-    dt: float = _f(0.02, "s, control period Δt", positive=True)
-    gait_period: float = _f(1.2, "s, gait period T (two phases of T/2)", positive=True)
+    dt: float = _f(0.02, "s, control period Δt", lo=0.001, hi=0.1)
+    gait_period: float = _f(1.2, "s, gait period T (two phases of T/2)", lo=0.1, hi=60.0)
     responsiveness: str = _f("tick", "when a new command acts", choices=("tick", "period"))
     integration: str = _f("jacobian", "joint integration mode", choices=("jacobian", "exact"))
 
@@ -88,11 +88,11 @@ class GaitConfig:
     """[gait]: stride shape and the limits the planner enforces."""
 
     step_height: float = _f(30.0, "mm, swing height h", nonnegative=True)
-    max_speed: float = _f(120.0, "mm/s, body-centre speed", positive=True)
-    max_foot_speed: float = _f(200.0, "mm/s, fastest foot relative to the body", positive=True)
-    max_spin: float = _f(0.6, "rad/s, yaw rate", positive=True)
-    max_acceleration: float = _f(250.0, "mm/s², rate limit on body speed (tick mode)", positive=True)
-    max_yaw_acceleration: float = _f(2.0, "rad/s², rate limit on yaw rate (tick mode)", positive=True)
+    max_speed: float = _f(120.0, "mm/s, body-centre speed", positive=True, hi=10_000.0)
+    max_foot_speed: float = _f(200.0, "mm/s, fastest foot relative to the body", positive=True, hi=10_000.0)
+    max_spin: float = _f(0.6, "rad/s, yaw rate", positive=True, hi=20.0)
+    max_acceleration: float = _f(250.0, "mm/s², rate limit on body speed (tick mode)", positive=True, hi=100_000.0)
+    max_yaw_acceleration: float = _f(2.0, "rad/s², rate limit on yaw rate (tick mode)", positive=True, hi=1_000.0)
     workspace_margin: float = _f(10.0, "mm kept from the edge of a leg's workspace", nonnegative=True)
 
 
@@ -164,12 +164,12 @@ class PosesConfig:
 class SafetyConfig:
     """[safety]: start-up, shut-down and loss-of-input behaviour."""
 
-    joint_speed: float = _f(1.0, "rad/s, fastest joint motion when standing up, sitting, posing", positive=True)
+    joint_speed: float = _f(1.0, "rad/s, fastest joint motion when standing up, sitting, posing", lo=0.05, hi=20.0)
     power_on_pose: str = _f("sit", "pose the robot is assumed to be in when started",
                             choices=("sit", "transport", "stand"))
     sit_on_exit: bool = _f(True, "sit down before exiting")
     on_exit: str = _f("release", "servos after exit: full OFF or keep holding", choices=("release", "hold"))
-    stop_timeout: float = _f(8.0, "s, most time a stop on a signal may take", positive=True)
+    stop_timeout: float = _f(8.0, "s, most time a stop on a signal may take", positive=True, hi=600.0)
 
 
 @dataclass(frozen=True)
@@ -183,15 +183,15 @@ class GamepadConfig:
     spin_axis: int = _f(3, "axis for turning in place", lo=0, hi=31)
     invert_spin: bool = _f(False, "flip so that the stick to the right reads positive (spin clockwise)")
     deadzone: float = _f(0.12, "fraction of full deflection ignored around centre", lo=0.0, hi=0.9)
-    min_radius: float = _f(150.0, "mm, tightest arc at full turn deflection", positive=True)
-    max_radius: float = _f(2000.0, "mm, widest arc (linear mapping only)", positive=True)
+    min_radius: float = _f(150.0, "mm, tightest arc at full turn deflection", lo=1.0, hi=1e6)
+    max_radius: float = _f(2000.0, "mm, widest arc (linear mapping only)", lo=1.0, hi=1e8)
     turn_mapping: str = _f("curvature", "curvature κ = a/min_radius, or the thesis' linear radius",
                            choices=("curvature", "linear"))
     stand_button: int = _f(7, "toggles stand/sit (Start)", lo=-1, hi=63)
     deadman_button: int = _f(-1, "hold to walk; −1 = none", lo=-1, hi=63)
     stop_button: int = _f(1, "immediate stop (B)", lo=-1, hi=63)
     timeout: float = _f(2.0, "s without any event from the pad while walking → treated as lost (frozen receiver)",
-                        positive=True)
+                        positive=True, hi=60.0)
 
 
 @dataclass(frozen=True)
@@ -212,7 +212,7 @@ class SimConfig:
     foot_friction: float = _f(1.0, "sliding friction coefficient (TPU on floor)", positive=True)
     floor_friction: float = _f(0.8, "floor friction; a contact uses the larger of foot and floor", positive=True)
     foot_radius: float = _f(12.0, "mm", positive=True)
-    timestep: float = _f(0.002, "s, physics step", positive=True)
+    timestep: float = _f(0.002, "s, physics step; must divide [timing] dt", lo=1e-5, hi=0.1)
 
 
 @dataclass(frozen=True)
@@ -280,13 +280,38 @@ def read_toml(path: str | os.PathLike, what: str) -> tuple[str, dict]:
     """The text and the parsed TOML of a file; ConfigError naming the file when it cannot be read or parsed."""
     path = Path(path)
     try:
-        text = path.read_text(encoding="utf-8")
+        raw = path.read_bytes()
     except OSError as exc:
         raise ConfigError(f"{path}: cannot read {what}: {exc.strerror or exc}") from exc
     try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        line = raw[:exc.start].count(b"\n") + 1
+        hint = " (it looks like UTF-16)" if raw[:2] in (b"\xff\xfe", b"\xfe\xff") else ""
+        raise ConfigError(f"{path}: line {line}: not UTF-8 text{hint}: byte 0x{raw[exc.start]:02X} at offset "
+                          f"{exc.start}; save {what} as UTF-8") from None
+    try:
         return text, tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{path}: not valid TOML: {exc}") from exc
+    except ValueError as exc:  # TOMLDecodeError, or an integer too long to convert
+        raise ConfigError(f"{path}: not valid TOML: {str(exc)[:200]}") from exc
+    except RecursionError:
+        raise ConfigError(f"{path}: not usable TOML: arrays or tables nested too deeply") from None
+
+
+MAX_MAGNITUDE = 1e9
+"""No number in a robot description is larger than this (mm, Hz, …): beyond it arithmetic would overflow."""
+
+MAX_LENGTH = 5000.0
+"""mm: the longest leg segment accepted."""
+
+
+def _short(value: Any, limit: int = 60) -> str:
+    """repr(value), cut to `limit` characters (a malformed file may hold megabytes in one value)."""
+    try:
+        text = repr(value)
+    except (RecursionError, ValueError):  # deeply nested, or an int too long to print
+        text = f"<{type(value).__name__}>"
+    return text if len(text) <= limit else text[:limit - 1] + "…"
 
 
 class _Reader:
@@ -308,14 +333,18 @@ class _Reader:
 
     def number(self, value: Any, key: str) -> float:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise self.error(key, f"must be a number, got {value!r}")
+            raise self.error(key, f"must be a number, got {_short(value)}")
+        if isinstance(value, int) and abs(value) > MAX_MAGNITUDE:  # float(value) could overflow
+            raise self.error(key, f"must be within ±{MAX_MAGNITUDE:g}, got {_short(value)}")
         if not math.isfinite(value):
             raise self.error(key, f"must be finite, got {value!r}")
+        if abs(value) > MAX_MAGNITUDE:
+            raise self.error(key, f"must be within ±{MAX_MAGNITUDE:g}, got {value!r}")
         return float(value)
 
     def vector(self, value: Any, key: str, length: int) -> tuple[float, ...]:
         if not isinstance(value, list) or len(value) != length:
-            raise self.error(key, f"must be a list of {length} numbers, got {value!r}")
+            raise self.error(key, f"must be a list of {length} numbers, got {_short(value)}")
         return tuple(self.number(v, f"{key}[{i}]") for i, v in enumerate(value))
 
     def unknown(self, table: dict, allowed, key: str) -> None:
@@ -342,32 +371,32 @@ class _Reader:
     def value(self, raw: Any, hint, key: str, meta) -> Any:
         if hint is bool:
             if not isinstance(raw, bool):
-                raise self.error(key, f"must be true or false, got {raw!r}")
+                raise self.error(key, f"must be true or false, got {_short(raw)}")
             value = raw
         elif hint is int:
             if isinstance(raw, bool) or not isinstance(raw, int):
-                raise self.error(key, f"must be an integer, got {raw!r}")
+                raise self.error(key, f"must be an integer, got {_short(raw)}")
             value = raw
         elif hint is float:
             value = self.number(raw, key)
         elif hint is str:
             if not isinstance(raw, str):
-                raise self.error(key, f"must be a string, got {raw!r}")
+                raise self.error(key, f"must be a string, got {_short(raw)}")
             value = raw
         elif getattr(hint, "__origin__", None) is tuple:
             value = self.vector(raw, key, len(hint.__args__))
         else:  # pragma: no cover - schema error
             raise TypeError(hint)
         if meta.get("choices") is not None and value not in meta["choices"]:
-            raise self.error(key, f"must be one of {', '.join(map(repr, meta['choices']))}, got {raw!r}")
+            raise self.error(key, f"must be one of {', '.join(map(repr, meta['choices']))}, got {_short(raw)}")
         if meta.get("positive") and value <= 0:
-            raise self.error(key, f"must be positive, got {raw!r}")
+            raise self.error(key, f"must be positive, got {_short(raw)}")
         if meta.get("nonnegative") and value < 0:
-            raise self.error(key, f"must not be negative, got {raw!r}")
+            raise self.error(key, f"must not be negative, got {_short(raw)}")
         if meta.get("lo") is not None and value < meta["lo"]:
-            raise self.error(key, f"must be at least {meta['lo']}, got {raw!r}")
+            raise self.error(key, f"must be at least {meta['lo']}, got {_short(raw)}")
         if meta.get("hi") is not None and value > meta["hi"]:
-            raise self.error(key, f"must be at most {meta['hi']}, got {raw!r}")
+            raise self.error(key, f"must be at most {meta['hi']}, got {_short(raw)}")
         return value
 
 
@@ -391,8 +420,8 @@ def parse_config(data: dict, file: str = "<robot description>") -> RobotConfig:
         if name not in geometry_table:
             raise rd.error(f"geometry.{name}", "missing key")
         value = rd.number(geometry_table[name], f"geometry.{name}")
-        if value <= 0:
-            raise rd.error(f"geometry.{name}", f"must be a positive length in mm, got {value!r}")
+        if value <= 0 or value > MAX_LENGTH:
+            raise rd.error(f"geometry.{name}", f"must be a positive length in mm, at most {MAX_LENGTH:g}, got {value!r}")
         lengths[name] = value
     geometry = LegGeometry(**lengths)
 
@@ -471,6 +500,7 @@ def parse_config(data: dict, file: str = "<robot description>") -> RobotConfig:
     )
     _check_timing(config, rd)
     _check_poses(config, rd)
+    _check_walkable(config, rd)
     return config
 
 
@@ -482,6 +512,10 @@ def _check_timing(config: RobotConfig, rd: _Reader) -> None:
                        f"into whole ticks (T/2 / Δt = {ticks:.3f}); e.g. dt = {half / max(1, round(ticks)):.4g}")
     if round(ticks) < 2:
         raise rd.error("timing.gait_period", f"a phase T/2 = {half} s needs at least 2 ticks of Δt = {config.timing.dt} s")
+    steps = config.timing.dt / config.sim.timestep
+    if abs(steps - round(steps)) > 1e-6 * max(1.0, steps) or round(steps) < 1:
+        raise rd.error("sim.timestep", f"{config.sim.timestep:g} s must divide [timing] dt = {config.timing.dt:g} s "
+                       "into whole physics steps")
 
 
 def _check_poses(config: RobotConfig, rd: _Reader) -> None:
@@ -493,8 +527,14 @@ def _check_poses(config: RobotConfig, rd: _Reader) -> None:
                             )
         except UnreachableError as exc:
             raise rd.error(key, f"start position is unreachable: {exc}") from None
-        if q[2] < 0.05:
+        if q[2] < SINGULAR_KNEE:
             raise rd.error(key, "start position leaves the leg (almost) straight: a singular pose")
+        if q[2] > math.pi - SINGULAR_KNEE:
+            raise rd.error(key, "start position folds the knee (almost) flat, tibia onto femur: a singular pose")
+        r = math.hypot(leg.start[0] - leg.origin[0], leg.start[1] - leg.origin[1])
+        if r <= config.geometry.coxa / 2:
+            raise rd.error(key, f"the foot is {r:.4g} mm from the coxa axis (at most coxa/2 = "
+                           f"{config.geometry.coxa / 2:g} mm): near that singularity the coxa angle is undefined")
         sit = np.array([leg.start[0], leg.start[1], config.poses.sit_z])
         try:
             leg_inverse(body_to_leg(sit, np.array(leg.origin)), config.geometry)
@@ -507,3 +547,68 @@ def _check_poses(config: RobotConfig, rd: _Reader) -> None:
                                f"the start pose needs servo angle {alpha:.1f}° ({JOINT_NAMES[j]}), outside "
                                f"[min, max] = [{joint.min}, {joint.max}]: fix offset/direction or the start position")
     del start
+
+
+SINGULAR_KNEE = 0.05
+"""rad: a standing knee angle q3 closer than this to 0 (straight) or π (folded) is a singular pose."""
+
+
+def _stride_points(config: RobotConfig) -> list[tuple[str, np.ndarray, np.ndarray]]:
+    """(what, (n, 6, 3) feet on the ground, (m, 6, 3) lifted feet) of the widest strides the limits allow.
+
+    Straight at ±gait.max_speed and spinning at ±gait.max_spin (each first scaled
+    to gait.max_foot_speed), over a phase T/2: every foot goes from its start to
+    one phase's motion ahead (swing) or behind (stance), and halfway it is lifted
+    by gait.step_height. Straight lines and spins about the body centre in closed
+    form (docs/model.md, "Gait"); arcs are scaled down by the gait at run time.
+    """
+    start = config.start_positions
+    half = config.timing.gait_period / 2
+    g = config.gait
+    speed = min(g.max_speed, g.max_foot_speed)
+    spin = min(g.max_spin, g.max_foot_speed / float(np.max(np.hypot(start[:, 0], start[:, 1]))))
+    out = []
+    for what, move in ((f"walking straight at {speed:g} mm/s", lambda t: _shifted(start, speed * t)),
+                       (f"turning in place at {spin:.3g} rad/s", lambda t: _rotated(start, spin * t))):
+        ground = np.array([move(sign * f * half) for sign in (1.0, -1.0) for f in (0.5, 1.0)])
+        lifted = np.array([move(sign * 0.5 * half) for sign in (1.0, -1.0)])
+        lifted[..., 2] += g.step_height
+        out.append((what, ground, lifted))
+    return out
+
+
+def _shifted(points: np.ndarray, dy: float) -> np.ndarray:
+    out = points.copy()
+    out[:, 1] += dy
+    return out
+
+
+def _rotated(points: np.ndarray, angle: float) -> np.ndarray:
+    c, s = math.cos(angle), math.sin(angle)
+    out = points.copy()
+    out[:, 0], out[:, 1] = c * points[:, 0] - s * points[:, 1], s * points[:, 0] + c * points[:, 1]
+    return out
+
+
+def _check_walkable(config: RobotConfig, rd: _Reader) -> None:
+    """The standing pose and the widest strides and lifts stay gait.workspace_margin inside every leg's reach."""
+    margin = config.gait.workspace_margin
+    origins = config.origins
+    inside = in_workspace(body_to_leg(config.start_positions, origins), config.geometry, margin)
+    for leg in config.legs:
+        if not inside[leg.index]:
+            raise rd.error(f"legs.{leg.name}.start", f"the standing foot is less than gait.workspace_margin = {margin:g} "
+                           "mm from the edge of the leg's reach (femur + tibia, |femur − tibia|, coxa/2 from the "
+                           "coxa axis): it could not step; move it towards the middle of the reach")
+    for what, ground, lifted in _stride_points(config):
+        ground_ok = np.all(in_workspace(body_to_leg(ground, origins), config.geometry, margin), axis=0)
+        lifted_ok = np.all(in_workspace(body_to_leg(lifted, origins), config.geometry, margin), axis=0)
+        for leg in config.legs:
+            if not ground_ok[leg.index]:
+                raise rd.error(f"legs.{leg.name}.start", f"{what} (gait.max_speed, gait.max_spin) the stride leaves "
+                               f"the leg's reach (less than gait.workspace_margin = {margin:g} mm to spare): move "
+                               "the start position towards the middle of the reach, or lower the limits")
+            if not lifted_ok[leg.index]:
+                raise rd.error("gait.step_height", f"{config.gait.step_height:g} mm: lifted that high while "
+                               f"{what}, the foot of {leg.name} leaves the leg's reach (less than "
+                               f"gait.workspace_margin = {margin:g} mm to spare)")

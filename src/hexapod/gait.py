@@ -104,6 +104,9 @@ class Command:
                 raise ValueError("a spin in place has no body speed: use Command.spin(rate)")
         elif self.radius == 0.0 and self.speed != 0.0:
             raise ValueError("radius 0 with a speed is an infinite yaw rate: use Command.spin(rate) to turn in place")
+        elif self.speed != 0.0 and not math.isinf(self.radius) and not math.isfinite(self.speed / self.radius):
+            raise ValueError(f"Command({self.speed!r} mm/s, radius {self.radius!r} mm): the yaw rate speed/radius "
+                             "overflows; use a larger radius or Command.spin(rate)")
 
     @classmethod
     def spin(cls, rate: float) -> Command:

@@ -95,7 +95,10 @@ def load_script(path: str | os.PathLike, config: RobotConfig | None = None) -> l
                 radius = number(entry, "radius", index)
                 if radius == 0:
                     raise error(f"{name}.radius", "0 is turning in place: use spin = rad/s instead", index)
-            command = Command(speed=speed, radius=radius) if speed else Command.stop()
+            try:
+                command = Command(speed=speed, radius=radius) if speed else Command.stop()
+            except ValueError as exc:
+                raise error(f"{name}.radius", str(exc), index) from None
         elif "spin" in entry:
             rate = number(entry, "spin", index)
             if config is not None and abs(rate) > config.gait.max_spin:

@@ -71,8 +71,9 @@ def cmd_run(args) -> int:
 
     bus = "sim" if args.sim else args.bus
     options = RunOptions(bus=bus, input=args.input, duration=args.duration, record=args.record,
+                         record_max_bytes=round(args.record_max * 1024 * 1024),
                          realtime=args.realtime if bus == "sim" else True, integration=args.integration,
-                         responsiveness=args.responsiveness)
+                         responsiveness=args.responsiveness, restore_signals=False)
     return run(config, options)
 
 
@@ -112,6 +113,13 @@ def cmd_calibrate(args) -> int:
     return calibrate(args)
 
 
+def _positive(text: str) -> float:
+    value = float(text)
+    if not math.isfinite(value) or value <= 0:
+        raise argparse.ArgumentTypeError(f"must be a positive number, got {text!r}")
+    return value
+
+
 def _radius(text: str) -> float:
     value = text.strip().lower()
     if value in ("inf", "straight", "+inf"):
@@ -149,7 +157,10 @@ def build_parser() -> argparse.ArgumentParser:
     p = with_bus(with_config(sub.add_parser("run", help="run the robot")))
     p.add_argument("--input", default="gamepad", help="gamepad, keyboard, script:FILE or none")
     p.add_argument("--duration", type=float, default=None, help="stop (sit down, release) after this many seconds")
-    p.add_argument("--record", type=Path, default=None, help="write one JSON line per tick to FILE")
+    p.add_argument("--record", type=Path, default=None,
+                   help="write one JSON line per tick to FILE (≈ 1.8 MB/min; rotated to FILE.1 at --record-max)")
+    p.add_argument("--record-max", type=_positive, default=64.0, metavar="MB",
+                   help="size at which the --record file is rotated to FILE.1 (default 64 MB: at most 2 × this on disk)")
     p.add_argument("--realtime", action="store_true", help="with --sim: pace the simulation at wall-clock speed")
     p.add_argument("--integration", choices=("jacobian", "exact"), default=None, help="override [timing] integration")
     p.add_argument("--responsiveness", choices=("tick", "period"), default=None,

@@ -22,7 +22,7 @@ import math
 import signal
 import sys
 import time
-from contextlib import ExitStack
+from contextlib import ExitStack, closing
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -56,15 +56,31 @@ class RunOptions:
     status_line: bool | None = None
     integration: str | None = None
     responsiveness: str | None = None
+    record_max_bytes: int = 64 * 1024 * 1024
+    """--record rotates to FILE.1 at this size (≈ 35 min of ticks at 1.8 MB/min), so it takes ≤ 2 × this."""
+    restore_signals: bool = True
+    """False (the command line): the signal handlers stay until the process exits (see _Signals)."""
 
 
 class _Signals:
-    """SIGTERM, SIGINT and SIGHUP set a flag; the loop notices it at the next tick."""
+    """SIGTERM, SIGINT and SIGHUP set a flag; the loop notices it at the next tick.
+
+    The first signal starts the stop; later ones are only counted and logged (the
+    stop already under way is final and bounded by [safety] stop_timeout). With
+    `restore=False` (the command line) the signals are ignored from the end of
+    the context until the process exits, so a signal storm that outlasts the
+    stop cannot kill it between the robot being off and the exit status (the
+    interpreter resets Python-level handlers to the default while it shuts
+    down, but leaves an ignored signal ignored); a library caller gets its
+    own handlers back.
+    """
 
     NAMES = (signal.SIGTERM, signal.SIGINT, signal.SIGHUP)
 
-    def __init__(self) -> None:
+    def __init__(self, *, restore: bool = True) -> None:
         self.received: int | None = None
+        self.count = 0
+        self.restore = restore
         self._previous = {}
 
     def __enter__(self) -> _Signals:
@@ -73,11 +89,68 @@ class _Signals:
         return self
 
     def _handle(self, signum, frame) -> None:
-        self.received = signum
+        self.count += 1
+        if self.received is None:
+            self.received = signum
 
     def __exit__(self, *exc) -> None:
         for sig, handler in self._previous.items():
-            signal.signal(sig, handler)
+            signal.signal(sig, handler if self.restore else signal.SIG_IGN)
+
+
+class _Record:
+    """The --record file: one JSON line per tick, written through at once (a SIGKILL loses at most the line
+    being written), rotated to FILE.1 when it reaches `max_bytes` (so it never takes more than 2 × max_bytes).
+
+    A write that fails (disk full, file system gone) is logged once and ends the recording; the robot goes on.
+    """
+
+    def __init__(self, path: Path, max_bytes: int) -> None:
+        self.path = Path(path)
+        self.max_bytes = max_bytes
+        self.rotations = 0
+        self._file = None
+        self._size = 0
+        try:
+            self._file = open(self.path, "w", encoding="utf-8", buffering=1)  # noqa: SIM115 - closed in close()
+        except OSError as exc:
+            raise RecordError(f"--record {self.path}: cannot open: {exc.strerror or exc}") from exc
+
+    @property
+    def active(self) -> bool:
+        return self._file is not None
+
+    def write(self, line: str) -> None:
+        if self._file is None:
+            return
+        try:
+            if self._size + len(line) + 1 > self.max_bytes and self._size > 0:
+                self._rotate()
+            self._file.write(line + "\n")
+            self._size += len(line) + 1
+        except OSError as exc:
+            log.error("--record %s: %s; recording stopped, the robot carries on", self.path, exc.strerror or exc)
+            self.close(failed=True)
+
+    def _rotate(self) -> None:
+        self._file.close()
+        self.path.replace(self.path.with_name(self.path.name + ".1"))
+        self._file = open(self.path, "w", encoding="utf-8", buffering=1)  # noqa: SIM115 - closed in close()
+        self._size = 0
+        self.rotations += 1
+
+    def close(self, *, failed: bool = False) -> None:
+        if self._file is not None:
+            file, self._file = self._file, None
+            try:
+                file.close()
+            except OSError as exc:
+                if not failed:  # else it was said already
+                    log.error("--record %s: %s", self.path, exc.strerror or exc)
+
+
+class RecordError(OSError):
+    """The --record file cannot be opened (exit status 2: nothing was sent to the servos)."""
 
 
 def _record_line(t: float, report, stats: LoopStats) -> str:
@@ -86,7 +159,7 @@ def _record_line(t: float, report, stats: LoopStats) -> str:
         "executed": report.executed.describe(), "scale": round(report.scale, 4), "phase": round(report.phase, 4),
         "q": np.round(report.q, 6).tolist(), "feet": np.round(report.feet, 3).tolist(),
         "counts": None if report.counts is None else np.asarray(report.counts).astype(int).tolist(),
-        "period_error_ms": round(stats.errors[-1] * 1e3, 4) if stats.errors else None,
+        "period_error_ms": round(stats.last_error * 1e3, 4) if stats.ticks else None,
     })
 
 
@@ -94,6 +167,11 @@ def run(config: RobotConfig, options: RunOptions, *, out=sys.stdout, bus=None) -
     """Run the robot until a signal, a quit, or the duration; returns the exit status.
 
     `bus` overrides options.bus with a ready smbus2.SMBus-like object (tests, users' scripts).
+
+    The last line of defence: an exception that is not a hardware error (a bug,
+    a failing input) is logged once, the robot stops and sits down if it still
+    can, then holds or releases its servos per [safety] on_exit, and the run
+    ends with exit status 1 and the cause on one line.
     """
     notifier = Notifier()
     with ExitStack() as stack:
@@ -106,20 +184,22 @@ def run(config: RobotConfig, options: RunOptions, *, out=sys.stdout, bus=None) -
         clock = sim.clock if sim is not None else time.monotonic
         try:
             source = open_input(options.input, config, clock=clock)
-        except InputError as exc:  # nothing has been sent to the boards yet
+            stack.callback(source.close)
+            record = stack.enter_context(closing(_Record(options.record, options.record_max_bytes))) \
+                if options.record else None
+        except (InputError, RecordError) as exc:  # nothing has been sent to the boards yet
             print(f"hexapod: {exc}", file=sys.stderr)
             return EXIT_CONFIG
-        stack.callback(source.close)
         robot = Robot(config, bus, integration=options.integration, responsiveness=options.responsiveness)
         if sim is not None:
             sim.attach(robot)  # the summary compares the walk with the commanded twist
-        signals = stack.enter_context(_Signals())
-        record = stack.enter_context(open(options.record, "w", encoding="utf-8")) if options.record else None
+        signals = stack.enter_context(_Signals(restore=options.restore_signals))
         status = options.status_line if options.status_line is not None else out.isatty()
         stats = LoopStats(config.timing.dt)
         t_start = clock()
         stop_deadline = math.inf
         last_status = 0.0
+        failure: BaseException | None = None
         exit_code = EXIT_OK
         try:
             robot.start()
@@ -127,30 +207,67 @@ def run(config: RobotConfig, options: RunOptions, *, out=sys.stdout, bus=None) -
             print(f"hexapod: {exc}", file=sys.stderr)
             _safe_release(robot)
             return EXIT_HARDWARE
+        except Exception as exc:  # the last line of defence (see the docstring)
+            _report_failure(exc, "while starting")
+            _end_per_on_exit(robot, config)
+            return EXIT_HARDWARE
         notifier.ready(status="standing up")
 
-        def tick(k: int) -> bool:
-            nonlocal stop_deadline, last_status
-            now = clock()
-            for event in source.pop_events():
-                if event == "quit":
-                    signals.received = signals.received or -1
-                elif event in ("stand", "sit", "toggle-stand"):
-                    if event == "sit" or (event == "toggle-stand" and robot.state not in ("sitting", "sitting-down")):
-                        robot.sit()
-                    else:
-                        robot.stand()
-            if options.duration is not None and now - t_start >= options.duration and signals.received is None:
-                signals.received = -2
-            if signals.received is not None and math.isinf(stop_deadline):
+        noted_signals = False
+
+        def begin_stop(now: float) -> None:
+            nonlocal stop_deadline, noted_signals
+            if math.isinf(stop_deadline):
                 stop_deadline = now + config.safety.stop_timeout
                 notifier.stopping(status="stopping: sitting down")
                 robot.shutdown()
-            command = source.poll() if signals.received is None else Command.stop()
-            report = robot.step(command)
+            elif signals.count > 1 and not noted_signals:
+                noted_signals = True
+                log.info("signal received while stopping: the stop goes on (%.1f s left before the servos are "
+                         "released); further signals are ignored", max(0.0, stop_deadline - now))
+
+        def operator(now: float) -> Command:
+            """The input's events and command; once a stop has begun it is final and the input is not read."""
+            if signals.received is None and failure is None:
+                for event in source.pop_events():
+                    if event == "quit":
+                        signals.received = -1
+                        break
+                    if event == "sit" or (event == "toggle-stand" and robot.state not in ("sitting", "sitting-down")):
+                        robot.sit()
+                    elif event in ("stand", "toggle-stand"):
+                        robot.stand()
+            if options.duration is not None and now - t_start >= options.duration and signals.received is None:
+                signals.received = -2
+            if signals.received is not None or failure is not None:
+                begin_stop(now)
+                return Command.stop()
+            return source.poll()
+
+        def tick(k: int) -> bool:
+            nonlocal last_status, failure
+            now = clock()
+            try:
+                report = robot.step(operator(now))
+            except HardwareError:
+                raise
+            except Exception as exc:  # the last line of defence (see the docstring)
+                if failure is not None:  # it failed again while stopping: it cannot sit down
+                    log.error("stopping failed too (%s: %s)", type(exc).__name__, exc)
+                    _end_per_on_exit(robot, config)
+                    return False
+                failure = exc
+                _report_failure(exc, f"at t = {now - t_start:.2f} s in state {robot.state!r}")
+                try:
+                    begin_stop(now)
+                except Exception as exc2:
+                    log.error("could not begin the stop (%s: %s)", type(exc2).__name__, exc2)
+                    _end_per_on_exit(robot, config)
+                    return False
+                return True
             notifier.watchdog()
             if record is not None:
-                record.write(_record_line(now - t_start, report, stats) + "\n")
+                record.write(_record_line(now - t_start, report, stats))
             if status and now - last_status >= 0.2:
                 last_status = now
                 out.write("\r" + _status_text(robot, report, source, stats) + "\x1b[K")
@@ -176,6 +293,13 @@ def run(config: RobotConfig, options: RunOptions, *, out=sys.stdout, bus=None) -
             notifier.stopping(status=f"hardware error: {exc}")
             _safe_release(robot)
             exit_code = EXIT_HARDWARE
+        except Exception as exc:  # outside the tick (the loop itself): nothing more to try than on_exit
+            failure = failure or exc
+            _report_failure(exc, "in the control loop")
+            _end_per_on_exit(robot, config)
+        if failure is not None:
+            exit_code = EXIT_HARDWARE
+            print(f"hexapod: stopped after an unexpected error: {type(failure).__name__}: {failure}", file=sys.stderr)
         if status:
             out.write("\n")
         print(stats.format(), file=out)
@@ -185,6 +309,20 @@ def run(config: RobotConfig, options: RunOptions, *, out=sys.stdout, bus=None) -
             print(f"stopped on {signal.Signals(signals.received).name}", file=out)
         out.flush()
         return exit_code
+
+
+def _report_failure(exc: BaseException, where: str) -> None:
+    """Log an unexpected exception once: the cause on one line, the traceback at debug level (-v)."""
+    log.error("unexpected error %s: %s: %s; stopping safely", where, type(exc).__name__, exc)
+    log.debug("traceback of the unexpected error", exc_info=exc)
+
+
+def _end_per_on_exit(robot: Robot, config: RobotConfig) -> None:
+    """The robot cannot sit down: release its servos, or keep them holding, as [safety] on_exit says."""
+    if config.safety.on_exit == "release":
+        _safe_release(robot)
+    else:
+        log.warning("[safety] on_exit = \"hold\": the servos keep their last pulses")
 
 
 def _paced(sim):
@@ -211,7 +349,7 @@ def _safe_release(robot: Robot) -> None:
 def _status_text(robot: Robot, report, source, stats: LoopStats) -> str:
     forward, yaw = robot.twist
     radius = forward / yaw if yaw else math.inf
-    err = stats.errors[-50:] if stats.errors else [0.0]
+    err = stats.recent_errors or [0.0]
     r = "straight" if math.isinf(radius) else f"R {radius:+.0f} mm"
     pad = "" if getattr(source, "connected", True) else " [input lost]"
     return (f"{robot.state:<12} v {forward:+6.1f} mm/s  ω {yaw:+.2f} rad/s  {r:<12} phase {robot.phase:.2f}  "

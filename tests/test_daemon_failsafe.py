@@ -212,11 +212,21 @@ def test_sigkill_loses_at_most_the_line_being_written(tmp_path):
     script = tmp_path / "walk.toml"
     script.write_text(WALK, encoding="utf-8")
     proc, record = _start(["--input", f"script:{script}"], tmp_path)
-    time.sleep(1.0)
-    proc.kill()
-    proc.wait(timeout=30)
-    text = record.read_text(encoding="utf-8")
-    lines = text.splitlines()
+    try:
+        # Written through line by line: the first tick is on disk long before the next few are made
+        # (a block buffer, 8 kB, held back about 13 ticks, 0.26 s of the newest record).
+        first = records(record)
+        seen = time.monotonic()
+        time.sleep(1.0)
+        proc.send_signal(signal.SIGSTOP)  # frozen: what the file holds now is what a SIGKILL leaves
+        elapsed = time.monotonic() - seen
+        time.sleep(0.1)
+        text = record.read_text(encoding="utf-8")
+    finally:
+        proc.kill()
+        proc.wait(timeout=30)
+    assert 1 <= len(first) <= 3
     rows = records(record)
-    assert len(rows) >= len(lines) - 1 and len(rows) > 25  # 1 s of 20 ms ticks, flushed as they happened
-    assert rows[-1]["state"] == "standing-up"
+    assert text.endswith("\n") and len(rows) == len(text.splitlines())
+    assert rows[-1]["t"] >= first[-1]["t"] + elapsed - 0.1  # nothing of the last second held back
+    assert record.read_text(encoding="utf-8") == text

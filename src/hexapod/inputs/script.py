@@ -58,10 +58,15 @@ def load_script(path: str | os.PathLike, config: RobotConfig | None = None) -> l
     def number(entry: dict, key: str, index: int) -> float:
         value = entry[key]
         if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise error(f"commands[{index}].{key}", f"must be a number, got {value!r}", index)
-        if not math.isfinite(value):
-            raise error(f"commands[{index}].{key}", f"must be finite, got {value!r}", index)
-        return float(value)
+            raise error(f"commands[{index}].{key}", f"must be a number, got {type(value).__name__}", index)
+        try:
+            number = float(value)
+        except OverflowError:  # an integer beyond any float
+            number = math.inf
+        if not math.isfinite(number):
+            raise error(f"commands[{index}].{key}", "must be a finite number" + (f", got {value!r}" if isinstance(
+                value, float) else ""), index)
+        return number
 
     entries: list[ScriptEntry] = []
     previous = 0.0

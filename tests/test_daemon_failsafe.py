@@ -13,10 +13,12 @@ import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
 
+from hexapod.app.backend import Backend
 from hexapod.app.cli import main
 from hexapod.app.daemon import RunOptions, run
 from hexapod.emulators.pca9685 import FakeBus
@@ -60,7 +62,7 @@ def test_a_toggle_stand_during_the_stop_does_not_stand_the_robot_back_up(tmp_pat
                       encoding="utf-8")
     record = tmp_path / "rec.jsonl"
     bus = fake_bus(config)
-    status = run(config, RunOptions(input=f"script:{script}", duration=2.5, record=record), bus=bus)
+    status = run(config, RunOptions(input=f"script:{script}", duration=2.5, record=record), backend=Backend.emulated(bus))
     assert status == 0
     states = [r["state"] for r in records(record)]
     first_sit = states.index("sitting-down")
@@ -93,7 +95,7 @@ def test_an_unexpected_exception_mid_walk_sits_down_releases_and_exits_1_with_on
     bus = fake_bus(config)
     _fail_planner_at(monkeypatch, tick=60, times=1)  # 1.2 s into the walk
     with caplog.at_level(logging.ERROR):
-        status = run(config, RunOptions(input=f"script:{script}", duration=20.0, record=record), bus=bus)
+        status = run(config, RunOptions(input=f"script:{script}", duration=20.0, record=record), backend=Backend.emulated(bus))
     assert status == 1
     err = capsys.readouterr().err
     lines = [line for line in err.splitlines() if line.strip()]
@@ -116,7 +118,7 @@ def test_a_robot_that_cannot_even_stop_releases_or_holds_per_on_exit(tmp_path, c
     script.write_text(WALK, encoding="utf-8")
     bus = fake_bus(held)
     _fail_planner_at(monkeypatch, tick=60, times=10**9)
-    status = run(held, RunOptions(input=f"script:{script}", duration=20.0), bus=bus)
+    status = run(held, RunOptions(input=f"script:{script}", duration=20.0), backend=Backend.emulated(bus))
     assert status == 1
     assert "ValueError: an unexpected bug in the planner" in capsys.readouterr().err
     pulses = bus.decode_pulses_us(held)
@@ -126,7 +128,7 @@ def test_a_robot_that_cannot_even_stop_releases_or_holds_per_on_exit(tmp_path, c
 def test_a_full_disk_under_the_record_ends_the_recording_not_the_robot(config, caplog, capsys):
     bus = fake_bus(config)
     with caplog.at_level(logging.ERROR):
-        status = run(config, RunOptions(input="none", duration=1.0, record="/dev/full"), bus=bus)
+        status = run(config, RunOptions(input="none", duration=1.0, record=Path("/dev/full")), backend=Backend.emulated(bus))
     assert status == 0
     errors = [r.getMessage() for r in caplog.records if r.levelno >= logging.ERROR]
     assert len(errors) == 1 and "No space left on device" in errors[0] and "/dev/full" in errors[0]
@@ -135,7 +137,8 @@ def test_a_full_disk_under_the_record_ends_the_recording_not_the_robot(config, c
 
 def test_an_unwritable_record_path_exits_2_before_any_bus_traffic(tmp_path, config, capsys):
     bus = fake_bus(config)
-    status = run(config, RunOptions(input="none", duration=1.0, record=tmp_path / "no" / "such" / "dir.jsonl"), bus=bus)
+    options = RunOptions(input="none", duration=1.0, record=tmp_path / "no" / "such" / "dir.jsonl")
+    status = run(config, options, backend=Backend.emulated(bus))
     assert status == 2
     assert "--record" in capsys.readouterr().err
     assert bus.transactions == []
@@ -144,7 +147,7 @@ def test_an_unwritable_record_path_exits_2_before_any_bus_traffic(tmp_path, conf
 def test_the_record_rotates_at_its_size_limit(tmp_path, config):
     record = tmp_path / "rec.jsonl"
     status = run(config, RunOptions(input="none", duration=2.0, record=record, record_max_bytes=40_000),
-                 bus=fake_bus(config))
+                 backend=Backend.emulated(fake_bus(config)))
     assert status == 0
     old = record.with_name("rec.jsonl.1")
     assert old.exists() and old.stat().st_size <= 40_000 and record.stat().st_size <= 40_000

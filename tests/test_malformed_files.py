@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 
 from hexapod.app import daemon
+from hexapod.app.backend import Backend
 from hexapod.app.cli import main
 from hexapod.emulators.pca9685 import FakeBus
 
@@ -111,7 +112,7 @@ def _bytes(case, config_text, config) -> bytes:
 @pytest.fixture()
 def no_bus(monkeypatch):
     opened = []
-    monkeypatch.setattr(daemon, "open_bus", lambda *a, **k: opened.append(a) or FakeBus())
+    monkeypatch.setattr(daemon, "open_backend", lambda *a, **k: opened.append(a) or Backend.emulated(FakeBus()))
     return opened
 
 

@@ -22,33 +22,44 @@ import math
 import signal
 import sys
 import time
+from collections.abc import Callable, Sequence
 from contextlib import ExitStack, closing
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from hexapod.app.backend import open_bus, open_input
+from hexapod.app.backend import Backend, BusKind, open_backend, open_bridges, open_input
+from hexapod.app.exitcode import ExitCode
 from hexapod.app.systemd import Notifier
+from hexapod.bridges import Bridge, BridgeError
 from hexapod.config import RobotConfig
 from hexapod.control.loop import LoopStats, run_loop
+from hexapod.control.state import Action
+from hexapod.control.telemetry import TelemetryHub
 from hexapod.gait import Command
-from hexapod.inputs import InputError
+from hexapod.inputs import InputError, InputSource
+from hexapod.inputs.remote import PriorityInput, RemoteTeleop
 from hexapod.pca9685 import HardwareError
 from hexapod.robot import Robot
+from hexapod.sim import Simulation
 
-__all__ = ["EXIT_CONFIG", "EXIT_HARDWARE", "RunOptions", "open_bus", "run"]
+__all__ = ["RunOptions", "run"]
 
 log = logging.getLogger(__name__)
-
-EXIT_OK = 0
-EXIT_HARDWARE = 1
-EXIT_CONFIG = 2
 
 
 @dataclass
 class RunOptions:
-    bus: str = "i2c"
+    """How to run: the bus backend, the input (`open_input` spec), when to stop (s), where to record.
+
+    realtime: with a simulation, pace it at wall-clock speed (else it runs as
+    fast as the CPU allows, in lockstep). status_line: None = when `out` is a terminal.
+    record: FILE.jsonl (one JSON line per tick) or FILE.mcap (the Foxglove channels).
+    foxglove: `[HOST:]PORT` of the Foxglove WebSocket server, None = off.
+    """
+
+    bus: BusKind = BusKind.I2C
     input: str = "gamepad"
     duration: float | None = None
     record: Path | None = None
@@ -56,10 +67,11 @@ class RunOptions:
     status_line: bool | None = None
     integration: str | None = None
     responsiveness: str | None = None
+    foxglove: str | None = None
     record_max_bytes: int = 64 * 1024 * 1024
-    """--record rotates to FILE.1 at this size (≈ 35 min of ticks at 1.8 MB/min), so it takes ≤ 2 × this."""
+    """A JSON-lines --record rotates to FILE.1 at this size (≈ 35 min at 1.8 MB/min), so it takes ≤ 2 × this."""
     restore_signals: bool = True
-    """False (the command line): the signal handlers stay until the process exits (see _Signals)."""
+    """False (the command line): the signals stay handled, then ignored, until the process exits (see _Signals)."""
 
 
 class _Signals:
@@ -159,14 +171,17 @@ def _record_line(t: float, report, stats: LoopStats) -> str:
         "executed": report.executed.describe(), "scale": round(report.scale, 4), "phase": round(report.phase, 4),
         "q": np.round(report.q, 6).tolist(), "feet": np.round(report.feet, 3).tolist(),
         "counts": None if report.counts is None else np.asarray(report.counts).astype(int).tolist(),
+        "odometry": [round(report.odometry.x, 3), round(report.odometry.y, 3), round(report.odometry.heading, 6)],
         "period_error_ms": round(stats.last_error * 1e3, 4) if stats.ticks else None,
     })
 
 
-def run(config: RobotConfig, options: RunOptions, *, out=sys.stdout, bus=None) -> int:
+def run(config: RobotConfig, options: RunOptions, *, out=sys.stdout, backend: Backend | None = None,
+        bridges: Sequence[Bridge] | None = None) -> ExitCode:
     """Run the robot until a signal, a quit, or the duration; returns the exit status.
 
-    `bus` overrides options.bus with a ready smbus2.SMBus-like object (tests, users' scripts).
+    `backend` is an opened backend (tests, users' scripts); None opens options.bus.
+    `bridges` replaces the network bridges the options ask for (see `hexapod.bridges.Bridge`).
 
     The last line of defence: an exception that is not a hardware error (a bug,
     a failing input) is logged once, the robot stops and sits down if it still
@@ -176,23 +191,33 @@ def run(config: RobotConfig, options: RunOptions, *, out=sys.stdout, bus=None) -
     notifier = Notifier()
     with ExitStack() as stack:
         try:
-            bus = bus if bus is not None else open_bus(options.bus, config, stack)
+            backend = backend if backend is not None else open_backend(options.bus, config, stack)
         except HardwareError as exc:
             print(f"hexapod: {exc}", file=sys.stderr)
-            return EXIT_HARDWARE
-        sim = getattr(bus, "simulation", None)
-        clock = sim.clock if sim is not None else time.monotonic
+            return ExitCode.HARDWARE
+        sim = backend.simulation
+        clock = backend.clock
         try:
             source = open_input(options.input, config, clock=clock)
-            stack.callback(source.close)
-            record = stack.enter_context(closing(_Record(options.record, options.record_max_bytes))) \
-                if options.record else None
-        except (InputError, RecordError) as exc:  # nothing has been sent to the boards yet
+        except InputError as exc:  # nothing has been sent to the boards yet
             print(f"hexapod: {exc}", file=sys.stderr)
-            return EXIT_CONFIG
-        robot = Robot(config, bus, integration=options.integration, responsiveness=options.responsiveness)
+            return ExitCode.CONFIG
+        stack.callback(source.close)
+        try:
+            bridges = open_bridges(config, foxglove=options.foxglove, record=options.record) if bridges is None else bridges
+            hub, source = _start_bridges(bridges, source, stack)
+        except BridgeError as exc:  # nothing has been sent to the boards yet
+            print(f"hexapod: {exc}", file=sys.stderr)
+            return ExitCode.CONFIG
+        robot = Robot(config, backend.bus, integration=options.integration, responsiveness=options.responsiveness)
         if sim is not None:
             sim.attach(robot)  # the summary compares the walk with the commanded twist
+        jsonl = options.record is not None and options.record.suffix != ".mcap"  # .mcap: the Foxglove bridge records
+        try:
+            record = stack.enter_context(closing(_Record(options.record, options.record_max_bytes))) if jsonl else None
+        except RecordError as exc:  # nothing has been sent to the boards yet
+            print(f"hexapod: {exc}", file=sys.stderr)
+            return ExitCode.CONFIG
         signals = stack.enter_context(_Signals(restore=options.restore_signals))
         status = options.status_line if options.status_line is not None else out.isatty()
         stats = LoopStats(config.timing.dt)
@@ -200,19 +225,19 @@ def run(config: RobotConfig, options: RunOptions, *, out=sys.stdout, bus=None) -
         stop_deadline = math.inf
         last_status = 0.0
         failure: BaseException | None = None
-        exit_code = EXIT_OK
+        exit_code = ExitCode.OK
         try:
             robot.start()
         except HardwareError as exc:
             print(f"hexapod: {exc}", file=sys.stderr)
             _safe_release(robot)
-            return EXIT_HARDWARE
+            return ExitCode.HARDWARE
         except Exception as exc:  # the last line of defence (see the docstring)
             _report_failure(exc, "while starting")
             _end_per_on_exit(robot, config)
-            return EXIT_HARDWARE
+            print(f"hexapod: stopped after an unexpected error: {type(exc).__name__}: {exc}", file=sys.stderr)
+            return ExitCode.HARDWARE
         notifier.ready(status="standing up")
-
         noted_signals = False
 
         def begin_stop(now: float) -> None:
@@ -227,16 +252,13 @@ def run(config: RobotConfig, options: RunOptions, *, out=sys.stdout, bus=None) -
                          "released); further signals are ignored", max(0.0, stop_deadline - now))
 
         def operator(now: float) -> Command:
-            """The input's events and command; once a stop has begun it is final and the input is not read."""
+            """The input's requests and command; once a stop has begun it is final and the input is not read."""
             if signals.received is None and failure is None:
-                for event in source.pop_events():
-                    if event == "quit":
+                for request in source.pop_events():
+                    if request.action is Action.QUIT:
                         signals.received = -1
                         break
-                    if event == "sit" or (event == "toggle-stand" and robot.state not in ("sitting", "sitting-down")):
-                        robot.sit()
-                    elif event in ("stand", "toggle-stand"):
-                        robot.stand()
+                    robot.request(request)
             if options.duration is not None and now - t_start >= options.duration and signals.received is None:
                 signals.received = -2
             if signals.received is not None or failure is not None:
@@ -257,7 +279,7 @@ def run(config: RobotConfig, options: RunOptions, *, out=sys.stdout, bus=None) -
                     _end_per_on_exit(robot, config)
                     return False
                 failure = exc
-                _report_failure(exc, f"at t = {now - t_start:.2f} s in state {robot.state!r}")
+                _report_failure(exc, f"at t = {now - t_start:.2f} s in state {robot.state}")
                 try:
                     begin_stop(now)
                 except Exception as exc2:
@@ -266,6 +288,8 @@ def run(config: RobotConfig, options: RunOptions, *, out=sys.stdout, bus=None) -
                     return False
                 return True
             notifier.watchdog()
+            if hub is not None:
+                hub.publish(report, now - t_start, **_telemetry_extra(robot, source, stats, sim))
             if record is not None:
                 record.write(_record_line(now - t_start, report, stats))
             if status and now - last_status >= 0.2:
@@ -282,23 +306,21 @@ def run(config: RobotConfig, options: RunOptions, *, out=sys.stdout, bus=None) -
             return True
 
         try:
-            if sim is not None and not options.realtime:
-                run_loop(tick, config.timing.dt, clock=sim.clock, sleep=sim.advance, stats=stats)
-            elif sim is not None:
+            if sim is not None and options.realtime:
                 run_loop(tick, config.timing.dt, sleep=_paced(sim), stats=stats)
             else:
-                run_loop(tick, config.timing.dt, stats=stats)
+                run_loop(tick, config.timing.dt, clock=backend.clock, sleep=backend.sleep, stats=stats)
         except HardwareError as exc:
             print(f"\nhexapod: fatal hardware error: {exc}", file=sys.stderr)
             notifier.stopping(status=f"hardware error: {exc}")
             _safe_release(robot)
-            exit_code = EXIT_HARDWARE
+            exit_code = ExitCode.HARDWARE
         except Exception as exc:  # outside the tick (the loop itself): nothing more to try than on_exit
             failure = failure or exc
             _report_failure(exc, "in the control loop")
             _end_per_on_exit(robot, config)
         if failure is not None:
-            exit_code = EXIT_HARDWARE
+            exit_code = ExitCode.HARDWARE
             print(f"hexapod: stopped after an unexpected error: {type(failure).__name__}: {failure}", file=sys.stderr)
         if status:
             out.write("\n")
@@ -325,7 +347,46 @@ def _end_per_on_exit(robot: Robot, config: RobotConfig) -> None:
         log.warning("[safety] on_exit = \"hold\": the servos keep their last pulses")
 
 
-def _paced(sim):
+def _start_bridges(bridges: Sequence[Bridge], source: InputSource,
+                   stack: ExitStack) -> tuple[TelemetryHub | None, InputSource]:
+    """Start the network bridges; returns (the hub or None, the input the loop polls).
+
+    Each teleop-capable bridge gets its own `RemoteTeleop` channel, ranked
+    behind the local input by `PriorityInput`. Every bridge is closed on every
+    way out of `run` (the hub first, so waiting readers wake up).
+    """
+    if not bridges:
+        return None, source
+    hub = TelemetryHub()
+    remotes = []
+    closing = stack.enter_context(ExitStack())
+    try:
+        for bridge in bridges:
+            teleop = RemoteTeleop(bridge.name) if bridge.teleop else None
+            closing.callback(bridge.close)  # also after a failed start
+            bridge.start(hub, teleop)
+            if teleop is not None:
+                remotes.append(teleop)
+    finally:
+        closing.callback(hub.close)  # registered last, so it runs first
+    return hub, PriorityInput(source, remotes) if remotes else source
+
+
+def _telemetry_extra(robot: Robot, source: InputSource, stats: LoopStats, sim: Simulation | None) -> dict:
+    """What the bridges get per tick beside the TickReport: who drives, the swing legs, loop health, sim contacts."""
+    extra = {
+        "driver": getattr(source, "driver", "local"),
+        "input_connected": bool(source.connected),
+        "swing": robot.swing,
+        "period_error": stats.last_error if stats.ticks else 0.0,
+        "overruns": stats.overruns,
+    }
+    if sim is not None:
+        extra["contacts"] = sim.contacts
+    return extra
+
+
+def _paced(sim: Simulation) -> Callable[[float], None]:
     """Sleep for real, then advance the physics to the wall-clock time elapsed (--realtime).
 
     Advancing by the time slept alone would lose each tick's own run time, and
@@ -346,11 +407,11 @@ def _safe_release(robot: Robot) -> None:
         log.error("could not release the servos: %s", exc)
 
 
-def _status_text(robot: Robot, report, source, stats: LoopStats) -> str:
+def _status_text(robot: Robot, report, source: InputSource, stats: LoopStats) -> str:
     forward, yaw = robot.twist
     radius = forward / yaw if yaw else math.inf
     err = stats.recent_errors or [0.0]
     r = "straight" if math.isinf(radius) else f"R {radius:+.0f} mm"
-    pad = "" if getattr(source, "connected", True) else " [input lost]"
+    pad = "" if source.connected else " [input lost]"
     return (f"{robot.state:<12} v {forward:+6.1f} mm/s  ω {yaw:+.2f} rad/s  {r:<12} phase {robot.phase:.2f}  "
             f"loop err p99 {np.percentile(np.asarray(err) * 1e3, 99):.2f} ms  overruns {stats.overruns}{pad}")

@@ -605,7 +605,7 @@ def _stride_points(config: RobotConfig) -> list[tuple[str, np.ndarray, np.ndarra
     to gait.max_foot_speed), over a phase T/2: every foot goes from its start to
     one phase's motion ahead (swing) or behind (stance), and halfway it is lifted
     by gait.step_height. Straight lines and spins about the body centre in closed
-    form (docs/model.md, "Gait"); arcs are scaled down by the gait at run time.
+    form (docs/model.md, "Arcs", "Limits"); arcs are scaled down by the gait at run time.
     """
     start = config.start_positions
     half = config.timing.gait_period / 2

@@ -73,6 +73,19 @@ def cmd_plot(args) -> int:
     return 0
 
 
+def cmd_urdf(args) -> int:
+    config = _load(args)
+    from hexapod.bridges.urdf import build_urdf
+
+    text = build_urdf(config)
+    if args.out in (None, "-"):
+        sys.stdout.write(text)
+    else:
+        Path(args.out).write_text(text, encoding="utf-8")
+        print(f"wrote {args.out}")
+    return 0
+
+
 def cmd_run(args) -> int:
     config = _load(args)
     from hexapod.app.daemon import RunOptions, run
@@ -80,7 +93,7 @@ def cmd_run(args) -> int:
     bus = _bus(args)
     options = RunOptions(bus=bus, input=args.input, duration=args.duration, record=args.record,
                          realtime=args.realtime if bus is BusKind.SIM else True, integration=args.integration,
-                         responsiveness=args.responsiveness)
+                         responsiveness=args.responsiveness, foxglove=args.foxglove)
     return run(config, options)
 
 
@@ -157,10 +170,18 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default="plots", help="output directory")
     p.set_defaults(func=cmd_plot)
 
+    p = with_config(sub.add_parser("urdf", help="write the robot's URDF (REP 103 base_link) generated from the description"))
+    p.add_argument("--out", default=None, metavar="FILE", help="output file (default: standard output)")
+    p.set_defaults(func=cmd_urdf)
+
     p = with_bus(with_config(sub.add_parser("run", help="run the robot")))
     p.add_argument("--input", default="gamepad", help="gamepad, keyboard, script:FILE or none")
     p.add_argument("--duration", type=float, default=None, help="stop (sit down, release) after this many seconds")
-    p.add_argument("--record", type=Path, default=None, help="write one JSON line per tick to FILE")
+    p.add_argument("--record", type=Path, default=None, metavar="FILE",
+                   help="FILE.jsonl: one JSON line per tick; FILE.mcap: the Foxglove channels, for Foxglove to open")
+    p.add_argument("--foxglove", nargs="?", const="127.0.0.1:8765", default=None, metavar="[HOST:]PORT",
+                   help="serve a Foxglove live view and teleop (default 127.0.0.1:8765, this machine only; "
+                        "another host must be named, e.g. 0.0.0.0:8765: the protocol has no authentication)")
     p.add_argument("--realtime", action="store_true", help="with --sim: pace the simulation at wall-clock speed")
     p.add_argument("--integration", choices=("jacobian", "exact"), default=None, help="override [timing] integration")
     p.add_argument("--responsiveness", choices=("tick", "period"), default=None,

@@ -34,7 +34,9 @@ from numpy.typing import NDArray
 from hexapod.config import JOINT_NAMES, RobotConfig
 from hexapod.control.state import RobotState
 from hexapod.emulators import FakeBus, FakeMPU6050
+from hexapod.model import shapes
 from hexapod.model.servo_mapping import joint_to_servo_degrees, servo_degrees_to_joint
+from hexapod.model.shapes import FOOT_MASS_SHARE, LINK_RADII
 from hexapod.robot import pose_joint_angles
 
 __all__ = [
@@ -55,9 +57,6 @@ KGCM_TO_NM = 0.0980665
 MM = 1e-3
 """One millimetre in metres (MuJoCo's length unit)."""
 
-_BODY_TOP = 25.0  # mm above the mount plane: the plate with the electronics on top
-_LINK_RADII = (12.0, 10.0, 8.0)  # mm, capsules of coxa, femur, tibia (the tibia's stays inside the foot sphere)
-_FOOT_MASS_SHARE = 0.1  # of the tibia mass, in the foot sphere
 
 
 TOUCH_THRESHOLD = 0.5
@@ -177,17 +176,8 @@ def _joint_range(joint, travel_deg: float) -> tuple[float, float]:
 
 
 def body_extent(config: RobotConfig) -> tuple[float, float, float, float]:
-    """The body plate: half width (x), half length (y), bottom z and top z, mm in the body frame.
-
-    Its bottom is where the feet reach the floor in the sit pose, so a sitting
-    robot rests on its body with its feet just touching.
-    """
-    origins = np.abs(config.origins)
-    half_x = float(origins[:, 0].max()) + 10.0
-    half_y = float(origins[:, 1].max()) + 25.0
-    bottom = min(config.poses.sit_z - config.sim.foot_radius - 1.0, -10.0)
-    top = max(_BODY_TOP, bottom + 20.0)
-    return half_x, half_y, bottom, top
+    """The body plate: half width (x), half length (y), bottom z and top z, mm in the body frame (see shapes.body_extent)."""
+    return shapes.body_extent(config.origins, config.poses.sit_z, config.sim.foot_radius)
 
 
 def _f(*values: float) -> str:
@@ -258,20 +248,20 @@ def build_mjcf(config: RobotConfig, *, as_built: RobotConfig | None = None, terr
         n = leg.name
         ox, oy = leg.origin
         ranges = [_joint_range(j, travel) for j in leg_built.joints]
-        foot_mass = s.tibia_mass * _FOOT_MASS_SHARE
+        foot_mass = s.tibia_mass * FOOT_MASS_SHARE
         lines += [
             f'      <body name="{n}_coxa" pos="{_f(ox * MM, oy * MM, 0.0)}">',
             f'        <joint name="{n}_coxa" range="{_f(*ranges[0])}"/>',
-            f'        <geom name="{n}_coxa" type="capsule" fromto="0 0 0 {_f(l1)} 0 0" size="{_f(_LINK_RADII[0] * MM)}" '
+            f'        <geom name="{n}_coxa" type="capsule" fromto="0 0 0 {_f(l1)} 0 0" size="{_f(LINK_RADII[0] * MM)}" '
             f'mass="{_f(s.coxa_mass)}" material="link"/>',
             f'        <body name="{n}_femur" pos="{_f(l1)} 0 0" quat="{dh}">',
             f'          <joint name="{n}_femur" range="{_f(*ranges[1])}"/>',
             f'          <geom name="{n}_femur" type="capsule" fromto="0 0 0 {_f(l2)} 0 0" '
-            f'size="{_f(_LINK_RADII[1] * MM)}" mass="{_f(s.femur_mass)}" material="link"/>',
+            f'size="{_f(LINK_RADII[1] * MM)}" mass="{_f(s.femur_mass)}" material="link"/>',
             f'          <body name="{n}_tibia" pos="{_f(l2)} 0 0">',
             f'            <joint name="{n}_tibia" range="{_f(*ranges[2])}"/>',
             f'            <geom name="{n}_tibia" type="capsule" fromto="0 0 0 {_f(l3)} 0 0" '
-            f'size="{_f(_LINK_RADII[2] * MM)}" mass="{_f(s.tibia_mass - foot_mass)}" material="link"/>',
+            f'size="{_f(LINK_RADII[2] * MM)}" mass="{_f(s.tibia_mass - foot_mass)}" material="link"/>',
             f'            <geom name="{n}_foot" type="sphere" pos="{_f(l3)} 0 0" size="{_f(r_foot)}" '
             f'mass="{_f(foot_mass)}" material="foot"/>',
             f'            <site name="{n}_foot" pos="{_f(l3)} 0 0" size="0.004"/>',

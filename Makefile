@@ -3,8 +3,11 @@ PYTHON ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
+# The official Foxglove WebSocket client (npm) that tests/test_foxglove.py drives the server with.
+NODE_CLIENT := tests/foxglove_client
+NODE_STAMP := $(NODE_CLIENT)/node_modules/.installed
 
-.PHONY: demo test lint bench clean venv
+.PHONY: demo test lint bench clean venv node-client
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -16,10 +19,17 @@ $(STAMP): $(BIN)/python pyproject.toml
 
 venv: $(STAMP)
 
+$(NODE_STAMP): $(NODE_CLIENT)/package.json $(NODE_CLIENT)/package-lock.json
+	@if command -v npm >/dev/null 2>&1; then \
+		npm ci --prefix $(NODE_CLIENT) --cache .cache/npm --no-audit --no-fund --silent && touch $(NODE_STAMP); \
+	else echo "warning: npm not found: the Foxglove client tests will be skipped (apt-get install nodejs npm)"; fi
+
+node-client: $(NODE_STAMP)
+
 demo: $(STAMP)
 	$(BIN)/hexapod demo --out demo
 
-test: $(STAMP)
+test: $(STAMP) node-client
 	$(BIN)/ruff check src tests benchmarks
 	$(BIN)/lint-imports
 	$(BIN)/python -m pytest -q
@@ -28,8 +38,8 @@ lint: $(STAMP)
 	$(BIN)/ruff check src tests benchmarks
 	$(BIN)/lint-imports
 
-bench: $(STAMP)
+bench: $(STAMP) node-client
 	$(BIN)/python benchmarks/run.py --out benchmarks/results.json
 
 clean:
-	rm -rf $(VENV) demo build src/*.egg-info .pytest_cache
+	rm -rf $(VENV) demo build src/*.egg-info .pytest_cache .cache $(NODE_CLIENT)/node_modules

@@ -132,3 +132,45 @@ def test_the_hub_hands_the_newest_sample_to_a_waiting_reader_and_skips_what_it_m
     assert newest.tick == 4 and newest.t == pytest.approx(0.08)
     hub.close()
     assert hub.closed and hub.wait_newer(4, timeout=5.0) is None
+
+
+def test_a_subscription_gets_every_sample_in_order_and_drops_the_oldest_when_behind():
+    hub = TelemetryHub()
+    sub = hub.subscribe(maxlen=3)
+    assert sub.drain(0.0) == []
+    for k in range(2):
+        hub.publish(f"r{k}", k * 0.02)
+    assert [s.report for s in sub.drain(0.1)] == ["r0", "r1"]
+    for k in range(2, 7):
+        hub.publish(f"r{k}", k * 0.02)
+    assert [s.tick for s in sub.drain(0.1)] == [4, 5, 6] and sub.dropped == 2
+    got = []
+    reader = threading.Thread(target=lambda: got.extend(sub.drain(5.0)))
+    reader.start()
+    hub.publish("late", 1.0)
+    reader.join(5.0)
+    assert [s.report for s in got] == ["late"]
+    sub.close()
+    hub.publish("after", 2.0)
+    assert sub.drain(0.0) == []
+    threading.Timer(0.05, hub.close).start()
+    assert hub.subscribe().drain(5.0) == []  # a close wakes a waiting reader
+    with pytest.raises(ValueError, match="at least one"):
+        hub.subscribe(0)
+
+
+def test_a_silent_controller_is_replaced_by_the_next_sender_but_a_live_one_is_not():
+    clock = Clock()
+    remote = RemoteTeleop("foxglove", clock=clock)
+    assert remote.submit("a", Command(80.0))
+    clock.t = 0.4
+    assert not remote.submit("b", Command(-50.0))  # a is live: one publisher at a time
+    clock.t = 0.9
+    assert remote.submit("b", Command(-50.0)) and remote.controller == "b"  # a has been silent 0.9 s
+    assert remote.poll() == Command(-50.0)
+    assert not remote.submit("a", Command(80.0))
+    remote.claim("c")  # a claim counts as activity: c holds the channel for a timeout before it speaks
+    clock.t = 1.3
+    assert not remote.submit("b", Command(-50.0)) and remote.poll() == Command.stop()
+    clock.t = 1.5
+    assert remote.request("b", "sit") and remote.controller == "b"

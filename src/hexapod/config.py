@@ -31,6 +31,7 @@ __all__ = [
     "LEG_NAMES",
     "BoardConfig",
     "ConfigError",
+    "FoxgloveConfig",
     "GaitConfig",
     "GamepadConfig",
     "I2cConfig",
@@ -222,6 +223,13 @@ class SimConfig:
 
 
 @dataclass(frozen=True)
+class FoxgloveConfig:
+    """[foxglove]: the Foxglove live view (`hexapod run --foxglove`)."""
+
+    teleop: bool = setting(True, "accept Twist on /cmd_vel from Foxglove's Teleop panel (false: watch only)")
+
+
+@dataclass(frozen=True)
 class RobotConfig:
     """The whole robot description."""
 
@@ -237,6 +245,7 @@ class RobotConfig:
     safety: SafetyConfig
     gamepad: GamepadConfig
     sim: SimConfig
+    foxglove: FoxgloveConfig
 
     @property
     def i2c_bus(self) -> int:
@@ -397,7 +406,7 @@ class TomlReader:
         return value
 
 
-_TOP_KEYS = ("timing", "gait", "geometry", "legs", "i2c", "boards", "pwm", "poses", "safety", "gamepad", "sim")
+_TOP_KEYS = ("timing", "gait", "geometry", "legs", "i2c", "boards", "pwm", "poses", "safety", "gamepad", "sim", "foxglove")
 _LEG_KEYS = ("origin", "start", "board", "joints")
 
 
@@ -474,6 +483,7 @@ def parse_config(data: dict, file: str = "<robot description>") -> RobotConfig:
         path=file, timing=timing, gait=gait, geometry=geometry, legs=tuple(legs), i2c=i2c,
         boards=boards, pwm=pwm, poses=section("poses", PosesConfig), safety=section("safety", SafetyConfig),
         gamepad=section("gamepad", GamepadConfig), sim=section("sim", SimConfig),
+        foxglove=section("foxglove", FoxgloveConfig),
     )
     _check_relations(config, rd)
     return config

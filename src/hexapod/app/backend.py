@@ -15,7 +15,8 @@ from enum import StrEnum
 from pathlib import Path
 from typing import IO
 
-from hexapod.bridges import Bridge
+from hexapod.bridges import Bridge, parse_endpoint
+from hexapod.bridges.foxglove import FOXGLOVE_PORT, FoxgloveBridge
 from hexapod.config import RobotConfig
 from hexapod.emulators import FakeBus
 from hexapod.gamepad import Gamepad
@@ -137,7 +138,14 @@ def open_input(spec: str, config: RobotConfig, *, clock: Clock = time.monotonic,
 def open_bridges(config: RobotConfig, *, foxglove: str | None = None, record: Path | None = None) -> list[Bridge]:
     """The network bridges `hexapod run` was asked for, not started yet (the daemon starts and closes them).
 
-    Raises BridgeError on an option it cannot use (a bad address).
+    foxglove: `[HOST:]PORT` of the Foxglove WebSocket server (the host defaults
+    to 127.0.0.1); record: a `.mcap` file gets the Foxglove channels (written by
+    the Foxglove bridge, with or without a server). Raises BridgeError on an
+    option it cannot use (a bad address).
     """
     bridges: list[Bridge] = []
+    mcap = record if record is not None and record.suffix == ".mcap" else None
+    if foxglove is not None or mcap is not None:
+        endpoint = parse_endpoint(foxglove, default_port=FOXGLOVE_PORT, option="--foxglove") if foxglove else None
+        bridges.append(FoxgloveBridge(config, endpoint, record=mcap))
     return bridges

@@ -149,6 +149,7 @@ def run(config: RobotConfig, options: RunOptions, *, out=sys.stdout, backend: Ba
             print(f"hexapod: {exc}", file=sys.stderr)
             _safe_release(robot)
             return ExitCode.HARDWARE
+        truth0 = sim.planar_pose() if sim is not None else None  # where the odometry starts, for the bridges
         notifier.ready(status="standing up")
 
         def tick(k: int) -> bool:
@@ -169,7 +170,7 @@ def run(config: RobotConfig, options: RunOptions, *, out=sys.stdout, backend: Ba
             report = robot.step(command)
             notifier.watchdog()
             if hub is not None:
-                hub.publish(report, now - t_start, **_telemetry_extra(robot, source, stats, sim))
+                hub.publish(report, now - t_start, **_telemetry_extra(robot, source, stats, sim, truth0))
             if record is not None:
                 record.write(_record_line(now - t_start, report, stats) + "\n")
             if status and now - last_status >= 0.2:
@@ -231,8 +232,10 @@ def _start_bridges(bridges: Sequence[Bridge], source: InputSource,
     return hub, PriorityInput(source, remotes) if remotes else source
 
 
-def _telemetry_extra(robot: Robot, source: InputSource, stats: LoopStats, sim: Simulation | None) -> dict:
-    """What the bridges get per tick beside the TickReport: who drives, the swing legs, loop health, sim contacts."""
+def _telemetry_extra(robot: Robot, source: InputSource, stats: LoopStats, sim: Simulation | None,
+                     truth0: tuple[float, float, float] | None) -> dict:
+    """What the bridges get per tick beside the TickReport: who drives, the swing legs, loop health, and in the
+    simulation the foot contacts and the body's true pose in the odom frame (`ground_truth`, an Odometry)."""
     extra = {
         "driver": getattr(source, "driver", "local"),
         "input_connected": bool(source.connected),
@@ -242,6 +245,7 @@ def _telemetry_extra(robot: Robot, source: InputSource, stats: LoopStats, sim: S
     }
     if sim is not None:
         extra["contacts"] = sim.contacts
+        extra["ground_truth"] = sim.ground_truth(truth0)
     return extra
 
 

@@ -4,7 +4,9 @@ The control thread calls `TelemetryHub.publish(report, t)` once per tick: one
 reference swap and a notify under a lock no reader ever holds for long, so the
 tick never waits on the network. Readers either take the newest `Sample`
 (`latest`) or wait for the next one (`wait_newer`); a slow reader skips ticks
-instead of queueing them, which keeps memory bounded.
+instead of queueing them, which keeps memory bounded. A reader that wants
+every tick (a recording) takes a `Subscription`: a bounded queue that drops
+its oldest samples, and counts them, when the reader falls that far behind.
 
 `TickReport`s are immutable values whose arrays are fresh each tick, so a
 reader may keep a sample as long as it likes.
@@ -13,10 +15,11 @@ reader may keep a sample as long as it likes.
 from __future__ import annotations
 
 import threading
+from collections import deque
 from dataclasses import dataclass
 from typing import Any
 
-__all__ = ["Sample", "TelemetryHub"]
+__all__ = ["Sample", "Subscription", "TelemetryHub"]
 
 
 @dataclass(frozen=True)
@@ -35,6 +38,32 @@ class Sample:
     extra: dict[str, Any]
 
 
+class Subscription:
+    """Every sample since the last `drain`, up to `maxlen` of them (see `TelemetryHub.subscribe`)."""
+
+    def __init__(self, hub: TelemetryHub, maxlen: int) -> None:
+        if maxlen < 1:
+            raise ValueError(f"a subscription holds at least one sample, got maxlen={maxlen}")
+        self._hub = hub
+        self._queue: deque[Sample] = deque(maxlen=maxlen)
+        self.dropped = 0
+        """Samples lost because the reader fell more than maxlen ticks behind."""
+
+    def drain(self, timeout: float) -> list[Sample]:
+        """The queued samples, oldest first, waiting up to `timeout` s for one; [] on timeout or close."""
+        with self._hub._cond:
+            self._hub._cond.wait_for(lambda: self._queue or self._hub._closed, timeout)
+            samples = list(self._queue)
+            self._queue.clear()
+            return samples
+
+    def close(self) -> None:
+        """Stop queueing (idempotent)."""
+        with self._hub._cond:
+            if self in self._hub._subscriptions:
+                self._hub._subscriptions.remove(self)
+
+
 class TelemetryHub:
     """A single-slot, latest-value mailbox from the control thread to any number of readers."""
 
@@ -43,13 +72,25 @@ class TelemetryHub:
         self._latest: Sample | None = None
         self._tick = -1
         self._closed = False
+        self._subscriptions: list[Subscription] = []
 
     def publish(self, report: Any, t: float, **extra: Any) -> None:
         """Make this tick the newest sample (control thread; never blocks on readers)."""
         with self._cond:
             self._tick += 1
-            self._latest = Sample(self._tick, t, report, extra)
+            self._latest = sample = Sample(self._tick, t, report, extra)
+            for sub in self._subscriptions:
+                if len(sub._queue) == sub._queue.maxlen:
+                    sub.dropped += 1
+                sub._queue.append(sample)
             self._cond.notify_all()
+
+    def subscribe(self, maxlen: int = 500) -> Subscription:
+        """A queue of every sample published from now on (bounded: the oldest go first, counted in `dropped`)."""
+        sub = Subscription(self, maxlen)
+        with self._cond:
+            self._subscriptions.append(sub)
+        return sub
 
     def latest(self) -> Sample | None:
         """The newest sample, or None before the first tick."""

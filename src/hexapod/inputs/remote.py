@@ -5,6 +5,10 @@ A `RemoteTeleop` is one network channel's mailbox. Its server threads call
 `InputSource` (`poll`, `pop_events`), so a remote operator is just another
 input. Only one client controls a channel at a time; a new claim takes
 control over, and the robot stops until the new controller's first command.
+A controller silent for longer than the timeout (since its last command or
+its claim) no longer holds the channel: the next client to send takes over,
+so an operator who walked away from one Foxglove window does not lock out
+another.
 
 The watchdog runs on the wall clock, since the network sets that pace: a
 controller whose last command is older than ``timeout`` (default 0.5 s) gets
@@ -58,6 +62,7 @@ class RemoteTeleop:
         self._controller: Any = None
         self._command = Command.stop()
         self._last: float = -math.inf
+        self._held: float = -math.inf  # clock time of the controller's last command or claim
         self._events: list[Any] = []
 
     # -- server side (any thread) -----------------------------------------------------------
@@ -75,27 +80,37 @@ class RemoteTeleop:
                 self._controller = client
                 self._command = Command.stop()
                 self._last = -math.inf
+            self._held = self._clock()
+
+    def _take_if_free(self, client: Any) -> bool:
+        """Under the lock: whether `client` controls now, taking a free or abandoned channel."""
+        now = self._clock()
+        if self._controller is None or (self._controller != client and now - self._held > self.timeout):
+            self._controller = client
+            self._command = Command.stop()
+            self._last = -math.inf
+        if self._controller != client:
+            return False
+        self._held = now
+        return True
 
     def submit(self, client: Any, command: Command) -> bool:
         """A command from `client`; False (and ignored) when another client controls the channel.
 
-        A channel nobody controls is claimed by its first sender.
+        A channel nobody controls, or whose controller has been silent for longer
+        than the timeout, is taken by the sender.
         """
         with self._lock:
-            if self._controller is None:
-                self._controller = client
-            if self._controller != client:
+            if not self._take_if_free(client):
                 return False
             self._command = command
-            self._last = self._clock()
+            self._last = self._held
             return True
 
     def request(self, client: Any, event: Any) -> bool:
         """A discrete request (stand, sit, …) from the controlling client; False when it is not in control."""
         with self._lock:
-            if self._controller is None:
-                self._controller = client
-            if self._controller != client:
+            if not self._take_if_free(client):
                 return False
             self._events.append(event)
             return True

@@ -34,6 +34,7 @@ from numpy.typing import NDArray
 from hexapod.config import JOINT_NAMES, RobotConfig
 from hexapod.control.state import RobotState
 from hexapod.emulators import FakeBus, FakeMPU6050
+from hexapod.gait import Odometry
 from hexapod.model import shapes
 from hexapod.model.servo_mapping import joint_to_servo_degrees, servo_degrees_to_joint
 from hexapod.model.shapes import FOOT_MASS_SHARE, LINK_RADII
@@ -677,6 +678,25 @@ class Simulation:
     def body_attitude(self) -> tuple[float, float, float]:
         """(roll, pitch, heading) rad of the body now (see SimRecord)."""
         return _rpy(self.data.qpos[3:7])
+
+    def planar_pose(self) -> tuple[float, float, float]:
+        """(x mm, y mm, heading rad) of the body in the world now (heading as in `body_attitude`)."""
+        x, y, _ = self.body_position
+        return float(x), float(y), float(self.body_attitude[2])
+
+    def ground_truth(self, start: tuple[float, float, float]) -> Odometry:
+        """Where the body really is relative to `start` (a `planar_pose`), as odometry in start's REP 103 frame.
+
+        x forward and y left of the start pose (mm), heading counter-clockwise
+        (rad, wrapped to ±π): what the controller's dead reckoning estimates.
+        """
+        x, y, heading = self.planar_pose()
+        x0, y0, h0 = start
+        dx, dy = x - x0, y - y0
+        # The body's forward (its y axis) in the world is (−sin h0, cos h0); its left (−x) is (−cos h0, −sin h0).
+        ahead = -math.sin(h0) * dx + math.cos(h0) * dy
+        left = -math.cos(h0) * dx - math.sin(h0) * dy
+        return Odometry(ahead, left, math.remainder(heading - h0, 2 * math.pi))
 
     @property
     def contacts(self) -> NDArray:

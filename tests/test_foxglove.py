@@ -1,0 +1,263 @@
+"""`hexapod run --foxglove` through a client this project did not write, and `--record FILE.mcap` read back.
+
+The client is the official `@foxglove/ws-protocol` FoxgloveClient (npm) over the
+`ws` package, speaking subprotocol foxglove.sdk.v1 (tests/foxglove_client;
+`make test` installs it with npm ci). The MCAP files are read with the `mcap`
+package's reader.
+"""
+
+from __future__ import annotations
+
+import itertools
+import json
+import math
+import re
+import shutil
+import socket
+import subprocess
+import sys
+import threading
+from pathlib import Path
+
+import pytest
+
+from hexapod.bridges.foxglove import TOPICS, twist_to_command
+from hexapod.bridges.urdf import URDF_PACKAGE_URL, build_urdf
+from hexapod.gait import Command
+
+from .conftest import ROOT, edit_config
+
+pytest.importorskip("foxglove")
+pytestmark = pytest.mark.slow
+
+CLIENT = ROOT / "tests" / "foxglove_client"
+DT = 0.02
+
+
+def _client_ready() -> None:
+    if shutil.which("node") is None:
+        pytest.skip("Node.js is not installed: the Foxglove client test needs it (apt-get install nodejs npm)")
+    if not (CLIENT / "node_modules" / "@foxglove" / "ws-protocol").is_dir():
+        pytest.skip("the npm Foxglove client is not installed: run `make test` (npm ci in tests/foxglove_client)")
+
+
+class Daemon:
+    """`hexapod run … --foxglove 127.0.0.1:0` in a subprocess; `port` is read from its log."""
+
+    def __init__(self, *args: str) -> None:
+        self.proc = subprocess.Popen([sys.executable, "-m", "hexapod", "run", *args], stdout=subprocess.PIPE,
+                                     stderr=subprocess.PIPE, text=True)
+        self.err: list[str] = []
+        self._port = threading.Event()
+        self.port: int | None = None
+        threading.Thread(target=self._read_err, daemon=True).start()
+
+    def _read_err(self) -> None:
+        for line in self.proc.stderr:
+            self.err.append(line)
+            found = re.search(r"Foxglove: ws://127\.0\.0\.1:(\d+)", line)
+            if found:
+                self.port = int(found.group(1))
+                self._port.set()
+
+    def wait_port(self, timeout: float = 60.0) -> int:
+        if not self._port.wait(timeout):
+            self.proc.kill()
+            raise AssertionError("no Foxglove server came up:\n" + "".join(self.err))
+        return self.port
+
+    def finish(self, timeout: float = 60.0) -> str:
+        out, _ = self.proc.communicate(timeout=timeout)
+        assert self.proc.returncode == 0, (self.proc.returncode, out, "".join(self.err))
+        return out
+
+
+def _client(port: int, plan: dict) -> list[dict]:
+    done = subprocess.run(["node", str(CLIENT / "client.mjs"), f"ws://127.0.0.1:{port}", json.dumps(plan)],
+                          capture_output=True, text=True, timeout=plan["duration"] + 30)
+    events = [json.loads(line) for line in done.stdout.splitlines() if line.startswith("{")]
+    assert done.returncode == 0, (done.returncode, done.stderr, events[-3:])
+    return events
+
+
+def _of(events, kind, topic=None):
+    return [e for e in events if e["event"] == kind and (topic is None or e.get("topic") == topic)]
+
+
+@pytest.fixture(scope="module")
+def drive(config):
+    """One real-time simulated run: the client waits for "standing", publishes 0.08 m/s for 3 s, then goes quiet."""
+    _client_ready()
+    daemon = Daemon("--sim", "--realtime", "--input", "none", "--duration", "11", "--foxglove", "127.0.0.1:0")
+    port = daemon.wait_port()
+    events = _client(port, {"duration": 8.5, "fetch": [URDF_PACKAGE_URL, "package://hexapod/nothing"],
+                            "publish": {"wait_state": "standing", "linear_x": 0.08, "seconds": 3.0, "rate_hz": 10,
+                                        "garbage_first": True}})
+    return events, daemon.finish()
+
+
+def test_the_channels_are_advertised_with_their_schemas(drive):
+    events, _ = drive
+    info = _of(events, "serverInfo")[0]
+    assert {"clientPublish", "assets"} <= set(info["capabilities"]) and "json" in info["encodings"]
+    advertised = {c["topic"]: c for e in _of(events, "advertise") for c in e["channels"]}
+    assert set(TOPICS) <= set(advertised)
+    assert advertised["/tf"]["schemaName"] == "foxglove.FrameTransforms"
+    assert advertised["/joint_states"]["schemaName"] == "foxglove.JointStates"
+    assert advertised["/odom"]["schemaName"] == "foxglove.PoseInFrame"
+    assert advertised["/robot_description"]["schemaName"] == "std_msgs/msg/String"
+    assert advertised["/hexapod/state"]["encoding"] == "json"
+
+
+def test_tf_arrives_at_30_hz_or_more(drive):
+    events, _ = drive
+    summary = _of(events, "summary")[0]
+    times = summary["tf_recv_ms"]
+    assert len(times) > 100
+    steady = [t for t in times if t - times[0] > 1000]  # after the first second
+    rate = (len(steady) - 1) / ((steady[-1] - steady[0]) / 1e3)
+    assert rate >= 30.0, rate
+    for topic in ("/joint_states", "/odom", "/hexapod/legs", "/hexapod/command", "/hexapod/executed"):
+        assert summary["counts"][topic] >= 0.9 * len(times), topic
+
+
+def test_the_urdf_asset_can_be_fetched(drive, config):
+    events, _ = drive
+    assets = {e["uri"]: e for e in _of(events, "asset")}
+    assert assets[URDF_PACKAGE_URL]["ok"] and assets[URDF_PACKAGE_URL]["text"] == build_urdf(config)
+    assert not assets["package://hexapod/nothing"]["ok"]
+
+
+def test_a_twist_of_0_08_m_s_walks_the_simulated_robot_forward_and_odometry_agrees(drive):
+    events, _ = drive
+    published = _of(events, "published")[0]
+    states = [e for e in _of(events, "msg", "/hexapod/state")]
+    during = [s["data"] for s in states if published["first_ms"] < s["recv_ms"] <= published["last_ms"] + 100]
+    assert during and {d["driver"] for d in during[5:]} == {"foxglove"}
+    end = during[-1]
+    assert end["odometry"]["x"] > 100.0  # mm in 3 s
+    truth = end["ground_truth"]
+    assert math.hypot(end["odometry"]["x"] - truth["x"], end["odometry"]["y"] - truth["y"]) <= 0.05 * truth["x"]
+    assert abs(end["odometry"]["heading"] - truth["heading"]) < math.radians(2.0)
+    assert any("ignored: not JSON" in e["message"] for e in _of(events, "status"))  # the garbage came back named
+
+
+def test_stopping_the_publisher_stops_the_robot_within_half_a_second_and_a_tick(drive):
+    events, _ = drive
+    last = _of(events, "published")[0]["last_ms"] / 1e3
+    commands = [(int(e["log_ns"]) / 1e9, e["data"]["forward"]) for e in _of(events, "msg", "/hexapod/command")]
+    after = [(t, v) for t, v in commands if t > last]
+    stopped = next(t for t, v in after if v == 0.0)
+    assert all(v > 0 for t, v in after if t < stopped)
+    assert stopped - last <= 0.5 + DT + 0.03, stopped - last  # 30 ms for delivery and the clocks' alignment
+    executed = [(int(e["log_ns"]) / 1e9, e["data"]["forward"]) for e in _of(events, "msg", "/hexapod/executed")]
+    assert executed[-1][1] == 0.0
+    states = _of(events, "msg", "/hexapod/state")
+    assert states[-1]["data"]["state"] == "standing" and states[-1]["data"]["driver"] == "local"
+
+
+def test_teleop_off_serves_the_view_but_takes_no_commands(tmp_path, config_text):
+    _client_ready()
+    path = tmp_path / "robot.toml"
+    path.write_text(edit_config(config_text, r"^teleop = true", "teleop = false"), encoding="utf-8")
+    daemon = Daemon("--config", str(path), "--sim", "--realtime", "--input", "none", "--duration", "5",
+                    "--foxglove", "127.0.0.1:0")
+    events = _client(daemon.wait_port(), {"duration": 3.5, "publish": {"wait_state": "standing", "linear_x": 0.08,
+                                                                       "seconds": 1.5, "rate_hz": 10}})
+    daemon.finish()
+    assert "clientPublish" not in _of(events, "serverInfo")[0]["capabilities"]
+    states = [e["data"] for e in _of(events, "msg", "/hexapod/state")]
+    assert states and all(s["state"] != "walking" and s["odometry"]["x"] == 0.0 for s in states)
+    assert any("teleop off" in line for line in daemon.err)
+
+
+def test_a_port_in_use_exits_2_with_the_address(tmp_path):
+    with socket.socket() as busy:
+        busy.bind(("127.0.0.1", 0))
+        busy.listen()
+        port = busy.getsockname()[1]
+        done = subprocess.run([sys.executable, "-m", "hexapod", "run", "--bus", "fake", "--input", "none",
+                               "--duration", "1", "--foxglove", str(port)], capture_output=True, text=True, timeout=60)
+    assert done.returncode == 2
+    assert f"--foxglove 127.0.0.1:{port}: cannot listen there" in done.stderr
+
+
+@pytest.mark.parametrize(("text", "expected"), [
+    (b'{"linear": {"x": 0.08, "y": 0, "z": 0}, "angular": {"x": 0, "y": 0, "z": 0}}', Command(80.0)),
+    (b'{"linear": {"x": 0.1}, "angular": {"z": 0.2}}', Command(100.0, 500.0)),
+    (b'{"linear": {"x": 0.0}, "angular": {"z": -0.5}}', Command.spin(-0.5)),
+    (b'{"linear": {"x": -0.05}}', Command(-50.0)),
+    (b"{}", Command.stop()),
+])
+def test_twist_units_and_signs(text, expected):
+    """linear.x m/s → mm/s forward, angular.z rad/s counter-clockwise (a positive radius turns left)."""
+    assert twist_to_command(text) == expected
+
+
+@pytest.mark.parametrize(("text", "error"), [
+    (b"{not json", "not JSON"),
+    (b"[1, 2]", "JSON object"),
+    (b'{"linear": {"x": NaN}}', "NaN is not a number"),
+    (b'{"linear": {"x": "fast"}}', "linear.x must be a finite number"),
+    (b'{"angular": {"z": true}}', "angular.z must be a finite number"),
+    (b'{"linear": 3}', "linear must be an object"),
+    (b'{"linear": {"x": 1e306}}', "out of range"),
+    (b"\xff\xfe", "not JSON"),
+])
+def test_malformed_twists_are_refused_by_name(text, error):
+    with pytest.raises(ValueError, match=error):
+        twist_to_command(text)
+
+
+# -- MCAP ----------------------------------------------------------------------------------------------
+
+@pytest.fixture(scope="module")
+def recording(tmp_path_factory):
+    """8 s of a scripted walk in the (faster than real time) simulation, recorded to MCAP."""
+    tmp = tmp_path_factory.mktemp("mcap")
+    path = tmp / "walk.mcap"
+    done = subprocess.run([sys.executable, "-m", "hexapod", "run", "--sim", "--input", "script:examples/tour.toml",
+                           "--duration", "8", "--record", str(path)], capture_output=True, text=True, timeout=300,
+                          cwd=ROOT)
+    assert done.returncode == 0, done.stderr
+    ticks = int(re.search(r"loop: (\d+) ticks", done.stdout).group(1))
+    return path, ticks
+
+
+def test_an_mcap_recording_reads_back_with_every_channel_and_monotonic_timestamps(recording):
+    from mcap.reader import make_reader
+
+    path, ticks = recording
+    with path.open("rb") as f:
+        reader = make_reader(f)
+        summary = reader.get_summary()
+        channels = {c.topic: c for c in summary.channels.values()}
+        assert set(TOPICS) - {"/log"} <= set(channels)
+        schemas = {topic: summary.schemas[c.schema_id] for topic, c in channels.items()}
+        assert schemas["/tf"].name == "foxglove.FrameTransforms" and schemas["/tf"].encoding == "protobuf"
+        assert schemas["/hexapod/state"].encoding == "jsonschema" and channels["/hexapod/state"].message_encoding == "json"
+        counts = summary.statistics.channel_message_counts
+        for topic in ("/tf", "/joint_states", "/odom", "/hexapod/state", "/hexapod/command", "/sim/body"):
+            assert counts[channels[topic].id] == ticks, topic  # every tick, none skipped
+        times: dict[str, list[int]] = {}
+        states = []
+        for _, channel, message in reader.iter_messages():
+            times.setdefault(channel.topic, []).append(message.log_time)
+            if channel.topic == "/hexapod/state":
+                states.append(json.loads(message.data))
+    for topic, stamps in times.items():
+        assert all(b >= a for a, b in itertools.pairwise(stamps)), topic
+    tf = times["/tf"]
+    assert (tf[-1] - tf[0]) / 1e9 == pytest.approx((ticks - 1) * DT, abs=1e-6)  # robot time, not the wall clock
+    assert {"walking", "standing", "sitting-down"} <= {s["state"] for s in states}
+    assert max(s["odometry"]["x"] for s in states) > 50.0
+
+
+def test_jsonl_records_keep_their_format_with_the_odometry(tmp_path):
+    path = tmp_path / "walk.jsonl"
+    done = subprocess.run([sys.executable, "-m", "hexapod", "run", "--bus", "fake", "--input", "none",
+                           "--duration", "0.5", "--record", str(path)], capture_output=True, text=True, timeout=60)
+    assert done.returncode == 0, done.stderr
+    rows = [json.loads(line) for line in Path(path).read_text(encoding="utf-8").splitlines()]
+    assert rows and {"t", "state", "q", "feet", "counts", "odometry"} <= set(rows[0])
+    assert rows[-1]["odometry"] == [0.0, 0.0, 0.0]

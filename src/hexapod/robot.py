@@ -1,7 +1,7 @@
 """The robot: the state machine that ties gait, kinematics and servos together.
 
-`Robot(config, bus)` owns the servo boards on `bus` (an smbus2.SMBus-like
-object). `robot.step(command)` advances exactly one Δt and never sleeps; the
+`Robot(config, bus)` owns the servo boards on `bus` (an `SMBusLike`: smbus2.SMBus,
+FakeBus, SimBus). `robot.step(command)` advances exactly one Δt and never sleeps; the
 caller owns the clock (the real-time loop in loop.py, the simulation, tests).
 The robot keeps its own time, ticks × Δt (`Robot.time`): everything timed
 inside the controller (the boards' health checks) counts it, so a robot
@@ -28,11 +28,18 @@ from hexapod.control.state import Action, Request, RobotState
 from hexapod.drivers.servo import ServoArray
 from hexapod.gait import Command, GaitPlanner, JointIntegrator, Limited, Odometry, Twist, unwrap_coxa
 from hexapod.kinematics import SingularPoseError, UnreachableError, leg_forward, leg_to_body
+from hexapod.model.numeric import smoothstep
 from hexapod.model.poses import POSE_NAMES, named_pose
+from hexapod.pca9685 import SMBusLike
 
-__all__ = ["POSE_NAMES", "Request", "Robot", "RobotState", "TickReport", "pose_joint_angles"]
+__all__ = ["POSE_NAMES", "Request", "Robot", "RobotState", "RobotStateError", "TickReport", "pose_joint_angles"]
 
 log = logging.getLogger(__name__)
+
+
+class RobotStateError(RuntimeError):
+    """A request the robot cannot carry out in its current state (e.g. a pose move before `start()`)."""
+
 
 @dataclass(frozen=True)
 class TickReport:
@@ -96,8 +103,7 @@ class _Motion:
 
     def next(self) -> NDArray:
         self.k = min(self.k + 1, self.ticks)
-        x = self.k / self.ticks
-        u = x * x * (3.0 - 2.0 * x)
+        u = smoothstep(self.k / self.ticks)
         if self.feet is not None and self.k < self.ticks:
             a, b = self.feet
             q = self.robot.integrator.inverse(a + u * (b - a))
@@ -108,11 +114,11 @@ class _Motion:
 class Robot:
     """The hexapod: six legs, two PCA9685 boards, the tripod gait.
 
-    Parameters: `config` a validated RobotConfig; `bus` an smbus2.SMBus-like
-    object shared by all boards; `servos` lets a caller pass a ready ServoArray.
+    Parameters: `config` a validated RobotConfig; `bus` the `SMBusLike` shared
+    by all boards; `servos` lets a caller pass a ready ServoArray.
     """
 
-    def __init__(self, config: RobotConfig, bus, *, servos: ServoArray | None = None,
+    def __init__(self, config: RobotConfig, bus: SMBusLike, *, servos: ServoArray | None = None,
                  integration: str | None = None, responsiveness: str | None = None) -> None:
         self.config = config
         self.dt = config.timing.dt
@@ -194,7 +200,14 @@ class Robot:
         resting in that pose does not move; from there it stands up at
         [safety] joint_speed. `q0` (6, 3) rad overrides that start pose with joint
         angles known otherwise (read back from the boards, see bringup.py).
+
+        Only from OFF: anywhere else the servos are already driven, and starting
+        again would snap them to the start pose, so the request is ignored (with a
+        warning).
         """
+        if self._state is not RobotState.OFF:
+            log.warning("start() ignored: the robot is already running (state %s)", self._state)
+            return
         q0 = pose_joint_angles(self.config, self.config.safety.power_on_pose) if q0 is None else np.array(q0, dtype=float)
         self.integrator.q = q0
         self._odometry = Odometry()
@@ -228,7 +241,9 @@ class Robot:
                 self.shutdown()
 
     def stand(self) -> None:
-        """Stand up (from sitting) — a no-op while standing or walking."""
+        """Stand up (from sitting) — a no-op while standing or walking, and once a shutdown was asked for."""
+        if self._refused_after_shutdown(Request.STAND):
+            return
         if self._state in (RobotState.SITTING, RobotState.SITTING_DOWN):
             self._begin_move("stand", then=RobotState.STANDING, state=RobotState.STANDING_UP)
 
@@ -237,6 +252,10 @@ class Robot:
 
         Commands are ignored until the robot stands; after that they act again.
         """
+        if not self._refused_after_shutdown("stop"):
+            self._walk_out()
+
+    def _walk_out(self) -> None:
         if self._state in (RobotState.WALKING, RobotState.STOPPING):
             self._pending = self._pending or Request.STAND
             self.planner.set_command(Command.stop())
@@ -249,26 +268,42 @@ class Robot:
         """
         if self._state in (RobotState.WALKING, RobotState.STOPPING) and not self._shutdown:
             self._pending = Request.HOLD
-            self.stop()
+            self._walk_out()
 
     def sit(self) -> None:
         """Stop walking, then lower the body onto the floor and keep holding the servos."""
-        self._request(Request.SIT)
+        if not self._refused_after_shutdown(Request.SIT):
+            self._request(Request.SIT)
 
     def shutdown(self) -> None:
         """Stop, sit down (if [safety] sit_on_exit) and release or hold the servos ([safety] on_exit).
 
         A request, carried out by the following `step` calls; `state` is OFF when done.
+        Final: once asked for, every later request (stand, sit, stop, hold, poses, a
+        second shutdown) is ignored until the robot is off; then only `start()` acts.
         """
+        if self._refused_after_shutdown(Request.QUIT):
+            return
         self._shutdown = True
         self._request(Request.QUIT)
 
     def move_to_pose(self, name: str) -> None:
-        """Move to a named pose (see `pose_joint_angles`) at [safety] joint_speed; state POSING."""
+        """Move to a named pose (see `pose_joint_angles`) at [safety] joint_speed; state POSING.
+
+        RobotStateError while the robot is OFF (`start()` first: the servos are not
+        driven yet); ignored once a shutdown was asked for.
+        """
         pose_joint_angles(self.config, name)  # validate the name before anything moves
+        if self._refused_after_shutdown(Request.to_pose(name)):
+            return
+        if self._state is RobotState.OFF:
+            raise RobotStateError(f"cannot move to pose {name!r} while the robot is off: call start() first")
+        self._move_to(name)
+
+    def _move_to(self, name: str) -> None:
         if self._state in (RobotState.WALKING, RobotState.STOPPING):
             self._pending = Request.to_pose(name)
-            self.stop()
+            self._walk_out()
             return
         self._pending = None
         self.planner.reset()
@@ -280,11 +315,18 @@ class Robot:
         self.servos.off()
         self._state = RobotState.OFF
 
+    def _refused_after_shutdown(self, request: Request | str) -> bool:
+        """True (and logged) while a shutdown is under way: it is final."""
+        if self._shutdown and self._state is not RobotState.OFF:
+            log.info("%s request ignored: shutting down", request)
+            return True
+        return False
+
     def _request(self, request: Request) -> None:
         """SIT or QUIT: at once where the robot stands still or moves a pose, after the steps when walking."""
         if self._state in (RobotState.WALKING, RobotState.STOPPING):
             self._pending = request
-            self.stop()
+            self._walk_out()
         elif self._state in (RobotState.STANDING, RobotState.POSING, RobotState.STANDING_UP,
                              RobotState.SITTING) or self._motion is not None:
             self._pending = None
@@ -303,7 +345,7 @@ class Robot:
                 else:
                     self._end_motion(RobotState.OFF)
             case Action.POSE:
-                self.move_to_pose(request.pose)
+                self._move_to(request.pose)
             case Action.STAND | Action.HOLD:
                 pass  # a walk stopped for these ends standing, where the robot now is
             case _:

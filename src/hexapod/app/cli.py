@@ -45,7 +45,7 @@ def cmd_plan(args) -> int:
     if args.drift:
         print()
         print(format_drift_table(config, limited.command))
-    return 0
+    return ExitCode.OK
 
 
 def format_drift_table(config: RobotConfig, command: Command) -> str:
@@ -70,7 +70,7 @@ def cmd_plot(args) -> int:
 
     for path in write_thesis_figures(config, Path(args.out)):
         print(f"wrote {path}")
-    return 0
+    return ExitCode.OK
 
 
 def cmd_urdf(args) -> int:
@@ -83,7 +83,7 @@ def cmd_urdf(args) -> int:
     else:
         Path(args.out).write_text(text, encoding="utf-8")
         print(f"wrote {args.out}")
-    return 0
+    return ExitCode.OK
 
 
 def cmd_run(args) -> int:
@@ -92,6 +92,7 @@ def cmd_run(args) -> int:
 
     bus = _bus(args)
     options = RunOptions(bus=bus, input=args.input, duration=args.duration, record=args.record,
+                         record_max_bytes=round(args.record_max * 1024 * 1024), restore_signals=False,
                          realtime=args.realtime if bus is BusKind.SIM else True, integration=args.integration,
                          responsiveness=args.responsiveness, foxglove=args.foxglove)
     return run(config, options)
@@ -106,7 +107,7 @@ def cmd_check(args) -> int:
 def cmd_demo(args) -> int:
     from hexapod.app.demo import demo
 
-    return demo(args)
+    return demo(_load(args), args.out)
 
 
 def cmd_pose(args) -> int:
@@ -134,6 +135,13 @@ def cmd_calibrate(args) -> int:
     from hexapod.app.calibrate import calibrate
 
     return calibrate(find_config(args.config), _bus(args))
+
+
+def _positive(text: str) -> float:
+    value = float(text)
+    if not math.isfinite(value) or value <= 0:
+        raise argparse.ArgumentTypeError(f"must be a positive number, got {text!r}")
+    return value
 
 
 def _radius(text: str) -> float:
@@ -178,7 +186,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--input", default="gamepad", help="gamepad, keyboard, script:FILE or none")
     p.add_argument("--duration", type=float, default=None, help="stop (sit down, release) after this many seconds")
     p.add_argument("--record", type=Path, default=None, metavar="FILE",
-                   help="FILE.jsonl: one JSON line per tick; FILE.mcap: the Foxglove channels, for Foxglove to open")
+                   help="FILE.jsonl: one JSON line per tick (≈ 1.8 MB/min; rotated to FILE.1 at --record-max); "
+                        "FILE.mcap: the Foxglove channels, for Foxglove to open")
+    p.add_argument("--record-max", type=_positive, default=64.0, metavar="MB",
+                   help="size at which the --record file is rotated to FILE.1 (default 64 MB: at most 2 × this on disk)")
     p.add_argument("--foxglove", nargs="?", const="127.0.0.1:8765", default=None, metavar="[HOST:]PORT",
                    help="serve a Foxglove live view and teleop (default 127.0.0.1:8765, this machine only; "
                         "another host must be named, e.g. 0.0.0.0:8765: the protocol has no authentication)")

@@ -36,6 +36,7 @@ from hexapod.control.state import RobotState
 from hexapod.emulators import FakeBus, FakeMPU6050
 from hexapod.gait import Odometry
 from hexapod.model import shapes
+from hexapod.model.numeric import wrap_angle
 from hexapod.model.servo_mapping import joint_to_servo_degrees, servo_degrees_to_joint
 from hexapod.model.shapes import FOOT_MASS_SHARE, LINK_RADII
 from hexapod.robot import pose_joint_angles
@@ -645,7 +646,7 @@ class Simulation:
         roll, pitch, heading = _rpy(d.qpos[3:7])
         if rows.rpy:
             previous = rows.rpy[-1][2]
-            heading = previous + (heading - previous + math.pi) % (2 * math.pi) - math.pi
+            heading = wrap_angle(heading, previous)
         rows.rpy.append((roll, pitch, heading))
         rows.feet.append(d.site_xpos[self._foot_sites] / MM)
         rows.contact.append(self._contact.copy())

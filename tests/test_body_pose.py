@@ -255,6 +255,21 @@ def test_the_pose_returns_to_neutral_before_a_staged_move(config, request_it):
     assert robot.state is expected
 
 
+def test_a_hold_walks_out_and_keeps_the_pose(config):
+    robot, _ = standing(config)
+    posed = BodyPose(z=-15.0, pitch=4 * DEG)  # within the halved walking limits
+    for _ in range(100):
+        robot.step(Command(60.0, pose=posed))
+    assert robot.state is RobotState.WALKING and robot.pose == posed
+    robot.hold()
+    states = []
+    for _ in range(150):
+        report = robot.step(Command(60.0, pose=posed))
+        assert report.pose == posed  # only the staged moves level the body first
+        states.append(report.state)
+    assert RobotState.STOPPING in states and RobotState.STANDING in states  # walked out, held, walks on
+
+
 def test_standing_up_again_starts_neutral(config):
     robot, _ = standing(config)
     for _ in range(60):

@@ -34,9 +34,14 @@ from hexapod.model.numeric import smoothstep
 from hexapod.model.poses import POSE_NAMES, named_pose
 from hexapod.pca9685 import SMBusLike
 
-__all__ = ["POSE_NAMES", "Request", "Robot", "RobotState", "TickReport", "pose_joint_angles"]
+__all__ = ["POSE_NAMES", "Request", "Robot", "RobotState", "RobotStateError", "TickReport", "pose_joint_angles"]
 
 log = logging.getLogger(__name__)
+
+
+class RobotStateError(RuntimeError):
+    """A request the robot cannot carry out in its current state (e.g. a pose move before `start()`)."""
+
 
 @dataclass(frozen=True)
 class TickReport:
@@ -210,7 +215,14 @@ class Robot:
         resting in that pose does not move; from there it stands up at
         [safety] joint_speed. `q0` (6, 3) rad overrides that start pose with joint
         angles known otherwise (read back from the boards, see bringup.py).
+
+        Only from OFF: anywhere else the servos are already driven, and starting
+        again would snap them to the start pose, so the request is ignored (with a
+        warning).
         """
+        if self._state is not RobotState.OFF:
+            log.warning("start() ignored: the robot is already running (state %s)", self._state)
+            return
         q0 = pose_joint_angles(self.config, self.config.safety.power_on_pose) if q0 is None else np.array(q0, dtype=float)
         self.integrator.q = q0
         self._odometry = Odometry()
@@ -244,7 +256,9 @@ class Robot:
                 self.shutdown()
 
     def stand(self) -> None:
-        """Stand up (from sitting) — a no-op while standing or walking."""
+        """Stand up (from sitting) — a no-op while standing or walking, and once a shutdown was asked for."""
+        if self._refused_after_shutdown(Request.STAND):
+            return
         if self._state in (RobotState.SITTING, RobotState.SITTING_DOWN):
             self._begin_move("stand", then=RobotState.STANDING, state=RobotState.STANDING_UP)
 
@@ -253,6 +267,10 @@ class Robot:
 
         Commands are ignored until the robot stands; after that they act again.
         """
+        if not self._refused_after_shutdown("stop"):
+            self._walk_out()
+
+    def _walk_out(self) -> None:
         if self._state in (RobotState.WALKING, RobotState.STOPPING):
             self._pending = self._pending or Request.STAND
             self.planner.set_command(Command.stop())
@@ -265,26 +283,42 @@ class Robot:
         """
         if self._state in (RobotState.WALKING, RobotState.STOPPING) and not self._shutdown:
             self._pending = Request.HOLD
-            self.stop()
+            self._walk_out()
 
     def sit(self) -> None:
         """Stop walking, then lower the body onto the floor and keep holding the servos."""
-        self._request(Request.SIT)
+        if not self._refused_after_shutdown(Request.SIT):
+            self._request(Request.SIT)
 
     def shutdown(self) -> None:
         """Stop, sit down (if [safety] sit_on_exit) and release or hold the servos ([safety] on_exit).
 
         A request, carried out by the following `step` calls; `state` is OFF when done.
+        Final: once asked for, every later request (stand, sit, stop, hold, poses, a
+        second shutdown) is ignored until the robot is off; then only `start()` acts.
         """
+        if self._refused_after_shutdown(Request.QUIT):
+            return
         self._shutdown = True
         self._request(Request.QUIT)
 
     def move_to_pose(self, name: str) -> None:
-        """Move to a named pose (see `pose_joint_angles`) at [safety] joint_speed; state POSING."""
+        """Move to a named pose (see `pose_joint_angles`) at [safety] joint_speed; state POSING.
+
+        RobotStateError while the robot is OFF (`start()` first: the servos are not
+        driven yet); ignored once a shutdown was asked for.
+        """
         pose_joint_angles(self.config, name)  # validate the name before anything moves
+        if self._refused_after_shutdown(Request.to_pose(name)):
+            return
+        if self._state is RobotState.OFF:
+            raise RobotStateError(f"cannot move to pose {name!r} while the robot is off: call start() first")
+        self._move_to(name)
+
+    def _move_to(self, name: str) -> None:
         if self._state in (RobotState.WALKING, RobotState.STOPPING):
             self._pending = Request.to_pose(name)
-            self.stop()
+            self._walk_out()
             return
         if self._state is RobotState.STANDING and not self.pose.is_neutral:
             self._pending = Request.to_pose(name)  # the body pose returns to neutral first (see step)
@@ -300,6 +334,13 @@ class Robot:
         self.servos.off()
         self._state = RobotState.OFF
 
+    def _refused_after_shutdown(self, request: Request | str) -> bool:
+        """True (and logged) while a shutdown is under way: it is final."""
+        if self._shutdown and self._state is not RobotState.OFF:
+            log.info("%s request ignored: shutting down", request)
+            return True
+        return False
+
     def _request(self, request: Request) -> None:
         """SIT or QUIT: at once where the robot stands still or moves a pose, after the steps when walking.
 
@@ -307,7 +348,7 @@ class Robot:
         """
         if self._state in (RobotState.WALKING, RobotState.STOPPING):
             self._pending = request
-            self.stop()
+            self._walk_out()
         elif self._state is RobotState.STANDING and not self.pose.is_neutral:
             self._pending = request
         elif self._state in (RobotState.STANDING, RobotState.POSING, RobotState.STANDING_UP,
@@ -328,7 +369,7 @@ class Robot:
                 else:
                     self._end_motion(RobotState.OFF)
             case Action.POSE:
-                self.move_to_pose(request.pose)
+                self._move_to(request.pose)
             case Action.STAND | Action.HOLD:
                 pass  # a walk stopped for these ends standing, where the robot now is
             case _:
@@ -388,7 +429,7 @@ class Robot:
             return self._report(command, counts)
 
         wanted = Command.stop() if self._pending is not None else command
-        before, pose = self._limit_pose(wanted)
+        before, pose = self._limit_pose(command, wanted)
         self._last = self.planner.set_command(wanted, pose=None if pose.is_neutral else pose)
         step = self.planner.step()
         self._tick_twist = step.twist
@@ -412,22 +453,28 @@ class Robot:
             self._state = RobotState.STANDING
         self._swing = step.swing
         counts = self._write(q)
-        if self._state is RobotState.STANDING and self._pending is not None and self.pose.is_neutral:
+        if self._state is RobotState.STANDING and self._pending is not None and (
+                self.pose.is_neutral or not self._levelling_first()):
             request, self._pending = self._pending, None
             self._finish_request(request)
         return self._report(command, counts)
 
-    def _limit_pose(self, wanted: Command) -> tuple[BodyPose, BodyPose]:
-        """(pose at the tick's start, pose for its end): the target is neutral while a request waits."""
+    def _limit_pose(self, command: Command, wanted: Command) -> tuple[BodyPose, BodyPose]:
+        """(pose at the tick's start, pose for its end). The target is the operator's pose (plus `pose_offset`),
+        neutral while a staged move (sit, shutdown, a named pose) waits for it."""
         before = self.pose_limiter.pose
-        if self._pending is not None:
+        if self._levelling_first():
             target = NEUTRAL_POSE
         else:
-            target = wanted.pose if self.pose_offset.is_neutral else wanted.pose + self.pose_offset
+            target = command.pose if self.pose_offset.is_neutral else command.pose + self.pose_offset
         walking = self.planner.active or not wanted.is_stop
         limited = self.pose_limiter.step(target, walking=walking, twist=self.planner.twist,
                                          positions=self.planner.positions)
         return before, limited.pose
+
+    def _levelling_first(self) -> bool:
+        """A staged move is pending: the body pose goes back to neutral before it starts."""
+        return self._pending is not None and self._pending.action in (Action.SIT, Action.QUIT, Action.POSE)
 
     def _recover(self, planned: NDArray, exc: Exception) -> NDArray:
         """A tick the Jacobian could not take: fall back to inverse kinematics, else hold and stop."""

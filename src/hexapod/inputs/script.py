@@ -102,7 +102,10 @@ def _check_entry(rd: TomlReader, keys: _EntryKeys, name: str, previous: float,
         if keys.radius == 0:
             raise rd.error(f"{name}.radius", "0 is turning in place: use spin = rad/s instead")
         radius = math.inf if keys.radius is None else keys.radius
-        command = Command(speed=keys.speed, radius=radius) if keys.speed else Command.stop()
+        try:
+            command = Command(speed=keys.speed, radius=radius) if keys.speed else Command.stop()
+        except ValueError as exc:  # a yaw rate speed/radius that overflows
+            raise rd.error(f"{name}.radius", str(exc)) from None
     elif keys.spin is not None:
         if config is not None and abs(keys.spin) > config.gait.max_spin:
             raise rd.error(f"{name}.spin", f"{keys.spin} rad/s exceeds gait.max_spin = {config.gait.max_spin} "

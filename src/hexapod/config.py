@@ -16,14 +16,17 @@ import difflib
 import math
 import os
 import tomllib
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
+from types import MappingProxyType
 from typing import Any, get_type_hints
 
 import numpy as np
 
 from hexapod.kinematics import LegGeometry, UnreachableError, body_to_leg, leg_inverse
+from hexapod.model.gaits import BUILTIN_GAITS, MIN_STANCE, Anchor, Gait, tick_stance_counts
 from hexapod.model.servo_mapping import joint_to_servo_degrees
 
 __all__ = [
@@ -85,8 +88,9 @@ class TimingConfig:
 
 @dataclass(frozen=True)
 class GaitConfig:
-    """[gait]: stride shape and the limits the planner enforces."""
+    """[gait]: the gait walked by default, stride shape and the limits the planner enforces."""
 
+    gait: str = _f("tripod", "the gait walked at start-up: a built-in one or one of [gaits.NAME]")
     step_height: float = _f(30.0, "mm, swing height h", nonnegative=True)
     max_speed: float = _f(120.0, "mm/s, body-centre speed", positive=True)
     max_foot_speed: float = _f(200.0, "mm/s, fastest foot relative to the body", positive=True)
@@ -231,6 +235,8 @@ class RobotConfig:
     safety: SafetyConfig
     gamepad: GamepadConfig
     sim: SimConfig
+    gaits: Mapping[str, Gait] = field(default_factory=lambda: BUILTIN_GAITS)
+    """Every gait this robot can walk, by name: the built-in ones, then [gaits.NAME] in file order."""
 
     @property
     def i2c_bus(self) -> int:
@@ -371,7 +377,7 @@ class _Reader:
         return value
 
 
-_TOP_KEYS = ("timing", "gait", "geometry", "legs", "i2c", "boards", "pwm", "poses", "safety", "gamepad", "sim")
+_TOP_KEYS = ("timing", "gait", "gaits", "geometry", "legs", "i2c", "boards", "pwm", "poses", "safety", "gamepad", "sim")
 
 
 def parse_config(data: dict, file: str = "<robot description>") -> RobotConfig:
@@ -468,8 +474,10 @@ def parse_config(data: dict, file: str = "<robot description>") -> RobotConfig:
         path=file, timing=timing, gait=gait, geometry=geometry, legs=tuple(legs), i2c=i2c,
         boards=boards, pwm=pwm, poses=section("poses", PosesConfig), safety=section("safety", SafetyConfig),
         gamepad=section("gamepad", GamepadConfig), sim=section("sim", SimConfig),
+        gaits=_parse_gaits(rd, data.get("gaits")),
     )
     _check_timing(config, rd)
+    _check_gaits(config, rd)
     _check_poses(config, rd)
     return config
 
@@ -482,6 +490,54 @@ def _check_timing(config: RobotConfig, rd: _Reader) -> None:
                        f"into whole ticks (T/2 / Δt = {ticks:.3f}); e.g. dt = {half / max(1, round(ticks)):.4g}")
     if round(ticks) < 2:
         raise rd.error("timing.gait_period", f"a phase T/2 = {half} s needs at least 2 ticks of Δt = {config.timing.dt} s")
+
+
+def _parse_gaits(rd: _Reader, table: Any) -> Mapping[str, Gait]:
+    """[gaits.NAME] duty = β, phase = [φ1 … φ6], anchor = "centre" | "start": the built-in gaits plus these."""
+    gaits = dict(BUILTIN_GAITS)
+    if table is None:
+        return MappingProxyType(gaits)
+    if not isinstance(table, dict):
+        raise rd.error("gaits", f"must be a table of [gaits.NAME] tables, got {type(table).__name__}")
+    for name, raw in table.items():
+        key = f"gaits.{name}"
+        if name in BUILTIN_GAITS:
+            raise rd.error(key, f"'{name}' is a built-in gait ({', '.join(BUILTIN_GAITS)}); give yours another name")
+        if not isinstance(raw, dict):
+            raise rd.error(key, "must be a table { duty = β, phase = [φ of legs 1–6] }")
+        rd.unknown(raw, ("duty", "phase", "anchor"), key)
+        for k in ("duty", "phase"):
+            if k not in raw:
+                raise rd.error(f"{key}.{k}", "missing key")
+        duty = rd.number(raw["duty"], f"{key}.duty")
+        if not 0.0 < duty < 1.0:
+            raise rd.error(f"{key}.duty", f"the duty factor β (fraction of the cycle in stance) must lie in (0, 1), "
+                           f"got {duty!r}")
+        phase = rd.vector(raw["phase"], f"{key}.phase", 6)
+        for i, p in enumerate(phase):
+            if not 0.0 <= p < 1.0:
+                raise rd.error(f"{key}.phase[{i}]", f"leg {i + 1}'s lift-off phase must lie in [0, 1), got {p!r}")
+        anchor = raw.get("anchor", Anchor.CENTRE.value)
+        if anchor not in tuple(Anchor):
+            raise rd.error(f"{key}.anchor", f"must be one of {', '.join(repr(a.value) for a in Anchor)}, got {anchor!r}")
+        try:
+            gaits[name] = Gait(name, duty, phase, Anchor(anchor))  # type: ignore[arg-type]
+        except ValueError as exc:
+            raise rd.error(f"{key}.phase", str(exc)) from None
+    return MappingProxyType(gaits)
+
+
+def _check_gaits(config: RobotConfig, rd: _Reader) -> None:
+    if config.gait.gait not in config.gaits:
+        raise rd.error("gait.gait", f"unknown gait {config.gait.gait!r}; known: {', '.join(config.gaits)}")
+    swing_ticks = config.timing.half_period_ticks
+    for gait in config.gaits.values():
+        counts = tick_stance_counts(gait, swing_ticks)
+        if min(counts) < MIN_STANCE:
+            k = counts.index(min(counts))
+            raise rd.error(f"gaits.{gait.name}.phase",
+                           f"on the control grid (swing = {swing_ticks} ticks of Δt = {config.timing.dt} s) only "
+                           f"{min(counts)} feet are down in tick {k} of the cycle; at least {MIN_STANCE} must be")
 
 
 def _check_poses(config: RobotConfig, rd: _Reader) -> None:

@@ -1,4 +1,4 @@
-"""Tripod gait planning (SPEC §6–§7): commands, foot velocities, the schedule and the per-tick update.
+"""Gait planning (SPEC §6–§7): commands, foot velocities, the gait table, the schedule and the per-tick update.
 
 Units: mm, s, mm/s, rad/s. Body frame: x right, y forward, z up. Positive
 radius turns left (the arc centre is at (−R, 0) in the body frame).
@@ -9,7 +9,10 @@ The pieces, each usable alone:
   spin in place; `Twist` is the same as (forward speed, yaw rate).
 - `foot_velocities` — the protraction (swing) velocities of SPEC (2.26)–(2.27).
 - `arc_displacement` — the exact motion of points under a constant twist.
-- `TripodSchedule` — which legs swing at which tick.
+- `GAITS` — the gait table (tripod, tetrapod, ripple, wave; a robot
+  description adds its own under ``[gaits.NAME]``, see `RobotConfig.gaits`).
+- `GaitSchedule` — which legs swing at which tick, for any gait
+  (`TripodSchedule(n)` is the thesis' tripod).
 - `limit_command` — scales a command down so no foot is too fast and no stride
   leaves the workspace.
 - `GaitPlanner` — the planned foot positions tick by tick, with the command
@@ -21,7 +24,7 @@ The pieces, each usable alone:
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import NamedTuple
 
@@ -41,13 +44,17 @@ from hexapod.kinematics import (
     leg_jacobian_inverse,
     leg_to_body,
 )
+from hexapod.model.gaits import BUILTIN_GAITS, Anchor, Gait, cycle_ticks
 
 __all__ = [
+    "GAITS",
     "GROUP_A",
     "GROUP_B",
     "STRAIGHT_RADIUS",
     "Command",
+    "Gait",
     "GaitPlanner",
+    "GaitSchedule",
     "GaitStep",
     "JointIntegrator",
     "Limited",
@@ -69,6 +76,12 @@ GROUP_A = (0, 2, 4)
 GROUP_B = (1, 3, 5)
 """Legs 2, 4, 6: swing in the second phase."""
 
+GAITS: Mapping[str, Gait] = BUILTIN_GAITS
+"""The built-in gait table by name (read-only): tripod (the thesis, the default), tetrapod, ripple, wave.
+
+`RobotConfig.gaits` is this table plus the robot description's ``[gaits.NAME]``.
+"""
+
 
 class Twist(NamedTuple):
     """Body motion: forward speed of the body centre (mm/s, along +y) and yaw rate (rad/s, + = left)."""
@@ -86,11 +99,13 @@ class Command:
         right; ±inf or |radius| ≥ 1e9 is straight ahead.
     turn_rate: set only by `Command.spin`: turning in place at this yaw rate
         (rad/s, positive = counter-clockwise) with the body centre still.
+    gait: the gait to walk (a name of the robot's gait table); None keeps the current one.
     """
 
     speed: float = 0.0
     radius: float = math.inf
     turn_rate: float | None = None
+    gait: str | None = None
 
     def __post_init__(self) -> None:
         if not math.isfinite(self.speed):
@@ -104,6 +119,8 @@ class Command:
                 raise ValueError("a spin in place has no body speed: use Command.spin(rate)")
         elif self.radius == 0.0 and self.speed != 0.0:
             raise ValueError("radius 0 with a speed is an infinite yaw rate: use Command.spin(rate) to turn in place")
+        if self.gait is not None and (not isinstance(self.gait, str) or not self.gait):
+            raise ValueError(f"Command.gait must be a gait's name or None, got {self.gait!r}")
 
     @classmethod
     def spin(cls, rate: float) -> Command:
@@ -231,30 +248,80 @@ def _smoothstep(x: float) -> float:
 
 
 @dataclass(frozen=True)
-class TripodSchedule:
-    """The tripod schedule: group A (legs 1, 3, 5) swings in phase 0, group B (2, 4, 6) in phase 1.
+class GaitSchedule:
+    """Which legs swing at which tick of a gait's cycle.
 
-    A period has 2·ticks_per_phase ticks; tick k ∈ [0, 2n) is in phase k // n.
+    Every swing lasts `swing_ticks` ticks (the thesis' T/2); a cycle has
+    N = round(n/(1 − β)) ticks and leg i swings in ticks L_i … L_i + n − 1
+    (mod N), L_i = round(φ_i·N). Tick k (0-based, modulo N) runs from k·Δt to
+    (k + 1)·Δt of the cycle.
     """
 
-    ticks_per_phase: int
+    gait: Gait
+    swing_ticks: int
+    ticks_per_period: int = field(init=False)
+    liftoff: tuple[int, ...] = field(init=False)
+    touchdown_fraction: tuple[float, ...] = field(init=False)
+    has_boundaries: bool = field(init=False)
+
+    def __post_init__(self) -> None:
+        if self.swing_ticks < 2:
+            raise ValueError(f"a swing needs at least 2 ticks, got {self.swing_ticks}")
+        cycle, liftoff = cycle_ticks(self.gait, self.swing_ticks)
+        object.__setattr__(self, "ticks_per_period", cycle)
+        object.__setattr__(self, "liftoff", liftoff)
+        n, m = self.swing_ticks, cycle - self.swing_ticks
+        fractions = []
+        for lift in liftoff:
+            if self.gait.anchor == Anchor.CENTRE:
+                stance_done = m / 2
+            else:  # START: where the foot is on its stride at the cycle's start
+                since = (0 - lift) % cycle
+                stance_done = since - n if since >= n else m * (1.0 - since / n)
+            fractions.append(stance_done / n)
+        object.__setattr__(self, "touchdown_fraction", tuple(fractions))
+        # Whether the cycle has any `boundary` tick (the ripple's overlapping swings have none).
+        object.__setattr__(self, "has_boundaries", any(self.boundary(k) for k in range(cycle)))
 
     @property
-    def ticks_per_period(self) -> int:
-        return 2 * self.ticks_per_phase
+    def ticks_per_phase(self) -> int:
+        """Ticks of one swing (the thesis' phase T/2)."""
+        return self.swing_ticks
+
+    @property
+    def stance_ticks(self) -> int:
+        """Ticks of one stance: N − n."""
+        return self.ticks_per_period - self.swing_ticks
+
+    @property
+    def swing_speed_ratio(self) -> float:
+        """Swing over stance speed of a foot relative to the body: stance / swing ticks ≈ β/(1 − β)."""
+        return self.stance_ticks / self.swing_ticks
+
+    def progress(self, tick: int) -> list[int]:
+        """Per leg, the ticks since its last lift-off at tick `tick`; < swing_ticks means in swing."""
+        cycle = self.ticks_per_period
+        return [(tick - lift) % cycle for lift in self.liftoff]
 
     def phase(self, tick: int) -> int:
-        """0 or 1: which half of the period tick `tick` (0-based, modulo the period) lies in."""
-        return (tick % self.ticks_per_period) // self.ticks_per_phase
+        """Which swing-length slot of the cycle tick `tick` lies in (0 or 1 for the tripod)."""
+        return (tick % self.ticks_per_period) // self.swing_ticks
 
     def swing_mask(self, tick: int) -> NDArray:
-        """(6,) bool: the legs in swing (protraction) during tick `tick`."""
-        mask = np.zeros(6, dtype=bool)
-        mask[list(GROUP_A if self.phase(tick) == 0 else GROUP_B)] = True
-        return mask
+        """(6,) bool: the legs the gait has in swing (protraction) during tick `tick`."""
+        return np.array([p < self.swing_ticks for p in self.progress(tick)])
 
     def stance_mask(self, tick: int) -> NDArray:
         return ~self.swing_mask(tick)
+
+    def boundary(self, tick: int) -> bool:
+        """No leg is part-way through a swing at the start of tick `tick` (all feet down, none lifting yet)."""
+        return all(p == 0 or p >= self.swing_ticks for p in self.progress(tick))
+
+
+def TripodSchedule(ticks_per_phase: int) -> GaitSchedule:
+    """The thesis' tripod: group A (legs 1, 3, 5) swings in ticks 0 … n − 1, group B (2, 4, 6) in n … 2n − 1."""
+    return GaitSchedule(GAITS["tripod"], ticks_per_phase)
 
 
 class Limited(NamedTuple):
@@ -281,18 +348,32 @@ def limit_command(
     max_foot_speed: float,
     max_spin: float,
     margin: float = 0.0,
+    schedule: GaitSchedule | None = None,
+    first_steps: tuple[ArrayLike, ArrayLike] | None = None,
 ) -> Limited:
     """Scale `command` (speed and yaw rate together, so the radius is kept) until it is feasible.
 
     Feasible: |v| ≤ max_speed (mm/s), |ω| ≤ max_spin (rad/s), no foot faster
-    than max_foot_speed (mm/s) anywhere along its stride, and every foot's stance
-    and swing path over a phase of `half_period` s stays `margin` mm inside the
-    leg's workspace (SPEC §6: near small radii the thesis' strides leave it).
+    than max_foot_speed (mm/s) anywhere along its stride — a swing foot moves
+    at stance/swing time ≈ β/(1 − β) times the stance speed — and every foot's
+    stance and swing path stays `margin` mm inside the leg's workspace (SPEC §6:
+    near small radii the thesis' strides leave it). The strides are those of
+    `schedule` (default: the thesis' tripod with phases of `half_period` s).
+    `first_steps` = (feet (6, 3) mm, stance s (6,)): after a gait switch, each
+    foot still walks from where it is for that long before its first swing;
+    those paths must stay inside the workspace too.
     """
     forward, yaw = command.twist
     if forward == 0.0 and yaw == 0.0:
         return Limited(command, 1.0, ())
     start = np.asarray(start, dtype=float)
+    if schedule is None:
+        schedule = TripodSchedule(2)
+    # The stride's reach ahead of and behind home (s of stance), the same for every leg: for the thesis'
+    # tripod one phase each way (legs 1, 3, 5 stride ahead, 2, 4, 6 behind), for a centred gait half a stance.
+    ratio = schedule.swing_speed_ratio
+    ahead_time = half_period * max(schedule.touchdown_fraction)
+    behind_time = max(half_period * ratio - half_period * f for f in schedule.touchdown_fraction)
     scale = 1.0
     reasons: list[str] = []
     if abs(forward) > max_speed:
@@ -303,19 +384,27 @@ def limit_command(
         reasons.append(f"yaw rate {yaw:.2f} rad/s > max_spin {max_spin:.2f}")
 
     fractions = np.array([0.5, 1.0])
+    if first_steps is not None:
+        feet_now = np.asarray(first_steps[0], dtype=float)
+        walked = np.asarray(first_steps[1], dtype=float)
 
     def stride_points(s: float) -> NDArray:
         tw = (forward * s, yaw * s)
-        ahead = arc_displacement(start[None], tw, (fractions * half_period)[:, None])
-        behind = arc_displacement(start[None], (-tw[0], -tw[1]), (fractions * half_period)[:, None])
-        lifted = arc_displacement(start, tw, 0.5 * half_period)
+        ahead = arc_displacement(start[None], tw, (fractions * ahead_time)[:, None])
+        behind = arc_displacement(start[None], (-tw[0], -tw[1]), (fractions * behind_time)[:, None])
+        lifted = arc_displacement(start, tw, 0.5 * ahead_time)
         lifted[:, 2] += step_height
-        lifted_back = arc_displacement(start, (-tw[0], -tw[1]), 0.5 * half_period)
+        lifted_back = arc_displacement(start, (-tw[0], -tw[1]), 0.5 * behind_time)
         lifted_back[:, 2] += step_height
-        return np.concatenate((ahead, behind, lifted[None], lifted_back[None]))
+        parts = [ahead, behind, lifted[None], lifted_back[None]]
+        if first_steps is not None:
+            parts.append(arc_displacement(feet_now[None], (-tw[0], -tw[1]), fractions[:, None] * walked[None, :]))
+        return np.concatenate(parts)
 
     points = stride_points(scale)
     fastest = float(np.max(np.linalg.norm(foot_velocities(points, (forward * scale, yaw * scale)), axis=-1)))
+    if ratio > 1.0:
+        fastest *= ratio
     if fastest > max_foot_speed:
         scale *= max_foot_speed / fastest
         reasons.append(f"fastest foot {fastest:.0f} mm/s > max_foot_speed {max_foot_speed:.0f}")
@@ -340,9 +429,9 @@ class GaitStep(NamedTuple):
 
     positions: (6, 3) planned feet at the end of the tick, body frame, mm.
     previous: (6, 3) planned feet at its start.
-    swing: (6,) bool, the legs in swing during the tick.
-    tick: index of the tick in its period (0 … 2n−1).
-    period_end: whether this tick completed a gait period (or ended the walk, at a phase boundary).
+    swing: (6,) bool, the legs in swing during the tick (the rest are in stance, on the ground).
+    tick: index of the tick in its cycle (0 … N−1).
+    period_end: whether this tick completed a gait cycle (or ended the walk, or a gait switch began).
     twist: the (rate-limited) twist the tick executed.
     """
 
@@ -356,25 +445,36 @@ class GaitStep(NamedTuple):
 
 @dataclass
 class GaitPlanner:
-    """Planned foot positions of the tripod gait, one Δt at a time.
+    """Planned foot positions of a gait (the thesis' tripod by default), one Δt at a time.
 
     Constant command: exactly the thesis' trajectory — stance feet move along
     their arcs about the turning centre at −v_i, swing feet along theirs at
-    +v_i with the lift h·sin(π·t_s/(T/2)); group A (legs 1, 3, 5) oscillates
-    between its start position and one half-period's arc ahead of it, group B
-    between one half-period behind and its start, so every foot is back at its
-    start at the end of each period (SPEC §7).
+    +v_i·(stance/swing time) with the lift h·sin(π·t_s/(T/2)). Every swing lasts
+    T/2. Where a stride lies is the gait's anchor: the thesis' tripod (START)
+    has group A (legs 1, 3, 5) oscillate between its start position and one
+    half-period's arc ahead of it and group B between one half-period behind
+    and its start, so every foot is back at its start at the end of each
+    period (SPEC §7); a CENTRE gait strides from half a stance ahead of the
+    start position to half a stance behind it.
 
-    responsiveness "period": the command is latched at the start of a period
+    responsiveness "period": the command is latched at the start of a cycle
     (the thesis). "tick": it is read every tick; the executed twist follows it
     within the acceleration limits, stance feet keep moving as one rigid body
     (they stay on the ground), and swing feet bend their path smoothly
     (smoothstep blend) to land at the footholds of the current command, never
     faster than max_foot_speed.
 
-    From standing still, walking starts at the beginning of a period. A stop
-    command is walked out: the twist ramps down and the feet keep stepping until
-    every foot is back at its start, then the planner idles.
+    From standing still, walking starts at the beginning of a cycle; a leg the
+    gait has part-way through a swing then stays down until its next lift-off.
+    A stop command is walked out: the twist ramps down and the feet keep
+    stepping until every foot is back at its start, then the planner idles.
+
+    A command naming another gait (`Command.gait`, from `gaits`) switches at
+    once when standing. While walking the switch waits for an instant with all
+    feet down (no new swing starts meanwhile), then the new gait's cycle begins
+    there; until every leg has made its first swing of the new gait, the speed
+    is also limited so that the feet still on their old strides stay in the
+    workspace (at most one new cycle), then it ramps back to the command.
     """
 
     start: NDArray
@@ -390,6 +490,8 @@ class GaitPlanner:
     max_acceleration: float = 250.0
     max_yaw_acceleration: float = 2.0
     workspace_margin: float = 10.0
+    gait: Gait = field(default_factory=lambda: GAITS["tripod"])
+    gaits: Mapping[str, Gait] = field(default_factory=lambda: GAITS)
     positions: NDArray = field(init=False)
     tick: int = field(init=False, default=0)
     twist: Twist = field(init=False, default=Twist(0.0, 0.0))
@@ -398,7 +500,11 @@ class GaitPlanner:
     _liftoff: NDArray = field(init=False)
     _nominal: list = field(init=False)
     _latched: Twist = field(init=False, default=Twist(0.0, 0.0))
-    _limit_cache: tuple[Command, Limited] | None = field(init=False, default=None)
+    _limit_cache: tuple | None = field(init=False, default=None)
+    _command: Command = field(init=False, default=Command())
+    _pending: Gait | None = field(init=False, default=None)
+    _held: list = field(init=False)
+    _first_steps: tuple[NDArray, NDArray] | None = field(init=False, default=None)
 
     def __post_init__(self) -> None:
         self.start = np.array(self.start, dtype=float)
@@ -408,13 +514,15 @@ class GaitPlanner:
         ticks = self.half_period / self.dt
         if abs(ticks - round(ticks)) > 1e-6 * max(1.0, ticks) or round(ticks) < 2:
             raise ValueError(f"dt = {self.dt} s must divide the phase T/2 = {self.half_period} s into ≥ 2 whole ticks")
-        self.schedule = TripodSchedule(round(ticks))
+        if self.gaits.get(self.gait.name) != self.gait:
+            self.gaits = {**self.gaits, self.gait.name: self.gait}
+        self.schedule = GaitSchedule(self.gait, round(ticks))
         self.target = Limited(Command.stop(), 1.0, ())
         self.reset()
 
     @classmethod
     def from_config(cls, config, *, responsiveness: str | None = None) -> GaitPlanner:
-        """A planner for a `RobotConfig` (see config.py)."""
+        """A planner for a `RobotConfig` (see config.py), walking its [gait] gait."""
         g = config.gait
         return cls(
             start=config.start_positions, origins=config.origins, geometry=config.geometry,
@@ -422,10 +530,11 @@ class GaitPlanner:
             responsiveness=responsiveness or config.timing.responsiveness, max_speed=g.max_speed,
             max_foot_speed=g.max_foot_speed, max_spin=g.max_spin, max_acceleration=g.max_acceleration,
             max_yaw_acceleration=g.max_yaw_acceleration, workspace_margin=g.workspace_margin,
+            gait=config.gaits[g.gait], gaits=config.gaits,
         )
 
     def reset(self) -> None:
-        """All feet at their start positions, standing still, at the start of a period."""
+        """All feet at their start positions, standing still, at the start of a cycle."""
         self.positions = self.start.copy()
         self._liftoff = self.start.copy()
         self._nominal = self.start[:, :2].tolist()
@@ -433,10 +542,15 @@ class GaitPlanner:
         self.twist = Twist(0.0, 0.0)
         self._latched = Twist(0.0, 0.0)
         self.active = False
+        self._held = [False] * 6
+        self._first_steps = None
+        if self._pending is not None:
+            gait, self._pending = self._pending, None
+            self._use_gait(gait)
 
     @property
     def phase(self) -> float:
-        """Position in the gait period as a fraction 0 ≤ phase < 1."""
+        """Position in the gait cycle as a fraction 0 ≤ phase < 1."""
         return self.tick / self.schedule.ticks_per_period
 
     @property
@@ -449,19 +563,56 @@ class GaitPlanner:
         """Stepping out a stop: the target is zero but the feet are not all home yet."""
         return self.active and self.target.command.is_stop
 
-    def set_command(self, command: Command) -> Limited:
-        """Set the target command; returns it as limited (scale < 1 says it was scaled down)."""
-        if self._limit_cache is not None and self._limit_cache[0] == command:
-            self.target = self._limit_cache[1]
-            return self.target
-        limited = limit_command(
+    @property
+    def switching(self) -> bool:
+        """A gait switch is waiting for all feet to be down, or the new gait's first steps are under way."""
+        return self._pending is not None or self._first_steps is not None
+
+    def limits(self, command: Command, gait: Gait | None = None) -> Limited:
+        """`command` as `gait`'s limits (default: the current gait's) let it through; see `limit_command`."""
+        schedule = self.schedule if gait is None or gait == self.gait else GaitSchedule(gait, self.schedule.swing_ticks)
+        return limit_command(
             command, self.start, self.origins, self.geometry, half_period=self.half_period,
             step_height=self.step_height, max_speed=self.max_speed, max_foot_speed=self.max_foot_speed,
-            max_spin=self.max_spin, margin=self.workspace_margin,
+            max_spin=self.max_spin, margin=self.workspace_margin, schedule=schedule,
+            first_steps=self._first_steps if gait is None or gait == self.gait else None,
         )
-        self._limit_cache = (command, limited)
+
+    def set_command(self, command: Command) -> Limited:
+        """Set the target command; returns it as limited (scale < 1 says it was scaled down).
+
+        A `command.gait` not in `gaits` raises ValueError (nothing changes).
+        """
+        if command.gait is not None and command.gait != self.gait.name:
+            wanted = self.gaits.get(command.gait)
+            if wanted is None:
+                raise ValueError(f"unknown gait {command.gait!r}; known: {', '.join(self.gaits)}")
+            if not self.active:
+                self._pending = None
+                self._use_gait(wanted)
+            elif self._pending != wanted:
+                self._pending = wanted
+        elif command.gait is not None and self._pending is not None:
+            self._pending = None  # asked back for the gait it walks: no switch
+        self._command = command
+        key = (command, self.gait.name, self._pending, self._first_steps is not None)
+        if self._limit_cache is not None and self._limit_cache[0] == key:
+            self.target = self._limit_cache[1]
+            return self.target
+        limited = self.limits(command)
+        if self._pending is not None:  # settling into the switch: within both gaits' limits
+            other = self.limits(command, self._pending)
+            if other.scale < limited.scale:
+                limited = other
+        self._limit_cache = (key, limited)
         self.target = limited
         return limited
+
+    def _use_gait(self, gait: Gait) -> None:
+        self.gait = gait
+        self.schedule = GaitSchedule(gait, self.schedule.swing_ticks)
+        self.tick = 0
+        self._limit_cache = None
 
     def _executed_twist(self) -> Twist:
         target = self.target.command.twist
@@ -485,55 +636,90 @@ class GaitPlanner:
     def _at_home(self) -> bool:
         return bool(np.max(np.abs(self.positions - self.start)) < 1e-6)
 
+    def _switch_gait(self) -> None:
+        """All feet are down: the pending gait's cycle begins now."""
+        gait, self._pending = self._pending, None
+        self._use_gait(gait)
+        n = self.schedule.swing_ticks
+        progress = self.schedule.progress(0)
+        self._held = [0 < p < n for p in progress]
+        # Until its first swing of the new gait, each foot walks on from where it is.
+        first = [(lift - 0) % self.schedule.ticks_per_period for lift in self.schedule.liftoff]
+        self._first_steps = (self.positions.copy(), np.array(first, dtype=float) * self.dt)
+        self.set_command(self._command)
+
     def step(self) -> GaitStep:
         """Advance the plan by one Δt and return the tick's planned feet."""
         previous = self.positions.copy()
+        switched = False
         if not self.active:
             if self.target.command.is_stop:
                 return GaitStep(previous, previous, np.zeros(6, dtype=bool), self.tick, False, self.twist)
             self.active = True
             self.tick = 0
-        n = self.schedule.ticks_per_phase
+            n = self.schedule.swing_ticks
+            self._held = [0 < p < n for p in self.schedule.progress(0)]
+        elif self._pending is not None and not any(self._in_swing()):
+            self._switch_gait()
+            switched = True
+        n = self.schedule.swing_ticks
         tick = self.tick
         twist = self._executed_twist()
         self.twist = twist
-        swing = self.schedule.swing_mask(tick)
-        in_phase = tick % n
-        if in_phase == 0:
-            self._liftoff[swing] = self.positions[swing]
-            for i in np.flatnonzero(swing):
+        progress = self.schedule.progress(tick)
+        forward, yaw = float(twist[0]), float(twist[1])
+        settling = self._pending is not None
+        # A foot already home when a stop has come to rest has no step left to take. (The thesis' tripod steps
+        # in place until its phase ends instead; a gait without an all-feet-down instant could never finish.)
+        resting = (self.target.command.is_stop and forward == 0.0 and yaw == 0.0
+                   and (self.gait.anchor == Anchor.CENTRE or not self.schedule.has_boundaries))
+        for i, p in enumerate(progress):
+            if p == 0:
+                # A new swing starts, except while settling into a gait switch or for a resting foot at home.
+                self._held[i] = settling or (resting and bool(np.all(np.abs(self.positions[i] - self.start[i]) < 1e-6)))
+            elif p >= n:
+                self._held[i] = False
+        swing = np.array([p < n and not held for p, held in zip(progress, self._held, strict=True)])
+        swinging = [i for i in range(6) if swing[i]]
+        for i in swinging:
+            if progress[i] == 0:
+                self._liftoff[i] = self.positions[i]
                 self._nominal[i] = self.positions[i, :2].tolist()
         # Six feet in plain floats (numpy's per-call overhead dominates here): the stance feet follow their
         # arcs at −v_i; each swing foot follows its arc from lift-off, bent by the smoothstep blend onto the
         # touchdown point, lifted by h·sin(π·t_s/(T/2)).
-        first = self.schedule.phase(tick) == 0
-        forward, yaw = float(twist[0]), float(twist[1])
         positions = previous.tolist()
         c, s, ex, ey = _arc_coefficients(-forward, -yaw, self.dt)
-        for i in (GROUP_B if first else GROUP_A):
-            x, y, z = positions[i]
-            positions[i] = [c * x - s * y + ex, s * x + c * y + ey, z]
+        for i in range(6):
+            if not swing[i]:
+                x, y, z = positions[i]
+                positions[i] = [c * x - s * y + ex, s * x + c * y + ey, z]
 
-        t_s = (in_phase + 1) * self.dt
         half = self.half_period
-        blend = _smoothstep(t_s / half)
-        height = self.step_height * math.sin(math.pi * min(max(t_s, 0.0), half) / half) if 0.0 <= t_s <= half else 0.0
-        # The nominal swing point advances along the field of the twist executed this tick (not the whole
-        # arc re-planned with today's twist, which would add t_s·dv/dt to the foot speed while the twist
-        # ramps); the blend bends it onto the touchdown point, correcting where it would land if the
-        # twist held for the rest of the swing.
+        ratio = self.schedule.swing_speed_ratio
+        # The nominal swing point advances along the field of the twist executed this tick, scaled to the
+        # swing's speed (not the whole arc re-planned with today's twist, which would add t_s·dv/dt to the foot
+        # speed while the twist ramps); the blend bends it onto the touchdown point, correcting where it would
+        # land if the twist held for the rest of the swing.
         step_limit = self.max_foot_speed * self.dt
-        cd, sd, exd, eyd = _arc_coefficients(forward, yaw, self.dt)
-        cr, sr, exr, eyr = _arc_coefficients(forward, yaw, half - t_s)
-        ch, sh, exh, eyh = _arc_coefficients(forward, yaw, half)
+        cd, sd, exd, eyd = _arc_coefficients(forward, yaw, self.dt * ratio)
         lifts, homes = self._liftoff.tolist(), self.start.tolist()
-        for i in (GROUP_A if first else GROUP_B):
+        touchdowns: dict[float, tuple[float, float, float, float]] = {}
+        for i in swinging:
+            t_s = (progress[i] + 1) * self.dt
+            blend = _smoothstep(t_s / half)
+            height = self.step_height * math.sin(math.pi * min(max(t_s, 0.0), half) / half) if 0.0 <= t_s <= half else 0.0
+            cr, sr, exr, eyr = _arc_coefficients(forward, yaw, (half - t_s) * ratio)
             nx, ny = self._nominal[i]
             nx, ny = cd * nx - sd * ny + exd, sd * nx + cd * ny + eyd
             self._nominal[i] = [nx, ny]
             lz = lifts[i][2]
             hx, hy, hz = homes[i]
-            if first:  # touchdown one half-period's arc ahead of home
+            ahead = self.schedule.touchdown_fraction[i]
+            if ahead:  # touchdown this much stance time ahead of home
+                if ahead not in touchdowns:
+                    touchdowns[ahead] = _arc_coefficients(forward, yaw, half * ahead)
+                ch, sh, exh, eyh = touchdowns[ahead]
                 hx, hy = ch * hx - sh * hy + exh, sh * hx + ch * hy + eyh
             x = nx + blend * (hx - (cr * nx - sr * ny + exr))
             y = ny + blend * (hy - (sr * nx + cr * ny + eyr))
@@ -548,13 +734,25 @@ class GaitPlanner:
         self.positions[:] = positions
 
         self.tick = (tick + 1) % self.schedule.ticks_per_period
-        period_end = self.tick == 0
-        if self.tick % n == 0 and self.target.command.is_stop and twist == (0.0, 0.0) and self._at_home():
+        period_end = self.tick == 0 or switched
+        if self.tick == 0 and self._first_steps is not None:
+            self._first_steps = None  # every leg has stepped into the new gait: the gait's own limits again
+            self.set_command(self._command)
+        if (self.target.command.is_stop and twist == (0.0, 0.0) and self._at_home()
+                and (self.schedule.boundary(self.tick) or not self.schedule.has_boundaries)):
             self.active = False
             self.tick = 0
             self.positions = self.start.copy()
             period_end = True  # walking ends like a period: the thesis' reset applies
+            if self._pending is not None:
+                gait, self._pending = self._pending, None
+                self._use_gait(gait)
         return GaitStep(self.positions.copy(), previous, swing, tick, period_end, twist)
+
+    def _in_swing(self) -> list[bool]:
+        """Per leg: lifted part-way through a swing at the start of the current tick."""
+        n = self.schedule.swing_ticks
+        return [0 < p < n and not held for p, held in zip(self.schedule.progress(self.tick), self._held, strict=True)]
 
 
 def unwrap_coxa(q: NDArray, reference: NDArray) -> NDArray:

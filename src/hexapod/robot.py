@@ -13,6 +13,7 @@ z up).
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import math
 from dataclasses import dataclass, field
@@ -25,6 +26,7 @@ from hexapod.drivers.servo import ServoArray
 from hexapod.gait import Command, GaitPlanner, JointIntegrator, Limited, Twist, unwrap_coxa
 from hexapod.kinematics import SingularPoseError, UnreachableError, leg_forward, leg_to_body
 from hexapod.model.poses import POSE_NAMES, named_pose
+from hexapod.model.support import stability_margin
 
 __all__ = ["POSE_NAMES", "STATES", "Leg", "Robot", "Servo", "TickReport", "pose_joint_angles"]
 
@@ -65,7 +67,12 @@ class Leg:
 
 @dataclass(frozen=True)
 class TickReport:
-    """What one `Robot.step` did. Angles rad, positions mm (body frame), counts PCA9685."""
+    """What one `Robot.step` did. Angles rad, positions mm (body frame), counts PCA9685.
+
+    gait: the gait walked (its name); stance_count: the feet down as planned;
+    stability_margin: mm from the body centre's projection to the nearest edge
+    of the support polygon of those feet, negative outside (NaN when off).
+    """
 
     state: str
     command: Command
@@ -75,6 +82,9 @@ class TickReport:
     q: NDArray
     feet: NDArray
     counts: NDArray | None
+    gait: str = "tripod"
+    stance_count: int = 6
+    stability_margin: float = math.nan
 
 
 def pose_joint_angles(config: RobotConfig, name: str) -> NDArray:
@@ -157,6 +167,7 @@ class Robot:
         self._pending: str | None = None
         self._shutdown = False
         self._last = Limited(Command.stop(), 1.0, ())
+        self._stance: NDArray | None = None
         self.faults = 0
         self.ticks = 0
         self.integrator.q = pose_joint_angles(config, config.safety.power_on_pose)
@@ -314,7 +325,11 @@ class Robot:
         standing or walking and is ignored in the other states.
         """
         command = command if command is not None else Command.stop()
+        if command.gait is not None and command.gait not in self.planner.gaits:
+            log.error("unknown gait %r ignored; known: %s", command.gait, ", ".join(self.planner.gaits))
+            command = dataclasses.replace(command, gait=None)
         self.ticks += 1
+        self._stance = None
         if self._state == "off":
             return self._report(command, None)
         if self._motion is not None:
@@ -342,6 +357,7 @@ class Robot:
             self._state = "standing"
         for leg in self.legs:
             leg.in_swing = bool(step.swing[leg.index])
+        self._stance = step.positions[~step.swing]
         counts = self._write(q)
         if self._state == "standing" and self._pending is not None:
             what, self._pending = self._pending, None
@@ -369,8 +385,14 @@ class Robot:
         return counts
 
     def _report(self, command: Command, counts) -> TickReport:
+        feet = self.foot_positions
+        if self._state == "off":
+            stance, margin = 0, math.nan
+        else:  # walking: the planned stance feet; otherwise all six feet are taken to be down
+            down = self._stance if self._stance is not None else feet
+            stance, margin = len(down), stability_margin(down.tolist())
         return TickReport(self._state, command, self._last.command, self._last.scale, self.planner.phase,
-                          self.integrator.q.copy(), self.foot_positions, counts)
+                          self.integrator.q.copy(), feet, counts, self.planner.gait.name, stance, margin)
 
     def describe_joint(self, leg: int, joint: int) -> str:
         return f"{self.legs[leg].name} {JOINT_NAMES[joint]}"

@@ -194,6 +194,7 @@ class GamepadConfig:
     stand_button: int = _f(7, "toggles stand/sit (Start)", lo=-1, hi=63)
     deadman_button: int = _f(-1, "hold to walk; −1 = none", lo=-1, hi=63)
     stop_button: int = _f(1, "immediate stop (B)", lo=-1, hi=63)
+    gait_button: int = _f(3, "next gait of the robot's gait table, cycling (Y); −1 = none", lo=-1, hi=63)
     timeout: float = _f(2.0, "s without any event from the pad while walking → treated as lost (frozen receiver)",
                         positive=True)
 

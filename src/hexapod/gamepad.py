@@ -25,6 +25,10 @@ into a `Command`:
   have been back in neutral; ``deadman_button`` (≥ 0) must be held to move
   (releasing it stops; pressing it again moves at the sticks' position).
   The turn stick alone (speed stick centred) does not move the robot.
+  ``gait_button`` (Y) pressed → the next gait of the robot's gait table
+  (tripod → tetrapod → ripple → wave → the description's own → tripod …),
+  starting from ``[gait] gait``; from the first press on every command names
+  the chosen gait (`Command.gait`), and the robot switches when its feet allow.
 
 **Loss.** The pad counts as lost when SDL removes it (JOYDEVICEREMOVED) or,
 while the command is not a stop, when no event at all has come from it for
@@ -46,6 +50,7 @@ pump are lost, so the pads are re-enumerated.
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import logging
 import math
 import os
@@ -55,7 +60,7 @@ from types import ModuleType
 from typing import Any
 
 from hexapod.config import ConfigError, GaitConfig, GamepadConfig, RobotConfig
-from hexapod.gait import Command
+from hexapod.gait import GAITS, Command
 from hexapod.inputs.base import InputError
 
 __all__ = ["AxisValues", "Gamepad", "list_gamepads", "map_sticks", "setup_sdl", "shape_axis"]
@@ -143,11 +148,15 @@ class Gamepad:
         if isinstance(config, RobotConfig):
             self._cfg = config.gamepad
             self._file = config.path
+            self._gaits = list(config.gaits)
+            self._gait_index = self._gaits.index(config.gait.gait)
             max_speed = config.gait.max_speed if max_speed is None else max_speed
             max_spin = config.gait.max_spin if max_spin is None else max_spin
         else:
             self._cfg = config
             self._file = "<gamepad config>"
+            self._gaits = list(GAITS)
+            self._gait_index = 0
             max_speed = GaitConfig().max_speed if max_speed is None else max_speed
             max_spin = GaitConfig().max_spin if max_spin is None else max_spin
         if self._cfg.turn_mapping == "linear" and self._cfg.max_radius <= self._cfg.min_radius:
@@ -167,6 +176,7 @@ class Gamepad:
         self._last_activity = clock()
         self._last_raw: tuple = ()
         self._events: list[str] = []
+        self._gait: str | None = None  # None until the gait button is first pressed: the robot keeps its own
         self._system_errors = 0
         self._closed = False
         self._enumerate(self._last_activity)
@@ -193,7 +203,12 @@ class Gamepad:
             self._handle(event, now)
         command = self._update(now)
         self._walking = not command.is_stop
-        return command
+        return command if self._gait is None else dataclasses.replace(command, gait=self._gait)
+
+    @property
+    def gait(self) -> str | None:
+        """The gait chosen with the gait button, or None before the first press."""
+        return self._gait
 
     def pop_events(self) -> list[str]:
         """Discrete requests since the last call: "toggle-stand", and "quit" if SDL asked to quit."""
@@ -274,7 +289,8 @@ class Gamepad:
         if needed >= pad.get_numaxes():
             log.error("gamepad %s has %d axes but [gamepad] uses axis %d: that axis reads 0",
                       pad.get_name(), pad.get_numaxes(), needed)
-        buttons = [b for b in (cfg.stand_button, cfg.stop_button, cfg.deadman_button) if b >= pad.get_numbuttons()]
+        buttons = [b for b in (cfg.stand_button, cfg.stop_button, cfg.deadman_button, cfg.gait_button)
+                   if b >= pad.get_numbuttons()]
         if buttons:
             log.error("gamepad %s has %d buttons; [gamepad] button(s) %s never read as pressed%s",
                       pad.get_name(), pad.get_numbuttons(), buttons,
@@ -323,6 +339,10 @@ class Gamepad:
         if kind == pg.JOYBUTTONDOWN:
             if event.button == self._cfg.stand_button:
                 self._events.append("toggle-stand")
+            if event.button == self._cfg.gait_button:
+                self._gait_index = (self._gait_index + 1) % len(self._gaits)
+                self._gait = self._gaits[self._gait_index]
+                log.info("gamepad: gait %s", self._gait)
             if event.button == self._cfg.stop_button:
                 if self._armed:
                     log.info("stop button: stopped until the sticks are centred")

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from hexapod.app.tables import format_velocity_table
+from hexapod.app.tables import format_gait_table, format_velocity_table
 from hexapod.config import ConfigError, RobotConfig, find_config, load_config
 from hexapod.gait import Command
 
@@ -26,6 +26,8 @@ def _load(args) -> RobotConfig:
 
 def cmd_plan(args) -> int:
     config = _load(args)
+    if args.gait is not None and args.gait not in config.gaits:
+        raise ConfigError(f"--gait {args.gait}: unknown gait; known: {', '.join(config.gaits)}")
     command = Command.spin(args.spin) if args.spin is not None else Command(args.speed, args.radius)
     print(format_velocity_table(config, command))
     from hexapod.gait import GaitPlanner
@@ -37,6 +39,9 @@ def cmd_plan(args) -> int:
     if args.drift:
         print()
         print(format_drift_table(config, limited.command))
+    if args.gait is not None:
+        print()
+        print(format_gait_table(config, args.gait, command))
     return 0
 
 
@@ -120,7 +125,7 @@ def _radius(text: str) -> float:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="hexapod", description="Tripod gait controller for a six-legged robot.")
+    parser = argparse.ArgumentParser(prog="hexapod", description="Gait controller for a six-legged robot.")
     parser.add_argument("-v", "--verbose", action="store_true", help="log debug messages")
     sub = parser.add_subparsers(dest="command", required=True)
 
@@ -140,6 +145,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--radius", type=_radius, default=math.inf, help="arc radius, mm (+ left, − right, inf straight)")
     p.add_argument("--spin", type=float, default=None, help="turn in place instead, rad/s (+ counter-clockwise)")
     p.add_argument("--drift", action="store_true", help="also measure each integration mode's drift from the plan")
+    p.add_argument("--gait", metavar="NAME", default=None,
+                   help="also print this gait's cycle time, limits and stability margin (tripod, tetrapod, ripple, "
+                        "wave or one of [gaits.NAME])")
     p.set_defaults(func=cmd_plan)
 
     p = with_config(sub.add_parser("plot", help="write the thesis' figures 5.1–5.5 as PNG"))

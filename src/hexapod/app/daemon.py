@@ -84,6 +84,8 @@ def _record_line(t: float, report, stats: LoopStats) -> str:
     return json.dumps({
         "t": round(t, 6), "state": report.state, "command": report.command.describe(),
         "executed": report.executed.describe(), "scale": round(report.scale, 4), "phase": round(report.phase, 4),
+        "gait": report.gait, "stance_count": report.stance_count,
+        "stability_margin": round(report.stability_margin, 2) if math.isfinite(report.stability_margin) else None,
         "q": np.round(report.q, 6).tolist(), "feet": np.round(report.feet, 3).tolist(),
         "counts": None if report.counts is None else np.asarray(report.counts).astype(int).tolist(),
         "period_error_ms": round(stats.errors[-1] * 1e3, 4) if stats.errors else None,
@@ -214,5 +216,6 @@ def _status_text(robot: Robot, report, source, stats: LoopStats) -> str:
     err = stats.errors[-50:] if stats.errors else [0.0]
     r = "straight" if math.isinf(radius) else f"R {radius:+.0f} mm"
     pad = "" if getattr(source, "connected", True) else " [input lost]"
-    return (f"{robot.state:<12} v {forward:+6.1f} mm/s  ω {yaw:+.2f} rad/s  {r:<12} phase {robot.phase:.2f}  "
+    return (f"{robot.state:<12} {report.gait:<9} v {forward:+6.1f} mm/s  ω {yaw:+.2f} rad/s  {r:<12} "
+            f"phase {robot.phase:.2f}  margin {report.stability_margin:5.0f} mm  "
             f"loop err p99 {np.percentile(np.asarray(err) * 1e3, 99):.2f} ms  overruns {stats.overruns}{pad}")

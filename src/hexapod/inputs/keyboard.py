@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import atexit
 import contextlib
+import dataclasses
 import logging
 import os
 import select
@@ -25,6 +26,7 @@ _KEYS = {
     "w": "up", "s": "down", "a": "left", "d": "right",
     "q": "spin-left", "e": "spin-right", " ": "stop",
     "x": "toggle-stand", "\r": "toggle-stand", "\n": "toggle-stand",
+    "g": "next-gait",
 }
 _MAX_SEQUENCE = 16  # bytes; a longer "escape sequence" is garbage
 
@@ -43,6 +45,8 @@ class KeyboardInput:
     q / e                     spin in place counter-clockwise / clockwise, one step of
                               max_spin / SPIN_STEPS each press (25 % of gait.max_spin)
     space                     stop (speed, turn and spin back to zero)
+    g                         next gait of the robot's gait table (tripod → tetrapod →
+                              ripple → wave → the description's own → tripod …)
     Enter / x                 "toggle-stand" event (stand up / sit down)
     Ctrl-C / Ctrl-D           "quit" event, and stop
     ========================  ==========================================================
@@ -86,6 +90,9 @@ class KeyboardInput:
         self._max_speed = config.gait.max_speed
         self._max_spin = config.gait.max_spin
         self._min_radius = config.gamepad.min_radius
+        self._gaits = list(config.gaits)
+        self._gait_index = self._gaits.index(config.gait.gait)
+        self._gait: str | None = None  # None until g is first pressed: the robot keeps its own gait
         self._log = logging.getLogger(__name__)
         self._speed = 0  # levels, see the class docstring
         self._turn = 0
@@ -106,7 +113,8 @@ class KeyboardInput:
         mode[6][termios.VTIME] = 0
         termios.tcsetattr(fd, termios.TCSANOW, mode)
         atexit.register(self._restore)
-        self._log.info("keyboard: ↑↓/ws speed, ←→/ad turn, q/e spin, space stop, Enter/x stand/sit, Ctrl-C quit")
+        self._log.info("keyboard: ↑↓/ws speed, ←→/ad turn, q/e spin, space stop, g gait, Enter/x stand/sit, "
+                       "Ctrl-C quit")
 
     @property
     def connected(self) -> bool:
@@ -159,6 +167,10 @@ class KeyboardInput:
             termios.tcsetattr(self._fd, termios.TCSANOW, self._saved)
 
     def _command(self) -> Command:
+        command = self._motion()
+        return command if self._gait is None else dataclasses.replace(command, gait=self._gait)
+
+    def _motion(self) -> Command:
         if self._spin:
             return Command.spin(self._spin / self.SPIN_STEPS * self._max_spin)
         if self._speed:
@@ -261,6 +273,10 @@ class KeyboardInput:
         self._last_key = now
         if key == "toggle-stand":
             self._events.append("toggle-stand")
+        elif key == "next-gait":
+            self._gait_index = (self._gait_index + 1) % len(self._gaits)
+            self._gait = self._gaits[self._gait_index]
+            self._log.info("keyboard: gait %s", self._gait)
         elif key == "stop":
             self._speed = self._turn = self._spin = 0
         elif key in ("up", "down"):

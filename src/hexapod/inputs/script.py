@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 import re
@@ -10,7 +11,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from hexapod.config import ConfigError, RobotConfig, read_toml
-from hexapod.gait import Command
+from hexapod.gait import GAITS, Command
 from hexapod.inputs.base import EVENTS, Clock
 
 # -- script -----------------------------------------------------------------------
@@ -24,16 +25,18 @@ class ScriptEntry:
     command: Command | None
     action: str | None
     line: int
+    gait: str | None = None
 
 
-_ENTRY_KEYS = ("at", "speed", "radius", "spin", "action")
+_ENTRY_KEYS = ("at", "speed", "radius", "spin", "gait", "action")
 _HEADER = re.compile(r"^\s*\[\[\s*commands\s*\]\]")
 
 
 def load_script(path: str | os.PathLike, config: RobotConfig | None = None) -> list[ScriptEntry]:
     """Read and validate a command timeline (see `ScriptInput`); errors raise ConfigError.
 
-    With a config, speeds and spin rates are checked against gait.max_speed / max_spin.
+    With a config, speeds and spin rates are checked against gait.max_speed / max_spin, and gait names
+    against its gait table (without one, against the built-in gaits).
     """
     path = Path(path)
     file = str(path)
@@ -102,13 +105,18 @@ def load_script(path: str | os.PathLike, config: RobotConfig | None = None) -> l
                 raise error(f"{name}.spin", f"{rate} rad/s exceeds gait.max_spin = {config.gait.max_spin} "
                             f"rad/s of {config.path}", index)
             command = Command.spin(rate) if rate else Command.stop()
+        gait = entry.get("gait")
+        if gait is not None:
+            known = config.gaits if config is not None else GAITS
+            if not isinstance(gait, str) or gait not in known:
+                raise error(f"{name}.gait", f"must be one of {', '.join(map(repr, known))}, got {gait!r}", index)
         action = entry.get("action")
         if action is not None and action not in EVENTS:
             raise error(f"{name}.action", f"must be one of {', '.join(map(repr, EVENTS))}, got {action!r}", index)
-        if command is None and action is None:
-            raise error(name, "does nothing: give speed (and radius), spin or action", index)
+        if command is None and action is None and gait is None:
+            raise error(name, "does nothing: give speed (and radius), spin, gait or action", index)
         entries.append(ScriptEntry(at=at, command=command, action=action,
-                                   line=lines[index] if index < len(lines) else 0))
+                                   line=lines[index] if index < len(lines) else 0, gait=gait))
     return entries
 
 
@@ -127,10 +135,16 @@ class ScriptInput:
         spin = 0.4          # rad/s in place, + counter-clockwise
 
         [[commands]]
+        at = 9.0
+        gait = "wave"       # from now on walk this gait (a name of the robot's gait table)
+
+        [[commands]]
         at = 12.0
         action = "sit"      # optional event: "stand", "sit", "toggle-stand" or "quit"
 
-    Each entry's motion holds until the next entry with a motion; the last one
+    Each entry's motion holds until the next entry with a motion, and a gait
+    until the next entry with a gait (before the first, the robot keeps its
+    [gait] gait); the last one
     holds until the end of the run; before the first, the command is a stop. An
     entry may combine a motion with an action. ``at`` must be ≥ 0 and not
     decrease; unknown keys, speed and spin together, radius without speed, and
@@ -151,6 +165,7 @@ class ScriptInput:
         self._t0: float | None = None
         self._next = 0
         self._command = Command.stop()
+        self._gait: str | None = None
         self._events: list[str] = []
         self._closed = False
 
@@ -178,13 +193,14 @@ class ScriptInput:
         self._t0 = self._clock()
         self._next = 0
         self._command = Command.stop()
+        self._gait = None
         self._events.clear()
 
     def poll(self) -> Command:
         if self._closed:
             return Command.stop()
         self._advance()
-        return self._command
+        return self._command if self._gait is None else dataclasses.replace(self._command, gait=self._gait)
 
     def pop_events(self) -> list[str]:
         if not self._closed:
@@ -203,6 +219,8 @@ class ScriptInput:
             entry = self.entries[self._next]
             if entry.command is not None:
                 self._command = entry.command
+            if entry.gait is not None:
+                self._gait = entry.gait
             if entry.action is not None:
                 self._events.append(entry.action)
             self._next += 1

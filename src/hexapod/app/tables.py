@@ -61,8 +61,8 @@ def format_gait_table(config: RobotConfig, name: str, command: Command) -> str:
              f"  cycle {cycle:.2f} s = swing {swing:.2f} s + stance {stance:.2f} s; a swing foot moves "
              f"{schedule.swing_speed_ratio:.2f}× as fast as in stance"]
     g = config.gait
-    lines.append(f"  limits (max_speed {g.max_speed:.0f} mm/s, max_foot_speed {g.max_foot_speed:.0f} mm/s, max_spin {g.max_spin:.2f} rad/s, workspace "
-                 f"margin {g.workspace_margin:.0f} mm):")
+    lines.append(f"  limits (max_speed {g.max_speed:.0f} mm/s, max_foot_speed {g.max_foot_speed:.0f} mm/s, "
+                 f"max_spin {g.max_spin:.2f} rad/s, workspace margin {g.workspace_margin:.0f} mm):")
     probes = [("straight", Command(1e4, gait=name)), ("R = +500 mm", Command(1e4, 500.0, gait=name)),
               ("R = -500 mm", Command(1e4, -500.0, gait=name)), ("spin", Command.spin(100.0))]
     for label, probe in probes:

@@ -11,6 +11,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from hexapod.config import ConfigError, RobotConfig, read_toml
+from hexapod.control.state import Request
 from hexapod.gait import GAITS, Command
 from hexapod.inputs.base import EVENTS, Clock
 
@@ -19,11 +20,11 @@ from hexapod.inputs.base import EVENTS, Clock
 
 @dataclass(frozen=True)
 class ScriptEntry:
-    """One [[commands]] entry: from ``at`` (s) on, ``command`` (None: unchanged), plus an optional event."""
+    """One [[commands]] entry: from ``at`` (s) on, ``command`` (None: unchanged), plus an optional request."""
 
     at: float
     command: Command | None
-    action: str | None
+    action: Request | None
     line: int
     gait: str | None = None
 
@@ -115,7 +116,7 @@ def load_script(path: str | os.PathLike, config: RobotConfig | None = None) -> l
             raise error(f"{name}.action", f"must be one of {', '.join(map(repr, EVENTS))}, got {action!r}", index)
         if command is None and action is None and gait is None:
             raise error(name, "does nothing: give speed (and radius), spin, gait or action", index)
-        entries.append(ScriptEntry(at=at, command=command, action=action,
+        entries.append(ScriptEntry(at=at, command=command, action=None if action is None else Request(action),
                                    line=lines[index] if index < len(lines) else 0, gait=gait))
     return entries
 
@@ -140,7 +141,7 @@ class ScriptInput:
 
         [[commands]]
         at = 12.0
-        action = "sit"      # optional event: "stand", "sit", "toggle-stand" or "quit"
+        action = "sit"      # optional request: "stand", "sit", "toggle-stand", "hold" or "quit"
 
     Each entry's motion holds until the next entry with a motion, and a gait
     until the next entry with a gait (before the first, the robot keeps its
@@ -166,7 +167,7 @@ class ScriptInput:
         self._next = 0
         self._command = Command.stop()
         self._gait: str | None = None
-        self._events: list[str] = []
+        self._events: list[Request] = []
         self._closed = False
 
     @property
@@ -202,7 +203,7 @@ class ScriptInput:
         self._advance()
         return self._command if self._gait is None else dataclasses.replace(self._command, gait=self._gait)
 
-    def pop_events(self) -> list[str]:
+    def pop_events(self) -> list[Request]:
         if not self._closed:
             self._advance()
         events, self._events = self._events, []

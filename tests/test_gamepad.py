@@ -601,3 +601,24 @@ def test_robot_driven_by_the_pad_stops_with_all_feet_down_when_the_pad_is_lost(p
     np.testing.assert_allclose(robot.foot_positions, config.start_positions, atol=1e-6)
     decoded = bus.decode_joint_angles(config)
     assert np.all(np.isfinite(decoded))  # still holding the stance: powered, feet down
+
+
+GAIT = 3  # Y
+
+
+def test_y_cycles_the_gaits_from_the_default_and_every_command_names_it(pad_and_gamepad, config, caplog):
+    caplog.set_level(logging.INFO, logger="hexapod.gamepad")
+    pad, gp = pad_and_gamepad()
+    assert gp.poll() == Command.stop() and gp.gait is None  # before the first press the robot keeps its own
+    chosen = []
+    for _ in range(5):
+        pad.button(GAIT, True)
+        gp.poll()
+        pad.button(GAIT, False)
+        chosen.append(gp.poll().gait)
+    assert chosen == ["tetrapod", "ripple", "wave", "tripod", "tetrapod"]
+    pad.axis(SPEED, -FULL)
+    command = gp.poll()
+    assert command.gait == "tetrapod" and command.speed == pytest.approx(config.gait.max_speed)
+    assert gp.pop_events() == []  # a gait is part of the command, not a request
+    assert "gamepad: gait wave" in caplog.text

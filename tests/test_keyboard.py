@@ -326,3 +326,14 @@ def test_sigterm_handler_calling_close_restores():
     status, _, (before, after) = run_child("sigterm", [b"w", b"SIGTERM"])
     assert status == 0
     assert after == before
+
+
+def test_g_cycles_the_gaits_and_the_command_names_it(keyboard, config):
+    kb, master = keyboard
+    assert type_keys(kb, master, b"w").gait is None
+    assert type_keys(kb, master, b"g").gait == "tetrapod"
+    command = type_keys(kb, master, b"gG")
+    assert command.gait == "wave" and command.speed > 0  # the walk goes on in the new gait
+    stopped = type_keys(kb, master, b" ")
+    assert stopped.is_stop and stopped.gait == "wave"  # stopping keeps the chosen gait
+    assert type_keys(kb, master, b"g").gait == "tripod"

@@ -282,3 +282,41 @@ def test_open_input_specs(tmp_path, config):
         open_input("script:", config)
     with pytest.raises(ConfigError, match=r"missing\.toml"):
         open_input(f"script:{tmp_path / 'missing.toml'}", config)
+
+
+def test_a_gait_holds_until_the_next_entry_with_a_gait(tmp_path, config):
+    clock = Clock()
+    script = ScriptInput(write(tmp_path, """
+        [[commands]]
+        at = 0.0
+        speed = 60.0
+
+        [[commands]]
+        at = 1.0
+        gait = "wave"
+
+        [[commands]]
+        at = 2.0
+        speed = 20.0
+        radius = 500.0
+
+        [[commands]]
+        at = 3.0
+        gait = "tripod"
+        speed = 0.0
+    """), config, clock=clock)
+    seen = []
+    for t in (50.0, 51.0, 52.0, 53.0):
+        clock.t = t
+        seen.append(script.poll())
+    assert seen == [Command(60.0), Command(60.0, gait="wave"), Command(20.0, 500.0, gait="wave"),
+                    Command(gait="tripod")]
+
+
+@pytest.mark.parametrize(("gait", "pattern"), [
+    ('"trot"', r"commands\[0\].gait: must be one of 'tripod', 'tetrapod', 'ripple', 'wave', got 'trot'"),
+    ("3", r"commands\[0\].gait: must be one of .* got 3"),
+])
+def test_a_bad_gait_names_the_entry(tmp_path, config, gait, pattern):
+    with pytest.raises(ConfigError, match=pattern):
+        load_script(write(tmp_path, f"[[commands]]\nat = 0.0\ngait = {gait}\n"), config)

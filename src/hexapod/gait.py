@@ -472,9 +472,9 @@ class GaitPlanner:
     A command naming another gait (`Command.gait`, from `gaits`) switches at
     once when standing. While walking the switch waits for an instant with all
     feet down (no new swing starts meanwhile), then the new gait's cycle begins
-    there; until every leg has made its first swing of the new gait, the speed
-    is also limited so that the feet still on their old strides stay in the
-    workspace (at most one new cycle), then it ramps back to the command.
+    there; until every leg has lifted off into the new gait, the speed is also
+    limited so that the feet still on their old strides stay in the workspace
+    (less than one new cycle), then it ramps back to the command.
     """
 
     start: NDArray
@@ -505,6 +505,7 @@ class GaitPlanner:
     _pending: Gait | None = field(init=False, default=None)
     _held: list = field(init=False)
     _first_steps: tuple[NDArray, NDArray] | None = field(init=False, default=None)
+    _first_until: int = field(init=False, default=0)
 
     def __post_init__(self) -> None:
         self.start = np.array(self.start, dtype=float)
@@ -644,8 +645,9 @@ class GaitPlanner:
         progress = self.schedule.progress(0)
         self._held = [0 < p < n for p in progress]
         # Until its first swing of the new gait, each foot walks on from where it is.
-        first = [(lift - 0) % self.schedule.ticks_per_period for lift in self.schedule.liftoff]
+        first = list(self.schedule.liftoff)
         self._first_steps = (self.positions.copy(), np.array(first, dtype=float) * self.dt)
+        self._first_until = (max(first) + 1) % self.schedule.ticks_per_period
         self.set_command(self._command)
 
     def step(self) -> GaitStep:
@@ -735,8 +737,8 @@ class GaitPlanner:
 
         self.tick = (tick + 1) % self.schedule.ticks_per_period
         period_end = self.tick == 0 or switched
-        if self.tick == 0 and self._first_steps is not None:
-            self._first_steps = None  # every leg has stepped into the new gait: the gait's own limits again
+        if self._first_steps is not None and self.tick == self._first_until:
+            self._first_steps = None  # every leg has lifted off into the new gait: the gait's own limits again
             self.set_command(self._command)
         if (self.target.command.is_stop and twist == (0.0, 0.0) and self._at_home()
                 and (self.schedule.boundary(self.tick) or not self.schedule.has_boundaries)):

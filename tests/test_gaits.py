@@ -240,10 +240,10 @@ def _expected_min_margin(config, name: str, stride: float, samples: int = 3600) 
             if since_lift < swing:
                 continue
             done = (since_lift - swing) / duty  # of the stance, 0 at touchdown
-            if GAITS[name].anchor is Anchor.CENTRE:
-                ahead = 0.5  # touchdown half a stride ahead of home
-            else:  # the thesis: legs lifting at 0 stride ahead of home, the others behind
-                ahead = 1.0 if p == 0 else 0.0
+            # Touchdown half a stride ahead of home; in the thesis' tripod legs lifting at 0 stride ahead of
+            # home, the others behind it.
+            centred = GAITS[name].anchor is Anchor.CENTRE
+            ahead = 0.5 if centred else 1.0 if p == 0 else 0.0
             feet.append(home[i] + (0.0, stride * (ahead - done)))
         worst = min(worst, _independent_margin(np.array(feet)))
     return worst
@@ -301,7 +301,7 @@ def test_margin_is_signed_and_the_report_carries_it(config):
 # -- choosing and switching --------------------------------------------------------------------------------
 
 def test_command_gait_none_keeps_the_gait_and_a_bad_name_is_refused(config, caplog):
-    with pytest.raises(ValueError, match="Command.gait"):
+    with pytest.raises(ValueError, match=r"Command\.gait"):
         Command(80.0, gait="")
     planner = _planner(config, "wave")
     planner.set_command(Command(20.0))

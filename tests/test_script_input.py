@@ -315,8 +315,25 @@ def test_a_gait_holds_until_the_next_entry_with_a_gait(tmp_path, config):
 
 @pytest.mark.parametrize(("gait", "pattern"), [
     ('"trot"', r"commands\[0\].gait: must be one of 'tripod', 'tetrapod', 'ripple', 'wave', got 'trot'"),
-    ("3", r"commands\[0\].gait: must be one of .* got 3"),
+    ("3", r"commands\[0\].gait: must be a string, got 3"),
 ])
 def test_a_bad_gait_names_the_entry(tmp_path, config, gait, pattern):
     with pytest.raises(ConfigError, match=pattern):
         load_script(write(tmp_path, f"[[commands]]\nat = 0.0\ngait = {gait}\n"), config)
+
+
+def test_scripts_are_checked_by_the_robot_descriptions_reader(tmp_path, config):
+    # The same TomlReader: a misspelt key gets the same suggestion as in robot.toml, with the entry's line.
+    path = write(tmp_path, """
+        [[commands]]
+        at = 0
+        sped = 50
+    """)
+    with pytest.raises(ConfigError, match=r"commands\[0\]\.sped: unknown key; did you mean 'speed'\? \(entry at line 2\)"):
+        ScriptInput(path, config)
+    path = write(tmp_path, """
+        [[commands]]
+        speed = 50
+    """)
+    with pytest.raises(ConfigError, match=r"commands\[0\]\.at: missing key \(when this entry starts, in seconds\)"):
+        ScriptInput(path, config)

@@ -33,6 +33,7 @@ __all__ = [
     "LEG_NAMES",
     "BoardConfig",
     "ConfigError",
+    "FoxgloveConfig",
     "GaitConfig",
     "GamepadConfig",
     "I2cConfig",
@@ -107,7 +108,7 @@ class GaitConfig:
 
 @dataclass(frozen=True)
 class JointConfig:
-    """One servo: its channel and its calibration (SPEC §8)."""
+    """One servo: its channel and its calibration (docs/model.md, "Servo mapping")."""
 
     channel: int = setting(0, "PCA9685 channel 0–15", lo=0, hi=15)
     offset: float = setting(135.0, "deg, servo angle at q = 0")
@@ -228,6 +229,13 @@ class SimConfig:
 
 
 @dataclass(frozen=True)
+class FoxgloveConfig:
+    """[foxglove]: the Foxglove live view (`hexapod run --foxglove`)."""
+
+    teleop: bool = setting(True, "accept Twist on /cmd_vel from Foxglove's Teleop panel (false: watch only)")
+
+
+@dataclass(frozen=True)
 class RobotConfig:
     """The whole robot description."""
 
@@ -243,6 +251,7 @@ class RobotConfig:
     safety: SafetyConfig
     gamepad: GamepadConfig
     sim: SimConfig
+    foxglove: FoxgloveConfig
     gaits: Mapping[str, Gait] = field(default_factory=lambda: BUILTIN_GAITS)
     """Every gait this robot can walk, by name: the built-in ones, then [gaits.NAME] in file order."""
 
@@ -436,7 +445,8 @@ class TomlReader:
         return value
 
 
-_TOP_KEYS = ("timing", "gait", "gaits", "geometry", "legs", "i2c", "boards", "pwm", "poses", "safety", "gamepad", "sim")
+_TOP_KEYS = ("timing", "gait", "gaits", "geometry", "legs", "i2c", "boards", "pwm", "poses", "safety", "gamepad", "sim",
+             "foxglove")
 _LEG_KEYS = ("origin", "start", "board", "joints")
 
 
@@ -513,6 +523,7 @@ def parse_config(data: dict, file: str = "<robot description>") -> RobotConfig:
         path=file, timing=timing, gait=gait, geometry=geometry, legs=tuple(legs), i2c=i2c,
         boards=boards, pwm=pwm, poses=section("poses", PosesConfig), safety=section("safety", SafetyConfig),
         gamepad=section("gamepad", GamepadConfig), sim=section("sim", SimConfig),
+        foxglove=section("foxglove", FoxgloveConfig),
         gaits=_parse_gaits(rd, data.get("gaits")),
     )
     _check_relations(config, rd)
@@ -662,7 +673,7 @@ def _stride_points(config: RobotConfig) -> list[tuple[str, np.ndarray, np.ndarra
     to gait.max_foot_speed), over a phase T/2: every foot goes from its start to
     one phase's motion ahead (swing) or behind (stance), and halfway it is lifted
     by gait.step_height. Straight lines and spins about the body centre in closed
-    form (docs/model.md, "Gait"); arcs are scaled down by the gait at run time.
+    form (docs/model.md, "Arcs", "Limits"); arcs are scaled down by the gait at run time.
     """
     start = config.start_positions
     half = config.timing.gait_period / 2

@@ -116,7 +116,7 @@ def _table(*gaits: Gait) -> Mapping[str, Gait]:
 
 
 BUILTIN_GAITS: Mapping[str, Gait] = _table(
-    # The thesis' tripod (SPEC §6–§7): legs 1, 3, 5 swing in the first half of the period, 2, 4, 6 in the second.
+    # The thesis' tripod (docs/model.md, "The tripod gait"): legs 1, 3, 5 swing in the first half, 2, 4, 6 in the second.
     Gait("tripod", 1 / 2, (0.0, 1 / 2, 0.0, 1 / 2, 0.0, 1 / 2), Anchor.START),
     # Syropod / Phoenix: pairs of diagonal legs, two swinging at a time in three steps.
     Gait("tetrapod", 2 / 3, (0.0, 2 / 3, 1 / 3, 1 / 3, 2 / 3, 0.0)),

@@ -227,6 +227,26 @@ def test_a_shifted_raised_and_tilted_body_still_walks_more_slowly_where_the_work
     assert robot.faults == 0
 
 
+def test_the_stability_margin_is_taken_with_the_body_where_the_pose_puts_it(config):
+    robot, _ = standing(config)
+    level = robot.step(Command.stop()).stability_margin
+    for _ in range(100):
+        report = robot.step(Command.stop(pose=BodyPose(y=config.pose.max_shift)))
+    # Shifted forward over the same six feet: the body centre is 40 mm nearer the front edge of the polygon.
+    assert report.stability_margin == pytest.approx(level - config.pose.max_shift, abs=1e-6)
+
+
+@pytest.mark.parametrize("gait", ["tetrapod", "wave"])
+def test_other_gaits_walk_posed_within_reach(config, gait):
+    robot, _ = standing(config)
+    posed = BodyPose(z=-20.0, roll=-5 * DEG)
+    for _ in range(400):
+        report = robot.step(Command(40.0, gait=gait, pose=posed))
+        assert np.all(in_workspace(body_to_leg(report.feet, config.origins), config.geometry, 0.0))
+    assert report.gait == gait and report.state is RobotState.WALKING and report.pose == posed
+    assert report.odometry.x > 100.0 and robot.faults == 0
+
+
 # -- staged moves ------------------------------------------------------------------------------------------
 
 @pytest.mark.parametrize("request_it", ["sit", "shutdown", "transport"])

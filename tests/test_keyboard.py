@@ -193,11 +193,11 @@ def test_pose_keys_step_height_shift_tilt_and_yaw_within_the_limits(keyboard, co
     assert pose.z == pytest.approx(p.max_height * 3 / 4)
     pose = type_keys(kb, master, b"iijl").pose  # forward twice, left and right again
     assert (pose.x, pose.y) == pytest.approx((0.0, p.max_shift / 2))
-    pose = type_keys(kb, master, b"tOu").pose  # nose up; caps: o = right side down, then u undoes it
+    pose = type_keys(kb, master, b"yOu").pose  # nose up; caps: o = right side down, then u undoes it
     assert pose.pitch == pytest.approx(p.max_tilt / 3) and pose.roll == pytest.approx(0.0)
     pose = type_keys(kb, master, b"oooo").pose
     assert pose.roll == pytest.approx(p.max_tilt)
-    pose = type_keys(kb, master, b"gggg" + b"n").pose
+    pose = type_keys(kb, master, b"hhhh" + b"n").pose
     assert pose.pitch == pytest.approx(-p.max_tilt) and pose.yaw == pytest.approx(p.max_yaw / 4)
     assert type_keys(kb, master, b"m").pose.yaw == pytest.approx(0.0)
     command = type_keys(kb, master, b"w")  # walking carries the pose
@@ -349,3 +349,14 @@ def test_sigterm_handler_calling_close_restores():
     status, _, (before, after) = run_child("sigterm", [b"w", b"SIGTERM"])
     assert status == 0
     assert after == before
+
+
+def test_g_cycles_the_gaits_and_the_command_names_it(keyboard, config):
+    kb, master = keyboard
+    assert type_keys(kb, master, b"w").gait is None
+    assert type_keys(kb, master, b"g").gait == "tetrapod"
+    command = type_keys(kb, master, b"gG")
+    assert command.gait == "wave" and command.speed > 0  # the walk goes on in the new gait
+    stopped = type_keys(kb, master, b" ")
+    assert stopped.is_stop and stopped.gait == "wave"  # stopping keeps the chosen gait
+    assert type_keys(kb, master, b"g").gait == "tripod"

@@ -39,7 +39,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from hexapod.config import PoseConfig, RobotConfig
-from hexapod.gait import GaitPlanner, Twist, stride_envelope
+from hexapod.gait import GaitPlanner, Twist, stride_envelope, stride_times
 from hexapod.kinematics import body_to_leg, in_workspace
 from hexapod.model.body_pose import NEUTRAL_POSE, POSE_AXES, BodyPose
 
@@ -81,7 +81,7 @@ class PoseLimiter:
         self.pose = NEUTRAL_POSE
         """The executed pose (mm, rad)."""
         self.last = _NEUTRAL
-        self._envelope: tuple[tuple[float, float], NDArray] | None = None
+        self._envelope: tuple[tuple, NDArray] | None = None
         self._goal: tuple[tuple, tuple[BodyPose, float, tuple[str, ...]]] | None = None
 
     @classmethod
@@ -144,11 +144,12 @@ class PoseLimiter:
 
         The stride's envelope is computed once per twist (it changes only while the twist ramps).
         """
-        key = (float(twist[0]), float(twist[1]))
+        p = self.planner
+        stride = (float(twist[0]), float(twist[1]))
+        key = (stride, p.schedule)
         if self._envelope is None or self._envelope[0] != key:
-            p = self.planner
-            envelope = p.start[None] if key == (0.0, 0.0) else np.concatenate(
-                (p.start[None], stride_envelope(p.start, key, p.half_period, p.step_height)))
+            envelope = p.start[None] if stride == (0.0, 0.0) else np.concatenate(
+                (p.start[None], stride_envelope(p.start, stride, p.step_height, *stride_times(p.schedule, p.half_period))))
             self._envelope = (key, envelope)
         points = self._envelope[1]
         if positions is not None:
@@ -168,7 +169,7 @@ class PoseLimiter:
             self.last = _NEUTRAL
             return _NEUTRAL
         stride = (float(twist[0]), float(twist[1]))
-        key = (target, walking, stride)
+        key = (target, walking, stride, self.planner.schedule)
         if self._goal is not None and self._goal[0] == key:
             goal, scale, reasons = self._goal[1]
         else:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import os
 import sys
@@ -21,8 +22,9 @@ from hexapod.model.body_pose import BodyPose
 _ACTIONS = {
     "up": "up", "w": "up", "down": "down", "s": "down", "left": "left", "a": "left", "right": "right", "d": "right",
     "q": "spin-left", "e": "spin-right", " ": "stop", "x": "toggle-stand", "enter": "toggle-stand",
+    "g": "next-gait",
     "r": "raise", "f": "lower", "i": "shift-forward", "k": "shift-back", "j": "shift-left", "l": "shift-right",
-    "t": "nose-up", "g": "nose-down", "u": "roll-left", "o": "roll-right", "n": "yaw-left", "m": "yaw-right",
+    "y": "nose-up", "h": "nose-down", "u": "roll-left", "o": "roll-right", "n": "yaw-left", "m": "yaw-right",
     "c": "centre",
 }
 """Key (`KeyDecoder` name, letters in lower case) → action."""
@@ -51,12 +53,14 @@ class KeyboardInput:
     r / f                     body pose: raise / lower the body one step (max_height / 4)
     i / k, j / l              body pose: shift forward / back, left / right one step
                               (max_shift / 4)
-    t / g                     body pose: pitch nose up / down one step (max_tilt / 3)
+    y / h                     body pose: pitch nose up / down one step (max_tilt / 3)
     u / o                     body pose: roll the left / right side down one step
                               (max_tilt / 3)
     n / m                     body pose: yaw left / right one step (max_yaw / 4)
     c                         body pose back to neutral (the robot moves it there at
                               the [pose] rate limits)
+    g                         next gait of the robot's gait table (tripod → tetrapod →
+                              ripple → wave → the description's own → tripod …)
     Enter / x                 `Request.TOGGLE_STAND` (stand up / sit down)
     Ctrl-C / Ctrl-D           `Request.QUIT`, and stop
     ========================  ==========================================================
@@ -107,6 +111,9 @@ class KeyboardInput:
         self._max_speed = config.gait.max_speed
         self._max_spin = config.gait.max_spin
         self._min_radius = config.gamepad.min_radius
+        self._gaits = list(config.gaits)
+        self._gait_index = self._gaits.index(config.gait.gait)
+        self._gait: str | None = None  # None until g is first pressed: the robot keeps its own gait
         p = config.pose
         self._pose_limits = {"x": p.max_shift, "y": p.max_shift, "z": p.max_height, "roll": p.max_tilt,
                              "pitch": p.max_tilt, "yaw": p.max_yaw}
@@ -125,8 +132,8 @@ class KeyboardInput:
             self._terminal.open()
         except termios.error as exc:
             raise InputError(f"--input keyboard: cannot set up the terminal: {exc}") from exc
-        self._log.info("keyboard: ↑↓/ws speed, ←→/ad turn, q/e spin, space stop, Enter/x stand/sit, Ctrl-C quit; "
-                       "pose: r/f height, i/k j/l shift, t/g pitch, u/o roll, n/m yaw, c centre")
+        self._log.info("keyboard: ↑↓/ws speed, ←→/ad turn, q/e spin, space stop, g gait, Enter/x stand/sit, "
+                       "Ctrl-C quit; pose: r/f height, i/k j/l shift, y/h pitch, u/o roll, n/m yaw, c centre")
 
     @property
     def connected(self) -> bool:
@@ -174,6 +181,10 @@ class KeyboardInput:
         self.close()
 
     def _command(self) -> Command:
+        command = self._motion()
+        return command if self._gait is None else dataclasses.replace(command, gait=self._gait)
+
+    def _motion(self) -> Command:
         pose = self._pose
         if self._spin:
             return Command.spin(self._spin / self.SPIN_STEPS * self._max_spin, pose=pose)
@@ -219,6 +230,10 @@ class KeyboardInput:
             self._events.append(Request.TOGGLE_STAND)
         elif key in _POSE_KEYS or key == "centre":
             self._pose_key(key)
+        elif key == "next-gait":
+            self._gait_index = (self._gait_index + 1) % len(self._gaits)
+            self._gait = self._gaits[self._gait_index]
+            self._log.info("keyboard: gait %s", self._gait)
         elif key == "stop":
             self._speed = self._turn = self._spin = 0
         elif key in ("up", "down"):

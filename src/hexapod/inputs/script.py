@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 import re
@@ -11,7 +12,7 @@ from pathlib import Path
 
 from hexapod.config import ConfigError, RobotConfig, TomlReader, read_toml, setting
 from hexapod.control.state import Request
-from hexapod.gait import Command
+from hexapod.gait import GAITS, Command
 from hexapod.inputs.base import EVENTS, Clock
 from hexapod.model.body_pose import POSE_AXES, BodyPose
 
@@ -20,16 +21,13 @@ from hexapod.model.body_pose import POSE_AXES, BodyPose
 
 @dataclass(frozen=True)
 class ScriptEntry:
-    """One [[commands]] entry: from ``at`` (s) on, ``command`` (None: unchanged), plus an optional request.
-
-    pose: the body pose components the entry sets, ((name, value), …) in mm and
-    rad; the others keep their values.
-    """
+    """One [[commands]] entry: from ``at`` (s) on, ``command`` (None: unchanged), plus an optional request."""
 
     at: float
     command: Command | None
     action: Request | None
     line: int
+    gait: str | None = None
     pose: tuple[tuple[str, float], ...] = ()
 
 
@@ -41,6 +39,7 @@ class _EntryKeys:
     speed: float | None = setting(None, "mm/s, negative: backwards; 0 = stop")
     radius: float | None = setting(None, "mm, + turns left")
     spin: float | None = setting(None, "rad/s in place, + counter-clockwise")
+    gait: str | None = setting(None, "from now on walk this gait (a name of the robot's gait table)")
     x: float | None = setting(None, "body pose, mm, + shifts the body right")
     y: float | None = setting(None, "body pose, mm, + shifts the body forward")
     z: float | None = setting(None, "body pose, mm, + raises the body")
@@ -56,8 +55,9 @@ _HEADER = re.compile(r"^\s*\[\[\s*commands\s*\]\]")
 def load_script(path: str | os.PathLike, config: RobotConfig | None = None) -> list[ScriptEntry]:
     """Read and validate a command timeline (see `ScriptInput`); errors raise ConfigError.
 
-    With a config, speeds and spin rates are checked against gait.max_speed / max_spin, and the
-    pose components against the [pose] limits (max_shift, max_height, max_tilt, max_yaw).
+    With a config, speeds and spin rates are checked against gait.max_speed / max_spin, gait names
+    against its gait table (without one, against the built-in gaits), and the pose components
+    against the [pose] limits (max_shift, max_height, max_tilt, max_yaw).
     """
     path = Path(path)
     text, data = read_toml(path, "the command script")
@@ -79,7 +79,7 @@ def load_script(path: str | os.PathLike, config: RobotConfig | None = None) -> l
         previous = keys.at
         entries.append(ScriptEntry(at=keys.at, command=command,
                                    action=None if keys.action is None else Request(keys.action), line=line,
-                                   pose=pose))
+                                   gait=keys.gait, pose=pose))
     return entries
 
 
@@ -111,6 +111,10 @@ def _check_entry(rd: TomlReader, keys: _EntryKeys, name: str, previous: float,
             raise rd.error(f"{name}.spin", f"{keys.spin} rad/s exceeds gait.max_spin = {config.gait.max_spin} "
                            f"rad/s of {config.path}")
         command = Command.spin(keys.spin) if keys.spin else Command.stop()
+    if keys.gait is not None:
+        known = config.gaits if config is not None else GAITS
+        if keys.gait not in known:
+            raise rd.error(f"{name}.gait", f"must be one of {', '.join(map(repr, known))}, got {keys.gait!r}")
     pose = tuple((axis, getattr(keys, axis)) for axis in POSE_AXES if getattr(keys, axis) is not None)
     if config is not None:
         for axis, value in pose:
@@ -118,9 +122,9 @@ def _check_entry(rd: TomlReader, keys: _EntryKeys, name: str, previous: float,
             if abs(value) > limit:
                 raise rd.error(f"{name}.{axis}", f"{value} {unit} exceeds ±pose.{key} = {limit:.4g} {unit} of "
                                f"{config.path}")
-    if command is None and keys.action is None and not pose:
-        raise rd.error(name, "does nothing: give speed (and radius), spin, a pose (x, y, z, roll, pitch, yaw) or "
-                       "action")
+    if command is None and keys.action is None and keys.gait is None and not pose:
+        raise rd.error(name, "does nothing: give speed (and radius), spin, gait, a pose (x, y, z, roll, pitch, yaw) "
+                       "or action")
     return command, pose
 
 
@@ -147,6 +151,10 @@ class ScriptInput:
 
         [[commands]]
         at = 9.0
+        gait = "wave"       # from now on walk this gait (a name of the robot's gait table)
+
+        [[commands]]
+        at = 9.0
         z = -20.0           # body pose (optional, any of): x, y, z in mm (x + right,
         pitch = 0.087       # y + forward, z + up), roll, pitch, yaw in rad (roll + =
                             # right side down, pitch + = nose up, yaw + = left)
@@ -155,15 +163,16 @@ class ScriptInput:
         at = 12.0
         action = "sit"      # optional request: "stand", "sit", "toggle-stand", "hold" or "quit"
 
-    Each entry's motion holds until the next entry with a motion; the last one
-    holds until the end of the run; before the first, the command is a stop.
-    Each pose component holds until an entry sets it again (all start at 0);
-    the pose travels with whatever motion holds, and the controller moves the
-    body there within the [pose] limits. An entry may combine a motion, a pose
-    and an action. ``at`` must be ≥ 0 and not decrease; unknown keys, speed and
-    spin together, radius without speed, a pose component beyond its [pose]
-    limit and non-finite numbers are errors (ConfigError naming the file and
-    the entry).
+    Each entry's motion holds until the next entry with a motion, and a gait
+    until the next entry with a gait (before the first, the robot keeps its
+    [gait] gait); each pose component until an entry sets it again (all start
+    at 0: the pose travels with whatever motion holds, and the controller moves
+    the body there within the [pose] limits, a component beyond them is an
+    error); the last one
+    holds until the end of the run; before the first, the command is a stop. An
+    entry may combine a motion with an action. ``at`` must be ≥ 0 and not
+    decrease; unknown keys, speed and spin together, radius without speed, and
+    non-finite numbers are errors (ConfigError naming the file and the entry).
 
     Time base: the script's time 0 is the first `poll()` / `pop_events()` or an
     explicit `start()`, read from ``clock`` (pass the simulated time to run in
@@ -182,6 +191,7 @@ class ScriptInput:
         self._motion = Command.stop()
         self._pose = BodyPose()
         self._command = Command.stop()
+        self._gait: str | None = None
         self._events: list[Request] = []
         self._closed = False
 
@@ -211,13 +221,14 @@ class ScriptInput:
         self._motion = Command.stop()
         self._pose = BodyPose()
         self._command = Command.stop()
+        self._gait = None
         self._events.clear()
 
     def poll(self) -> Command:
         if self._closed:
             return Command.stop()
         self._advance()
-        return self._command
+        return self._command if self._gait is None else dataclasses.replace(self._command, gait=self._gait)
 
     def pop_events(self) -> list[Request]:
         if not self._closed:
@@ -240,6 +251,8 @@ class ScriptInput:
                 self._pose = self._pose.replace(**dict(entry.pose))
             if entry.command is not None or entry.pose:
                 self._command = self._motion.with_pose(self._pose)
+            if entry.gait is not None:
+                self._gait = entry.gait
             if entry.action is not None:
                 self._events.append(entry.action)
             self._next += 1

@@ -8,7 +8,8 @@ i2c (messages and bytes per tick), footprint (start-up time and memory),
 loop (the real-time loop at Δt: idle, loaded at the same priority, loaded at
 hexapod.service's nice −5, loaded with a 0.1 ms EEVDF slice, loaded in
 SCHED_FIFO; 10⁴ ticks = 200 s each at 20 ms, 17 minutes in all, unless
---quick or --loop-ticks), sim (simulated s per wall-clock s). Benchmarks are
+--quick or --loop-ticks), sim (simulated s per wall-clock s), foxglove (the
+daemon's tick with and without a connected Foxglove client, 3 minutes). Benchmarks are
 not tests: nothing here fails on a slow machine; the table says which
 targets of issue 7 were met.
 """
@@ -28,7 +29,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import common
 
-SECTIONS = ("tick", "i2c", "footprint", "loop", "sim")
+SECTIONS = ("tick", "i2c", "footprint", "loop", "sim", "foxglove")
 LOOP_LABELS = {
     "idle": "idle",
     "loaded": "loaded, nice 0",
@@ -37,8 +38,10 @@ LOOP_LABELS = {
     "loaded-fifo": "loaded, SCHED_FIFO 10",
 }
 
-FULL = {"tick_ticks": 20_000, "cold_ticks": 500, "i2c_ticks": 3_000, "loop_ticks": 10_000, "sim_seconds": 60.0}
-QUICK = {"tick_ticks": 1_000, "cold_ticks": 50, "i2c_ticks": 300, "loop_ticks": 100, "sim_seconds": 3.0}
+FULL = {"tick_ticks": 20_000, "cold_ticks": 500, "i2c_ticks": 3_000, "loop_ticks": 10_000, "sim_seconds": 60.0,
+        "foxglove_seconds": 60.0}
+QUICK = {"tick_ticks": 1_000, "cold_ticks": 50, "i2c_ticks": 300, "loop_ticks": 100, "sim_seconds": 3.0,
+         "foxglove_seconds": 2.0}
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
@@ -53,6 +56,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--i2c-ticks", type=int, help="ticks counted walking and standing")
     p.add_argument("--loop-ticks", type=int, help="ticks of the real-time loop, idle and loaded each")
     p.add_argument("--sim-seconds", type=float, help="simulated seconds of walking")
+    p.add_argument("--foxglove-seconds", type=float,
+                   help="seconds of walking per variant (baseline, server, client), split over the rounds")
     p.add_argument("--loop-variants", default=",".join(LOOP_LABELS),
                    help=f"loop variants to run (default all: {','.join(LOOP_LABELS)})")
     args = p.parse_args(argv)
@@ -109,6 +114,10 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
             import sim_speed
 
             results["sim"] = sim_speed.run(args.sizes["sim_seconds"])
+        elif section == "foxglove":
+            import foxglove_load
+
+            results["foxglove"] = foxglove_load.run(args.sizes["foxglove_seconds"], rounds=1 if args.quick else 3)
         print(f"[{section}] {time.perf_counter() - s0:.1f} s", file=sys.stderr, flush=True)
     results["elapsed_s"] = time.perf_counter() - t0
     results["targets"] = targets(results)
@@ -147,6 +156,9 @@ def targets(r: dict[str, Any]) -> list[dict[str, Any]]:
     if "sim" in r and r["sim"].get("available"):
         f = r["sim"]["real_time_factor"]
         add("simulation ≥ 10× real time", f, 10.0, "×", f >= 10.0)
+    if "foxglove" in r and r["foxglove"].get("available"):
+        g = r["foxglove"]["client_tick_median_growth"] * 100
+        add("tick median with a Foxglove client within 5 % of without", g, 5.0, "%", g <= 5.0)
     return out
 
 
@@ -215,6 +227,19 @@ def table(r: dict[str, Any]) -> str:
                          f"{_fmt(s['wall_s'], 2)} s; physics alone {_fmt(s['physics_real_time_factor'])}×)"))
         else:
             rows.append(("simulation speed", s.get("reason", "sim not available")))
+    if "foxglove" in r:
+        f = r["foxglove"]
+        if f.get("available"):
+            for variant, label in (("baseline", "no bridge"), ("server", "Foxglove server, no client"),
+                                   ("client", "Foxglove client connected")):
+                v = f[variant]
+                rows.append((f"daemon tick walking, {label} ({f['rounds']} × {_fmt(f['seconds_each'], 0)} s)",
+                             f"tick median {_fmt(v['tick_median_ms'], 3)}, p99 {_fmt(v['tick_p99_ms'], 3)} ms; "
+                             f"period error median {_fmt(v['period_error_median_ms'], 3)}, "
+                             f"p99 {_fmt(v['period_error_p99_ms'], 3)} ms"))
+            rows.append(("Foxglove client: /tf messages per tick", _fmt(f["client_tf_per_tick"], 2)))
+        else:
+            rows.append(("Foxglove load", f.get("reason", "not available")))
     width = max(len(a) for a, _ in rows) if rows else 10
     lines = [f"| {'measurement'.ljust(width)} | result |", f"|{'-' * (width + 2)}|--------|"]
     lines += [f"| {a.ljust(width)} | {b} |" for a, b in rows]

@@ -21,8 +21,9 @@ def results(tmp_path_factory) -> dict:
     run = subprocess.run(
         [sys.executable, str(ROOT / "benchmarks" / "run.py"), "--quick", "--tick-ticks", "200", "--cold-ticks", "5",
          "--i2c-ticks", "120", "--loop-ticks", "10", "--loop-variants", "idle,loaded", "--sim-seconds", "0.5",
+         "--foxglove-seconds", "2",
          "--out", str(out)],
-        capture_output=True, text=True, timeout=120, cwd=ROOT)
+        capture_output=True, text=True, timeout=240, cwd=ROOT)
     assert run.returncode == 0, run.stderr
     assert "| measurement" in run.stdout and "| target" in run.stdout
     return json.loads(out.read_text(encoding="utf-8"))
@@ -78,6 +79,17 @@ def test_loop_and_sim_sections(results):
         assert "sim not available" in sim["reason"]
     names = {t["target"] for t in results["targets"]}
     assert any("full update" in n for n in names) and any("tick p99" in n for n in names)
+
+
+def test_foxglove_section(results):
+    f = results["foxglove"]
+    if not f["available"]:
+        assert "not installed" in f["reason"]
+        return
+    for variant in ("baseline", "server", "client"):
+        assert f[variant]["tick_median_ms"] > 0 and len(f["runs"][variant]) == f["rounds"] == 1
+    assert f["client_tf_per_tick"] > 0.5  # the client really was connected and received /tf
+    assert any("Foxglove client" in t["target"] for t in results["targets"])
 
 
 def test_footprint(results):

@@ -261,3 +261,16 @@ def test_jsonl_records_keep_their_format_with_the_odometry(tmp_path):
     rows = [json.loads(line) for line in Path(path).read_text(encoding="utf-8").splitlines()]
     assert rows and {"t", "state", "q", "feet", "counts", "odometry"} <= set(rows[0])
     assert rows[-1]["odometry"] == [0.0, 0.0, 0.0]
+
+
+def test_the_shipped_layout_is_the_generated_one_and_uses_the_bridge_topics():
+    from hexapod.bridges.foxglove import CMD_VEL, layout_path
+    from hexapod.bridges.layout import build_layout
+
+    shipped = layout_path().read_text(encoding="utf-8")
+    assert shipped == build_layout(), "regenerate: python -m hexapod.bridges.layout > src/hexapod/data/foxglove-layout.json"
+    text = json.dumps(json.loads(shipped))
+    used = set(re.findall(r'"(/[a-z_/]+)[.\[]', text)) | set(re.findall(r'"(/[a-z_/]+)"', text))
+    assert used <= set(TOPICS) | {CMD_VEL, "/sim/body"}, used
+    assert {"/hexapod/command", "/hexapod/executed", "/hexapod/state", CMD_VEL} <= used
+    assert URDF_PACKAGE_URL in text and '"publishRate": 10.0' in text

@@ -2,7 +2,8 @@
 //
 //   node client.mjs ws://127.0.0.1:PORT '{"duration": 8, "fetch": ["package://..."], "publish": {...}}'
 //
-// Prints one JSON object per line: serverInfo, advertise, asset, msg (JSON channels), published, summary.
+// Prints one JSON object per line: serverInfo, advertise, asset, msg (JSON channels; not with "quiet": true),
+// published, summary.
 // publish: {"wait_state": "standing", "linear_x": m/s, "angular_z": rad/s, "seconds": s, "rate_hz": Hz, "after": s}
 // starts publishing Twist on /cmd_vel once /hexapod/state reports wait_state, for `seconds`, then stops
 // publishing (without a last zero message: the robot must stop on its own). garbage_first: one malformed
@@ -55,7 +56,7 @@ client.on("message", ({ subscriptionId, timestamp, data }) => {
   if (channel.topic === "/tf") tfTimes.push(recv);
   if (channel.encoding !== "json" || channel.topic === "/robot_description") return;
   const body = JSON.parse(decoder.decode(data));
-  print({ event: "msg", topic: channel.topic, recv_ms: recv, log_ns: String(timestamp), data: body });
+  if (!plan.quiet) print({ event: "msg", topic: channel.topic, recv_ms: recv, log_ns: String(timestamp), data: body });
   if (channel.topic === "/hexapod/state" && plan.publish && !publishing && body.state === plan.publish.wait_state) {
     startPublishing(plan.publish);
   }

@@ -35,7 +35,7 @@ from hexapod.app.systemd import Notifier
 from hexapod.bridges import Bridge, BridgeError
 from hexapod.config import RobotConfig
 from hexapod.control.loop import LoopStats, run_loop
-from hexapod.control.state import Action
+from hexapod.control.state import Action, RobotState
 from hexapod.control.telemetry import TelemetryHub
 from hexapod.gait import Command
 from hexapod.inputs import InputError, InputSource
@@ -289,14 +289,14 @@ def run(config: RobotConfig, options: RunOptions, *, out=sys.stdout, backend: Ba
                     return False
                 return True
             notifier.watchdog()
-            if hub is not None:
-                hub.publish(report, now - t_start, **_telemetry_extra(robot, source, stats, sim, truth0))
             if record is not None:
                 record.write(_record_line(now - t_start, report, stats))
             if status and now - last_status >= 0.2:
                 last_status = now
                 out.write("\r" + _status_text(robot, report, source, stats) + "\x1b[K")
                 out.flush()
+            if hub is not None:  # last: the bridges' threads wake to a tick that is done, and work while it sleeps
+                hub.publish(report, now - t_start, **_telemetry_extra(robot, source, stats, sim, truth0))
             if robot.is_off:
                 return False
             if now >= stop_deadline:
@@ -380,7 +380,7 @@ def _telemetry_extra(robot: Robot, source: InputSource, stats: LoopStats, sim: S
     extra = {
         "driver": getattr(source, "driver", "local"),
         "input_connected": bool(source.connected),
-        "swing": robot.swing,
+        "swing": robot.swing if robot.state in (RobotState.WALKING, RobotState.STOPPING) else np.zeros(6, dtype=bool),
         "period_error": stats.last_error if stats.ticks else 0.0,
         "overruns": stats.overruns,
     }

@@ -136,6 +136,7 @@ def test_a_twist_of_0_08_m_s_walks_the_simulated_robot_forward_and_odometry_agre
     assert during and {d["driver"] for d in during[5:]} == {"foxglove"}
     end = during[-1]
     assert end["odometry"]["x"] > 100.0  # mm in 3 s
+    assert end["gait"] == "tripod" and end["stability_margin"] > 0.0
     truth = end["ground_truth"]
     assert math.hypot(end["odometry"]["x"] - truth["x"], end["odometry"]["y"] - truth["y"]) <= 0.05 * truth["x"]
     assert abs(end["odometry"]["heading"] - truth["heading"]) < math.radians(2.0)
@@ -244,13 +245,18 @@ def test_an_mcap_recording_reads_back_with_every_channel_and_monotonic_timestamp
         for _, channel, message in reader.iter_messages():
             times.setdefault(channel.topic, []).append(message.log_time)
             if channel.topic == "/hexapod/state":
-                states.append(json.loads(message.data))
+                states.append(json.loads(message.data, parse_constant=_strict))  # NaN is no JSON
     for topic, stamps in times.items():
         assert all(b >= a for a, b in itertools.pairwise(stamps)), topic
     tf = times["/tf"]
     assert (tf[-1] - tf[0]) / 1e9 == pytest.approx((ticks - 1) * DT, abs=1e-6)  # robot time, not the wall clock
     assert {"walking", "standing", "sitting-down"} <= {s["state"] for s in states}
     assert max(s["odometry"]["x"] for s in states) > 50.0
+    assert any(s["stability_margin"] is None for s in states if s["state"] == "off") or states[-1]["state"] != "off"
+
+
+def _strict(name):
+    raise AssertionError(f"{name} in a JSON message")
 
 
 def test_jsonl_records_keep_their_format_with_the_odometry(tmp_path):

@@ -252,7 +252,8 @@ def test_an_mcap_recording_reads_back_with_every_channel_and_monotonic_timestamp
     assert (tf[-1] - tf[0]) / 1e9 == pytest.approx((ticks - 1) * DT, abs=1e-6)  # robot time, not the wall clock
     assert {"walking", "standing", "sitting-down"} <= {s["state"] for s in states}
     assert max(s["odometry"]["x"] for s in states) > 50.0
-    assert any(s["stability_margin"] is None for s in states if s["state"] == "off") or states[-1]["state"] != "off"
+    off = [s for s in states if s["state"] == "off"]
+    assert off and all(s["stability_margin"] is None for s in off)  # NaN when off: null in JSON
 
 
 def _strict(name):

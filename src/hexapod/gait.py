@@ -503,6 +503,23 @@ class GaitPlanner:
             return Twist(*target)
         return Twist(self.twist.forward + scale * dv, self.twist.yaw_rate + scale * dw)
 
+    def _within_foot_speed(self, twist: Twist, feet: NDArray, swing: NDArray) -> Twist:
+        """`twist` scaled down (radius kept) until no stance foot, where it stands, moves faster than max_foot_speed.
+
+        `limit_command` bounds the speeds along the nominal strides; a foot that landed
+        short (catching up on a changed command) may stand farther from the turning
+        centre, and the stance feet all move with the body's one twist.
+        """
+        forward, yaw = float(twist[0]), float(twist[1])
+        if forward == 0.0 and yaw == 0.0:
+            return twist
+        fastest = max((math.hypot(yaw * y, forward + yaw * x) for (x, y, _), lifted in zip(
+            feet.tolist(), swing.tolist(), strict=True) if not lifted), default=0.0)
+        if fastest <= self.max_foot_speed * (1.0 + 1e-9):
+            return twist
+        scale = self.max_foot_speed / fastest
+        return Twist(forward * scale, yaw * scale)
+
     def _at_home(self) -> bool:
         return bool(np.max(np.abs(self.positions - self.start)) < 1e-6)
 
@@ -516,9 +533,9 @@ class GaitPlanner:
             self.tick = 0
         n = self.schedule.ticks_per_phase
         tick = self.tick
-        twist = self._executed_twist()
-        self.twist = twist
         swing = self.schedule.swing_mask(tick)
+        twist = self._within_foot_speed(self._executed_twist(), previous, swing)
+        self.twist = twist
         in_phase = tick % n
         if in_phase == 0:
             self._liftoff[swing] = self.positions[swing]
@@ -595,12 +612,22 @@ class JointIntegrator:
     linearisation error accumulates over a period and is cleared by the reset
     to the planned (start) pose at each period end (`reset_each_period`).
 
+    The thesis' reset is a jump. With `max_foot_speed` (mm/s; the robot passes
+    [gait] max_foot_speed) no foot ever moves faster than that horizontally:
+    the reset is applied as far as the limit allows in that tick and the rest
+    is carried into the following ticks, and a Jacobian step whose
+    linearisation error would make a foot too fast is held back the same way
+    (docs/model.md, "Gait"). Where nothing would exceed the limit the joints
+    are exactly the thesis' (the reset at a period end included). Without it
+    (the thesis' figures, `simulate_gait`) the reset jumps.
+
     mode "exact": q = leg_inverse(planned(t+Δt)) every tick; nothing
     accumulates and no reset is needed.
     """
 
     def __init__(self, mode: str, geometry: LegGeometry, origins: ArrayLike, dt: float, *,
-                 reset_each_period: bool = True, leg_names: Sequence[str] | None = None) -> None:
+                 reset_each_period: bool = True, leg_names: Sequence[str] | None = None,
+                 max_foot_speed: float | None = None) -> None:
         if mode not in ("jacobian", "exact"):
             raise ValueError(f"integration mode must be 'jacobian' or 'exact', got {mode!r}")
         self.mode = mode
@@ -609,8 +636,13 @@ class JointIntegrator:
         self.dt = dt
         self.reset_each_period = reset_each_period
         self.leg_names = list(leg_names) if leg_names is not None else None
+        self.max_foot_speed = max_foot_speed
         self.q = np.zeros((6, 3))
         self._origin_rows = [(*o, 0.0)[:3] for o in self.origins.tolist()]
+        self._pending: list[tuple[float, float, float]] | None = None
+        """mm, body frame: the part of the reset (and of held-back steps) still to apply, per foot."""
+        self._settled: tuple[NDArray, list] | None = None
+        """(q, its feet) after the last step: when self.q is still that array, its feet need no new FK."""
 
     def inverse(self, feet_body: ArrayLike) -> NDArray:
         """Joint angles for body-frame feet (mm), q1 kept continuous with the current angles.
@@ -651,13 +683,57 @@ class JointIntegrator:
         if self.mode == "exact":
             self.q = self.inverse(step.positions)
             return self.q
-        if self.q.shape == step.positions.shape == (len(self.origins), 3):
-            self.q = self._jacobian_step_floats(step)
-        else:
-            self.q = self._jacobian_step_arrays(step)
-        if step.period_end and self.reset_each_period:
+        six = self.q.shape == step.positions.shape == (len(self.origins), 3)
+        q = self._jacobian_step_floats(step) if six else self._jacobian_step_arrays(step)
+        if self.max_foot_speed is not None and six:
+            self.q = self._within_foot_speed(q, step)
+        elif step.period_end and self.reset_each_period:
             self.q = self.inverse(step.positions)
+        else:
+            self.q = q
         return self.q
+
+    def _within_foot_speed(self, q: NDArray, step: GaitStep) -> NDArray:
+        """The Jacobian step `q` and the period-end reset, neither moving a foot faster than max_foot_speed.
+
+        Each foot aims at where the step puts it plus what is pending (at a period
+        end: the planned position, the thesis' reset); its horizontal move this tick
+        is cut to max_foot_speed·Δt and the remainder stays pending. Vertical
+        corrections are applied at once, as the thesis' reset does.
+        """
+        settled = self._settled
+        old = settled[1] if settled is not None and settled[0] is self.q else self._feet_rows(self.q.tolist())
+        if settled is None or settled[0] is not self.q:
+            self._pending = None  # the joints were set from outside (a stand-up, a re-seed): nothing carries over
+        new = self._feet_rows(q.tolist())
+        reset = step.period_end and self.reset_each_period
+        if reset:
+            targets = step.positions.tolist()
+        elif self._pending is not None:
+            targets = [(x + px, y + py, z + pz) for (x, y, z), (px, py, pz) in zip(new, self._pending, strict=True)]
+        else:
+            targets = new
+        limit = self.max_foot_speed * self.dt * (1.0 + 1e-9)
+        achieved, pending, moved = [], [], []
+        for (tx, ty, tz), (ox, oy, _), (nx, ny, nz) in zip(targets, old, new, strict=True):
+            dx, dy = tx - ox, ty - oy
+            distance = math.hypot(dx, dy)
+            if distance > limit:
+                ax, ay = ox + dx * limit / distance, oy + dy * limit / distance
+                achieved.append((ax, ay, tz))
+                pending.append((tx - ax, ty - ay, 0.0))
+            else:
+                achieved.append((tx, ty, tz))
+                pending.append((0.0, 0.0, 0.0))
+            moved.append((tx, ty, tz) != (nx, ny, nz) or distance > limit)
+        self._pending = pending if any(p != (0.0, 0.0, 0.0) for p in pending) else None
+        if any(moved):
+            self.q = q  # inverse() keeps q1 continuous with these angles
+            ik = self.inverse(achieved).tolist()
+            q = np.array([ik[i] if moved[i] else row for i, row in enumerate(q.tolist())])
+            new = [achieved[i] if moved[i] else new[i] for i in range(len(new))]
+        self._settled = (q, new)
+        return q
 
     def _jacobian_step_arrays(self, step: GaitStep) -> NDArray:
         """The thesis' Jacobian increment, q + J⁻¹(q)·Δs, for any number of legs (numpy)."""

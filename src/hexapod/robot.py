@@ -127,7 +127,8 @@ class Robot:
         self.planner = GaitPlanner.from_config(config, responsiveness=responsiveness)
         names = [leg.name for leg in config.legs]
         self.integrator = JointIntegrator(integration or config.timing.integration, config.geometry,
-                                          config.origins, self.dt, leg_names=names)
+                                          config.origins, self.dt, leg_names=names,
+                                          max_foot_speed=config.gait.max_foot_speed)
         self._stand_q = pose_joint_angles(config, "stand")
         self._state = RobotState.OFF
         self._motion: _Motion | None = None

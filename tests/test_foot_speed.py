@@ -1,0 +1,84 @@
+"""No foot ever moves faster than [gait] max_foot_speed horizontally, in either integration mode (issue 12, defect 5).
+
+The jacobian mode's period-end reset used to be a jump (258.7 mm/s every period for
+Command(120, 300), up to 290 after switching R = +150 → −150, against 200); in tick mode
+a stance foot that had landed short moved faster than its stride's limit (207 mm/s).
+Measured on the robot's commanded feet (forward kinematics of the joints it writes),
+tick by tick, on the register-level emulator.
+"""
+
+from __future__ import annotations
+
+import copy
+
+import numpy as np
+import pytest
+
+from hexapod.app.cli import format_drift_table
+from hexapod.emulators.pca9685 import FakeBus
+from hexapod.gait import Command
+from hexapod.robot import Robot, RobotState
+
+TOLERANCE = 1e-6  # relative: float rounding of a foot moving exactly at the limit
+
+
+def standing(config, mode, responsiveness=None):
+    robot = Robot(config, FakeBus(record=False), integration=mode, responsiveness=responsiveness)
+    robot.start()
+    while robot.state is not RobotState.STANDING:
+        robot.step()
+    return robot
+
+
+def fastest(robot, command, ticks):
+    """mm/s: the largest horizontal speed of any commanded foot over `ticks` ticks of `command`."""
+    worst, before = 0.0, robot.foot_positions
+    for _ in range(ticks):
+        robot.step(command)
+        after = robot.foot_positions
+        worst = max(worst, float(np.max(np.hypot(*(after - before)[:, :2].T))) / robot.dt)
+        before = after
+    return worst
+
+
+@pytest.mark.parametrize("responsiveness", ["tick", "period"])
+@pytest.mark.parametrize("mode", ["jacobian", "exact"])
+def test_a_constant_command_at_the_limit_never_makes_a_foot_too_fast(config, mode, responsiveness):
+    robot = standing(config, mode, responsiveness)
+    limit = config.gait.max_foot_speed
+    worst = fastest(robot, Command(120.0, 300.0), 10 * 60)  # ten periods: ten period-end resets
+    assert robot.limited.limited  # the command is scaled so that its fastest foot runs at the limit …
+    assert limit * 0.99 < worst <= limit * (1 + TOLERANCE)  # … and no reset makes any foot faster
+
+
+@pytest.mark.parametrize("mode", ["jacobian", "exact"])
+def test_switching_from_a_tight_left_arc_to_a_tight_right_arc_at_any_phase(config, mode):
+    limit = config.gait.max_foot_speed
+    walking = standing(config, mode)
+    assert fastest(walking, Command(120.0, 150.0), 2 * 60) <= limit * (1 + TOLERANCE)
+    for offset in range(0, 60, 5):  # the switch at twelve points of the gait period
+        robot = copy.deepcopy(walking)
+        fastest(robot, Command(120.0, 150.0), offset)
+        worst = fastest(robot, Command(120.0, -150.0), 90)
+        assert worst <= limit * (1 + TOLERANCE), (offset, worst)
+        assert fastest(robot, Command(120.0, 150.0), 90) <= limit * (1 + TOLERANCE), offset
+
+
+def test_the_spread_reset_keeps_the_feet_on_the_plan(config):
+    """The reset is spread, not dropped: over a long walk the feet stay within a few mm of the planned ones."""
+    robot = standing(config, "jacobian")
+    errors = []
+    for _ in range(30 * 60):
+        robot.step(Command(120.0, 300.0))
+        errors.append(float(np.max(np.linalg.norm(robot.foot_positions - robot.planner.positions, axis=1))))
+    assert max(errors[-600:]) < 3.5 and max(errors[-600:]) <= max(errors[:600]) + 0.1
+    robot.stop()
+    while robot.state is not RobotState.STANDING:
+        robot.step()
+    np.testing.assert_allclose(robot.foot_positions, config.start_positions, atol=1e-6)
+
+
+def test_the_thesis_drift_figure_is_still_measured_without_the_reset(config):
+    table = format_drift_table(config, Command(80.0, 500.0))
+    jacobian = next(line for line in table.splitlines() if line.startswith("jacobian"))
+    assert jacobian.split()[1:] == ["1.653", "17.282"]

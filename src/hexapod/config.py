@@ -31,6 +31,7 @@ __all__ = [
     "LEG_NAMES",
     "BoardConfig",
     "ConfigError",
+    "FoxgloveConfig",
     "GaitConfig",
     "GamepadConfig",
     "I2cConfig",
@@ -104,7 +105,7 @@ class GaitConfig:
 
 @dataclass(frozen=True)
 class JointConfig:
-    """One servo: its channel and its calibration (SPEC §8)."""
+    """One servo: its channel and its calibration (docs/model.md, "Servo mapping")."""
 
     channel: int = setting(0, "PCA9685 channel 0–15", lo=0, hi=15)
     offset: float = setting(135.0, "deg, servo angle at q = 0")
@@ -224,6 +225,13 @@ class SimConfig:
 
 
 @dataclass(frozen=True)
+class FoxgloveConfig:
+    """[foxglove]: the Foxglove live view (`hexapod run --foxglove`)."""
+
+    teleop: bool = setting(True, "accept Twist on /cmd_vel from Foxglove's Teleop panel (false: watch only)")
+
+
+@dataclass(frozen=True)
 class RobotConfig:
     """The whole robot description."""
 
@@ -239,6 +247,7 @@ class RobotConfig:
     safety: SafetyConfig
     gamepad: GamepadConfig
     sim: SimConfig
+    foxglove: FoxgloveConfig
 
     @property
     def i2c_bus(self) -> int:
@@ -430,7 +439,7 @@ class TomlReader:
         return value
 
 
-_TOP_KEYS = ("timing", "gait", "geometry", "legs", "i2c", "boards", "pwm", "poses", "safety", "gamepad", "sim")
+_TOP_KEYS = ("timing", "gait", "geometry", "legs", "i2c", "boards", "pwm", "poses", "safety", "gamepad", "sim", "foxglove")
 _LEG_KEYS = ("origin", "start", "board", "joints")
 
 
@@ -507,6 +516,7 @@ def parse_config(data: dict, file: str = "<robot description>") -> RobotConfig:
         path=file, timing=timing, gait=gait, geometry=geometry, legs=tuple(legs), i2c=i2c,
         boards=boards, pwm=pwm, poses=section("poses", PosesConfig), safety=section("safety", SafetyConfig),
         gamepad=section("gamepad", GamepadConfig), sim=section("sim", SimConfig),
+        foxglove=section("foxglove", FoxgloveConfig),
     )
     _check_relations(config, rd)
     return config
@@ -605,7 +615,7 @@ def _stride_points(config: RobotConfig) -> list[tuple[str, np.ndarray, np.ndarra
     to gait.max_foot_speed), over a phase T/2: every foot goes from its start to
     one phase's motion ahead (swing) or behind (stance), and halfway it is lifted
     by gait.step_height. Straight lines and spins about the body centre in closed
-    form (docs/model.md, "Gait"); arcs are scaled down by the gait at run time.
+    form (docs/model.md, "Arcs", "Limits"); arcs are scaled down by the gait at run time.
     """
     start = config.start_positions
     half = config.timing.gait_period / 2

@@ -237,6 +237,7 @@ def run(config: RobotConfig, options: RunOptions, *, out=sys.stdout, backend: Ba
             _end_per_on_exit(robot, config)
             print(f"hexapod: stopped after an unexpected error: {type(exc).__name__}: {exc}", file=sys.stderr)
             return ExitCode.HARDWARE
+        truth0 = sim.planar_pose() if sim is not None else None  # where the odometry starts, for the bridges
         notifier.ready(status="standing up")
         noted_signals = False
 
@@ -289,7 +290,7 @@ def run(config: RobotConfig, options: RunOptions, *, out=sys.stdout, backend: Ba
                 return True
             notifier.watchdog()
             if hub is not None:
-                hub.publish(report, now - t_start, **_telemetry_extra(robot, source, stats, sim))
+                hub.publish(report, now - t_start, **_telemetry_extra(robot, source, stats, sim, truth0))
             if record is not None:
                 record.write(_record_line(now - t_start, report, stats))
             if status and now - last_status >= 0.2:
@@ -372,8 +373,10 @@ def _start_bridges(bridges: Sequence[Bridge], source: InputSource,
     return hub, PriorityInput(source, remotes) if remotes else source
 
 
-def _telemetry_extra(robot: Robot, source: InputSource, stats: LoopStats, sim: Simulation | None) -> dict:
-    """What the bridges get per tick beside the TickReport: who drives, the swing legs, loop health, sim contacts."""
+def _telemetry_extra(robot: Robot, source: InputSource, stats: LoopStats, sim: Simulation | None,
+                     truth0: tuple[float, float, float] | None) -> dict:
+    """What the bridges get per tick beside the TickReport: who drives, the swing legs, loop health, and in the
+    simulation the foot contacts and the body's true pose in the odom frame (`ground_truth`, an Odometry)."""
     extra = {
         "driver": getattr(source, "driver", "local"),
         "input_connected": bool(source.connected),
@@ -383,6 +386,7 @@ def _telemetry_extra(robot: Robot, source: InputSource, stats: LoopStats, sim: S
     }
     if sim is not None:
         extra["contacts"] = sim.contacts
+        extra["ground_truth"] = sim.ground_truth(truth0)
     return extra
 
 

@@ -619,7 +619,7 @@ class JointIntegrator:
     the reset is applied as far as the limit allows in that tick and the rest
     is carried into the following ticks, and a Jacobian step whose
     linearisation error would make a foot too fast is held back the same way
-    (docs/model.md, "Gait"). Where nothing would exceed the limit the joints
+    (docs/model.md, "Joint integration, drift and the reset"). Where nothing would exceed the limit the joints
     are exactly the thesis' (the reset at a period end included). Without it
     (the thesis' figures, `simulate_gait`) the reset jumps.
 

@@ -9,8 +9,6 @@ tick by tick, on the register-level emulator.
 
 from __future__ import annotations
 
-import copy
-
 import numpy as np
 import pytest
 
@@ -54,11 +52,9 @@ def test_a_constant_command_at_the_limit_never_makes_a_foot_too_fast(config, mod
 @pytest.mark.parametrize("mode", ["jacobian", "exact"])
 def test_switching_from_a_tight_left_arc_to_a_tight_right_arc_at_any_phase(config, mode):
     limit = config.gait.max_foot_speed
-    walking = standing(config, mode)
-    assert fastest(walking, Command(120.0, 150.0), 2 * 60) <= limit * (1 + TOLERANCE)
     for offset in range(0, 60, 5):  # the switch at twelve points of the gait period
-        robot = copy.deepcopy(walking)
-        fastest(robot, Command(120.0, 150.0), offset)
+        robot = standing(config, mode)
+        assert fastest(robot, Command(120.0, 150.0), 2 * 60 + offset) <= limit * (1 + TOLERANCE)
         worst = fastest(robot, Command(120.0, -150.0), 90)
         assert worst <= limit * (1 + TOLERANCE), (offset, worst)
         assert fastest(robot, Command(120.0, 150.0), 90) <= limit * (1 + TOLERANCE), offset

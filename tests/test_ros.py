@@ -1,0 +1,191 @@
+"""The ROS 2 bridge against an independent rmw_zenoh implementation (zenoh-ros2-sdk) through a real Zenoh router.
+
+There is no ROS 2 installation here (Debian has no ROS runtime and PyPI no
+rclpy), so `ros2 topic list` itself cannot be run: the ROS side is
+zenoh-ros2-sdk, which computes type hashes from .msg definitions itself, keys
+and tokens from its own code, and decodes CDR with its own message classes.
+Its definitions come from rosbags' Jazzy typestore, written out as .msg files
+(the SDK would otherwise git-clone them, and there is no network).
+"""
+
+from __future__ import annotations
+
+import math
+import socket
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+zenoh = pytest.importorskip("zenoh")
+pytest.importorskip("rosbags")
+sdk = pytest.importorskip("zenoh_ros2_sdk")
+from rosbags.typesys import Stores, get_typestore  # noqa: E402
+
+from hexapod.bridges.ros import RosBridge, dds_type_name, joint_names, twist_to_command  # noqa: E402
+from hexapod.config import load_config  # noqa: E402
+from hexapod.control.telemetry import TelemetryHub  # noqa: E402
+from hexapod.emulators import FakeBus  # noqa: E402
+from hexapod.gait import Command  # noqa: E402
+from hexapod.inputs.remote import RemoteTeleop  # noqa: E402
+from hexapod.robot import Robot  # noqa: E402
+
+CONFIG = load_config()
+TYPES = ("geometry_msgs/msg/Twist", "sensor_msgs/msg/JointState", "nav_msgs/msg/Odometry", "tf2_msgs/msg/TFMessage")
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def write_msg_files(root: Path) -> None:
+    """Every message the tests need (and what they use), as ROS 2 .msg files from rosbags' Jazzy typestore."""
+    store = get_typestore(Stores.ROS2_JAZZY)
+    for ros_type in TYPES:
+        text, _ = store.generate_msgdef(ros_type, ros_version=2)
+        parts = text.split("=" * 80 + "\n")
+        names = [ros_type] + [p.split("\n", 1)[0].removeprefix("MSG: ") for p in parts[1:]]
+        bodies = [parts[0]] + [p.split("\n", 1)[1] for p in parts[1:]]
+        for name, body in zip(names, bodies, strict=True):
+            package, *_, msg = name.split("/")
+            path = root / package / "msg" / f"{msg}.msg"
+            path.parent.mkdir(parents=True, exist_ok=True)
+            path.write_text(body)
+
+
+@pytest.fixture(scope="module")
+def router(tmp_path_factory):
+    """A Zenoh router on loopback, and the SDK's registry pointed at local .msg files."""
+    port = free_port()
+    conf = zenoh.Config()
+    conf.insert_json5("mode", '"router"')
+    conf.insert_json5("listen/endpoints", f'["tcp/127.0.0.1:{port}"]')
+    conf.insert_json5("scouting/multicast/enabled", "false")
+    session = zenoh.open(conf)
+    messages = tmp_path_factory.mktemp("msg")
+    write_msg_files(messages)
+    import zenoh_ros2_sdk.message_registry as registry
+
+    registry._registry = None
+    sdk.get_registry(str(messages))
+    sdk.ZenohSession._instance = None
+    yield port
+    if sdk.ZenohSession._instance is not None:
+        sdk.ZenohSession._instance.close()
+        sdk.ZenohSession._instance = None
+    session.close()
+
+
+@pytest.fixture
+def bridge(router):
+    hub, teleop = TelemetryHub(), RemoteTeleop("ros")
+    ros = RosBridge(CONFIG, f"tcp/127.0.0.1:{router}", domain=0)
+    ros.start(hub, teleop)
+    yield ros, hub, teleop
+    hub.close()
+    ros.close()
+
+
+def wait_for(predicate, timeout: float = 5.0) -> bool:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if predicate():
+            return True
+        time.sleep(0.02)
+    return predicate()
+
+
+def test_keys_and_type_hashes_come_from_the_jazzy_definitions(bridge):
+    ros, _, _ = bridge
+    store = get_typestore(Stores.ROS2_JAZZY)
+    for topic in ros.topics.values():
+        assert topic.type_hash == store.hash_rihs01(topic.ros_type)
+        assert topic.key == f"0/{topic.name.lstrip('/')}/{dds_type_name(topic.ros_type)}/{topic.type_hash}"
+    assert ros.topics["/joint_states"].type_hash.startswith("RIHS01_a13ee3a3")
+    assert dds_type_name("geometry_msgs/msg/Twist") == "geometry_msgs::msg::dds_::Twist_"
+
+
+def test_the_sdk_discovers_the_node_and_its_topics_from_the_liveliness_tokens(bridge, router):
+    found = dict(sdk.get_topic_names_and_types(domain_id=0, router_port=router, timeout=1.0))
+    assert found["/joint_states"] == ["sensor_msgs/msg/JointState"]
+    assert found["/odom"] == ["nav_msgs/msg/Odometry"]
+    assert found["/tf"] == ["tf2_msgs/msg/TFMessage"]
+    assert found["/cmd_vel"] == ["geometry_msgs/msg/Twist"]
+    nodes = zenoh_tokens(router, "@ros2_lv/0/**/NN/**")
+    assert any(key.endswith("/NN/%/%/hexapod") for key in nodes)
+
+
+def zenoh_tokens(port: int, selector: str) -> list[str]:
+    conf = zenoh.Config()
+    conf.insert_json5("mode", '"client"')
+    conf.insert_json5("connect/endpoints", f'["tcp/127.0.0.1:{port}"]')
+    with zenoh.open(conf) as session:
+        return [str(r.ok.key_expr) for r in session.liveliness().get(selector, timeout=1.0) if r.ok is not None]
+
+
+def test_joint_states_and_odometry_decode_in_the_sdk_with_the_robots_values(bridge, router):
+    ros, hub, _ = bridge
+    got: dict[str, list] = {"joints": [], "odom": []}
+    subs = [sdk.ROS2Subscriber("/joint_states", "sensor_msgs/msg/JointState", got["joints"].append, router_port=router),
+            sdk.ROS2Subscriber("/odom", "nav_msgs/msg/Odometry", got["odom"].append, router_port=router)]
+    time.sleep(0.3)
+    robot = Robot(CONFIG, FakeBus())
+    robot.start()
+    report = None
+    for _ in range(400):
+        report = robot.step(Command(80.0, 500.0))
+    hub.publish(report, 8.0)
+    assert wait_for(lambda: got["joints"] and got["odom"])
+    joints = got["joints"][-1]
+    assert list(joints.name) == joint_names(CONFIG) and len(joints.name) == 18
+    assert np.allclose(joints.position, report.q.reshape(-1), atol=1e-12)
+    odom = got["odom"][-1]
+    assert odom.header.frame_id == "odom" and odom.child_frame_id == "base_link"
+    assert odom.pose.pose.position.x == pytest.approx(report.odometry.x / 1000, abs=1e-9)
+    assert odom.pose.pose.position.y == pytest.approx(report.odometry.y / 1000, abs=1e-9)
+    heading = 2 * math.atan2(odom.pose.pose.orientation.z, odom.pose.pose.orientation.w)
+    assert heading == pytest.approx(report.odometry.heading, abs=1e-9)
+    assert odom.twist.twist.linear.x == pytest.approx(report.executed.twist[0] / 1000)
+    for sub in subs:
+        sub.close()
+
+
+def test_a_twist_from_the_sdk_becomes_a_command_and_garbage_is_dropped(bridge, router):
+    ros, _, teleop = bridge
+    vector = sdk.get_message_class("geometry_msgs/msg/Vector3")
+    pub = sdk.ROS2Publisher("/cmd_vel", "geometry_msgs/msg/Twist", router_port=router)
+    time.sleep(0.3)
+    pub.publish(linear=vector(x=0.08, y=0.0, z=0.0), angular=vector(x=0.0, y=0.0, z=0.2))
+    assert wait_for(lambda: teleop.active)
+    assert teleop.poll().twist == pytest.approx((80.0, 0.2))
+    before = ros.received
+    pub.publish(linear=vector(x=math.nan, y=0.0, z=0.0), angular=vector(x=0.0, y=0.0, z=0.0))
+    pub.publish(linear=vector(x=1e300, y=0.0, z=0.0), angular=vector(x=0.0, y=0.0, z=0.0))
+    time.sleep(0.3)
+    assert ros.received == before and teleop.poll().twist == pytest.approx((80.0, 0.2))
+    pub.close()
+
+
+def test_twist_units_and_refusals():
+    assert twist_to_command(0.08, 0.0) == Command(80.0)
+    assert twist_to_command(0.0, -0.5) == Command.spin(-0.5)
+    assert twist_to_command(0.1, 0.2).radius == pytest.approx(500.0)
+    for bad in ((math.inf, 0.0), (0.0, math.nan), (6.0, 0.0), (0.0, 25.0)):
+        with pytest.raises(ValueError):
+            twist_to_command(*bad)
+
+
+def test_close_leaves_the_graph(router):
+    ros = RosBridge(CONFIG, f"tcp/127.0.0.1:{router}", node="hexapod_leaving")
+    hub = TelemetryHub()
+    ros.start(hub, None)
+    assert any("hexapod_leaving" in k for k in zenoh_tokens(router, "@ros2_lv/**"))
+    hub.close()
+    ros.close()
+    assert wait_for(lambda: not any("hexapod_leaving" in k for k in zenoh_tokens(router, "@ros2_lv/**")))
+    assert "/cmd_vel" not in ros.topics  # no teleop channel, no subscription
+
+

@@ -72,6 +72,7 @@ def router(tmp_path_factory):
     registry._registry = None
     sdk.get_registry(str(messages))
     sdk.ZenohSession._instance = None
+    sdk.ZenohSession.get_instance("127.0.0.1", port)  # the SDK's one session, before anything asks for it
     yield port
     if sdk.ZenohSession._instance is not None:
         sdk.ZenohSession._instance.close()
@@ -109,7 +110,13 @@ def test_keys_and_type_hashes_come_from_the_jazzy_definitions(bridge):
 
 
 def test_the_sdk_discovers_the_node_and_its_topics_from_the_liveliness_tokens(bridge, router):
-    found = dict(sdk.get_topic_names_and_types(domain_id=0, router_port=router, timeout=1.0))
+    found: dict = {}
+
+    def discovered() -> bool:
+        found.update(sdk.get_topic_names_and_types(domain_id=0, router_port=router, timeout=0.5))
+        return {"/joint_states", "/odom", "/tf", "/cmd_vel"} <= found.keys()
+
+    assert wait_for(discovered)  # tokens reach the router a moment after they are declared
     assert found["/joint_states"] == ["sensor_msgs/msg/JointState"]
     assert found["/odom"] == ["nav_msgs/msg/Odometry"]
     assert found["/tf"] == ["tf2_msgs/msg/TFMessage"]
@@ -128,6 +135,7 @@ def zenoh_tokens(port: int, selector: str) -> list[str]:
 
 def test_joint_states_and_odometry_decode_in_the_sdk_with_the_robots_values(bridge, router):
     ros, hub, _ = bridge
+    published = ros.published
     got: dict[str, list] = {"joints": [], "odom": []}
     subs = [sdk.ROS2Subscriber("/joint_states", "sensor_msgs/msg/JointState", got["joints"].append, router_port=router),
             sdk.ROS2Subscriber("/odom", "nav_msgs/msg/Odometry", got["odom"].append, router_port=router)]
@@ -139,6 +147,7 @@ def test_joint_states_and_odometry_decode_in_the_sdk_with_the_robots_values(brid
         report = robot.step(Command(80.0, 500.0))
     hub.publish(report, 8.0)
     assert wait_for(lambda: got["joints"] and got["odom"])
+    assert ros.published - published >= 3  # joint states, odometry and tf for the tick
     joints = got["joints"][-1]
     assert list(joints.name) == joint_names(CONFIG) and len(joints.name) == 18
     assert np.allclose(joints.position, report.q.reshape(-1), atol=1e-12)
@@ -155,6 +164,7 @@ def test_joint_states_and_odometry_decode_in_the_sdk_with_the_robots_values(brid
 
 def test_a_twist_from_the_sdk_becomes_a_command_and_garbage_is_dropped(bridge, router):
     ros, _, teleop = bridge
+    assert ros.teleop
     vector = sdk.get_message_class("geometry_msgs/msg/Vector3")
     pub = sdk.ROS2Publisher("/cmd_vel", "geometry_msgs/msg/Twist", router_port=router)
     time.sleep(0.3)
@@ -189,3 +199,42 @@ def test_close_leaves_the_graph(router):
     assert "/cmd_vel" not in ros.topics  # no teleop channel, no subscription
 
 
+
+
+def test_a_twist_drives_hexapod_run_sim_ros_forward_and_silence_stops_it(router, tmp_path):
+    import json
+    import subprocess
+    import sys
+
+    record = tmp_path / "walk.jsonl"
+    proc = subprocess.Popen([sys.executable, "-m", "hexapod", "run", "--sim", "--realtime", "--input", "none",
+                             "--ros", f"tcp/127.0.0.1:{router}", "--duration", "9", "--record", str(record)],
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        assert wait_for(lambda: any(k.endswith("/hexapod") for k in zenoh_tokens(router, "@ros2_lv/0/**/NN/**")),
+                        timeout=20.0), "the node never appeared"
+        states = wait_for(lambda: record.exists() and '"standing"' in record.read_text(), timeout=20.0)
+        assert states, "the robot did not stand up"
+        vector = sdk.get_message_class("geometry_msgs/msg/Vector3")
+        pub = sdk.ROS2Publisher("/cmd_vel", "geometry_msgs/msg/Twist", router_port=router)
+        odom: list = []
+        sub = sdk.ROS2Subscriber("/odom", "nav_msgs/msg/Odometry", odom.append, router_port=router)
+        time.sleep(0.3)
+        start = time.monotonic()
+        while time.monotonic() - start < 3.0:
+            pub.publish(linear=vector(x=0.08, y=0.0, z=0.0), angular=vector(x=0.0, y=0.0, z=0.0))
+            time.sleep(0.1)
+        time.sleep(1.2)
+        pub.close()
+        sub.close()
+    finally:
+        out, _ = proc.communicate(timeout=60)
+    assert proc.returncode == 0, out
+    rows = [json.loads(line) for line in record.read_text().splitlines()]
+    x = [r["odometry"][0] for r in rows]
+    assert max(x) - x[0] > 100.0, out  # > 100 mm forward in 3 s at 80 mm/s (ramps included)
+    assert odom and odom[-1].pose.pose.position.x * 1000 == pytest.approx(max(x), abs=5.0)
+    walking = [r["t"] for r in rows if r["state"] == "walking"]
+    assert walking, "it never walked"
+    last_command = max(r["t"] for r in rows if r["command"] != Command.stop().describe())
+    assert last_command - walking[0] < 3.6  # the watchdog stopped it 0.5 s after the publisher went quiet

@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import IO
 
 from hexapod.bridges import Bridge
+from hexapod.bridges.ros import RosBridge
 from hexapod.config import RobotConfig
 from hexapod.emulators import FakeBus
 from hexapod.gamepad import Gamepad
@@ -134,10 +135,13 @@ def open_input(spec: str, config: RobotConfig, *, clock: Clock = time.monotonic,
     raise InputError(f"unknown input {spec!r}; choose one of: {', '.join(INPUT_SPECS)}")
 
 
-def open_bridges(config: RobotConfig, *, foxglove: str | None = None, record: Path | None = None) -> list[Bridge]:
+def open_bridges(config: RobotConfig, *, foxglove: str | None = None, record: Path | None = None,
+                 ros: str | None = None) -> list[Bridge]:
     """The network bridges `hexapod run` was asked for, not started yet (the daemon starts and closes them).
 
     Raises BridgeError on an option it cannot use (a bad address).
     """
     bridges: list[Bridge] = []
+    if ros is not None:
+        bridges.append(RosBridge(config, ros))
     return bridges

@@ -80,7 +80,7 @@ def cmd_run(args) -> int:
     bus = _bus(args)
     options = RunOptions(bus=bus, input=args.input, duration=args.duration, record=args.record,
                          realtime=args.realtime if bus is BusKind.SIM else True, integration=args.integration,
-                         responsiveness=args.responsiveness)
+                         responsiveness=args.responsiveness, ros=args.ros)
     return run(config, options)
 
 
@@ -162,6 +162,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--duration", type=float, default=None, help="stop (sit down, release) after this many seconds")
     p.add_argument("--record", type=Path, default=None, help="write one JSON line per tick to FILE")
     p.add_argument("--realtime", action="store_true", help="with --sim: pace the simulation at wall-clock speed")
+    p.add_argument("--ros", nargs="?", const="tcp/localhost:7447", default=None, metavar="ENDPOINT",
+                   help="join a ROS 2 graph over Zenoh (rmw_zenoh) via the router at ENDPOINT "
+                        "(default tcp/localhost:7447); needs the 'ros' extra")
     p.add_argument("--integration", choices=("jacobian", "exact"), default=None, help="override [timing] integration")
     p.add_argument("--responsiveness", choices=("tick", "period"), default=None,
                    help="override [timing] responsiveness")

@@ -30,6 +30,7 @@ the `TelemetryHub`); the control thread never waits on it.
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import math
 import os
@@ -161,12 +162,11 @@ class RosBridge:
         ns = _mangle(self.namespace)
         node_token = f"{ADMIN_SPACE}/{self.domain}/{zid}/{node_id}/{node_id}/NN/%/{ns}/{self.node}"
         self._tokens.append(liveliness.declare_token(node_token))
-        entity = 0
         published = ["/joint_states", "/odom", "/tf"]
         types = {"/joint_states": "sensor_msgs/msg/JointState", "/odom": "nav_msgs/msg/Odometry",
                  "/tf": "tf2_msgs/msg/TFMessage", "/cmd_vel": "geometry_msgs/msg/Twist"}
-        for topic in [*published, *(["/cmd_vel"] if teleop is not None and self.teleop else [])]:
-            entity += 1
+        subscribed = ["/cmd_vel"] if teleop is not None and self.teleop else []
+        for entity, topic in enumerate([*published, *subscribed], start=1):
             kind = "MS" if topic == "/cmd_vel" else "MP"
             ros_type = types[topic]
             type_hash = self._types.hash_rihs01(ros_type)
@@ -190,17 +190,10 @@ class RosBridge:
         if self._thread is not None:
             self._thread.join(timeout=2.0)
             self._thread = None
-        for token in self._tokens:
-            try:
-                token.undeclare()
-            except Exception:  # already gone with the session
-                pass
+        for entity in [*self._tokens, *(publisher for publisher, _gid in self._publishers.values())]:
+            with contextlib.suppress(Exception):  # already gone with the session
+                entity.undeclare()
         self._tokens.clear()
-        for publisher, _gid in self._publishers.values():
-            try:
-                publisher.undeclare()
-            except Exception:
-                pass
         self._publishers.clear()
         if self._session is not None:
             self._session.close()

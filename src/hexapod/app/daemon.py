@@ -35,7 +35,7 @@ from hexapod.app.systemd import Notifier
 from hexapod.bridges import Bridge, BridgeError
 from hexapod.config import RobotConfig
 from hexapod.control.loop import LoopStats, run_loop
-from hexapod.control.state import Action
+from hexapod.control.state import Action, RobotState
 from hexapod.control.telemetry import TelemetryHub
 from hexapod.gait import Command
 from hexapod.inputs import InputError, InputSource
@@ -57,6 +57,7 @@ class RunOptions:
     fast as the CPU allows, in lockstep). status_line: None = when `out` is a terminal.
     record: FILE.jsonl (one JSON line per tick) or FILE.mcap (the Foxglove channels).
     foxglove: `[HOST:]PORT` of the Foxglove WebSocket server, None = off.
+    ros: the Zenoh endpoint of a ROS 2 router (`tcp/HOST:PORT`), None = off.
     """
 
     bus: BusKind = BusKind.I2C
@@ -68,6 +69,7 @@ class RunOptions:
     integration: str | None = None
     responsiveness: str | None = None
     foxglove: str | None = None
+    ros: str | None = None
     record_max_bytes: int = 64 * 1024 * 1024
     """A JSON-lines --record rotates to FILE.1 at this size (≈ 35 min at 1.8 MB/min), so it takes ≤ 2 × this."""
     restore_signals: bool = True
@@ -207,7 +209,8 @@ def run(config: RobotConfig, options: RunOptions, *, out=sys.stdout, backend: Ba
             return ExitCode.CONFIG
         stack.callback(source.close)
         try:
-            bridges = open_bridges(config, foxglove=options.foxglove, record=options.record) if bridges is None else bridges
+            bridges = open_bridges(config, foxglove=options.foxglove, record=options.record,
+                                   ros=options.ros) if bridges is None else bridges
             hub, source = _start_bridges(bridges, source, stack)
         except BridgeError as exc:  # nothing has been sent to the boards yet
             print(f"hexapod: {exc}", file=sys.stderr)
@@ -292,14 +295,14 @@ def run(config: RobotConfig, options: RunOptions, *, out=sys.stdout, backend: Ba
                     return False
                 return True
             notifier.watchdog()
-            if hub is not None:
-                hub.publish(report, now - t_start, **_telemetry_extra(robot, source, stats, sim, truth0))
             if record is not None:
                 record.write(_record_line(now - t_start, report, stats))
             if status and now - last_status >= 0.2:
                 last_status = now
                 out.write("\r" + _status_text(robot, report, source, stats) + "\x1b[K")
                 out.flush()
+            if hub is not None:  # last: the bridges' threads wake to a tick that is done, and work while it sleeps
+                hub.publish(report, now - t_start, **_telemetry_extra(robot, source, stats, sim, truth0))
             if robot.is_off:
                 return False
             if now >= stop_deadline:
@@ -383,7 +386,7 @@ def _telemetry_extra(robot: Robot, source: InputSource, stats: LoopStats, sim: S
     extra = {
         "driver": getattr(source, "driver", "local"),
         "input_connected": bool(source.connected),
-        "swing": robot.swing,
+        "swing": robot.swing if robot.state in (RobotState.WALKING, RobotState.STOPPING) else np.zeros(6, dtype=bool),
         "period_error": stats.last_error if stats.ticks else 0.0,
         "overruns": stats.overruns,
     }

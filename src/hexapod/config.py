@@ -150,6 +150,9 @@ class I2cConfig:
     retries: int = setting(3, "times a NACKed (errno 121/5) transfer is retried within the tick", lo=0, hi=20)
     health_interval: float = setting(0.5, "s between MODE1 reads that detect a board reset by a brown-out",
                                 lo=0.02, hi=1.0)
+    lost_after: float = setting(3.0, "s of robot time without a single successful transfer before a board counts as "
+                                "gone (servos released, exit 1); shorter faults are retried tick by tick",
+                                lo=0.1, hi=60.0)
 
 
 @dataclass(frozen=True)

@@ -260,6 +260,12 @@ def call_with_retries(fn: Callable[..., Any], args: Sequence[Any], retries: int,
                 sleep(delay)
 
 
+def _power_of_ten(n: int) -> bool:
+    while n >= 10 and n % 10 == 0:
+        n //= 10
+    return n == 1
+
+
 def bus_supports_i2c(bus: SMBusLike) -> bool:
     """Whether the bus can carry plain I2C messages (i2c_rdwr); an SMBus-only adapter cannot."""
     return bool(bus.funcs & _I2C_FUNC_I2C)
@@ -357,6 +363,8 @@ class PCA9685:
         """Set when a bus error had to be retried: the chip may have reset (checked by the next health check)."""
         self.errors = 0
         """Bus errors that were retried successfully."""
+        self.retried_calls = 0
+        """Transfers that needed at least one retry."""
         self.recoveries = 0
         """Re-initialisations after the board was found reset."""
 
@@ -423,7 +431,10 @@ class PCA9685:
         if failures:
             self.errors += failures
             self.suspect = True
-            log.warning("%s: %s needed %d retr%s", self.label, what, failures, "y" if failures == 1 else "ies")
+            self.retried_calls += 1
+            if _power_of_ten(self.retried_calls):  # a NACK storm must not flood the journal: 1st, 10th, 100th …
+                log.warning("%s: %s needed %d retr%s (%d retried transfers so far)", self.label, what, failures,
+                            "y" if failures == 1 else "ies", self.retried_calls)
         return result
 
     def _write_register(self, register: int, value: int) -> None:

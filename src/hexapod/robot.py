@@ -131,7 +131,8 @@ class Robot:
         self.config = config
         self.dt = config.timing.dt
         self.servos = servos if servos is not None else ServoArray(
-            config, bus, retries=config.i2c.retries, health_interval=config.i2c.health_interval)
+            config, bus, retries=config.i2c.retries, health_interval=config.i2c.health_interval,
+            lost_after=config.i2c.lost_after)
         self.planner = GaitPlanner.from_config(config, responsiveness=responsiveness)
         names = [leg.name for leg in config.legs]
         self.integrator = JointIntegrator(integration or config.timing.integration, config.geometry,

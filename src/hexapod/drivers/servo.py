@@ -53,11 +53,24 @@ class ServoArray:
     it reads each board's MODE1 and re-initialises a board that reset itself,
     restoring the latest commanded counts. `clock` (monotonic s) and `sleep`
     can be injected for tests.
+
+    Bus faults. Every transfer is retried `retries` times at once. Without
+    `lost_after` a transfer that still fails raises HardwareError (bring-up,
+    calibration: a person is watching). With `lost_after` (s, on the health
+    check's clock — the robot passes its own time) a failed transfer or health
+    read is a suspicion, not a verdict: servo writes are idempotent, so the
+    board's channels are simply re-sent and its MODE1 re-read on the next tick;
+    only a board without a single successful transfer for `lost_after` s
+    raises HardwareError (from `health_check`), and `begin`/`off` try a board
+    `PERSIST` times before giving up on it.
     """
+
+    PERSIST = 10
+    """Attempts (each with its own retries) at initialising or switching off a board before it counts as gone."""
 
     def __init__(self, config: RobotConfig, bus: SMBusLike, *, retries: int = 3, retry_delay: float = 0.0005,
                  health_interval: float = 0.5, clock: Callable[[], float] = time.monotonic,
-                 sleep: Callable[[float], Any] = time.sleep) -> None:
+                 sleep: Callable[[float], Any] = time.sleep, lost_after: float | None = None) -> None:
         self.config = config
         self.bus = bus
         self.health_interval = float(health_interval)
@@ -98,6 +111,15 @@ class ServoArray:
         self._begun = False
         self._last_health = -math.inf
         self.health_checks = 0
+        self.lost_after = lost_after
+        self.failed_transfers = 0
+        """Transfers (writes, health reads) that failed even after their retries, so far."""
+        self._last_ok: dict[str, float] = {}
+        self._ok: set[str] = set()
+        self._failed: dict[str, HardwareError] = {}
+        self._failing: dict[str, int] = {}
+        self._noted: set[str] = set()
+        self._summary = (math.nan, 0)
 
     @classmethod
     def from_config(cls, config: RobotConfig, bus: SMBusLike | None = None, **kwargs: Any) -> ServoArray:
@@ -244,9 +266,24 @@ class ServoArray:
             alpha = self._limit(self.servo_degrees_for(q))
             self._stage_counts(alpha, command_only=True)
         for board in self.boards.values():
-            board.begin()
+            self._persist(board, board.begin)
         self._begun = True
         self._last_health = self._clock() if now is None else now
+        self._last_ok = dict.fromkeys(self.boards, self._last_health)
+        self._ok.clear()
+        self._failed.clear()
+
+    def _persist(self, board: PCA9685, action: Callable[[], Any]) -> None:
+        """`action` on `board`, tried up to PERSIST times when bus faults are tolerated (see the class docstring)."""
+        attempts = self.PERSIST if self.lost_after is not None else 1
+        for attempt in range(1, attempts + 1):
+            try:
+                action()
+                return
+            except HardwareError as exc:
+                if attempt == attempts:
+                    raise
+                log.warning("%s (attempt %d of %d; trying again)", exc, attempt, attempts)
 
     def write(self, q: ArrayLike) -> NDArray[np.int64]:
         """Drive the servos to joint angles q (rad, (6, 3)); returns the (6, 3) counts commanded.
@@ -362,22 +399,42 @@ class ServoArray:
             except OSError as exc:
                 if exc.errno == errno.EOPNOTSUPP:
                     self._combined = False  # each board falls back to SMBus blocks on its own
-                log.warning("writing boards %s together failed ([Errno %s] %s); writing each on its own to find "
-                            "the one at fault", ", ".join(b.name for b, _ in staged), exc.errno, exc.strerror)
+                log.debug("writing boards %s together failed ([Errno %s] %s); writing each on its own to find "
+                          "the one at fault", ", ".join(b.name for b, _ in staged), exc.errno, exc.strerror)
                 for board, msg in staged:
-                    board.transfer([msg])  # raises HardwareError naming the board that keeps failing
-            else:
-                if failures:
-                    for board, _ in staged:
-                        board.errors += failures
-                        board.suspect = True
-                    log.warning("writing boards %s needed %d retr%s", ", ".join(b.name for b, _ in staged),
-                                failures, "y" if failures == 1 else "ies")
+                    self._transfer(board, msg)  # a board that keeps failing is named (raised or suspected)
+                return
+            if failures:
+                for board, _ in staged:
+                    board.errors += failures
+                    board.suspect = True
+                log.debug("writing boards %s needed %d retr%s", ", ".join(b.name for b, _ in staged),
+                          failures, "y" if failures == 1 else "ies")
+            for board, _ in staged:
+                board.confirm()
+                self._ok.add(board.name)
         else:
             for board, msg in staged:
-                board.transfer([msg])
-        for board, _ in staged:
-            board.confirm()
+                self._transfer(board, msg)
+
+    def _transfer(self, board: PCA9685, msg: i2c_msg) -> None:
+        """One board's block; a persistent failure raises, or (with lost_after) leaves it to be re-sent."""
+        try:
+            board.transfer([msg])
+        except HardwareError as exc:
+            if self.lost_after is None:
+                raise
+            self._suspect(board, exc)
+            return
+        board.confirm()
+        self._ok.add(board.name)
+
+    def _suspect(self, board: PCA9685, exc: HardwareError) -> None:
+        """A transfer to `board` failed even after its retries: re-send and re-check it next tick."""
+        self.failed_transfers += 1
+        self._failed[board.name] = exc
+        board.suspect = True
+        self._failing[board.name] = self._failing.get(board.name, 0) + 1
 
     def hold(self) -> None:
         """Keep the servos where they are: nothing to send, the PCA9685s repeat the last pulses by themselves."""
@@ -400,7 +457,7 @@ class ServoArray:
             log.warning("switching boards off together failed ([Errno %s] %s); one by one", exc.errno, exc.strerror)
         for board in boards:
             try:
-                board.off()
+                self._persist(board, board.off)
             except HardwareError as exc:
                 failure = failure or exc
         self._counts[:] = -1
@@ -434,12 +491,64 @@ class ServoArray:
             return True
         now = self._clock() if now is None else now
         suspect = any(board.suspect for board in self.boards.values())
-        if not suspect and now - self._last_health < self.health_interval:
+        fine = True
+        if suspect or now - self._last_health >= self.health_interval:
+            self._last_health = now
+            self.health_checks += 1
+            for board in self.boards.values():
+                fine = self._read_health(board) and fine
+        if self.lost_after is not None:
+            self._account(now)
+        return fine
+
+    def _read_health(self, board: PCA9685) -> bool:
+        try:
+            fine = board.health_check()
+        except HardwareError as exc:  # a read that failed even after its retries
+            if self.lost_after is None:
+                raise
+            self._suspect(board, exc)
             return True
-        self._last_health = now
-        self.health_checks += 1
-        results = [board.health_check() for board in self.boards.values()]
-        return all(results)
+        self._ok.add(board.name)
+        return fine
+
+    NOTE_AFTER = 0.5
+    """s without a successful transfer before a board's trouble is logged (shorter faults are only counted)."""
+    SUMMARY_EVERY = 60.0
+    """s between the log lines that count the failed (and re-sent) transfers of a NACK storm."""
+
+    def _account(self, now: float) -> None:
+        """Note this tick's successes; HardwareError for a board without one for lost_after s (robot time)."""
+        for name, board in self.boards.items():
+            silent = now - self._last_ok[name]
+            if name in self._ok:
+                if name in self._noted:
+                    log.warning("%s answers again after %.2f s", board.label, silent)
+                    self._noted.discard(name)
+                self._failing[name] = 0
+                self._last_ok[name] = now
+            elif name in self._failed:
+                exc = self._failed[name]
+                if silent >= self.lost_after:
+                    raise HardwareError(f"{board.label}: gone — no transfer succeeded for {silent:.2f} s "
+                                        f"({self._failing[name]} failed after their retries); the last: {exc}",
+                                        board=name, address=board.address, bus_number=board.bus_number,
+                                        errno=exc.errno) from exc
+                if silent >= self.NOTE_AFTER and name not in self._noted:
+                    self._noted.add(name)
+                    log.warning("%s: no transfer has succeeded for %.2f s (the last: %s); retrying every tick, "
+                                "giving up after [i2c] lost_after = %g s", board.label, silent,
+                                str(exc).splitlines()[0], self.lost_after)
+        since, count = self._summary
+        if math.isnan(since):
+            self._summary = (now, self.failed_transfers)
+        elif now - since >= self.SUMMARY_EVERY:
+            if self.failed_transfers > count:
+                log.warning("%d transfers failed even after their retries in the last %.0f s (each was re-sent on "
+                            "the next tick)", self.failed_transfers - count, now - since)
+            self._summary = (now, self.failed_transfers)
+        self._ok.clear()
+        self._failed.clear()
 
     def _require_begun(self) -> None:
         if not self._begun:

@@ -28,14 +28,19 @@ from hexapod.model.servo_mapping import joint_to_servo_degrees
 
 __all__ = [
     "LEG_NAMES",
+    "MAX_CELL_VOLTS",
+    "POWER_SENSORS",
+    "SENSOR_DEFAULT_ADDRESS",
     "BoardConfig",
     "ConfigError",
+    "DividerConfig",
     "GaitConfig",
     "GamepadConfig",
     "I2cConfig",
     "JointConfig",
     "LegConfig",
     "PosesConfig",
+    "PowerConfig",
     "PwmConfig",
     "RobotConfig",
     "SafetyConfig",
@@ -52,6 +57,23 @@ LEG_NAMES = ("left_front", "left_middle", "left_rear", "right_front", "right_mid
 """Leg keys in order: index 0…5 are the thesis' legs 1…6."""
 
 JOINT_NAMES = ("coxa", "femur", "tibia")
+
+POWER_SENSORS = ("none", "ina219", "ina226", "ads1115")
+"""[power] sensor choices."""
+
+SENSOR_DEFAULT_ADDRESS = {"ina219": 0x40, "ina226": 0x40, "ads1115": 0x48}
+"""The address each battery sensor answers with its address pins at GND (the datasheets' default)."""
+
+SENSOR_MAX_BUS_VOLTS = {"ina219": 26.0, "ina226": 36.0}
+"""V, the highest bus (common-mode) voltage each INA's datasheet allows."""
+
+ADS1115_MAX_FULL_SCALE = 6.144
+"""V, the ADS1115's widest input range (PGA ±6.144 V)."""
+
+MAX_CELL_VOLTS = 4.35
+"""V, a full high-voltage LiPo cell: a pack reading above cells × this is not a voltage but a sensor fault."""
+
+_ALLCALL_ADDRESS = 0x70  # every PCA9685 answers it at power-on (MODE1.ALLCALL) and after a brown-out
 
 
 class ConfigError(ValueError):
@@ -213,6 +235,69 @@ class SimConfig:
     floor_friction: float = _f(0.8, "floor friction; a contact uses the larger of foot and floor", positive=True)
     foot_radius: float = _f(12.0, "mm", positive=True)
     timestep: float = _f(0.002, "s, physics step", positive=True)
+    battery_cell_volts: float = _f(3.9, "V per cell, the simulated pack's open-circuit voltage ([power] cells of them)",
+                                   lo=0.0, hi=MAX_CELL_VOLTS)
+    battery_resistance: float = _f(0.08, "Ω, the simulated pack's internal resistance plus its wiring", nonnegative=True)
+    battery_amps_per_nm: float = _f(1.0, "A drawn from the pack per N·m of servo torque (all servos, |τ| summed)",
+                                    nonnegative=True)
+    battery_idle_amps: float = _f(0.5, "A drawn with every servo limp (Pi, boards, servo electronics)", nonnegative=True)
+
+
+@dataclass(frozen=True)
+class DividerConfig:
+    """[power] divider: the resistor divider between the pack and an ADS1115 input."""
+
+    channel: int = _f(0, "ADS1115 input AIN0–AIN3, measured against GND", lo=0, hi=3)
+    ratio: float = _f(0.0, "pack volts per volt at the pin: (R_top + R_bottom) / R_bottom", lo=1.0)
+
+
+@dataclass(frozen=True)
+class PowerConfig:
+    """[power]: the battery sensor and what the robot does when the pack runs low (docs: README, Power).
+
+    Thresholds are per cell (V); the pack's are cells × these. Timing counts
+    robot time: samples every round(1 / (sample_rate · Δt)) ticks.
+    """
+
+    sensor: str = _f("none", "battery sensor chip", choices=POWER_SENSORS)
+    address: int = _f(0x40, "7-bit I2C address (default: the chip's, INA 0x40, ADS1115 0x48)", lo=0x03, hi=0x77)
+    shunt_ohms: float = _f(0.1, "Ω, the INA's shunt resistor (modules ship with 0.1 Ω: 3.2 A at most on an INA219)",
+                           positive=True)
+    divider: DividerConfig = field(default=DividerConfig(), metadata=_spec("ADS1115 channel and divider ratio"))
+    cells: int = _f(3, "LiPo cells in series", lo=1, hi=12)
+    warn: float = _f(3.5, "V per cell: below it (averaged, for `hold` s) the speed is capped", lo=0.0, hi=MAX_CELL_VOLTS)
+    critical: float = _f(3.3, "V per cell: below it the robot walks out, sits down and releases", lo=0.0,
+                         hi=MAX_CELL_VOLTS)
+    restore: float = _f(3.6, "V per cell: above it (for `hold` s) full speed and standing up are allowed again",
+                        lo=0.0, hi=MAX_CELL_VOLTS)
+    sample_rate: float = _f(10.0, "Hz, battery readings per second of robot time", lo=0.1, hi=1000.0)
+    average: float = _f(1.0, "s, the moving average the thresholds are compared with", positive=True)
+    hold: float = _f(5.0, "s the average must stay beyond a threshold before the robot acts", nonnegative=True)
+    warn_speed: float = _f(0.5, "fraction of [gait] max_speed and max_spin allowed at warn", lo=0.05, hi=1.0)
+    throttled_path: str = _f("/sys/devices/platform/soc/soc:firmware/get_throttled",
+                             "the Raspberry Pi firmware's throttled flags (hex); \"\" = do not watch")
+
+    @property
+    def enabled(self) -> bool:
+        return self.sensor != "none"
+
+    @property
+    def pack_warn(self) -> float:
+        """V, the pack's warn threshold."""
+        return self.cells * self.warn
+
+    @property
+    def pack_critical(self) -> float:
+        return self.cells * self.critical
+
+    @property
+    def pack_restore(self) -> float:
+        return self.cells * self.restore
+
+    @property
+    def pack_max(self) -> float:
+        """V: readings above this are physically impossible for `cells` cells (a sensor fault)."""
+        return self.cells * MAX_CELL_VOLTS
 
 
 @dataclass(frozen=True)
@@ -231,6 +316,7 @@ class RobotConfig:
     safety: SafetyConfig
     gamepad: GamepadConfig
     sim: SimConfig
+    power: PowerConfig = PowerConfig()
 
     @property
     def i2c_bus(self) -> int:
@@ -371,7 +457,8 @@ class _Reader:
         return value
 
 
-_TOP_KEYS = ("timing", "gait", "geometry", "legs", "i2c", "boards", "pwm", "poses", "safety", "gamepad", "sim")
+_TOP_KEYS = ("timing", "gait", "geometry", "legs", "i2c", "boards", "pwm", "poses", "safety", "gamepad", "sim",
+             "power")
 
 
 def parse_config(data: dict, file: str = "<robot description>") -> RobotConfig:
@@ -411,7 +498,7 @@ def parse_config(data: dict, file: str = "<robot description>") -> RobotConfig:
         if board.address in by_address:
             raise rd.error(f"boards.{board.name}.address",
                            f"0x{board.address:02X} is already used by board '{by_address[board.address]}'")
-        if board.address == 0x70:
+        if board.address == _ALLCALL_ADDRESS:
             raise rd.error(f"boards.{board.name}.address", "0x70 is the PCA9685 ALLCALL address")
         by_address[board.address] = board.name
 
@@ -468,6 +555,7 @@ def parse_config(data: dict, file: str = "<robot description>") -> RobotConfig:
         path=file, timing=timing, gait=gait, geometry=geometry, legs=tuple(legs), i2c=i2c,
         boards=boards, pwm=pwm, poses=section("poses", PosesConfig), safety=section("safety", SafetyConfig),
         gamepad=section("gamepad", GamepadConfig), sim=section("sim", SimConfig),
+        power=_parse_power(rd, rd.table(data, "power", required=False), boards, timing),
     )
     _check_timing(config, rd)
     _check_poses(config, rd)
@@ -507,3 +595,46 @@ def _check_poses(config: RobotConfig, rd: _Reader) -> None:
                                f"the start pose needs servo angle {alpha:.1f}° ({JOINT_NAMES[j]}), outside "
                                f"[min, max] = [{joint.min}, {joint.max}]: fix offset/direction or the start position")
     del start
+
+
+def _parse_power(rd: _Reader, table: dict, boards: dict[str, BoardConfig], timing: TimingConfig) -> PowerConfig:
+    """[power], with the checks that need the boards: an address nobody else answers, a sensor that fits the pack."""
+    rest = {k: v for k, v in table.items() if k != "divider"}
+    power = rd.dataclass(PowerConfig, rest, "power", skip=("divider",))
+    if "divider" in table:
+        if not isinstance(table["divider"], dict):
+            raise rd.error("power.divider", "must be a table, e.g. divider = { channel = 0, ratio = 4.0 }")
+        power = dataclasses.replace(power, divider=rd.dataclass(DividerConfig, table["divider"], "power.divider"))
+    if not power.enabled:
+        return power
+    if "address" not in table:
+        power = dataclasses.replace(power, address=SENSOR_DEFAULT_ADDRESS[power.sensor])
+    where = "power.address" if "address" in table else f"power.address (the {power.sensor.upper()}'s default)"
+    for board in boards.values():
+        if board.address == power.address:
+            raise rd.error(where, f"0x{power.address:02X} is also board '{board.name}''s address "
+                           f"(boards.{board.name}.address): two chips cannot share an address; strap the sensor's "
+                           "address pins to another one and set power.address")
+    if power.address == _ALLCALL_ADDRESS:
+        raise rd.error(where, "0x70 is the ALLCALL address every PCA9685 board answers at power-on and after a "
+                       "brown-out (boards.*): choose another sensor address")
+    if not power.critical < power.warn < power.restore:
+        raise rd.error("power.warn", f"the thresholds must rise critical < warn < restore, got critical "
+                       f"{power.critical}, warn {power.warn}, restore {power.restore} V per cell")
+    full = power.pack_max
+    if power.sensor in SENSOR_MAX_BUS_VOLTS and full > SENSOR_MAX_BUS_VOLTS[power.sensor]:
+        raise rd.error("power.cells", f"{power.cells} cells reach {full:.2f} V, beyond the {power.sensor.upper()}'s "
+                       f"{SENSOR_MAX_BUS_VOLTS[power.sensor]:g} V bus input")
+    if power.sensor == "ads1115":
+        if "divider" not in table or "ratio" not in table["divider"]:
+            raise rd.error("power.divider.ratio", "the ADS1115 measures the pack through a resistor divider: give "
+                           "its input and ratio, e.g. divider = { channel = 0, ratio = 4.0 } for 30 kΩ over 10 kΩ")
+        at_pin = full / power.divider.ratio
+        if at_pin > ADS1115_MAX_FULL_SCALE:
+            raise rd.error("power.divider.ratio", f"a full {power.cells}-cell pack ({full:.2f} V) puts {at_pin:.2f} V "
+                           f"on the pin, beyond the ADS1115's ±{ADS1115_MAX_FULL_SCALE} V range (and its supply): "
+                           f"use a ratio of at least {full / 3.3:.2f}")
+    if power.sample_rate * timing.dt > 1.0:
+        raise rd.error("power.sample_rate", f"{power.sample_rate:g} Hz is faster than the control loop "
+                       f"(Δt = {timing.dt:g} s)")
+    return power

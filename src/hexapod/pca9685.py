@@ -61,6 +61,7 @@ __all__ = [
     "HardwareError",
     "actual_frequency",
     "bus_supports_i2c",
+    "bus_text",
     "call_with_retries",
     "channel_bytes",
     "led_register",
@@ -174,7 +175,8 @@ class HardwareError(RuntimeError):
         self.errno = errno
 
 
-def _bus_text(bus_number: int | None) -> str:
+def bus_text(bus_number: int | None) -> str:
+    """'I2C bus 1 (/dev/i2c-1)', or 'the I2C bus' when the number is not known — for messages."""
     return f"I2C bus {bus_number} (/dev/i2c-{bus_number})" if bus_number is not None else "the I2C bus"
 
 
@@ -290,7 +292,7 @@ class PCA9685:
     @property
     def label(self) -> str:
         """'PCA9685 board 'left' at 0x40 on I2C bus 1 (/dev/i2c-1)' — for messages."""
-        return f"PCA9685 board '{self.name}' at 0x{self.address:02X} on {_bus_text(self.bus_number)}"
+        return f"PCA9685 board '{self.name}' at 0x{self.address:02X} on {bus_text(self.bus_number)}"
 
     @property
     def prescale(self) -> int:

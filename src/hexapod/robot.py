@@ -7,7 +7,9 @@ caller owns the clock (the real-time loop in loop.py, the simulation, tests).
 States: "off" → start() → "standing-up" → "standing" ⇄ "walking" → "stopping"
 → "standing" …; sit() / shutdown() → "sitting-down" → "sitting" (sit) or
 "off" (shutdown, servos released or held as configured); pose moves run in
-"posing". Units: rad for joints, mm for feet (body frame: x right, y forward,
+"posing". A critical battery ([power], control/power.py) walks out and sits
+down, then releases or holds the servos as [safety] on_exit says, and keeps
+the robot from standing up until the pack is restored. Units: rad for joints, mm for feet (body frame: x right, y forward,
 z up).
 """
 
@@ -21,6 +23,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from hexapod.config import JOINT_NAMES, RobotConfig
+from hexapod.control.power import BatteryStatus, PowerLevel, PowerMonitor, cap_command
+from hexapod.drivers.pi_supply import ThrottledFlags
 from hexapod.drivers.servo import ServoArray
 from hexapod.gait import Command, GaitPlanner, JointIntegrator, Limited, Twist, unwrap_coxa
 from hexapod.kinematics import SingularPoseError, UnreachableError, leg_forward, leg_to_body
@@ -65,7 +69,11 @@ class Leg:
 
 @dataclass(frozen=True)
 class TickReport:
-    """What one `Robot.step` did. Angles rad, positions mm (body frame), counts PCA9685."""
+    """What one `Robot.step` did. Angles rad, positions mm (body frame), counts PCA9685.
+
+    battery: the pack after the latest sample (None without a [power] sensor);
+    pi_supply: the Pi firmware's throttled flags (None where there are none).
+    """
 
     state: str
     command: Command
@@ -75,6 +83,8 @@ class TickReport:
     q: NDArray
     feet: NDArray
     counts: NDArray | None
+    battery: BatteryStatus | None = None
+    pi_supply: ThrottledFlags | None = None
 
 
 def pose_joint_angles(config: RobotConfig, name: str) -> NDArray:
@@ -129,7 +139,8 @@ class Robot:
     """The hexapod: six legs, two PCA9685 boards, the tripod gait.
 
     Parameters: `config` a validated RobotConfig; `bus` an smbus2.SMBus-like
-    object shared by all boards; `servos` lets a caller pass a ready ServoArray.
+    object shared by all boards (and the [power] battery sensor); `servos` lets
+    a caller pass a ready ServoArray.
     """
 
     def __init__(self, config: RobotConfig, bus, *, servos: ServoArray | None = None,
@@ -159,6 +170,9 @@ class Robot:
         self._last = Limited(Command.stop(), 1.0, ())
         self.faults = 0
         self.ticks = 0
+        self.power = PowerMonitor(config.power, self.dt, bus, bus_number=config.i2c_bus, retries=config.i2c.retries)
+        self._limp = False  # sitting with the servos released after a critical battery
+        self._power_deadline: int | None = None  # tick by which a critical battery's sit must be done
         self.integrator.q = pose_joint_angles(config, config.safety.power_on_pose)
 
     # -- read-only state -------------------------------------------------------------------------------
@@ -206,6 +220,7 @@ class Robot:
         angles known otherwise (read back from the boards, see bringup.py).
         """
         q0 = pose_joint_angles(self.config, self.config.safety.power_on_pose) if q0 is None else np.array(q0, dtype=float)
+        self.power.begin()  # an absent battery sensor stops the start before any servo moves
         self.integrator.q = q0
         self.servos.begin(q0)  # the pulses are preloaded before the boards wake: no pulse of another pose
         self._write(q0)
@@ -213,8 +228,8 @@ class Robot:
         self._begin_move("stand", then="standing", state="standing-up")
 
     def stand(self) -> None:
-        """Stand up (from sitting) — a no-op while standing or walking."""
-        if self._state in ("sitting", "sitting-down"):
+        """Stand up (from sitting) — a no-op while standing or walking, refused while the battery is critical."""
+        if self._state in ("sitting", "sitting-down") and self._power_allows("standing up"):
             self._begin_move("stand", then="standing", state="standing-up")
 
     def stop(self) -> None:
@@ -242,6 +257,8 @@ class Robot:
     def move_to_pose(self, name: str) -> None:
         """Move to a named pose (see `pose_joint_angles`) at [safety] joint_speed; state "posing"."""
         pose_joint_angles(self.config, name)  # validate the name before anything moves
+        if name not in ("sit", "transport") and not self._power_allows(f"moving to the {name} pose"):
+            return
         if self._state in ("walking", "stopping"):
             self._pending = f"pose:{name}"
             self.stop()
@@ -250,6 +267,14 @@ class Robot:
         self.planner.reset()
         then = {"stand": "standing", "sit": "sitting"}.get(name, "posing-done")
         self._begin_move(name, then=then, state="posing")
+
+    def _power_allows(self, what: str) -> bool:
+        if self.power.stand_allowed:
+            return True
+        p = self.config.power
+        log.warning("%s refused: the battery is critical (%s); it needs %.2f V for %.1f s", what,
+                    self.power.battery.describe(), p.pack_restore, p.hold)
+        return False
 
     def release(self) -> None:
         """Every channel full OFF now: the servos go limp."""
@@ -289,6 +314,7 @@ class Robot:
             if np.allclose(here[:, :2], there[:, :2], atol=1.0):
                 feet = (here, there)
         self._motion = _Motion(self, q_to, self.config.safety.joint_speed, feet=feet)
+        self._limp = False
         self._after_motion = then
         self._state = state
 
@@ -305,6 +331,13 @@ class Robot:
             if then == "standing":
                 self.planner.reset()
                 self.integrator.q = self._stand_q.copy()
+            elif then == "sitting" and self._power_deadline is not None:
+                self._power_deadline = None
+                if self.config.safety.on_exit == "release":
+                    self.servos.off()
+                    self._limp = True
+                log.warning("battery critical: sitting, servos %s ([safety] on_exit)",
+                            "released" if self._limp else "held")
 
     # -- the tick --------------------------------------------------------------------------------------
     def step(self, command: Command | None = None) -> TickReport:
@@ -315,6 +348,7 @@ class Robot:
         """
         command = command if command is not None else Command.stop()
         self.ticks += 1
+        self._watch_power()
         if self._state == "off":
             return self._report(command, None)
         if self._motion is not None:
@@ -324,11 +358,19 @@ class Robot:
                 self._end_motion(self._after_motion)
             return self._report(command, counts)
         if self._state in ("sitting", "posing"):
+            if self._limp:
+                return self._report(command, None)
             counts = self._write(self.integrator.q)
             return self._report(command, counts)
 
         wanted = Command.stop() if self._pending is not None else command
+        fraction = self.power.speed_fraction
+        if fraction < 1.0:  # a low battery caps the speed
+            wanted, cap = cap_command(wanted, self.config.gait.max_speed, self.config.gait.max_spin, fraction)
         self._last = self.planner.set_command(wanted)
+        if fraction < 1.0 and cap < 1.0:
+            self._last = self._last._replace(scale=self._last.scale * cap, reasons=(
+                *self._last.reasons, f"battery low: speed capped at {100 * fraction:.0f}%"))
         step = self.planner.step()
         try:
             q = self.integrator.step(step)
@@ -347,6 +389,18 @@ class Robot:
             what, self._pending = self._pending, None
             self._finish_request(what)
         return self._report(command, counts)
+
+    def _watch_power(self) -> None:
+        """Sample the battery and the Pi's flags (robot time); a critical battery starts the sit-down."""
+        change = self.power.tick(self.ticks)
+        if change is PowerLevel.CRITICAL and not self._shutdown and self._state != "off":
+            self._power_deadline = self.ticks + math.ceil(self.config.safety.stop_timeout / self.dt)
+            self._request("sit")
+        if self._power_deadline is not None and self.ticks >= self._power_deadline:
+            self._power_deadline = None
+            log.error("battery critical: not sitting after [safety] stop_timeout = %.1f s: releasing the servos now",
+                      self.config.safety.stop_timeout)
+            self.release()
 
     def _recover(self, planned: NDArray, exc: Exception) -> NDArray:
         """A tick the Jacobian could not take: fall back to inverse kinematics, else hold and stop."""
@@ -370,7 +424,8 @@ class Robot:
 
     def _report(self, command: Command, counts) -> TickReport:
         return TickReport(self._state, command, self._last.command, self._last.scale, self.planner.phase,
-                          self.integrator.q.copy(), self.foot_positions, counts)
+                          self.integrator.q.copy(), self.foot_positions, counts, self.power.battery,
+                          self.power.pi_flags)
 
     def describe_joint(self, leg: int, joint: int) -> str:
         return f"{self.legs[leg].name} {JOINT_NAMES[joint]}"

@@ -7,7 +7,7 @@ from contextlib import ExitStack
 from typing import IO
 
 from hexapod.config import RobotConfig
-from hexapod.emulators import FakeBus
+from hexapod.emulators import Battery, FakeBus, VoltageProfile, attach_power_sensor
 from hexapod.gamepad import Gamepad
 from hexapod.inputs import INPUT_SPECS, Clock, InputError, InputSource, KeyboardInput, NullInput, ScriptInput
 from hexapod.pca9685 import open_i2c_bus
@@ -16,20 +16,29 @@ from hexapod.sim import Simulation
 __all__ = ["open_bus", "open_input"]
 
 
-def open_bus(kind: str, config: RobotConfig, stack: ExitStack):
-    """The bus for `--bus`: "i2c" (smbus2 on /dev/i2c-N), "fake" (the register-level emulator), "sim" (MuJoCo)."""
+def open_bus(kind: str, config: RobotConfig, stack: ExitStack, *, battery: VoltageProfile | None = None):
+    """The bus for `--bus`: "i2c" (smbus2 on /dev/i2c-N), "fake" (the register-level emulator), "sim" (MuJoCo).
+
+    On "fake" and "sim" the [power] sensor is emulated too, reading a pack at [sim] battery_cell_volts per
+    cell, or following `battery` (a `--battery FILE` profile: wall-clock time on "fake", simulated on "sim").
+    """
     if kind == "i2c":
 
         bus = open_i2c_bus(config.i2c_bus)  # HardwareError saying what to fix when /dev/i2c-N is missing
         stack.callback(bus.close)
         return bus
     if kind == "fake":
-
-        return FakeBus(addresses=[b.address for b in config.boards.values()],
-                       oscillator_hz={b.address: b.oscillator_hz for b in config.boards.values()},
-                       bus_number=config.i2c_bus)
+        bus = FakeBus(addresses=[b.address for b in config.boards.values()],
+                      oscillator_hz={b.address: b.oscillator_hz for b in config.boards.values()},
+                      bus_number=config.i2c_bus)
+        s = config.sim
+        pack = Battery(battery or VoltageProfile.constant(config.power.cells * s.battery_cell_volts), time.monotonic,
+                       resistance=s.battery_resistance)
+        pack.load_amps = s.battery_idle_amps
+        attach_power_sensor(bus, config.power, pack.reading)
+        return bus
     if kind == "sim":
-        sim = Simulation(config)
+        sim = Simulation(config, battery=battery)
         stack.callback(sim.close)
         return sim.bus
     raise ValueError(f"unknown bus {kind!r}: use i2c, fake or sim")

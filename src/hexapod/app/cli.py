@@ -72,7 +72,7 @@ def cmd_run(args) -> int:
     bus = "sim" if args.sim else args.bus
     options = RunOptions(bus=bus, input=args.input, duration=args.duration, record=args.record,
                          realtime=args.realtime if bus == "sim" else True, integration=args.integration,
-                         responsiveness=args.responsiveness)
+                         responsiveness=args.responsiveness, battery=args.battery)
     return run(config, options)
 
 
@@ -154,6 +154,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--integration", choices=("jacobian", "exact"), default=None, help="override [timing] integration")
     p.add_argument("--responsiveness", choices=("tick", "period"), default=None,
                    help="override [timing] responsiveness")
+    p.add_argument("--battery", type=Path, default=None, metavar="FILE",
+                   help="with --bus fake or --sim: the pack's voltage over time (TOML [[voltage]] at = s, volts = V) "
+                        "for the emulated [power] sensor")
     p.set_defaults(func=cmd_run)
 
     p = with_bus(with_config(sub.add_parser("check", help="validate the configuration, probe the boards, list gamepads")))

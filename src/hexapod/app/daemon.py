@@ -12,6 +12,11 @@ gait period plus the deceleration ramp) and sitting down at [safety]
 joint_speed; whatever is left after [safety] stop_timeout (8 s by default)
 is cut short by releasing the servos. The unit's TimeoutStopSec (15 s) is
 longer than that.
+
+A critical battery ([power]) sits the robot down and releases (or holds) the
+servos, but the program keeps running: the status line and the record go on
+showing the pack, and standing up works again once it is restored.
+`--battery FILE` scripts the pack the emulated sensor reads (--bus fake, --sim).
 """
 
 from __future__ import annotations
@@ -30,8 +35,9 @@ import numpy as np
 
 from hexapod.app.backend import open_bus, open_input
 from hexapod.app.systemd import Notifier
-from hexapod.config import RobotConfig
+from hexapod.config import ConfigError, RobotConfig
 from hexapod.control.loop import LoopStats, run_loop
+from hexapod.emulators import load_voltage_profile
 from hexapod.gait import Command
 from hexapod.inputs import InputError
 from hexapod.pca9685 import HardwareError
@@ -56,6 +62,8 @@ class RunOptions:
     status_line: bool | None = None
     integration: str | None = None
     responsiveness: str | None = None
+    battery: Path | None = None
+    """A voltage profile for the emulated battery sensor (--bus fake, --sim)."""
 
 
 class _Signals:
@@ -80,6 +88,18 @@ class _Signals:
             signal.signal(sig, handler)
 
 
+def _finite(value: float | None, digits: int) -> float | None:
+    return round(value, digits) if value is not None and math.isfinite(value) else None
+
+
+def _battery_record(report) -> dict | None:
+    b = report.battery
+    if b is None:
+        return None
+    return {"volts": _finite(b.volts, 3), "average": _finite(b.average, 3), "amps": _finite(b.amps, 3),
+            "level": b.level.value, "fault": b.fault}
+
+
 def _record_line(t: float, report, stats: LoopStats) -> str:
     return json.dumps({
         "t": round(t, 6), "state": report.state, "command": report.command.describe(),
@@ -87,6 +107,8 @@ def _record_line(t: float, report, stats: LoopStats) -> str:
         "q": np.round(report.q, 6).tolist(), "feet": np.round(report.feet, 3).tolist(),
         "counts": None if report.counts is None else np.asarray(report.counts).astype(int).tolist(),
         "period_error_ms": round(stats.errors[-1] * 1e3, 4) if stats.errors else None,
+        "battery": _battery_record(report),
+        "pi_throttled": None if report.pi_supply is None else report.pi_supply.value,
     })
 
 
@@ -96,9 +118,14 @@ def run(config: RobotConfig, options: RunOptions, *, out=sys.stdout, bus=None) -
     `bus` overrides options.bus with a ready smbus2.SMBus-like object (tests, users' scripts).
     """
     notifier = Notifier()
+    try:
+        profile = _battery_profile(config, options, bus)
+    except ConfigError as exc:
+        print(f"hexapod: {exc}", file=sys.stderr)
+        return EXIT_CONFIG
     with ExitStack() as stack:
         try:
-            bus = bus if bus is not None else open_bus(options.bus, config, stack)
+            bus = bus if bus is not None else open_bus(options.bus, config, stack, battery=profile)
         except HardwareError as exc:
             print(f"hexapod: {exc}", file=sys.stderr)
             return EXIT_HARDWARE
@@ -187,6 +214,19 @@ def run(config: RobotConfig, options: RunOptions, *, out=sys.stdout, bus=None) -
         return exit_code
 
 
+def _battery_profile(config: RobotConfig, options: RunOptions, bus):
+    """The --battery profile, read and checked before anything is opened; ConfigError saying what is wrong."""
+    if options.battery is None:
+        return None
+    if bus is not None or options.bus not in ("fake", "sim"):
+        raise ConfigError(f"--battery {options.battery}: a voltage profile drives the emulated battery sensor; "
+                          "use it with --bus fake or --sim")
+    if not config.power.enabled:
+        raise ConfigError(f"--battery {options.battery}: {config.path} has [power] sensor = \"none\": there is no "
+                          "battery sensor to read the profile (set sensor and address in [power])")
+    return load_voltage_profile(options.battery)
+
+
 def _paced(sim):
     """Sleep for real, then advance the physics to the wall-clock time elapsed (--realtime).
 
@@ -214,5 +254,8 @@ def _status_text(robot: Robot, report, source, stats: LoopStats) -> str:
     err = stats.errors[-50:] if stats.errors else [0.0]
     r = "straight" if math.isinf(radius) else f"R {radius:+.0f} mm"
     pad = "" if getattr(source, "connected", True) else " [input lost]"
+    power = f"  bat {report.battery.describe()}" if report.battery is not None else ""
+    if report.pi_supply is not None and report.pi_supply.short():
+        power += f"  [{report.pi_supply.short()}]"
     return (f"{robot.state:<12} v {forward:+6.1f} mm/s  ω {yaw:+.2f} rad/s  {r:<12} phase {robot.phase:.2f}  "
-            f"loop err p99 {np.percentile(np.asarray(err) * 1e3, 99):.2f} ms  overruns {stats.overruns}{pad}")
+            f"loop err p99 {np.percentile(np.asarray(err) * 1e3, 99):.2f} ms  overruns {stats.overruns}{power}{pad}")

@@ -1,9 +1,17 @@
 """Register-level emulators of the robot's chips, shipped with the library as gpiozero ships its mock pins.
 
 `FakeBus` is an smbus2-compatible bus with emulated PCA9685 boards on it; tests,
-`--bus fake` and the simulation's `SimBus` all use it.
+`--bus fake` and the simulation's `SimBus` all use it. The battery sensors'
+emulators (`FakeINA219`, `FakeINA226`, `FakeADS1115`) attach to the same bus
+(`FakeBus.attach`, or `attach_power_sensor` from a [power] description) and
+read the pack from a `Battery`.
 """
 
+from hexapod.emulators.ads1115 import FakeADS1115
+from hexapod.emulators.battery import Battery, VoltageProfile, attach_power_sensor, load_voltage_profile
+from hexapod.emulators.ina219 import FakeINA219
+from hexapod.emulators.ina226 import FakeINA226
 from hexapod.emulators.pca9685 import FakeBus
 
-__all__ = ["FakeBus"]
+__all__ = ["Battery", "FakeADS1115", "FakeBus", "FakeINA219", "FakeINA226", "VoltageProfile", "attach_power_sensor",
+           "load_voltage_profile"]

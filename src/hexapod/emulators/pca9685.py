@@ -120,6 +120,9 @@ class Transaction:
 class FakePCA9685:
     """One emulated chip: its 256-byte register file and its latched outputs."""
 
+    GENERAL_CALL_RESET = True
+    """A general call with byte 0x06 (SWRST) resets the chip."""
+
     def __init__(self, address: int, oscillator_hz: float = 25e6) -> None:
         self.address = address
         self.oscillator_hz = float(oscillator_hz)
@@ -305,6 +308,10 @@ class FakePCA9685:
                 mask = 0
             self._och_masks[channel] = mask
 
+    def answers(self, address: int) -> bool:
+        """Whether a write to `address` reaches this chip besides its own: the ALLCALL address while MODE1.ALLCALL."""
+        return bool(self.regs[MODE1] & ALLCALL) and self.regs[ALLCALLADR] >> 1 == address
+
     def stop(self) -> bool:
         """The STOP condition ends a transfer; returns whether the outputs may have changed."""
         if self._pwm_written:
@@ -318,7 +325,7 @@ class FakePCA9685:
 
 
 class FakeBus:
-    """smbus2.SMBus look-alike over emulated PCA9685 chips.
+    """smbus2.SMBus look-alike over emulated PCA9685 chips (and any other chip emulator `attach`ed to it).
 
     `oscillator_hz` is one value for every chip or {address: Hz}. NACKs are
     injected with `nack_probability` per message (from `random.Random(seed)`),
@@ -334,7 +341,8 @@ class FakeBus:
                  nack_probability: float = 0.0, nack_addresses: Iterable[int] | None = None, seed: int = 0,
                  plain_i2c: bool = True, record: bool = True, log_limit: int | None = 200_000) -> None:
         self.bus_number = bus_number
-        self.devices: dict[int, FakePCA9685] = {}
+        self.devices: dict[int, Any] = {}
+        """Address → emulated chip: FakePCA9685 boards, and what `attach` connected (sensors)."""
         for address in addresses:
             osc = oscillator_hz.get(address, 25e6) if isinstance(oscillator_hz, Mapping) else oscillator_hz
             self.add_device(address, osc)
@@ -363,16 +371,30 @@ class FakeBus:
         self.devices[address] = device = FakePCA9685(address, oscillator_hz)
         return device
 
+    def attach(self, device: Any) -> Any:
+        """Connect another chip emulator at its `address` (a sensor; see emulators.registers.FakeWordChip).
+
+        It needs `write(bytes)`, `read(length) -> bytes`, `stop() -> bool`, `reset()`,
+        `answers(address) -> bool` and GENERAL_CALL_RESET; an address already taken is refused.
+        """
+        address = device.address
+        if not 0x03 <= address <= 0x77:
+            raise ValueError(f"cannot place a chip at 0x{address:02X}")
+        if address in self.devices:
+            raise ValueError(f"0x{address:02X} is already taken by {self.devices[address]!r}")
+        self.devices[address] = device
+        return device
+
     def remove_device(self, address: int) -> None:
         """Disconnect a chip: its address NACKs from now on."""
         self.devices.pop(address, None)
 
-    def device(self, address: int) -> FakePCA9685:
+    def device(self, address: int) -> Any:
         try:
             return self.devices[address]
         except KeyError:
             known = ", ".join(f"0x{a:02X}" for a in self.devices) or "none"
-            raise ValueError(f"no emulated PCA9685 at 0x{address:02X} (present: {known})") from None
+            raise ValueError(f"no emulated chip at 0x{address:02X} (present: {known})") from None
 
     def brownout(self, address: int) -> None:
         """The chip at `address` resets itself (power-on state: asleep, outputs off) but keeps ACKing."""
@@ -436,12 +458,12 @@ class FakeBus:
                 and self.rng.random() < self.nack_probability:
             raise _nack()
         if address == GENERAL_CALL_ADDRESS:
-            return None if read else list(self.devices.values())
+            return None if read else [d for d in self.devices.values() if d.GENERAL_CALL_RESET]
         device = self.devices.get(address)
         if device is not None:
             return [device]
-        # The ALLCALL address (0x70 at power-on) reaches every chip whose MODE1.ALLCALL bit is set (writes only).
-        listening = [d for d in self.devices.values() if d.regs[MODE1] & ALLCALL and d.regs[ALLCALLADR] >> 1 == address]
+        # The ALLCALL address (0x70 at power-on) reaches every PCA9685 whose MODE1.ALLCALL bit is set (writes only).
+        listening = [d for d in self.devices.values() if d.answers(address)]
         return listening if listening and not read else None
 
     def transfer(self, messages: Sequence[tuple[int, bool, bytes | int]], kind: str = "transfer") -> list[bytes]:

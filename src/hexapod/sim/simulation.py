@@ -18,6 +18,14 @@ the feet, their contacts and slip, the joints and — when a `Robot` is
 attached — the commanded and executed twist, so `summary()` can say how well
 the gait walked. Units in the public API: mm, rad, s (MuJoCo itself runs in
 SI: m, kg, N·m).
+
+The pack is a `Battery`: its open-circuit voltage ([sim] battery_cell_volts
+× [power] cells, or a `--battery FILE` profile on simulated time) minus the
+sag of [sim] battery_resistance under the current the servos draw —
+battery_idle_amps plus battery_amps_per_nm × the summed |torque| of all 18
+actuators, updated every control Δt. The [power] sensor's emulator sits on
+the SimBus and reads it, so the robot's power policy sees the sag its own
+walking causes.
 """
 
 from __future__ import annotations
@@ -31,7 +39,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from hexapod.config import JOINT_NAMES, RobotConfig
-from hexapod.emulators import FakeBus
+from hexapod.emulators import Battery, FakeBus, VoltageProfile, attach_power_sensor
 from hexapod.model.servo_mapping import joint_to_servo_degrees, servo_degrees_to_joint
 from hexapod.robot import pose_joint_angles
 
@@ -213,8 +221,8 @@ class SimRecord:
     feet (n, 6, 3) mm world positions of the foot points; contact (n, 6) bool;
     slip (n, 6) mm cumulative horizontal slip of each foot while in contact;
     q and target (n, 6, 3) rad, the joints and their servo targets (NaN =
-    limp); torque (n, 6, 3) N·m actuator torques; qpos (n, nq) MuJoCo's raw
-    state (for rendering). With a robot attached: state (n,) str; commanded
+    limp); torque (n, 6, 3) N·m actuator torques; battery (n,) V at the pack's
+    terminals; qpos (n, nq) MuJoCo's raw state (for rendering). With a robot attached: state (n,) str; commanded
     and executed (n, 2) twists (forward mm/s, yaw rad/s); swing (n, 6) bool;
     planned (n, 6, 3) mm the controller's feet in the body frame.
     """
@@ -228,6 +236,7 @@ class SimRecord:
     q: NDArray
     target: NDArray
     torque: NDArray
+    battery: NDArray
     qpos: NDArray
     state: NDArray
     commanded: NDArray
@@ -266,6 +275,7 @@ class _Rows:
     q: list = field(default_factory=list)
     target: list = field(default_factory=list)
     torque: list = field(default_factory=list)
+    battery: list = field(default_factory=list)
     qpos: list = field(default_factory=list)
     state: list = field(default_factory=list)
     commanded: list = field(default_factory=list)
@@ -320,11 +330,12 @@ class Simulation:
     wrong offset to see what a mis-calibrated robot does. `timestep` (s)
     overrides [sim] timestep. The robot starts resting in its power-on pose
     ([safety] power_on_pose, "sit" by default) with every servo limp, a hair
-    above the floor.
+    above the floor. `battery` (a VoltageProfile on simulated time) replaces the
+    pack's constant open-circuit voltage.
     """
 
     def __init__(self, config: RobotConfig, *, as_built: RobotConfig | None = None,
-                 timestep: float | None = None) -> None:
+                 timestep: float | None = None, battery: VoltageProfile | None = None) -> None:
         try:
             import mujoco
         except ImportError as exc:  # pragma: no cover - depends on the extra
@@ -376,6 +387,12 @@ class Simulation:
         self._wall_last = 0.0
         self.closed = False
         self.bus = SimBus(self, self.as_built)
+        s, power = config.sim, self.as_built.power
+        emf = battery if battery is not None else VoltageProfile.constant(power.cells * s.battery_cell_volts)
+        self.battery = Battery(emf, self.clock, resistance=s.battery_resistance)
+        self.battery.load_amps = s.battery_idle_amps
+        self.power_sensor = attach_power_sensor(self.bus, power, self.battery.reading)
+        """The emulated [power] sensor on the bus (None for sensor = "none")."""
         self._place_at_rest()
         self._sample()
 
@@ -505,7 +522,11 @@ class Simulation:
         rows.slip.append(self._slip.copy())
         rows.q.append(d.qpos[self._qadr])
         rows.target.append(self._targets.copy())
-        rows.torque.append(d.actuator_force[self._act])
+        torque = d.actuator_force[self._act]
+        rows.torque.append(torque)
+        s = self.config.sim
+        self.battery.load_amps = s.battery_idle_amps + s.battery_amps_per_nm * float(np.abs(torque).sum())
+        rows.battery.append(self.battery.reading()[0])
         rows.qpos.append(d.qpos.copy())
         robot = self._robot
         if robot is not None:
@@ -557,7 +578,7 @@ class Simulation:
         return SimRecord(
             t=np.array(r.t), body=np.array(r.body), rpy=np.array(r.rpy), feet=np.array(r.feet),
             contact=np.array(r.contact, dtype=bool), slip=np.array(r.slip), q=np.array(r.q),
-            target=np.array(r.target), torque=np.array(r.torque), qpos=np.array(r.qpos),
+            target=np.array(r.target), torque=np.array(r.torque), battery=np.array(r.battery), qpos=np.array(r.qpos),
             state=np.array(r.state, dtype=object), commanded=np.array(r.commanded, dtype=float),
             executed=np.array(r.executed, dtype=float), swing=np.array(r.swing, dtype=bool),
             planned=np.array(r.planned, dtype=float))
@@ -587,7 +608,7 @@ class Simulation:
         max_pitch, foot_slip (total, all feet) and slip_speed (mean per foot in
         contact, mm/s), contact_agreement (fraction of samples where contact
         matches the planned stance), tracking_rms (joint error, rad), fell and
-        fell_reason, real_time_factor.
+        fell_reason, battery_mean / battery_min (V at the pack's terminals), real_time_factor.
         """
         whole = start is None and end is None
         return summarize(self.record, self.standing_height, start, end,
@@ -692,6 +713,7 @@ def summarize(record: SimRecord, standing_height: float, start: float | None = N
         "contact_agreement": agreement,
         "tracking_rms": float(np.sqrt(np.mean(err**2))) if err.size else math.nan,
         "fell": bool(low.any() or tilted.any()), "fell_reason": reason,
+        "battery_mean": float(record.battery[idx].mean()), "battery_min": float(record.battery[idx].min()),
     })
     return out
 
@@ -728,6 +750,8 @@ def format_summary(s: dict[str, Any], *, title: str = "simulation", fit: bool = 
         f"  foot slip {s['foot_slip']:.1f} mm in total ({s['slip_speed']:.2f} mm/s per foot on the ground); "
         f"contact matches the planned stance {_num(100 * s['contact_agreement'], '.0f')}% of the time; "
         f"joint tracking error {_num(math.degrees(s['tracking_rms']), '.2f')}° rms",
+        f"  battery {s['battery_mean']:.2f} V on average, lowest {s['battery_min']:.2f} V (the sag under the "
+        "servos' load)",
         f"  fell: {'YES — ' + s['fell_reason'] if s['fell'] else 'no'}",
     ]
     return "\n".join(lines)

@@ -63,7 +63,7 @@ def _check_battery(power: PowerConfig, bus, bus_number: int) -> int:
     """Probe and read the [power] sensor; 1 when it does not answer."""
     sensor = open_power_sensor(power, bus, bus_number=bus_number)
     if sensor is None:
-        print("battery sensor: none ([power] sensor = \"none\"): the pack is not watched")
+        print("battery: no sensor ([power] sensor = \"none\"): the pack is not watched")
         return 0
     try:
         sensor.begin()
@@ -73,7 +73,7 @@ def _check_battery(power: PowerConfig, bus, bus_number: int) -> int:
             time.sleep(0.02)
             reading = sensor.read()
     except (HardwareError, NotReady) as exc:
-        print(f"battery sensor {sensor.label}: NOT FOUND\n  {exc}")
+        print(f"battery: {sensor.label}: NOT FOUND\n  {exc}")
         return 1
     v = reading.volts
     if not 0 <= v <= power.pack_max:
@@ -86,7 +86,7 @@ def _check_battery(power: PowerConfig, bus, bus_number: int) -> int:
     else:
         verdict = f"ok (warn {power.pack_warn:.2f} V, critical {power.pack_critical:.2f} V, restore {power.pack_restore:.2f} V)"
     amps = "" if reading.amps is None else f", {'≥ ' if reading.saturated else ''}{reading.amps:.2f} A"
-    print(f"battery sensor {sensor.label}: found, {v:.2f} V ({v / power.cells:.2f} V/cell){amps}: {verdict}")
+    print(f"battery: {sensor.label}: found, {v:.2f} V ({v / power.cells:.2f} V/cell){amps}: {verdict}")
     return 0
 
 

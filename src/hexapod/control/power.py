@@ -128,7 +128,7 @@ class BatteryPolicy:
     def impossible(self, reading: PowerReading) -> str | None:
         """Why a reading cannot be the pack's voltage, or None when it can."""
         v = reading.volts
-        if not math.isfinite(v) or v < 0 or v > self.power.pack_max:
+        if not math.isfinite(v) or v < 0 or v > self.power.pack_max + 1e-9:
             return (f"impossible reading {v:.2f} V (a {self.power.cells}-cell pack reads 0…"
                     f"{self.power.pack_max:.2f} V)")
         return None
@@ -145,6 +145,7 @@ class BatteryPolicy:
                 log.warning("battery sensor fault: %s; it is not counted as a voltage", fault)
             if self._blind >= self.hold and self.level is PowerLevel.OK:
                 self.level = PowerLevel.WARN
+                self._above_restore = 0  # back to OK only after `hold` of good readings
                 log.warning("battery: no valid reading for %.1f s: speed capped at %.0f%% until it reads again",
                             self.power.hold, 100 * self.power.warn_speed)
             self.status = BatteryStatus(status.volts, status.average, status.cells, status.amps, status.saturated,

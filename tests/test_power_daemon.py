@@ -12,8 +12,10 @@ import numpy as np
 import pytest
 
 from hexapod.app import check as check_module
+from hexapod.app.backend import Backend
 from hexapod.app.cli import main
-from hexapod.app.daemon import EXIT_CONFIG, EXIT_HARDWARE, RunOptions, run
+from hexapod.app.daemon import RunOptions, run
+from hexapod.app.exitcode import ExitCode
 from hexapod.config import load_config
 from hexapod.emulators import FakeBus
 
@@ -131,10 +133,10 @@ def test_a_scripted_profile_reaches_warn_then_critical_with_the_status_line(file
 def test_battery_needs_a_sensor_and_an_emulated_bus(files, config_text, write_config, capsys):
     plain = write_config(config_text, "plain.toml")
     assert main(["run", "--bus", "fake", "--config", str(plain), "--battery", str(files["steady"]),
-                 "--input", "none", "--duration", "0.1"]) == EXIT_CONFIG
+                 "--input", "none", "--duration", "0.1"]) == ExitCode.CONFIG
     assert 'sensor = "none"' in capsys.readouterr().err
     assert main(["run", "--bus", "i2c", "--config", str(files["config"]), "--battery", str(files["steady"]),
-                 "--input", "none"]) == EXIT_CONFIG
+                 "--input", "none"]) == ExitCode.CONFIG
     assert "--bus fake or --sim" in capsys.readouterr().err
 
 
@@ -142,7 +144,7 @@ def test_a_bad_battery_profile_names_the_key(files, tmp_path, capsys):
     bad = tmp_path / "bad.toml"
     bad.write_text("[[voltage]]\nat = 0.0\nvolts = 11.1\n[[voltage]]\nat = 1.0\nvolts = 'low'\n", encoding="utf-8")
     assert main(["run", "--bus", "fake", "--config", str(files["config"]), "--battery", str(bad),
-                 "--input", "none"]) == EXIT_CONFIG
+                 "--input", "none"]) == ExitCode.CONFIG
     err = capsys.readouterr().err
     assert str(bad) in err and "voltage[1].volts" in err
 
@@ -150,13 +152,14 @@ def test_a_bad_battery_profile_names_the_key(files, tmp_path, capsys):
 def test_run_with_an_absent_sensor_exits_1_naming_the_address(files, capsys):
     config = load_config(files["config"])
     bus = FakeBus()  # the boards, no battery sensor
-    assert run(config, RunOptions(bus="fake", input="none", duration=0.2), out=io.StringIO(), bus=bus) == EXIT_HARDWARE
+    assert run(config, RunOptions(bus="fake", input="none", duration=0.2), out=io.StringIO(),
+               backend=Backend.emulated(bus)) == ExitCode.HARDWARE
     assert "INA226 battery sensor at 0x44" in capsys.readouterr().err
     assert all(device.sleeping for device in bus.devices.values())  # no servo was powered
 
 
 COLLISIONS = [
-    ("INA219 default 0x40", 'sensor = "ina219"', "power.address (the INA219's default)", "boards.left.address"),
+    ("INA219 default 0x40", 'sensor = "ina219"', "power.address: 0x40 (the INA219's default)", "boards.left.address"),
     ("the right board", 'sensor = "ina226"\naddress = 0x41', "power.address", "boards.right.address"),
     ("ALLCALL", 'sensor = "ads1115"\naddress = 0x70\ndivider = { channel = 0, ratio = 4.0 }', "power.address",
      "ALLCALL"),
@@ -173,7 +176,8 @@ def test_address_collisions_are_refused_at_load_naming_both(config_text, write_c
 
 
 BAD_POWER = [
-    ("ads1115 without divider", 'sensor = "ads1115"', "power.divider.ratio", "resistor divider"),
+    ("ads1115 without divider", 'sensor = "ads1115"', "power.divider", "resistor divider"),
+    ("divider without ratio", 'sensor = "ads1115"\ndivider = { channel = 1 }', "power.divider.ratio", "missing key"),
     ("divider too small", 'sensor = "ads1115"\ndivider = { channel = 2, ratio = 2.0 }', "power.divider.ratio",
      "6.52 V on the pin"),
     ("channel 4", 'sensor = "ads1115"\ndivider = { channel = 4, ratio = 4.0 }', "power.divider.channel", "at most 3"),
@@ -210,7 +214,7 @@ def test_check_reads_the_sensor_and_the_pi_flags(files, config_text, tmp_path, c
 
 
 def test_check_without_the_sensor_says_not_found(files, monkeypatch, capsys):
-    monkeypatch.setattr(check_module, "open_bus", lambda kind, config, stack: FakeBus())
+    monkeypatch.setattr(check_module, "open_backend", lambda kind, config, stack: Backend.emulated(FakeBus()))
     assert main(["check", "--bus", "fake", "--config", str(files["config"])]) == 1
     out = capsys.readouterr().out
     assert "INA226 battery sensor at 0x44 on I2C bus 1 (/dev/i2c-1): NOT FOUND" in out and "i2cdetect -y 1" in out

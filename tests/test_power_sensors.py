@@ -34,12 +34,12 @@ def _reads(bus: FakeBus, address: int) -> list[tuple[int, bytes]]:
 
 def test_ina219_begin_resets_then_writes_its_configuration_msb_first():
     bus = FakeBus()
-    bus.attach(FakeINA219(0x44, shunt_ohms=0.1))
+    chip = bus.attach(FakeINA219(0x44, shunt_ohms=0.1))
     INA219(bus, 0x44, 0.1).begin()
     # RST = bit 15; then BRNG (bit 13) | PG = 11 (bits 12:11) | BADC = SADC = 1011 (8 × 12-bit) | MODE = 111:
     # 0x2000 + 0x1800 + 0x0580 + 0x0058 + 0x0007 = 0x3DDF.
     assert _writes(bus, 0x44)[-2:] == [b"\x00\x80\x00", b"\x00\x3d\xdf"]
-    assert bus.device(0x44).regs[0x00] == 0x3DDF
+    assert chip.regs[0x00] == 0x3DDF
     # The boards at 0x40/0x41 saw nothing.
     assert all(t.address == 0x44 for t in bus.transactions)
 

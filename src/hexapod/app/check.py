@@ -3,68 +3,73 @@ supply flags, list the gamepads."""
 
 from __future__ import annotations
 
+import os
+import sys
 import time
 from contextlib import ExitStack
+from typing import IO
 
-from hexapod.app.backend import open_bus
-from hexapod.config import ConfigError, PowerConfig, find_config, load_config
+from hexapod.app.backend import BusKind, open_backend
+from hexapod.app.exitcode import ExitCode
+from hexapod.config import ConfigError, PowerConfig, load_config
 from hexapod.drivers.ads1115 import NotReady
 from hexapod.drivers.pi_supply import read_throttled_file, read_throttled_vcgencmd
 from hexapod.drivers.power_sensor import open_power_sensor
-from hexapod.pca9685 import PCA9685, HardwareError
+from hexapod.pca9685 import PCA9685, HardwareError, SMBusLike
 
 __all__ = ["check"]
 
 
-def check(args) -> int:
-    """Print what was found; exit status 0 all good, 1 a board missing, 2 a bad description."""
-    path = find_config(args.config)
+def check(path: str | os.PathLike, bus: BusKind, *, out: IO[str] | None = None) -> ExitCode:
+    """Print what was found (to `out`, default stdout); OK when all is good, HARDWARE when a board or the
+    battery sensor is missing, CONFIG for a bad description."""
+    out = out if out is not None else sys.stdout
     try:
         config = load_config(path)
     except ConfigError as exc:
-        print(f"configuration: FAILED\n  {exc}")
-        return 2
-    print(f"configuration: OK ({path})")
+        print(f"configuration: FAILED\n  {exc}", file=out)
+        return ExitCode.CONFIG
+    print(f"configuration: OK ({path})", file=out)
     print(f"  Δt {config.timing.dt * 1e3:g} ms, T {config.timing.gait_period:g} s, "
-          f"{config.timing.integration} integration, commands act every {config.timing.responsiveness}")
-    status = 0
-    bus_kind = "sim" if getattr(args, "sim", False) else args.bus
+          f"{config.timing.integration} integration, commands act every {config.timing.responsiveness}", file=out)
+    status = ExitCode.OK
     with ExitStack() as stack:
         try:
-            bus = open_bus(bus_kind, config, stack)
+            backend = open_backend(bus, config, stack)
         except HardwareError as exc:
-            print(f"i2c bus {config.i2c_bus}: FAILED\n  {exc}")
-            return 1
+            print(f"i2c bus {config.i2c_bus}: FAILED\n  {exc}", file=out)
+            return ExitCode.HARDWARE
         for board in config.boards.values():
-            chip = PCA9685(bus, board.address, oscillator_hz=board.oscillator_hz, frequency=config.pwm.frequency,
-                           name=board.name, bus_number=config.i2c_bus)
+            chip = PCA9685(backend.bus, board.address, oscillator_hz=board.oscillator_hz,
+                           frequency=config.pwm.frequency, name=board.name, bus_number=config.i2c_bus)
             try:
                 chip.probe()
             except HardwareError as exc:
-                print(f"board '{board.name}' at 0x{board.address:02X}: NOT FOUND\n  {exc}")
-                status = 1
+                print(f"board '{board.name}' at 0x{board.address:02X}: NOT FOUND\n  {exc}", file=out)
+                status = ExitCode.HARDWARE
                 continue
             print(f"board '{board.name}' at 0x{board.address:02X}: found (oscillator {board.oscillator_hz / 1e6:.3f} MHz, "
-                  f"prescale {chip.prescale}, actual {chip.actual_frequency:.2f} Hz)")
-        status = max(status, _check_battery(config.power, bus, config.i2c_bus))
-    _check_pi_supply(config.power.throttled_path)
+                  f"prescale {chip.prescale}, actual {chip.actual_frequency:.2f} Hz)", file=out)
+        if not _check_battery(config.power, backend.bus, config.i2c_bus, out):
+            status = ExitCode.HARDWARE
+    _check_pi_supply(config.power.throttled_path, out)
     try:
         from hexapod.gamepad import list_gamepads
 
         pads = list_gamepads()
     except Exception as exc:  # SDL missing or broken: a diagnosis, not a crash
-        print(f"gamepads: cannot query SDL ({exc})")
+        print(f"gamepads: cannot query SDL ({exc})", file=out)
     else:
-        print(f"gamepads: {len(pads)} found" + "".join(f"\n  {p}" for p in pads))
+        print(f"gamepads: {len(pads)} found" + "".join(f"\n  {p}" for p in pads), file=out)
     return status
 
 
-def _check_battery(power: PowerConfig, bus, bus_number: int) -> int:
-    """Probe and read the [power] sensor; 1 when it does not answer."""
+def _check_battery(power: PowerConfig, bus: SMBusLike, bus_number: int, out: IO[str]) -> bool:
+    """Probe and read the [power] sensor; False when it does not answer."""
     sensor = open_power_sensor(power, bus, bus_number=bus_number)
     if sensor is None:
-        print("battery: no sensor ([power] sensor = \"none\"): the pack is not watched")
-        return 0
+        print("battery: no sensor ([power] sensor = \"none\"): the pack is not watched", file=out)
+        return True
     try:
         sensor.begin()
         try:
@@ -73,8 +78,8 @@ def _check_battery(power: PowerConfig, bus, bus_number: int) -> int:
             time.sleep(0.02)
             reading = sensor.read()
     except (HardwareError, NotReady) as exc:
-        print(f"battery: {sensor.label}: NOT FOUND\n  {exc}")
-        return 1
+        print(f"battery: {sensor.label}: NOT FOUND\n  {exc}", file=out)
+        return False
     v = reading.volts
     if not 0 <= v <= power.pack_max:
         verdict = f"IMPOSSIBLE for {power.cells} cells (0…{power.pack_max:.2f} V): a sensor fault — check the wiring, " \
@@ -86,24 +91,24 @@ def _check_battery(power: PowerConfig, bus, bus_number: int) -> int:
     else:
         verdict = f"ok (warn {power.pack_warn:.2f} V, critical {power.pack_critical:.2f} V, restore {power.pack_restore:.2f} V)"
     amps = "" if reading.amps is None else f", {'≥ ' if reading.saturated else ''}{reading.amps:.2f} A"
-    print(f"battery: {sensor.label}: found, {v:.2f} V ({v / power.cells:.2f} V/cell){amps}: {verdict}")
-    return 0
+    print(f"battery: {sensor.label}: found, {v:.2f} V ({v / power.cells:.2f} V/cell){amps}: {verdict}", file=out)
+    return True
 
 
-def _check_pi_supply(path: str) -> None:
+def _check_pi_supply(path: str, out: IO[str]) -> None:
     """The Pi's throttled flags from the kernel's file, else from vcgencmd."""
     try:
         flags = read_throttled_file(path) if path else None
         source = path
     except (OSError, ValueError) as exc:
-        print(f"Pi supply: cannot read {path}: {exc}")
+        print(f"Pi supply: cannot read {path}: {exc}", file=out)
         return
     if flags is None:
         flags, source = read_throttled_vcgencmd(), "vcgencmd get_throttled"
     if flags is None:
         print(f"Pi supply: no throttled flags ({path or 'no file configured'} absent, no vcgencmd): "
-              "not a Raspberry Pi?")
+              "not a Raspberry Pi?", file=out)
         return
     advice = " — the Pi's 5 V supply sags: a stronger 5 V regulator (BEC) and thicker, shorter wires" \
         if flags.under_voltage or flags.under_voltage_occurred else ""
-    print(f"Pi supply: {flags.describe()} (throttled flags 0x{flags.value:X}, {source}){advice}")
+    print(f"Pi supply: {flags.describe()} (throttled flags 0x{flags.value:X}, {source}){advice}", file=out)

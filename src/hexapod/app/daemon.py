@@ -27,34 +27,46 @@ import math
 import signal
 import sys
 import time
+from collections.abc import Callable, Sequence
 from contextlib import ExitStack
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from hexapod.app.backend import open_bus, open_input
+from hexapod.app.backend import Backend, BusKind, open_backend, open_bridges, open_input
+from hexapod.app.exitcode import ExitCode
 from hexapod.app.systemd import Notifier
+from hexapod.bridges import Bridge, BridgeError
 from hexapod.config import ConfigError, RobotConfig
 from hexapod.control.loop import LoopStats, run_loop
-from hexapod.emulators import load_voltage_profile
+from hexapod.control.state import Action
+from hexapod.control.telemetry import TelemetryHub
+from hexapod.emulators import VoltageProfile, load_voltage_profile
 from hexapod.gait import Command
-from hexapod.inputs import InputError
+from hexapod.inputs import InputError, InputSource
+from hexapod.inputs.remote import PriorityInput, RemoteTeleop
 from hexapod.pca9685 import HardwareError
 from hexapod.robot import Robot
+from hexapod.sim import Simulation
 
-__all__ = ["EXIT_CONFIG", "EXIT_HARDWARE", "RunOptions", "open_bus", "run"]
+__all__ = ["RunOptions", "run"]
 
 log = logging.getLogger(__name__)
-
-EXIT_OK = 0
-EXIT_HARDWARE = 1
-EXIT_CONFIG = 2
 
 
 @dataclass
 class RunOptions:
-    bus: str = "i2c"
+    """How to run: the bus backend, the input (`open_input` spec), when to stop (s), where to record.
+
+    realtime: with a simulation, pace it at wall-clock speed (else it runs as
+    fast as the CPU allows, in lockstep). status_line: None = when `out` is a terminal.
+    record: FILE.jsonl (one JSON line per tick) or FILE.mcap (the Foxglove channels).
+    foxglove: `[HOST:]PORT` of the Foxglove WebSocket server, None = off.
+    battery: a voltage profile (TOML) for the emulated battery sensor (fake and sim buses).
+    """
+
+    bus: BusKind = BusKind.I2C
     input: str = "gamepad"
     duration: float | None = None
     record: Path | None = None
@@ -62,8 +74,8 @@ class RunOptions:
     status_line: bool | None = None
     integration: str | None = None
     responsiveness: str | None = None
+    foxglove: str | None = None
     battery: Path | None = None
-    """A voltage profile for the emulated battery sensor (--bus fake, --sim)."""
 
 
 class _Signals:
@@ -93,6 +105,7 @@ def _finite(value: float | None, digits: int) -> float | None:
 
 
 def _battery_record(report) -> dict | None:
+    """The record's "battery": V, the 1 s average (V), A, the level and a sensor fault, or None without a sensor."""
     b = report.battery
     if b is None:
         return None
@@ -106,67 +119,74 @@ def _record_line(t: float, report, stats: LoopStats) -> str:
         "executed": report.executed.describe(), "scale": round(report.scale, 4), "phase": round(report.phase, 4),
         "q": np.round(report.q, 6).tolist(), "feet": np.round(report.feet, 3).tolist(),
         "counts": None if report.counts is None else np.asarray(report.counts).astype(int).tolist(),
+        "odometry": [round(report.odometry.x, 3), round(report.odometry.y, 3), round(report.odometry.heading, 6)],
         "period_error_ms": round(stats.errors[-1] * 1e3, 4) if stats.errors else None,
         "battery": _battery_record(report),
         "pi_throttled": None if report.pi_supply is None else report.pi_supply.value,
     })
 
 
-def run(config: RobotConfig, options: RunOptions, *, out=sys.stdout, bus=None) -> int:
+def run(config: RobotConfig, options: RunOptions, *, out=sys.stdout, backend: Backend | None = None,
+        bridges: Sequence[Bridge] | None = None) -> ExitCode:
     """Run the robot until a signal, a quit, or the duration; returns the exit status.
 
-    `bus` overrides options.bus with a ready smbus2.SMBus-like object (tests, users' scripts).
+    `backend` is an opened backend (tests, users' scripts); None opens options.bus.
+    `bridges` replaces the network bridges the options ask for (see `hexapod.bridges.Bridge`).
     """
     notifier = Notifier()
     try:
-        profile = _battery_profile(config, options, bus)
+        profile = _battery_profile(config, options, backend)
     except ConfigError as exc:
         print(f"hexapod: {exc}", file=sys.stderr)
-        return EXIT_CONFIG
+        return ExitCode.CONFIG
     with ExitStack() as stack:
         try:
-            bus = bus if bus is not None else open_bus(options.bus, config, stack, battery=profile)
+            backend = backend if backend is not None else open_backend(options.bus, config, stack, battery=profile)
         except HardwareError as exc:
             print(f"hexapod: {exc}", file=sys.stderr)
-            return EXIT_HARDWARE
-        sim = getattr(bus, "simulation", None)
-        clock = sim.clock if sim is not None else time.monotonic
+            return ExitCode.HARDWARE
+        sim = backend.simulation
+        clock = backend.clock
         try:
             source = open_input(options.input, config, clock=clock)
         except InputError as exc:  # nothing has been sent to the boards yet
             print(f"hexapod: {exc}", file=sys.stderr)
-            return EXIT_CONFIG
+            return ExitCode.CONFIG
         stack.callback(source.close)
-        robot = Robot(config, bus, integration=options.integration, responsiveness=options.responsiveness)
+        try:
+            bridges = open_bridges(config, foxglove=options.foxglove, record=options.record) if bridges is None else bridges
+            hub, source = _start_bridges(bridges, source, stack)
+        except BridgeError as exc:  # nothing has been sent to the boards yet
+            print(f"hexapod: {exc}", file=sys.stderr)
+            return ExitCode.CONFIG
+        robot = Robot(config, backend.bus, integration=options.integration, responsiveness=options.responsiveness)
         if sim is not None:
             sim.attach(robot)  # the summary compares the walk with the commanded twist
         signals = stack.enter_context(_Signals())
-        record = stack.enter_context(open(options.record, "w", encoding="utf-8")) if options.record else None
+        jsonl = options.record is not None and options.record.suffix != ".mcap"  # .mcap: the Foxglove bridge records
+        record = stack.enter_context(open(options.record, "w", encoding="utf-8")) if jsonl else None
         status = options.status_line if options.status_line is not None else out.isatty()
         stats = LoopStats(config.timing.dt)
         t_start = clock()
         stop_deadline = math.inf
         last_status = 0.0
-        exit_code = EXIT_OK
+        exit_code = ExitCode.OK
         try:
             robot.start()
         except HardwareError as exc:
             print(f"hexapod: {exc}", file=sys.stderr)
             _safe_release(robot)
-            return EXIT_HARDWARE
+            return ExitCode.HARDWARE
         notifier.ready(status="standing up")
 
         def tick(k: int) -> bool:
             nonlocal stop_deadline, last_status
             now = clock()
-            for event in source.pop_events():
-                if event == "quit":
+            for request in source.pop_events():
+                if request.action is Action.QUIT:
                     signals.received = signals.received or -1
-                elif event in ("stand", "sit", "toggle-stand"):
-                    if event == "sit" or (event == "toggle-stand" and robot.state not in ("sitting", "sitting-down")):
-                        robot.sit()
-                    else:
-                        robot.stand()
+                else:
+                    robot.request(request)
             if options.duration is not None and now - t_start >= options.duration and signals.received is None:
                 signals.received = -2
             if signals.received is not None and math.isinf(stop_deadline):
@@ -176,6 +196,8 @@ def run(config: RobotConfig, options: RunOptions, *, out=sys.stdout, bus=None) -
             command = source.poll() if signals.received is None else Command.stop()
             report = robot.step(command)
             notifier.watchdog()
+            if hub is not None:
+                hub.publish(report, now - t_start, **_telemetry_extra(robot, source, stats, sim))
             if record is not None:
                 record.write(_record_line(now - t_start, report, stats) + "\n")
             if status and now - last_status >= 0.2:
@@ -192,17 +214,15 @@ def run(config: RobotConfig, options: RunOptions, *, out=sys.stdout, bus=None) -
             return True
 
         try:
-            if sim is not None and not options.realtime:
-                run_loop(tick, config.timing.dt, clock=sim.clock, sleep=sim.advance, stats=stats)
-            elif sim is not None:
+            if sim is not None and options.realtime:
                 run_loop(tick, config.timing.dt, sleep=_paced(sim), stats=stats)
             else:
-                run_loop(tick, config.timing.dt, stats=stats)
+                run_loop(tick, config.timing.dt, clock=backend.clock, sleep=backend.sleep, stats=stats)
         except HardwareError as exc:
             print(f"\nhexapod: fatal hardware error: {exc}", file=sys.stderr)
             notifier.stopping(status=f"hardware error: {exc}")
             _safe_release(robot)
-            exit_code = EXIT_HARDWARE
+            exit_code = ExitCode.HARDWARE
         if status:
             out.write("\n")
         print(stats.format(), file=out)
@@ -214,11 +234,50 @@ def run(config: RobotConfig, options: RunOptions, *, out=sys.stdout, bus=None) -
         return exit_code
 
 
-def _battery_profile(config: RobotConfig, options: RunOptions, bus):
+def _start_bridges(bridges: Sequence[Bridge], source: InputSource,
+                   stack: ExitStack) -> tuple[TelemetryHub | None, InputSource]:
+    """Start the network bridges; returns (the hub or None, the input the loop polls).
+
+    Each teleop-capable bridge gets its own `RemoteTeleop` channel, ranked
+    behind the local input by `PriorityInput`. Every bridge is closed on every
+    way out of `run` (the hub first, so waiting readers wake up).
+    """
+    if not bridges:
+        return None, source
+    hub = TelemetryHub()
+    remotes = []
+    closing = stack.enter_context(ExitStack())
+    try:
+        for bridge in bridges:
+            teleop = RemoteTeleop(bridge.name) if bridge.teleop else None
+            closing.callback(bridge.close)  # also after a failed start
+            bridge.start(hub, teleop)
+            if teleop is not None:
+                remotes.append(teleop)
+    finally:
+        closing.callback(hub.close)  # registered last, so it runs first
+    return hub, PriorityInput(source, remotes) if remotes else source
+
+
+def _telemetry_extra(robot: Robot, source: InputSource, stats: LoopStats, sim: Simulation | None) -> dict:
+    """What the bridges get per tick beside the TickReport: who drives, the swing legs, loop health, sim contacts."""
+    extra = {
+        "driver": getattr(source, "driver", "local"),
+        "input_connected": bool(source.connected),
+        "swing": robot.swing,
+        "period_error": stats.errors[-1] if stats.errors else 0.0,
+        "overruns": stats.overruns,
+    }
+    if sim is not None:
+        extra["contacts"] = sim.contacts
+    return extra
+
+
+def _battery_profile(config: RobotConfig, options: RunOptions, backend: Backend | None) -> VoltageProfile | None:
     """The --battery profile, read and checked before anything is opened; ConfigError saying what is wrong."""
     if options.battery is None:
         return None
-    if bus is not None or options.bus not in ("fake", "sim"):
+    if backend is not None or BusKind(options.bus) is BusKind.I2C:
         raise ConfigError(f"--battery {options.battery}: a voltage profile drives the emulated battery sensor; "
                           "use it with --bus fake or --sim")
     if not config.power.enabled:
@@ -227,7 +286,7 @@ def _battery_profile(config: RobotConfig, options: RunOptions, bus):
     return load_voltage_profile(options.battery)
 
 
-def _paced(sim):
+def _paced(sim: Simulation) -> Callable[[float], None]:
     """Sleep for real, then advance the physics to the wall-clock time elapsed (--realtime).
 
     Advancing by the time slept alone would lose each tick's own run time, and
@@ -248,12 +307,12 @@ def _safe_release(robot: Robot) -> None:
         log.error("could not release the servos: %s", exc)
 
 
-def _status_text(robot: Robot, report, source, stats: LoopStats) -> str:
+def _status_text(robot: Robot, report, source: InputSource, stats: LoopStats) -> str:
     forward, yaw = robot.twist
     radius = forward / yaw if yaw else math.inf
     err = stats.errors[-50:] if stats.errors else [0.0]
     r = "straight" if math.isinf(radius) else f"R {radius:+.0f} mm"
-    pad = "" if getattr(source, "connected", True) else " [input lost]"
+    pad = "" if source.connected else " [input lost]"
     power = f"  bat {report.battery.describe()}" if report.battery is not None else ""
     if report.pi_supply is not None and report.pi_supply.short():
         power += f"  [{report.pi_supply.short()}]"

@@ -87,10 +87,6 @@ class FakeWordChip:
         """The end of a transfer; the outputs of a sensor never change."""
         return False
 
-    def answers(self, address: int) -> bool:
-        """Whether the chip also answers `address` besides its own (no sub-addresses here)."""
-        return False
-
     # -- registers ------------------------------------------------------------------------------------
     def read_register(self, register: int) -> int:
         return self.regs.get(register, 0)

@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 
 import pytest
+import smbus2
 
 from hexapod.drivers.ads1115 import ADS1115, NotReady, pga_for
 from hexapod.drivers.ina219 import INA219
@@ -17,6 +18,7 @@ from hexapod.drivers.ina226 import INA226
 from hexapod.drivers.registers import swap16
 from hexapod.emulators import FakeADS1115, FakeBus, FakeINA219, FakeINA226
 from hexapod.pca9685 import HardwareError
+from tests.kernel_i2c import FUNC_I2C, FUNC_SMBUS_EMUL, I2C_M_RD, install_kernel
 
 
 def _writes(bus: FakeBus, address: int) -> list[bytes]:
@@ -191,3 +193,20 @@ def test_ina219_emulator_computes_current_and_power_from_its_calibration():
     power = swap16(bus.read_word_data(0x44, 0x03))
     assert current == 20000  # 20000 shunt counts · 4096 / 4096 → 20000 · 100 µA = 2 A
     assert power == 11800  # 20000 · 2950 / 5000 → 11800 · 2 mW = 23.6 W = 11.8 V at IN− · 2 A
+
+
+@pytest.mark.parametrize("funcs", ["i2c", "smbus-only"])
+def test_ina226_through_real_smbus2(monkeypatch, funcs):
+    # smbus2's own read_word_data/write_word_data over the kernel model: the byte order is proven, not assumed.
+    fake = FakeBus()
+    chip = fake.attach(FakeINA226(0x4A, shunt_ohms=0.01))
+    chip.set_pack(12.0, 5.0)
+    kernel = install_kernel(monkeypatch, fake, FUNC_SMBUS_EMUL | (FUNC_I2C if funcs == "i2c" else 0))
+    with smbus2.SMBus(1) as smbus:
+        sensor = INA226(smbus, 0x4A, 0.01, bus_number=1)
+        sensor.begin()
+        assert kernel.transfers[-2] == [(0x4A, 0, b"\x00\x45\x27")]  # CONFIG = 0x4527, MSB first on the wire
+        kernel.transfers.clear()
+        reading = sensor.read()
+    assert kernel.transfers == [[(0x4A, 0, b"\x01"), (0x4A, I2C_M_RD, 2)], [(0x4A, 0, b"\x02"), (0x4A, I2C_M_RD, 2)]]
+    assert reading.volts == pytest.approx(12.0) and reading.amps == pytest.approx(5.0)

@@ -12,11 +12,19 @@ from __future__ import annotations
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Protocol
 
 from hexapod.pca9685 import RETRY_ERRNOS, HardwareError, bus_text, call_with_retries
 
-__all__ = ["PowerReading", "RegisterChip", "ShuntMonitor", "signed16", "swap16"]
+__all__ = ["PowerReading", "RegisterChip", "ShuntMonitor", "WordBus", "signed16", "swap16"]
+
+
+class WordBus(Protocol):
+    """The SMBus word transfers these chips need (smbus2.SMBus, FakeBus and SimBus have them)."""
+
+    def read_word_data(self, i2c_addr: int, register: int) -> int: ...
+
+    def write_word_data(self, i2c_addr: int, register: int, value: int) -> None: ...
 
 
 def swap16(word: int) -> int:
@@ -54,7 +62,7 @@ class RegisterChip:
     CHIP = "?"
     ROLE = "battery sensor"
 
-    def __init__(self, bus: Any, address: int, *, bus_number: int | None = None, retries: int = 3,
+    def __init__(self, bus: WordBus, address: int, *, bus_number: int | None = None, retries: int = 3,
                  retry_delay: float = 0.0005, sleep: Callable[[float], Any] = time.sleep) -> None:
         if isinstance(address, bool) or not isinstance(address, int) or not 0x03 <= address <= 0x77:
             raise ValueError(f"{self.CHIP}: I2C address must be a 7-bit address 0x03…0x77, got {address!r}")
@@ -132,7 +140,7 @@ class ShuntMonitor(RegisterChip):
     SHUNT_FULL_SCALE = 0x7FFF
     OVERFLOW_BIT = 0  # a bit of the bus register saying the chip's own current/power maths overflowed
 
-    def __init__(self, bus: Any, address: int, shunt_ohms: float, **kwargs: Any) -> None:
+    def __init__(self, bus: WordBus, address: int, shunt_ohms: float, **kwargs: Any) -> None:
         super().__init__(bus, address, **kwargs)
         if not shunt_ohms > 0:
             raise ValueError(f"{self.label}: shunt_ohms must be positive, got {shunt_ohms!r}")

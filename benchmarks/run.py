@@ -4,7 +4,8 @@
     .venv/bin/python benchmarks/run.py --quick            # a smoke run, seconds instead of minutes
 
 Sections (see each module's docstring): tick (CPU cost of Robot.step),
-i2c (messages and bytes per tick), footprint (start-up time and memory),
+i2c (messages and bytes per tick), power (a tick with the battery sensor
+against one without), footprint (start-up time and memory),
 loop (the real-time loop at Δt: idle, loaded at the same priority, loaded at
 hexapod.service's nice −5, loaded with a 0.1 ms EEVDF slice, loaded in
 SCHED_FIFO; 10⁴ ticks = 200 s each at 20 ms, 17 minutes in all, unless
@@ -28,7 +29,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import common
 
-SECTIONS = ("tick", "i2c", "footprint", "loop", "sim")
+SECTIONS = ("tick", "i2c", "power", "footprint", "loop", "sim")
 LOOP_LABELS = {
     "idle": "idle",
     "loaded": "loaded, nice 0",
@@ -37,8 +38,10 @@ LOOP_LABELS = {
     "loaded-fifo": "loaded, SCHED_FIFO 10",
 }
 
-FULL = {"tick_ticks": 20_000, "cold_ticks": 500, "i2c_ticks": 3_000, "loop_ticks": 10_000, "sim_seconds": 60.0}
-QUICK = {"tick_ticks": 1_000, "cold_ticks": 50, "i2c_ticks": 300, "loop_ticks": 100, "sim_seconds": 3.0}
+FULL = {"tick_ticks": 20_000, "cold_ticks": 500, "i2c_ticks": 3_000, "power_ticks": 10_000, "loop_ticks": 10_000,
+        "sim_seconds": 60.0}
+QUICK = {"tick_ticks": 1_000, "cold_ticks": 50, "i2c_ticks": 300, "power_ticks": 500, "loop_ticks": 100,
+         "sim_seconds": 3.0}
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
@@ -51,6 +54,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--tick-ticks", type=int, help="ticks timed per tick-cost case")
     p.add_argument("--cold-ticks", type=int, help="ticks timed per busy-wait gap (cache-cold ticks)")
     p.add_argument("--i2c-ticks", type=int, help="ticks counted walking and standing")
+    p.add_argument("--power-ticks", type=int, help="ticks timed with and without the battery sensor")
     p.add_argument("--loop-ticks", type=int, help="ticks of the real-time loop, idle and loaded each")
     p.add_argument("--sim-seconds", type=float, help="simulated seconds of walking")
     p.add_argument("--loop-variants", default=",".join(LOOP_LABELS),
@@ -97,6 +101,10 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
             import i2c_traffic
 
             results["i2c"] = i2c_traffic.run(args.sizes["i2c_ticks"])
+        elif section == "power":
+            import power_cost
+
+            results["power"] = power_cost.run(args.sizes["power_ticks"])
         elif section == "footprint":
             import footprint
 
@@ -190,6 +198,18 @@ def table(r: dict[str, Any]) -> str:
         rows.append(("I2C standing-still tick",
                      f"{_fmt(s['write_messages_per_tick']['mean'], 2)} write messages; health reads "
                      f"{_fmt(s['health_read_messages_per_s'], 0)} messages/s, {_fmt(s['health_read_bytes_per_s'], 0)} bytes/s"))
+    if "power" in r:
+        p = r["power"]
+        s, t = p["sensor"], p["traffic_per_sample"]
+        rows.append(("tick cost with the battery sensor (wall µs; none: "
+                     f"median {_fmt(p['baseline_wall_us']['median'])}, p99 {_fmt(p['baseline_wall_us']['p99'])})",
+                     f"sampling ticks (every {s['every']}th) median {_fmt(s['sampling_ticks']['median'])}, "
+                     f"p99 {_fmt(s['sampling_ticks']['p99'])}; others median {_fmt(s['other_ticks']['median'])}, "
+                     f"p99 {_fmt(s['other_ticks']['p99'])}"))
+        rows.append(("I2C per battery sample (INA226)",
+                     f"{_fmt(t['messages'], 0)} messages in {_fmt(t['transfers'], 0)} transfers, "
+                     f"{_fmt(t['wire_bytes'], 0)} bytes; {_fmt(t['wire_time_us_100khz'] / 1e3, 2)} ms at 100 kHz, "
+                     f"{_fmt(t['wire_time_us_400khz'] / 1e3, 2)} ms at 400 kHz"))
     if "footprint" in r:
         f = r["footprint"]
         rows.append(("start-up and memory (fresh interpreter)",

@@ -27,8 +27,11 @@ CASES = (
 """(integration, responsiveness) pairs timed while walking; the first two are the issue's two integration modes."""
 
 
-def time_ticks(robot: Robot, command: Command | None, ticks: int) -> dict[str, Any]:
-    """Step `robot` `ticks` times with `command`; per-tick wall and CPU time statistics in µs."""
+def time_ticks(robot: Robot, command: Command | None, ticks: int, *, raw: bool = False) -> dict[str, Any]:
+    """Step `robot` `ticks` times with `command`; per-tick wall and CPU time statistics in µs.
+
+    raw: also return every tick's wall time (ns) as "wall_ns".
+    """
     wall = [0] * ticks
     cpu = [0] * ticks
     clock, cpu_clock, step = time.perf_counter_ns, time.thread_time_ns, robot.step
@@ -40,7 +43,10 @@ def time_ticks(robot: Robot, command: Command | None, ticks: int) -> dict[str, A
         c1 = cpu_clock()
         wall[i] = t1 - t0
         cpu[i] = c1 - c0
-    return {"ticks": ticks, "wall_us": percentiles(wall, 1e-3), "cpu_us": percentiles(cpu, 1e-3)}
+    out = {"ticks": ticks, "wall_us": percentiles(wall, 1e-3), "cpu_us": percentiles(cpu, 1e-3)}
+    if raw:
+        out["wall_ns"] = wall
+    return out
 
 
 def measure_case(integration: str, responsiveness: str, ticks: int, command: Command | None = ARC) -> dict[str, Any]:

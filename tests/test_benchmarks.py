@@ -20,8 +20,8 @@ def results(tmp_path_factory) -> dict:
     out = tmp_path_factory.mktemp("bench") / "results.json"
     run = subprocess.run(
         [sys.executable, str(ROOT / "benchmarks" / "run.py"), "--quick", "--tick-ticks", "200", "--cold-ticks", "5",
-         "--i2c-ticks", "120", "--loop-ticks", "10", "--loop-variants", "idle,loaded", "--sim-seconds", "0.5",
-         "--out", str(out)],
+         "--i2c-ticks", "120", "--power-ticks", "100", "--loop-ticks", "10", "--loop-variants", "idle,loaded",
+         "--sim-seconds", "0.5", "--out", str(out)],
         capture_output=True, text=True, timeout=120, cwd=ROOT)
     assert run.returncode == 0, run.stderr
     assert "| measurement" in run.stdout and "| target" in run.stdout
@@ -83,3 +83,13 @@ def test_loop_and_sim_sections(results):
 def test_footprint(results):
     f = results["footprint"]
     assert f["import_s"] > 0 and f["peak_rss_mb"] > 1 and f["stand_up_ticks"] > 0
+
+
+def test_battery_sampling_costs_two_word_reads(results):
+    p = results["power"]
+    # Per sample: two SMBus word reads (pointer write + 2-byte read each): 4 messages, 2 transfers,
+    # (1 + 1) + (1 + 2) bytes each = 10 bytes; at 100 kHz 10 · 9 + 4 STARTs + 2 STOPs = 96 clocks = 0.96 ms.
+    t = p["traffic_per_sample"]
+    assert (t["messages"], t["transfers"], t["wire_bytes"]) == (4, 2, 10)
+    assert t["wire_time_us_100khz"] == pytest.approx(960.0)
+    assert p["sensor"]["every"] == 5 and p["sensor"]["sampling_ticks"]["median"] > 0

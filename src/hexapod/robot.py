@@ -19,6 +19,7 @@ Units: rad for joints, mm for feet (body frame: x right, y forward, z up).
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import math
 from dataclasses import dataclass
@@ -35,6 +36,7 @@ from hexapod.gait import Command, GaitPlanner, JointIntegrator, Limited, Odometr
 from hexapod.kinematics import SingularPoseError, UnreachableError, leg_forward, leg_to_body
 from hexapod.model.numeric import smoothstep
 from hexapod.model.poses import POSE_NAMES, named_pose
+from hexapod.model.support import stability_margin
 from hexapod.pca9685 import SMBusLike
 
 __all__ = ["POSE_NAMES", "Request", "Robot", "RobotState", "RobotStateError", "TickReport", "pose_joint_angles"]
@@ -55,6 +57,9 @@ class TickReport:
     odometry: that twist integrated along its arcs since `start()` —
     (x mm, y mm, heading rad) in the odom frame, REP 103 (x forward, y left of
     the start pose, heading counter-clockwise), see `hexapod.gait.Odometry`.
+    gait: the gait walked (its name); stance_count: the feet down as planned;
+    stability_margin: mm from the body centre's projection to the nearest edge
+    of the support polygon of those feet, negative outside (NaN when off).
     battery: the pack after the latest sample (None without a [power] sensor);
     pi_supply: the Pi firmware's throttled flags (None where there are none).
     """
@@ -69,6 +74,9 @@ class TickReport:
     counts: NDArray | None
     twist: Twist
     odometry: Odometry
+    gait: str = "tripod"
+    stance_count: int = 6
+    stability_margin: float = math.nan
     battery: BatteryStatus | None = None
     pi_supply: ThrottledFlags | None = None
 
@@ -146,6 +154,7 @@ class Robot:
         self._shutdown = False
         self._last = Limited(Command.stop(), 1.0, ())
         self._swing = np.zeros(6, dtype=bool)
+        self._stance: NDArray | None = None
         self.faults = 0
         self.ticks = 0
         self._odometry = Odometry()
@@ -422,8 +431,12 @@ class Robot:
         standing or walking and is ignored in the other states.
         """
         command = command if command is not None else Command.stop()
+        if command.gait is not None and command.gait not in self.planner.gaits:
+            log.error("unknown gait %r ignored; known: %s", command.gait, ", ".join(self.planner.gaits))
+            command = dataclasses.replace(command, gait=None)
         self.ticks += 1
         self._tick_twist = Twist(0.0, 0.0)
+        self._stance = None
         self._watch_power()
         if self._state is RobotState.OFF:
             return self._report(command, None)
@@ -462,6 +475,7 @@ class Robot:
         else:
             self._state = RobotState.STANDING
         self._swing = step.swing
+        self._stance = step.positions[~step.swing]
         counts = self._write(q)
         if self._state is RobotState.STANDING and self._pending is not None:
             request, self._pending = self._pending, None
@@ -499,9 +513,15 @@ class Robot:
         return counts
 
     def _report(self, command: Command, counts) -> TickReport:
+        feet = self.foot_positions
+        if self._state is RobotState.OFF:
+            stance, margin = 0, math.nan
+        else:  # walking: the planned stance feet; otherwise all six feet are taken to be down
+            down = self._stance if self._stance is not None else feet
+            stance, margin = len(down), stability_margin(down.tolist())
         return TickReport(self._state, command, self._last.command, self._last.scale, self.planner.phase,
-                          self.integrator.q.copy(), self.foot_positions, counts, self._tick_twist,
-                          self._odometry, self.power.battery, self.power.pi_flags)
+                          self.integrator.q.copy(), feet, counts, self._tick_twist, self._odometry,
+                          self.planner.gait.name, stance, margin, self.power.battery, self.power.pi_flags)
 
     def describe_joint(self, leg: int, joint: int) -> str:
         """"left_front coxa": the leg's name and the joint's."""

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import os
 import sys
@@ -20,6 +21,7 @@ from hexapod.inputs.terminal import ESCAPE_TIMEOUT, RawTerminal
 _ACTIONS = {
     "up": "up", "w": "up", "down": "down", "s": "down", "left": "left", "a": "left", "right": "right", "d": "right",
     "q": "spin-left", "e": "spin-right", " ": "stop", "x": "toggle-stand", "enter": "toggle-stand",
+    "g": "next-gait",
 }
 """Key (`KeyDecoder` name, letters in lower case) → action."""
 
@@ -38,6 +40,8 @@ class KeyboardInput:
     q / e                     spin in place counter-clockwise / clockwise, one step of
                               max_spin / SPIN_STEPS each press (25 % of gait.max_spin)
     space                     stop (speed, turn and spin back to zero)
+    g                         next gait of the robot's gait table (tripod → tetrapod →
+                              ripple → wave → the description's own → tripod …)
     Enter / x                 `Request.TOGGLE_STAND` (stand up / sit down)
     Ctrl-C / Ctrl-D           `Request.QUIT`, and stop
     ========================  ==========================================================
@@ -81,6 +85,9 @@ class KeyboardInput:
         self._max_speed = config.gait.max_speed
         self._max_spin = config.gait.max_spin
         self._min_radius = config.gamepad.min_radius
+        self._gaits = list(config.gaits)
+        self._gait_index = self._gaits.index(config.gait.gait)
+        self._gait: str | None = None  # None until g is first pressed: the robot keeps its own gait
         self._log = logging.getLogger(__name__)
         self._speed = 0  # levels, see the class docstring
         self._turn = 0
@@ -94,7 +101,8 @@ class KeyboardInput:
             self._terminal.open()
         except termios.error as exc:
             raise InputError(f"--input keyboard: cannot set up the terminal: {exc}") from exc
-        self._log.info("keyboard: ↑↓/ws speed, ←→/ad turn, q/e spin, space stop, Enter/x stand/sit, Ctrl-C quit")
+        self._log.info("keyboard: ↑↓/ws speed, ←→/ad turn, q/e spin, space stop, g gait, Enter/x stand/sit, "
+                       "Ctrl-C quit")
 
     @property
     def connected(self) -> bool:
@@ -142,6 +150,10 @@ class KeyboardInput:
         self.close()
 
     def _command(self) -> Command:
+        command = self._motion()
+        return command if self._gait is None else dataclasses.replace(command, gait=self._gait)
+
+    def _motion(self) -> Command:
         if self._spin:
             return Command.spin(self._spin / self.SPIN_STEPS * self._max_spin)
         if self._speed:
@@ -184,6 +196,10 @@ class KeyboardInput:
         self._last_key = now
         if key == "toggle-stand":
             self._events.append(Request.TOGGLE_STAND)
+        elif key == "next-gait":
+            self._gait_index = (self._gait_index + 1) % len(self._gaits)
+            self._gait = self._gaits[self._gait_index]
+            self._log.info("keyboard: gait %s", self._gait)
         elif key == "stop":
             self._speed = self._turn = self._spin = 0
         elif key in ("up", "down"):

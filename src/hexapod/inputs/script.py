@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 import re
@@ -11,7 +12,7 @@ from pathlib import Path
 
 from hexapod.config import ConfigError, RobotConfig, TomlReader, read_toml, setting
 from hexapod.control.state import Request
-from hexapod.gait import Command
+from hexapod.gait import GAITS, Command
 from hexapod.inputs.base import EVENTS, Clock
 
 # -- script -----------------------------------------------------------------------
@@ -25,6 +26,7 @@ class ScriptEntry:
     command: Command | None
     action: Request | None
     line: int
+    gait: str | None = None
 
 
 @dataclass(frozen=True)
@@ -35,6 +37,7 @@ class _EntryKeys:
     speed: float | None = setting(None, "mm/s, negative: backwards; 0 = stop")
     radius: float | None = setting(None, "mm, + turns left")
     spin: float | None = setting(None, "rad/s in place, + counter-clockwise")
+    gait: str | None = setting(None, "from now on walk this gait (a name of the robot's gait table)")
     action: str | None = setting(None, "a request", choices=EVENTS)
 
 
@@ -44,7 +47,8 @@ _HEADER = re.compile(r"^\s*\[\[\s*commands\s*\]\]")
 def load_script(path: str | os.PathLike, config: RobotConfig | None = None) -> list[ScriptEntry]:
     """Read and validate a command timeline (see `ScriptInput`); errors raise ConfigError.
 
-    With a config, speeds and spin rates are checked against gait.max_speed / max_spin.
+    With a config, speeds and spin rates are checked against gait.max_speed / max_spin, and gait names
+    against its gait table (without one, against the built-in gaits).
     """
     path = Path(path)
     text, data = read_toml(path, "the command script")
@@ -65,7 +69,8 @@ def load_script(path: str | os.PathLike, config: RobotConfig | None = None) -> l
             raise ConfigError(f"{exc} (entry at line {line})" if line else str(exc)) from None
         previous = keys.at
         entries.append(ScriptEntry(at=keys.at, command=command,
-                                   action=None if keys.action is None else Request(keys.action), line=line))
+                                   action=None if keys.action is None else Request(keys.action), line=line,
+                                   gait=keys.gait))
     return entries
 
 
@@ -97,8 +102,12 @@ def _check_entry(rd: TomlReader, keys: _EntryKeys, name: str, previous: float,
             raise rd.error(f"{name}.spin", f"{keys.spin} rad/s exceeds gait.max_spin = {config.gait.max_spin} "
                            f"rad/s of {config.path}")
         command = Command.spin(keys.spin) if keys.spin else Command.stop()
-    if command is None and keys.action is None:
-        raise rd.error(name, "does nothing: give speed (and radius), spin or action")
+    if keys.gait is not None:
+        known = config.gaits if config is not None else GAITS
+        if keys.gait not in known:
+            raise rd.error(f"{name}.gait", f"must be one of {', '.join(map(repr, known))}, got {keys.gait!r}")
+    if command is None and keys.action is None and keys.gait is None:
+        raise rd.error(name, "does nothing: give speed (and radius), spin, gait or action")
     return command
 
 
@@ -117,10 +126,16 @@ class ScriptInput:
         spin = 0.4          # rad/s in place, + counter-clockwise
 
         [[commands]]
+        at = 9.0
+        gait = "wave"       # from now on walk this gait (a name of the robot's gait table)
+
+        [[commands]]
         at = 12.0
         action = "sit"      # optional request: "stand", "sit", "toggle-stand", "hold" or "quit"
 
-    Each entry's motion holds until the next entry with a motion; the last one
+    Each entry's motion holds until the next entry with a motion, and a gait
+    until the next entry with a gait (before the first, the robot keeps its
+    [gait] gait); the last one
     holds until the end of the run; before the first, the command is a stop. An
     entry may combine a motion with an action. ``at`` must be ≥ 0 and not
     decrease; unknown keys, speed and spin together, radius without speed, and
@@ -141,6 +156,7 @@ class ScriptInput:
         self._t0: float | None = None
         self._next = 0
         self._command = Command.stop()
+        self._gait: str | None = None
         self._events: list[Request] = []
         self._closed = False
 
@@ -168,13 +184,14 @@ class ScriptInput:
         self._t0 = self._clock()
         self._next = 0
         self._command = Command.stop()
+        self._gait = None
         self._events.clear()
 
     def poll(self) -> Command:
         if self._closed:
             return Command.stop()
         self._advance()
-        return self._command
+        return self._command if self._gait is None else dataclasses.replace(self._command, gait=self._gait)
 
     def pop_events(self) -> list[Request]:
         if not self._closed:
@@ -193,6 +210,8 @@ class ScriptInput:
             entry = self.entries[self._next]
             if entry.command is not None:
                 self._command = entry.command
+            if entry.gait is not None:
+                self._gait = entry.gait
             if entry.action is not None:
                 self._events.append(entry.action)
             self._next += 1

@@ -173,6 +173,7 @@ def test_hexapod_run_on_a_tty_shows_a_live_status_line(tmp_path):
     # One line rewritten in place (\r, erase to end of line) with state, speed, radius, phase and timing.
     status = [chunk for chunk in text.split("\r") if "phase" in chunk]
     assert len(status) >= 3
-    assert any(state in status[-1] for state in ("standing", "walking", "stopping", "sitting-down"))
+    # The last line may come from any state of the shutdown, "off" included (the tick that ends the run prints).
+    assert any(state in status[-1] for state in ("standing", "walking", "stopping", "sitting-down", "off"))
     assert "mm/s" in status[-1] and "loop err p99" in status[-1] and "\x1b[K" in status[-1]
     assert "loop:" in text

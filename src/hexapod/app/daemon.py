@@ -63,6 +63,7 @@ class RunOptions:
     fast as the CPU allows, in lockstep). status_line: None = when `out` is a terminal.
     record: FILE.jsonl (one JSON line per tick) or FILE.mcap (the Foxglove channels).
     foxglove: `[HOST:]PORT` of the Foxglove WebSocket server, None = off.
+    ros: the Zenoh endpoint of a ROS 2 router (`tcp/HOST:PORT`), None = off.
     battery: a voltage profile (TOML) for the emulated battery sensor (fake and sim buses).
     """
 
@@ -75,6 +76,7 @@ class RunOptions:
     integration: str | None = None
     responsiveness: str | None = None
     foxglove: str | None = None
+    ros: str | None = None
     record_max_bytes: int = 64 * 1024 * 1024
     """A JSON-lines --record rotates to FILE.1 at this size (≈ 35 min at 1.8 MB/min), so it takes ≤ 2 × this."""
     restore_signals: bool = True
@@ -234,7 +236,8 @@ def run(config: RobotConfig, options: RunOptions, *, out=sys.stdout, backend: Ba
             return ExitCode.CONFIG
         stack.callback(source.close)
         try:
-            bridges = open_bridges(config, foxglove=options.foxglove, record=options.record) if bridges is None else bridges
+            bridges = open_bridges(config, foxglove=options.foxglove, record=options.record,
+                                   ros=options.ros) if bridges is None else bridges
             hub, source = _start_bridges(bridges, source, stack)
         except BridgeError as exc:  # nothing has been sent to the boards yet
             print(f"hexapod: {exc}", file=sys.stderr)

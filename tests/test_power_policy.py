@@ -10,6 +10,7 @@ from hexapod.config import PowerConfig
 from hexapod.control.power import BatteryPolicy, PowerLevel, cap_command
 from hexapod.drivers.registers import PowerReading
 from hexapod.gait import Command
+from hexapod.model.body_pose import BodyPose
 
 POWER = PowerConfig(sensor="ina226", address=0x44, cells=3)  # warn 10.5 V, critical 9.9 V, restore 10.8 V (3S)
 SAMPLE = 0.1  # s between samples at 10 Hz
@@ -116,3 +117,8 @@ def test_cap_command_keeps_the_radius():
     assert spin.turn_rate == pytest.approx(0.3) and scale == pytest.approx(0.6)
     slow, scale = cap_command(Command(40.0), max_speed=120.0, max_spin=0.6, fraction=0.5)
     assert slow == Command(40.0) and scale == 1.0
+    posed = Command(-100.0, -300.0, gait="ripple", pose=BodyPose(z=-15.0))
+    capped, scale = cap_command(posed, max_speed=120.0, max_spin=0.6, fraction=0.5)
+    # −100 mm/s on R = −300 mm is 0.333 rad/s: the speed cap (60 mm/s) binds first, scale 0.6, yaw 0.2 rad/s.
+    assert (capped.speed, capped.radius, capped.gait, capped.pose) == (pytest.approx(-60.0), -300.0, "ripple",
+                                                                        BodyPose(z=-15.0))

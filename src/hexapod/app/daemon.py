@@ -40,7 +40,7 @@ from hexapod.app.systemd import Notifier
 from hexapod.bridges import Bridge, BridgeError
 from hexapod.config import ConfigError, RobotConfig
 from hexapod.control.loop import LoopStats, run_loop
-from hexapod.control.state import Action
+from hexapod.control.state import Action, RobotState
 from hexapod.control.telemetry import TelemetryHub
 from hexapod.emulators import VoltageProfile, load_voltage_profile
 from hexapod.gait import Command
@@ -194,6 +194,7 @@ def _record_line(t: float, report, stats: LoopStats) -> str:
         "executed": report.executed.describe(), "scale": round(report.scale, 4), "phase": round(report.phase, 4),
         "gait": report.gait, "stance_count": report.stance_count,
         "stability_margin": round(report.stability_margin, 2) if math.isfinite(report.stability_margin) else None,
+        "pose": np.round(report.pose.as_array(), 6).tolist(), "pose_scale": round(report.pose_scale, 4),
         "q": np.round(report.q, 6).tolist(), "feet": np.round(report.feet, 3).tolist(),
         "counts": None if report.counts is None else np.asarray(report.counts).astype(int).tolist(),
         "odometry": [round(report.odometry.x, 3), round(report.odometry.y, 3), round(report.odometry.heading, 6)],
@@ -322,14 +323,14 @@ def run(config: RobotConfig, options: RunOptions, *, out=sys.stdout, backend: Ba
                     return False
                 return True
             notifier.watchdog()
-            if hub is not None:
-                hub.publish(report, now - t_start, **_telemetry_extra(robot, source, stats, sim, truth0))
             if record is not None:
                 record.write(_record_line(now - t_start, report, stats))
             if status and now - last_status >= 0.2:
                 last_status = now
                 out.write("\r" + _status_text(robot, report, source, stats) + "\x1b[K")
                 out.flush()
+            if hub is not None:  # last: the bridges' threads wake to a tick that is done, and work while it sleeps
+                hub.publish(report, now - t_start, **_telemetry_extra(robot, source, stats, sim, truth0))
             if robot.is_off:
                 return False
             if now >= stop_deadline:
@@ -413,7 +414,7 @@ def _telemetry_extra(robot: Robot, source: InputSource, stats: LoopStats, sim: S
     extra = {
         "driver": getattr(source, "driver", "local"),
         "input_connected": bool(source.connected),
-        "swing": robot.swing,
+        "swing": robot.swing if robot.state in (RobotState.WALKING, RobotState.STOPPING) else np.zeros(6, dtype=bool),
         "period_error": stats.last_error if stats.ticks else 0.0,
         "overruns": stats.overruns,
     }
@@ -466,6 +467,7 @@ def _status_text(robot: Robot, report, source: InputSource, stats: LoopStats) ->
     power = f"  bat {report.battery.describe()}" if report.battery is not None else ""
     if report.pi_supply is not None and report.pi_supply.short():
         power += f"  [{report.pi_supply.short()}]"
+    pose = "" if report.pose.is_neutral else f"pose {report.pose.describe()}  "
     return (f"{robot.state:<12} {report.gait:<9} v {forward:+6.1f} mm/s  ω {yaw:+.2f} rad/s  {r:<12} "
-            f"phase {robot.phase:.2f}  margin {report.stability_margin:5.0f} mm  "
+            f"phase {robot.phase:.2f}  margin {report.stability_margin:5.0f} mm  {pose}"
             f"loop err p99 {np.percentile(np.asarray(err) * 1e3, 99):.2f} ms  overruns {stats.overruns}{power}{pad}")

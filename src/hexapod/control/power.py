@@ -21,6 +21,7 @@ robot; the robot carries out what the level asks.
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import math
 from collections import deque
@@ -32,7 +33,7 @@ from hexapod.config import PowerConfig
 from hexapod.drivers.ads1115 import NotReady
 from hexapod.drivers.pi_supply import ThrottledFlags, read_throttled_file
 from hexapod.drivers.power_sensor import PowerReading, PowerSensor, open_power_sensor
-from hexapod.gait import Command, Twist
+from hexapod.gait import Command
 from hexapod.pca9685 import HardwareError
 
 __all__ = ["BatteryPolicy", "BatteryStatus", "PiSupplyWatch", "PowerLevel", "PowerMonitor", "cap_command"]
@@ -91,7 +92,7 @@ class BatteryStatus:
 def cap_command(command: Command, max_speed: float, max_spin: float, fraction: float) -> tuple[Command, float]:
     """The command scaled (speed and yaw rate together: the radius is kept) into fraction × the limits.
 
-    Returns (command, scale ≤ 1). Units: mm/s and rad/s.
+    Returns (command, scale ≤ 1); its gait and body pose are kept. Units: mm/s and rad/s.
     """
     forward, yaw = command.twist
     scale = 1.0
@@ -101,7 +102,9 @@ def cap_command(command: Command, max_speed: float, max_spin: float, fraction: f
         scale = min(scale, fraction * max_spin / abs(yaw))
     if scale >= 1.0:
         return command, 1.0
-    return Command.from_twist(Twist(forward * scale, yaw * scale)), scale
+    if command.turn_rate is not None:
+        return dataclasses.replace(command, turn_rate=command.turn_rate * scale), scale
+    return dataclasses.replace(command, speed=command.speed * scale), scale
 
 
 class BatteryPolicy:

@@ -6,6 +6,7 @@ import threading
 
 import pytest
 
+from hexapod.control.state import Request
 from hexapod.control.telemetry import TelemetryHub
 from hexapod.gait import Command
 from hexapod.inputs import NullInput
@@ -26,12 +27,12 @@ class Local:
     def __init__(self) -> None:
         self.command = Command.stop()
         self.connected = True
-        self.events: list[str] = []
+        self.events: list[Request] = []
 
     def poll(self) -> Command:
         return self.command if self.connected else Command.stop()
 
-    def pop_events(self) -> list[str]:
+    def pop_events(self) -> list[Request]:
         events, self.events = self.events, []
         return events
 
@@ -72,9 +73,9 @@ def test_release_by_the_controller_stops_but_release_by_a_watcher_does_not():
 
 def test_requests_come_only_from_the_controller():
     remote = RemoteTeleop("web", clock=Clock())
-    assert remote.request("a", "stand")
-    assert not remote.request("b", "sit")
-    assert remote.pop_events() == ["stand"] and remote.pop_events() == []
+    assert remote.request("a", Request.STAND)
+    assert not remote.request("b", Request.SIT)
+    assert remote.pop_events() == [Request.STAND] and remote.pop_events() == []
 
 
 def test_the_local_input_wins_when_not_neutral_and_the_latest_live_remote_otherwise():
@@ -104,9 +105,9 @@ def test_a_lost_gamepad_lets_a_remote_drive_and_events_merge_in_order():
     inputs = PriorityInput(local, [remote])
     remote.submit("r", Command(20.0))
     assert inputs.poll() == Command(20.0) and inputs.driver == "ros"
-    local.events = ["sit"]
-    remote.request("r", "stand")
-    assert inputs.pop_events() == ["sit", "stand"]
+    local.events = [Request.SIT]
+    remote.request("r", Request.STAND)
+    assert inputs.pop_events() == [Request.SIT, Request.STAND]
 
 
 def test_priority_over_a_null_input_and_a_bad_timeout():
@@ -173,4 +174,4 @@ def test_a_silent_controller_is_replaced_by_the_next_sender_but_a_live_one_is_no
     clock.t = 1.3
     assert not remote.submit("b", Command(-50.0)) and remote.poll() == Command.stop()
     clock.t = 1.5
-    assert remote.request("b", "sit") and remote.controller == "b"
+    assert remote.request("b", Request.SIT) and remote.controller == "b"

@@ -32,6 +32,7 @@ import time
 from collections.abc import Callable, Sequence
 from typing import Any
 
+from hexapod.control.state import Request
 from hexapod.gait import Command
 from hexapod.inputs.base import InputSource
 
@@ -63,7 +64,7 @@ class RemoteTeleop:
         self._command = Command.stop()
         self._last: float = -math.inf
         self._held: float = -math.inf  # clock time of the controller's last command or claim
-        self._events: list[Any] = []
+        self._events: list[Request] = []
 
     # -- server side (any thread) -----------------------------------------------------------
 
@@ -107,12 +108,12 @@ class RemoteTeleop:
             self._last = self._held
             return True
 
-    def request(self, client: Any, event: Any) -> bool:
-        """A discrete request (stand, sit, …) from the controlling client; False when it is not in control."""
+    def request(self, client: Any, request: Request) -> bool:
+        """A discrete `Request` (stand, sit, …) from the controlling client; False when it is not in control."""
         with self._lock:
             if not self._take_if_free(client):
                 return False
-            self._events.append(event)
+            self._events.append(request)
             return True
 
     def release(self, client: Any) -> None:
@@ -148,7 +149,7 @@ class RemoteTeleop:
                 return Command.stop()
             return self._command
 
-    def pop_events(self) -> list[Any]:
+    def pop_events(self) -> list[Request]:
         with self._lock:
             events, self._events = self._events, []
         return events
@@ -193,7 +194,7 @@ class PriorityInput:
         self.driver = remote.name
         return remote.poll()
 
-    def pop_events(self) -> list[Any]:
+    def pop_events(self) -> list[Request]:
         events = list(self.local.pop_events())
         for remote in self.remotes:
             events.extend(remote.pop_events())

@@ -1,76 +1,111 @@
 """The tick's CPU cost of this tree against a pinned baseline commit, in the same run.
 
-    .venv/bin/python benchmarks/tick_compare.py 6373297 --rounds 5 --ticks 5000
+    .venv/bin/python benchmarks/tick_compare.py 6373297 --chunks 40 --ticks 250
 
-Exports the baseline with `git archive` to a temporary directory, then times
-`tick_cost.measure_case` for each (integration, responsiveness) case in child
-processes, alternating baseline and this tree round by round so that both see
-the same machine load. Prints, per case, the median over rounds of the
-per-round median and p99 of the thread's CPU time per tick (µs), and the ratio.
+Exports the baseline with `git archive` to a temporary directory and starts
+one child process per tree and case, each with a robot walking as
+`tick_cost.measure_case` sets it up (stood up, two periods of the arc). The
+children then take turns: each times `--ticks` ticks (the thread's CPU time
+per tick), `--chunks` times over, baseline and this tree alternating chunk
+by chunk, so both see the same machine load. Prints, per case, the median and
+p99 over all timed ticks (µs) and the ratio of the medians.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
-import statistics
 import subprocess
 import sys
 import tempfile
 from pathlib import Path
+
+import numpy as np
 
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
 CASES = ("jacobian/tick", "exact/tick", "jacobian/period", "standing")
 
 CHILD = """
-import json, sys
+import json, sys, time
 sys.path.insert(0, {bench!r})
-from tick_cost import measure_case
-from common import ARC
-out = {{}}
-for case in {cases!r}:
-    integration, responsiveness = ("jacobian", "tick") if case == "standing" else case.split("/")
-    r = measure_case(integration, responsiveness, {ticks}, command=None if case == "standing" else ARC)
-    out[case] = {{"median": r["cpu_us"]["median"], "p99": r["cpu_us"]["p99"], "state": r["state"]}}
-print(json.dumps(out))
+import tick_cost
+from common import ARC, default_config, stand_up
+try:
+    from hexapod.emulators.pca9685 import FakeBus
+except ImportError:  # before the layers
+    from hexapod.fakebus import FakeBus
+from hexapod.robot import Robot
+
+case = {case!r}
+integration, responsiveness = ("jacobian", "tick") if case == "standing" else case.split("/")
+command = None if case == "standing" else ARC
+config = default_config()
+robot = Robot(config, FakeBus(record=False), integration=integration, responsiveness=responsiveness)
+stand_up(robot)
+for _ in range(2 * round(config.timing.gait_period / config.timing.dt)):
+    robot.step(command)
+step, cpu = robot.step, time.thread_time_ns
+print("ready", flush=True)
+for line in sys.stdin:
+    n = int(line)
+    times = [0] * n
+    for i in range(n):
+        c0 = cpu()
+        step(command)
+        times[i] = cpu() - c0
+    print(json.dumps([robot.state, times]), flush=True)
 """
 
 
-def run_tree(tree: Path, ticks: int, cases: tuple[str, ...]) -> dict:
-    code = CHILD.format(bench=str(tree / "benchmarks"), cases=cases, ticks=ticks)
-    env = {"PYTHONPATH": str(tree / "src"), "PATH": "/usr/bin:/bin"}
-    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, check=True,
-                          cwd=tree)
-    return json.loads(done.stdout.strip().splitlines()[-1])
+class Child:
+    """A robot in a child process that times `n` ticks on request."""
+
+    def __init__(self, tree: Path, case: str) -> None:
+        code = CHILD.format(bench=str(tree / "benchmarks"), case=case)
+        env = {"PYTHONPATH": str(tree / "src"), "PATH": "/usr/bin:/bin"}
+        self.proc = subprocess.Popen([sys.executable, "-c", code], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                                     text=True, env=env, cwd=tree)
+        assert self.proc.stdout.readline().strip() == "ready"
+        self.times: list[int] = []
+        self.state = ""
+
+    def run(self, n: int) -> None:
+        self.proc.stdin.write(f"{n}\n")
+        self.proc.stdin.flush()
+        self.state, times = json.loads(self.proc.stdout.readline())
+        self.times.extend(times)
+
+    def close(self) -> None:
+        self.proc.stdin.close()
+        self.proc.wait(timeout=30)
 
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("baseline", help="commit to compare against (e.g. 6373297)")
-    p.add_argument("--rounds", type=int, default=5)
-    p.add_argument("--ticks", type=int, default=5000, help="ticks timed per case and round")
+    p.add_argument("--chunks", type=int, default=40, help="turns per tree and case")
+    p.add_argument("--ticks", type=int, default=250, help="ticks timed per turn")
     p.add_argument("--cases", default=",".join(CASES))
     args = p.parse_args(argv)
-    cases = tuple(args.cases.split(","))
+    cases = args.cases.split(",")
+    print(f"tick CPU time, µs: {args.chunks} × {args.ticks} ticks per tree, baseline {args.baseline} and this "
+          "tree alternating")
+    print(f"{'case':<18}{'baseline med':>14}{'p99':>9}{'this med':>12}{'p99':>9}{'ratio':>8}  state")
     with tempfile.TemporaryDirectory(prefix="hexapod-baseline-") as tmp:
         base = Path(tmp)
         archive = subprocess.run(["git", "archive", args.baseline], cwd=ROOT, capture_output=True, check=True)
         subprocess.run(["tar", "-x", "-C", str(base)], input=archive.stdout, check=True)
-        results: dict[str, dict[str, list]] = {"baseline": {}, "this tree": {}}
-        for _ in range(args.rounds):
-            for label, tree in (("baseline", base), ("this tree", ROOT)):
-                for case, r in run_tree(tree, args.ticks, cases).items():
-                    results[label].setdefault(case, []).append(r)
-    print(f"tick CPU time, µs: median over {args.rounds} rounds of {args.ticks} ticks each "
-          f"(baseline {args.baseline})")
-    print(f"{'case':<18}{'baseline med':>14}{'p99':>9}{'this med':>12}{'p99':>9}{'ratio':>8}")
-    for case in cases:
-        b = results["baseline"][case]
-        t = results["this tree"][case]
-        bm, tm = statistics.median(r["median"] for r in b), statistics.median(r["median"] for r in t)
-        bp, tp = statistics.median(r["p99"] for r in b), statistics.median(r["p99"] for r in t)
-        print(f"{case:<18}{bm:>14.1f}{bp:>9.1f}{tm:>12.1f}{tp:>9.1f}{tm / bm:>8.3f}")
+        for case in cases:
+            pair = (Child(base, case), Child(ROOT, case))
+            for _ in range(args.chunks):
+                for child in pair:
+                    child.run(args.ticks)
+            for child in pair:
+                child.close()
+            (bm, bp), (tm, tp) = (np.percentile(np.array(c.times) / 1e3, [50, 99]) for c in pair)
+            print(f"{case:<18}{bm:>14.1f}{bp:>9.1f}{tm:>12.1f}{tp:>9.1f}{tm / bm:>8.3f}  "
+                  f"{pair[0].state} / {pair[1].state}")
     return 0
 
 

@@ -613,6 +613,7 @@ class JointIntegrator:
         self.leg_names = list(leg_names) if leg_names is not None else None
         self.q = np.zeros((6, 3))
         self._origin_rows = [(*o, 0.0)[:3] for o in self.origins.tolist()]
+        self._fk_memo: tuple[list, list] = ([], [])
 
     def inverse(self, feet_body: ArrayLike) -> NDArray:
         """Joint angles for body-frame feet (mm), q1 kept continuous with the current angles.
@@ -642,8 +643,14 @@ class JointIntegrator:
         return leg_to_body(leg_forward(self.q, self.geometry), self.origins)
 
     def _feet_rows(self, q_rows: list) -> list[tuple[float, float, float]]:
-        return [(x + o[0], y + o[1], z + o[2]) for (x, y, z), o in zip(
+        """Body-frame feet for joint rows, remembered for the last rows asked: the tick's report and the
+        next tick's Jacobian step both need the feet of the same joints."""
+        if q_rows == self._fk_memo[0]:  # by value: NaN never matches, an edited q is seen
+            return self._fk_memo[1]
+        feet = [(x + o[0], y + o[1], z + o[2]) for (x, y, z), o in zip(
             leg_forward_rows(q_rows, self.geometry), self._origin_rows, strict=True)]
+        self._fk_memo = (q_rows, feet)
+        return feet
 
     def step(self, step: GaitStep) -> NDArray:
         """Joint angles after one planner tick.

@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import logging
 import math
-from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -41,9 +41,8 @@ class RobotStateError(RuntimeError):
     """A request the robot cannot carry out in its current state (e.g. a pose move before `start()`)."""
 
 
-@dataclass(frozen=True)
-class TickReport:
-    """What one `Robot.step` did. Angles rad, positions mm (body frame), counts PCA9685.
+class TickReport(NamedTuple):
+    """What one `Robot.step` did (an immutable value). Angles rad, positions mm (body frame), counts PCA9685.
 
     twist: the twist this tick executed (forward mm/s, yaw rate rad/s): `executed`
     ramped by the acceleration limits; zero outside standing / walking / stopping.
@@ -62,6 +61,9 @@ class TickReport:
     counts: NDArray | None
     twist: Twist
     odometry: Odometry
+
+
+_STILL = Twist(0.0, 0.0)
 
 
 def pose_joint_angles(config: RobotConfig, name: str) -> NDArray:
@@ -390,7 +392,7 @@ class Robot:
         """
         command = command if command is not None else Command.stop()
         self.ticks += 1
-        self._tick_twist = Twist(0.0, 0.0)
+        self._tick_twist = _STILL
         if self._state is RobotState.OFF:
             return self._report(command, None)
         if self._motion is not None:
@@ -410,7 +412,7 @@ class Robot:
         self._odometry = self._odometry.advance(step.twist, self.dt)
         try:
             q = self.integrator.step(step)
-            if not np.all(np.isfinite(q)):
+            if not math.isfinite(sum(q.ravel().tolist())):  # any NaN or ±inf, in floats
                 raise UnreachableError("joint integration produced a non-finite angle")
         except (UnreachableError, SingularPoseError) as exc:
             q = self._recover(step.positions, exc)

@@ -93,6 +93,7 @@ class ServoArray:
         self._counts = np.full(shape, -1, dtype=np.int64)
         self._alpha = np.full(shape, np.nan)
         self._clamped = np.zeros(shape, dtype=bool)
+        self._any_clamped = False  # = self._clamped.any(), kept with it for the tick's float path
         self._clamp_counts = np.zeros(shape, dtype=np.int64)
         self._clamp_episodes = np.zeros(shape, dtype=np.int64)
         self._begun = False
@@ -230,6 +231,7 @@ class ServoArray:
         for i, j in np.argwhere(leaving):
             log.debug("servo %s q%d back within its range", self._leg_names[i], j + 1)
         self._clamped = clamped
+        self._any_clamped = bool(clamped.any())
         return limited
 
     # -- output ------------------------------------------------------------------------------
@@ -263,7 +265,7 @@ class ServoArray:
         overhead dominates on (6, 3) arrays). Same formulas as servo_degrees_for, _limit and
         pulse_us_to_counts (tests/test_twins.py compares them); None, before any state changed, for
         anything but a plain in-range write (the numpy path then does the clamp bookkeeping)."""
-        if not self._begun or self._clamped.any():  # servos leaving their clamp: _limit logs it
+        if not self._begun or self._any_clamped:  # servos leaving their clamp: _limit logs it
             return None
         array = np.asarray(q, dtype=float)
         if array.shape != self._offset.shape:
@@ -343,6 +345,7 @@ class ServoArray:
         self._require_begun()
         i, j = self._leg_index(leg), self._joint_index(joint)
         self._clamped[i, j] = False
+        self._any_clamped = bool(self._clamped.any())
         self._set_channel(i, j, None, math.nan)
 
     def _set_channel(self, i: int, j: int, counts: int | None, alpha: float) -> None:
@@ -406,6 +409,7 @@ class ServoArray:
         self._counts[:] = -1
         self._alpha[:] = np.nan
         self._clamped[:] = False
+        self._any_clamped = False
         if failure is not None:
             raise failure
 

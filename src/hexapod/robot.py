@@ -16,6 +16,7 @@ Units: rad for joints, mm for feet (body frame: x right, y forward, z up).
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import math
 from typing import NamedTuple
@@ -30,6 +31,7 @@ from hexapod.gait import Command, GaitPlanner, JointIntegrator, Limited, Odometr
 from hexapod.kinematics import SingularPoseError, UnreachableError, leg_forward, leg_to_body
 from hexapod.model.numeric import smoothstep
 from hexapod.model.poses import POSE_NAMES, named_pose
+from hexapod.model.support import stability_margin
 from hexapod.pca9685 import SMBusLike
 
 __all__ = ["POSE_NAMES", "Request", "Robot", "RobotState", "RobotStateError", "TickReport", "pose_joint_angles"]
@@ -49,6 +51,9 @@ class TickReport(NamedTuple):
     odometry: that twist integrated along its arcs since `start()` —
     (x mm, y mm, heading rad) in the odom frame, REP 103 (x forward, y left of
     the start pose, heading counter-clockwise), see `hexapod.gait.Odometry`.
+    gait: the gait walked (its name); stance_count: the feet down as planned;
+    stability_margin: mm from the body centre's projection to the nearest edge
+    of the support polygon of those feet, negative outside (NaN when off).
     """
 
     state: RobotState
@@ -61,6 +66,9 @@ class TickReport(NamedTuple):
     counts: NDArray | None
     twist: Twist
     odometry: Odometry
+    gait: str = "tripod"
+    stance_count: int = 6
+    stability_margin: float = math.nan
 
 
 _STILL = Twist(0.0, 0.0)
@@ -129,7 +137,8 @@ class Robot:
         self.planner = GaitPlanner.from_config(config, responsiveness=responsiveness)
         names = [leg.name for leg in config.legs]
         self.integrator = JointIntegrator(integration or config.timing.integration, config.geometry,
-                                          config.origins, self.dt, leg_names=names)
+                                          config.origins, self.dt, leg_names=names,
+                                          max_foot_speed=config.gait.max_foot_speed)
         self._stand_q = pose_joint_angles(config, "stand")
         self._state = RobotState.OFF
         self._motion: _Motion | None = None
@@ -138,6 +147,7 @@ class Robot:
         self._shutdown = False
         self._last = Limited(Command.stop(), 1.0, ())
         self._swing = np.zeros(6, dtype=bool)
+        self._stance: NDArray | None = None
         self.faults = 0
         self.ticks = 0
         self._odometry = Odometry()
@@ -391,8 +401,12 @@ class Robot:
         standing or walking and is ignored in the other states.
         """
         command = command if command is not None else Command.stop()
+        if command.gait is not None and command.gait not in self.planner.gaits:
+            log.error("unknown gait %r ignored; known: %s", command.gait, ", ".join(self.planner.gaits))
+            command = dataclasses.replace(command, gait=None)
         self.ticks += 1
         self._tick_twist = _STILL
+        self._stance = None
         if self._state is RobotState.OFF:
             return self._report(command, None)
         if self._motion is not None:
@@ -422,6 +436,7 @@ class Robot:
         else:
             self._state = RobotState.STANDING
         self._swing = step.swing
+        self._stance = step.positions[~step.swing]
         counts = self._write(q)
         if self._state is RobotState.STANDING and self._pending is not None:
             request, self._pending = self._pending, None
@@ -447,9 +462,15 @@ class Robot:
         return counts
 
     def _report(self, command: Command, counts) -> TickReport:
+        feet = self.foot_positions
+        if self._state is RobotState.OFF:
+            stance, margin = 0, math.nan
+        else:  # walking: the planned stance feet; otherwise all six feet are taken to be down
+            down = self._stance if self._stance is not None else feet
+            stance, margin = len(down), stability_margin(down.tolist())
         return TickReport(self._state, command, self._last.command, self._last.scale, self.planner.phase,
-                          self.integrator.q.copy(), self.foot_positions, counts, self._tick_twist,
-                          self._odometry)
+                          self.integrator.q.copy(), feet, counts, self._tick_twist, self._odometry,
+                          self.planner.gait.name, stance, margin)
 
     def describe_joint(self, leg: int, joint: int) -> str:
         """"left_front coxa": the leg's name and the joint's."""

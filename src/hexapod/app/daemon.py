@@ -57,6 +57,7 @@ class RunOptions:
     fast as the CPU allows, in lockstep). status_line: None = when `out` is a terminal.
     record: FILE.jsonl (one JSON line per tick) or FILE.mcap (the Foxglove channels).
     foxglove: `[HOST:]PORT` of the Foxglove WebSocket server, None = off.
+    ros: the Zenoh endpoint of a ROS 2 router (`tcp/HOST:PORT`), None = off.
     """
 
     bus: BusKind = BusKind.I2C
@@ -68,6 +69,7 @@ class RunOptions:
     integration: str | None = None
     responsiveness: str | None = None
     foxglove: str | None = None
+    ros: str | None = None
     record_max_bytes: int = 64 * 1024 * 1024
     """A JSON-lines --record rotates to FILE.1 at this size (≈ 35 min at 1.8 MB/min), so it takes ≤ 2 × this."""
     restore_signals: bool = True
@@ -169,6 +171,8 @@ def _record_line(t: float, report, stats: LoopStats) -> str:
     return json.dumps({
         "t": round(t, 6), "state": report.state, "command": report.command.describe(),
         "executed": report.executed.describe(), "scale": round(report.scale, 4), "phase": round(report.phase, 4),
+        "gait": report.gait, "stance_count": report.stance_count,
+        "stability_margin": round(report.stability_margin, 2) if math.isfinite(report.stability_margin) else None,
         "q": np.round(report.q, 6).tolist(), "feet": np.round(report.feet, 3).tolist(),
         "counts": None if report.counts is None else np.asarray(report.counts).astype(int).tolist(),
         "odometry": [round(report.odometry.x, 3), round(report.odometry.y, 3), round(report.odometry.heading, 6)],
@@ -204,7 +208,8 @@ def run(config: RobotConfig, options: RunOptions, *, out=sys.stdout, backend: Ba
             return ExitCode.CONFIG
         stack.callback(source.close)
         try:
-            bridges = open_bridges(config, foxglove=options.foxglove, record=options.record) if bridges is None else bridges
+            bridges = open_bridges(config, foxglove=options.foxglove, record=options.record,
+                                   ros=options.ros) if bridges is None else bridges
             hub, source = _start_bridges(bridges, source, stack)
         except BridgeError as exc:  # nothing has been sent to the boards yet
             print(f"hexapod: {exc}", file=sys.stderr)
@@ -417,5 +422,6 @@ def _status_text(robot: Robot, report, source: InputSource, stats: LoopStats) ->
     err = stats.recent_errors or [0.0]
     r = "straight" if math.isinf(radius) else f"R {radius:+.0f} mm"
     pad = "" if source.connected else " [input lost]"
-    return (f"{robot.state:<12} v {forward:+6.1f} mm/s  ω {yaw:+.2f} rad/s  {r:<12} phase {robot.phase:.2f}  "
+    return (f"{robot.state:<12} {report.gait:<9} v {forward:+6.1f} mm/s  ω {yaw:+.2f} rad/s  {r:<12} "
+            f"phase {robot.phase:.2f}  margin {report.stability_margin:5.0f} mm  "
             f"loop err p99 {np.percentile(np.asarray(err) * 1e3, 99):.2f} ms  overruns {stats.overruns}{pad}")

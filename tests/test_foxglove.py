@@ -136,6 +136,7 @@ def test_a_twist_of_0_08_m_s_walks_the_simulated_robot_forward_and_odometry_agre
     assert during and {d["driver"] for d in during[5:]} == {"foxglove"}
     end = during[-1]
     assert end["odometry"]["x"] > 100.0  # mm in 3 s
+    assert end["gait"] == "tripod" and end["stability_margin"] > 0.0
     truth = end["ground_truth"]
     assert math.hypot(end["odometry"]["x"] - truth["x"], end["odometry"]["y"] - truth["y"]) <= 0.05 * truth["x"]
     assert abs(end["odometry"]["heading"] - truth["heading"]) < math.radians(2.0)
@@ -244,13 +245,19 @@ def test_an_mcap_recording_reads_back_with_every_channel_and_monotonic_timestamp
         for _, channel, message in reader.iter_messages():
             times.setdefault(channel.topic, []).append(message.log_time)
             if channel.topic == "/hexapod/state":
-                states.append(json.loads(message.data))
+                states.append(json.loads(message.data, parse_constant=_strict))  # NaN is no JSON
     for topic, stamps in times.items():
         assert all(b >= a for a, b in itertools.pairwise(stamps)), topic
     tf = times["/tf"]
     assert (tf[-1] - tf[0]) / 1e9 == pytest.approx((ticks - 1) * DT, abs=1e-6)  # robot time, not the wall clock
     assert {"walking", "standing", "sitting-down"} <= {s["state"] for s in states}
     assert max(s["odometry"]["x"] for s in states) > 50.0
+    off = [s for s in states if s["state"] == "off"]
+    assert off and all(s["stability_margin"] is None for s in off)  # NaN when off: null in JSON
+
+
+def _strict(name):
+    raise AssertionError(f"{name} in a JSON message")
 
 
 def test_jsonl_records_keep_their_format_with_the_odometry(tmp_path):
@@ -261,3 +268,16 @@ def test_jsonl_records_keep_their_format_with_the_odometry(tmp_path):
     rows = [json.loads(line) for line in Path(path).read_text(encoding="utf-8").splitlines()]
     assert rows and {"t", "state", "q", "feet", "counts", "odometry"} <= set(rows[0])
     assert rows[-1]["odometry"] == [0.0, 0.0, 0.0]
+
+
+def test_the_shipped_layout_is_the_generated_one_and_uses_the_bridge_topics():
+    from hexapod.bridges.foxglove import CMD_VEL, layout_path
+    from hexapod.bridges.layout import build_layout
+
+    shipped = layout_path().read_text(encoding="utf-8")
+    assert shipped == build_layout(), "regenerate: python -m hexapod.bridges.layout > src/hexapod/data/foxglove-layout.json"
+    text = json.dumps(json.loads(shipped))
+    used = set(re.findall(r'"(/[a-z_/]+)[.\[]', text)) | set(re.findall(r'"(/[a-z_/]+)"', text))
+    assert used <= set(TOPICS) | {CMD_VEL, "/sim/body"}, used
+    assert {"/hexapod/command", "/hexapod/executed", "/hexapod/state", CMD_VEL} <= used
+    assert URDF_PACKAGE_URL in text and '"publishRate": 10.0' in text

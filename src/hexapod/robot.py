@@ -25,10 +25,12 @@ import numpy as np
 from numpy.typing import NDArray
 
 from hexapod.config import JOINT_NAMES, RobotConfig
+from hexapod.control.pose import PoseLimiter
 from hexapod.control.state import Action, Request, RobotState
 from hexapod.drivers.servo import ServoArray
 from hexapod.gait import Command, GaitPlanner, JointIntegrator, Limited, Odometry, Twist, unwrap_coxa
 from hexapod.kinematics import SingularPoseError, UnreachableError, leg_forward, leg_to_body
+from hexapod.model.body_pose import NEUTRAL_POSE, BodyPose
 from hexapod.model.numeric import smoothstep
 from hexapod.model.poses import POSE_NAMES, named_pose
 from hexapod.model.support import stability_margin
@@ -53,7 +55,11 @@ class TickReport(NamedTuple):
     the start pose, heading counter-clockwise), see `hexapod.gait.Odometry`.
     gait: the gait walked (its name); stance_count: the feet down as planned;
     stability_margin: mm from the body centre's projection to the nearest edge
-    of the support polygon of those feet, negative outside (NaN when off).
+    of the support polygon of those feet, negative outside (NaN when off); both
+    on the level floor, with the body where its pose puts it over the feet.
+    pose: the body pose executed (mm, rad), on its way to the command's within
+    the [pose] limits; pose_scale: the factor in [0, 1] the workspace shrank
+    the (clamped) commanded pose by (1 = not at all).
     """
 
     state: RobotState
@@ -69,6 +75,8 @@ class TickReport(NamedTuple):
     gait: str = "tripod"
     stance_count: int = 6
     stability_margin: float = math.nan
+    pose: BodyPose = NEUTRAL_POSE
+    pose_scale: float = 1.0
 
 
 _STILL = Twist(0.0, 0.0)
@@ -135,6 +143,9 @@ class Robot:
         self.servos = servos if servos is not None else ServoArray(
             config, bus, retries=config.i2c.retries, health_interval=config.i2c.health_interval)
         self.planner = GaitPlanner.from_config(config, responsiveness=responsiveness)
+        self.pose_limiter = PoseLimiter(config.pose, self.planner)
+        self.pose_offset = NEUTRAL_POSE
+        """Added to every commanded pose before the limits (a levelling controller's correction), mm and rad."""
         names = [leg.name for leg in config.legs]
         self.integrator = JointIntegrator(integration or config.timing.integration, config.geometry,
                                           config.origins, self.dt, leg_names=names,
@@ -188,6 +199,11 @@ class Robot:
     def twist(self) -> Twist:
         """The twist being executed (forward mm/s, yaw rate rad/s)."""
         return self.planner.twist
+
+    @property
+    def pose(self) -> BodyPose:
+        """The body pose being executed over the feet (mm, rad; neutral in the staged moves)."""
+        return self.pose_limiter.pose
 
     @property
     def odometry(self) -> Odometry:
@@ -317,8 +333,12 @@ class Robot:
             self._pending = Request.to_pose(name)
             self._walk_out()
             return
+        if self._state is RobotState.STANDING and not self.pose.is_neutral:
+            self._pending = Request.to_pose(name)  # the body pose returns to neutral first (see step)
+            return
         self._pending = None
         self.planner.reset()
+        self.pose_limiter.reset()
         then = {"stand": RobotState.STANDING, "sit": RobotState.SITTING}.get(name, RobotState.POSING)
         self._begin_move(name, then=then, state=RobotState.POSING)
 
@@ -335,10 +355,15 @@ class Robot:
         return False
 
     def _request(self, request: Request) -> None:
-        """SIT or QUIT: at once where the robot stands still or moves a pose, after the steps when walking."""
+        """SIT or QUIT: at once where the robot stands still or moves a pose, after the steps when walking.
+
+        Standing with the body posed, the request waits until the pose is back at neutral (see `step`).
+        """
         if self._state in (RobotState.WALKING, RobotState.STOPPING):
             self._pending = request
             self._walk_out()
+        elif self._state is RobotState.STANDING and not self.pose.is_neutral:
+            self._pending = request
         elif self._state in (RobotState.STANDING, RobotState.POSING, RobotState.STANDING_UP,
                              RobotState.SITTING) or self._motion is not None:
             self._pending = None
@@ -391,6 +416,7 @@ class Robot:
                 self.servos.off()
         elif then is RobotState.STANDING:
             self.planner.reset()
+            self.pose_limiter.reset()
             self.integrator.q = self._stand_q.copy()
 
     # -- the tick --------------------------------------------------------------------------------------
@@ -420,12 +446,20 @@ class Robot:
             return self._report(command, counts)
 
         wanted = Command.stop() if self._pending is not None else command
-        self._last = self.planner.set_command(wanted)
+        before, pose = self._limit_pose(command, wanted)
+        self._last = self.planner.set_command(wanted, pose=None if pose.is_neutral else pose)
         step = self.planner.step()
         self._tick_twist = step.twist
         self._odometry = self._odometry.advance(step.twist, self.dt)
+        self._stance = step.positions[~step.swing]  # the planned stance feet, in the neutral (level) frame
+        posed = not (before.is_neutral and pose.is_neutral)
+        if posed:  # the planned feet into the posed body frame (its step's twist becomes (0, 0): see in_body)
+            pose = self.pose_limiter.secure(step.positions)
+            step = step.in_body(before, pose)
         try:
-            q = self.integrator.step(step)
+            # Standing, a pose change moves every foot in the body frame: exact inverse kinematics, as the
+            # staged moves do (Jacobian increments would accumulate with no period-end reset to clear them).
+            q = self.integrator.reset(step.positions) if posed and not self.planner.active else self.integrator.step(step)
             if not math.isfinite(sum(q.ravel().tolist())):  # any NaN or ±inf, in floats
                 raise UnreachableError("joint integration produced a non-finite angle")
         except (UnreachableError, SingularPoseError) as exc:
@@ -436,12 +470,29 @@ class Robot:
         else:
             self._state = RobotState.STANDING
         self._swing = step.swing
-        self._stance = step.positions[~step.swing]
         counts = self._write(q)
-        if self._state is RobotState.STANDING and self._pending is not None:
+        if self._state is RobotState.STANDING and self._pending is not None and (
+                self.pose.is_neutral or not self._levelling_first()):
             request, self._pending = self._pending, None
             self._finish_request(request)
         return self._report(command, counts)
+
+    def _limit_pose(self, command: Command, wanted: Command) -> tuple[BodyPose, BodyPose]:
+        """(pose at the tick's start, pose for its end). The target is the operator's pose (plus `pose_offset`),
+        neutral while a staged move (sit, shutdown, a named pose) waits for it."""
+        before = self.pose_limiter.pose
+        if self._levelling_first():
+            target = NEUTRAL_POSE
+        else:
+            target = command.pose if self.pose_offset.is_neutral else command.pose + self.pose_offset
+        walking = self.planner.active or not wanted.is_stop
+        limited = self.pose_limiter.step(target, walking=walking, twist=self.planner.twist,
+                                         positions=self.planner.positions)
+        return before, limited.pose
+
+    def _levelling_first(self) -> bool:
+        """A staged move is pending: the body pose goes back to neutral before it starts."""
+        return self._pending is not None and self._pending.action in (Action.SIT, Action.QUIT, Action.POSE)
 
     def _recover(self, planned: NDArray, exc: Exception) -> NDArray:
         """A tick the Jacobian could not take: fall back to inverse kinematics, else hold and stop."""
@@ -463,14 +514,15 @@ class Robot:
 
     def _report(self, command: Command, counts) -> TickReport:
         feet = self.foot_positions
+        pose = self.pose_limiter.pose
         if self._state is RobotState.OFF:
             stance, margin = 0, math.nan
         else:  # walking: the planned stance feet; otherwise all six feet are taken to be down
-            down = self._stance if self._stance is not None else feet
-            stance, margin = len(down), stability_margin(down.tolist())
+            down = self._stance if self._stance is not None else pose.feet_in_neutral(feet)
+            stance, margin = len(down), stability_margin(down.tolist(), (pose.x, pose.y))
         return TickReport(self._state, command, self._last.command, self._last.scale, self.planner.phase,
                           self.integrator.q.copy(), feet, counts, self._tick_twist, self._odometry,
-                          self.planner.gait.name, stance, margin)
+                          self.planner.gait.name, stance, margin, pose, self.pose_limiter.last.scale)
 
     def describe_joint(self, leg: int, joint: int) -> str:
         """"left_front coxa": the leg's name and the joint's."""

@@ -324,7 +324,9 @@ class SimRecord:
     limp); torque (n, 6, 3) N·m actuator torques; qpos (n, nq) MuJoCo's raw
     state (for rendering). With a robot attached: state (n,) str; commanded
     and executed (n, 2) twists (forward mm/s, yaw rad/s); swing (n, 6) bool;
-    planned (n, 6, 3) mm the controller's feet in the body frame.
+    planned (n, 6, 3) mm the controller's feet in the body frame; pose and
+    pose_command (n, 6) the body pose executed and commanded (x, y, z mm,
+    roll, pitch, yaw rad; see `BodyPose`).
     """
 
     t: NDArray
@@ -342,6 +344,8 @@ class SimRecord:
     executed: NDArray
     swing: NDArray
     planned: NDArray
+    pose: NDArray
+    pose_command: NDArray
 
     def __len__(self) -> int:
         return len(self.t)
@@ -380,6 +384,8 @@ class _Rows:
     executed: list = field(default_factory=list)
     swing: list = field(default_factory=list)
     planned: list = field(default_factory=list)
+    pose: list = field(default_factory=list)
+    pose_command: list = field(default_factory=list)
 
 
 def _rpy(quat: NDArray) -> tuple[float, float, float]:
@@ -662,12 +668,16 @@ class Simulation:
             rows.executed.append(tuple(robot.twist))
             rows.swing.append(robot.swing)
             rows.planned.append(robot.foot_positions)
+            rows.pose.append(robot.pose.as_array())
+            rows.pose_command.append(robot.limited.command.pose.as_array())
         else:
             rows.state.append("")
             rows.commanded.append((math.nan, math.nan))
             rows.executed.append((math.nan, math.nan))
             rows.swing.append([False] * 6)
             rows.planned.append(np.full((6, 3), np.nan))
+            rows.pose.append(np.full(6, np.nan))
+            rows.pose_command.append(np.full(6, np.nan))
 
     # -- read-outs --------------------------------------------------------------------------------------
     @property
@@ -732,7 +742,8 @@ class Simulation:
             target=np.array(r.target), torque=np.array(r.torque), qpos=np.array(r.qpos),
             state=np.array(r.state, dtype=object), commanded=np.array(r.commanded, dtype=float),
             executed=np.array(r.executed, dtype=float), swing=np.array(r.swing, dtype=bool),
-            planned=np.array(r.planned, dtype=float))
+            planned=np.array(r.planned, dtype=float), pose=np.array(r.pose, dtype=float).reshape(-1, 6),
+            pose_command=np.array(r.pose_command, dtype=float).reshape(-1, 6))
 
     @property
     def real_time_factor(self) -> float:
@@ -756,7 +767,7 @@ class Simulation:
         least-squares circle fit of the body path) with radius_rms,
         drift (largest distance from the start point), mean_speed (along the
         heading) and commanded_speed, height_mean / height_std, max_roll /
-        max_pitch, foot_slip (total, all feet) and slip_speed (mean per foot in
+        max_pitch (absolute) and roll_mean / pitch_mean (signed), foot_slip (total, all feet) and slip_speed (mean per foot in
         contact, mm/s), contact_agreement (fraction of samples where contact
         matches the planned stance), tracking_rms (joint error, rad), fell and
         fell_reason, real_time_factor.
@@ -784,7 +795,7 @@ class Simulation:
 
 
 FALL_TILT = 0.3
-"""rad: a body rolled or pitched further than this has fallen (issue 6)."""
+"""rad: a body rolled or pitched further than this from its commanded body pose has fallen (issue 6)."""
 
 
 def summarize(record: SimRecord, standing_height: float, start: float | None = None, end: float | None = None,
@@ -838,7 +849,9 @@ def summarize(record: SimRecord, standing_height: float, start: float | None = N
     err = record.q[idx] - record.target[idx]
     err = err[np.isfinite(err)]
     low = height < standing_height / 2
-    tilted = (roll > FALL_TILT) | (pitch > FALL_TILT)
+    # Tilted: against the body pose the controller executed (a commanded roll is not a fall).
+    posed = np.nan_to_num(record.pose[idx, 3:5])
+    tilted = (np.abs(record.rpy[idx, 0] - posed[:, 0]) > FALL_TILT) | (np.abs(record.rpy[idx, 1] - posed[:, 1]) > FALL_TILT)
     reason = ""
     if low.any():
         reason = f"body {height.min():.0f} mm above the floor at t = {t[np.argmax(low)]:.2f} s (standing: " \
@@ -860,6 +873,7 @@ def summarize(record: SimRecord, standing_height: float, start: float | None = N
         "executed_yaw_rate": float(np.mean(executed[known, 1])) if known.any() else math.nan,
         "height_mean": float(height.mean()), "height_std": float(height.std()),
         "max_roll": float(roll.max()), "max_pitch": float(pitch.max()),
+        "roll_mean": float(np.mean(record.rpy[idx, 0])), "pitch_mean": float(np.mean(record.rpy[idx, 1])),
         "foot_slip": float(slip.sum()), "slip_speed": float(slip.sum() / contact_time) if contact_time > 0 else 0.0,
         "contact_agreement": agreement,
         "tracking_rms": float(np.sqrt(np.mean(err**2))) if err.size else math.nan,
@@ -895,8 +909,8 @@ def format_summary(s: dict[str, Any], *, title: str = "simulation", fit: bool = 
         f"fitted radius {radius_text}",
         f"  mean speed {_num(s['mean_speed'], '+.1f')} mm/s vs commanded {_num(s['commanded_speed'], '+.1f')} mm/s; "
         f"yaw rate {_num(s['yaw_rate'], '+.3f')} rad/s vs commanded {_num(s['commanded_yaw_rate'], '+.3f')} rad/s",
-        f"  body height {s['height_mean']:.1f} ± {s['height_std']:.1f} mm; max |roll| {s['max_roll']:.3f} rad, "
-        f"max |pitch| {s['max_pitch']:.3f} rad",
+        f"  body height {s['height_mean']:.1f} ± {s['height_std']:.1f} mm; roll {s['roll_mean']:+.3f} rad mean, "
+        f"max |roll| {s['max_roll']:.3f} rad; pitch {s['pitch_mean']:+.3f} rad mean, max |pitch| {s['max_pitch']:.3f} rad",
         f"  foot slip {s['foot_slip']:.1f} mm in total ({s['slip_speed']:.2f} mm/s per foot on the ground); "
         f"contact matches the planned stance {_num(100 * s['contact_agreement'], '.0f')}% of the time; "
         f"joint tracking error {_num(math.degrees(s['tracking_rms']), '.2f')}° rms",

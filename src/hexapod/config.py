@@ -39,6 +39,7 @@ __all__ = [
     "I2cConfig",
     "JointConfig",
     "LegConfig",
+    "PoseConfig",
     "PosesConfig",
     "PwmConfig",
     "RobotConfig",
@@ -104,6 +105,21 @@ class GaitConfig:
                                       hi=100_000.0)
     max_yaw_acceleration: float = setting(2.0, "rad/s², rate limit on yaw rate (tick mode)", positive=True, hi=1_000.0)
     workspace_margin: float = setting(10.0, "mm kept from the edge of a leg's workspace", nonnegative=True)
+
+
+@dataclass(frozen=True)
+class PoseConfig:
+    """[pose]: how fast and how far the body pose may move (the limits of `hexapod.control.pose`)."""
+
+    max_linear_rate: float = setting(40.0, "mm/s, fastest shift or height change of the body", positive=True)
+    max_angular_rate: float = setting(math.radians(30.0), "rad/s, fastest roll, pitch or yaw change", positive=True)
+    max_shift: float = setting(40.0, "mm, largest |x| and |y| shift", nonnegative=True)
+    max_height: float = setting(40.0, "mm, largest |z| (raise or lower)", nonnegative=True)
+    max_tilt: float = setting(math.radians(15.0), "rad, largest |roll| and |pitch|", nonnegative=True, hi=math.pi / 2)
+    max_yaw: float = setting(math.radians(20.0), "rad, largest |yaw|", nonnegative=True, hi=math.pi / 2)
+    walking_fraction: float = setting(0.5, "share of the absolute limits allowed while walking", lo=0.0, hi=1.0)
+    workspace_margin: float = setting(10.0, "mm every foot keeps from the edge of its workspace under the pose",
+                                      nonnegative=True)
 
 
 @dataclass(frozen=True)
@@ -202,6 +218,15 @@ class GamepadConfig:
     deadman_button: int = setting(-1, "hold to walk; −1 = none", lo=-1, hi=63)
     stop_button: int = setting(1, "immediate stop (B)", lo=-1, hi=63)
     gait_button: int = setting(3, "next gait of the robot's gait table, cycling (Y); −1 = none", lo=-1, hi=63)
+    pose_button: int = setting(5, "hold for pose mode (RB): the sticks shift and tilt the body; −1 = none",
+                               lo=-1, hi=63)
+    pose_reset_button: int = setting(6, "body pose back to neutral (Back); −1 = none", lo=-1, hi=63)
+    roll_axis: int = setting(3, "pose mode: roll, stick right = right side down (right stick horizontal)", lo=0, hi=31)
+    invert_roll: bool = setting(False, "flip so that the stick to the right reads positive")
+    pitch_axis: int = setting(4, "pose mode: pitch, stick forward = nose down (right stick vertical)", lo=0, hi=31)
+    invert_pitch: bool = setting(True, "flip so that the stick forward reads positive (most pads read it negative)")
+    height_hat: int = setting(0, "hat (D-pad) whose up/down raises/lowers the body; −1 = none", lo=-1, hi=15)
+    height_step: float = setting(10.0, "mm the body rises or lowers per D-pad press", positive=True)
     timeout: float = setting(2.0, "s without any event from the pad while walking → treated as lost (frozen receiver)",
                         positive=True, hi=60.0)
 
@@ -254,6 +279,7 @@ class RobotConfig:
     foxglove: FoxgloveConfig
     gaits: Mapping[str, Gait] = field(default_factory=lambda: BUILTIN_GAITS)
     """Every gait this robot can walk, by name: the built-in ones, then [gaits.NAME] in file order."""
+    pose: PoseConfig = PoseConfig()
 
     @property
     def i2c_bus(self) -> int:
@@ -445,8 +471,8 @@ class TomlReader:
         return value
 
 
-_TOP_KEYS = ("timing", "gait", "gaits", "geometry", "legs", "i2c", "boards", "pwm", "poses", "safety", "gamepad", "sim",
-             "foxglove")
+_TOP_KEYS = ("timing", "gait", "gaits", "pose", "geometry", "legs", "i2c", "boards", "pwm", "poses", "safety", "gamepad",
+             "sim", "foxglove")
 _LEG_KEYS = ("origin", "start", "board", "joints")
 
 
@@ -524,7 +550,7 @@ def parse_config(data: dict, file: str = "<robot description>") -> RobotConfig:
         boards=boards, pwm=pwm, poses=section("poses", PosesConfig), safety=section("safety", SafetyConfig),
         gamepad=section("gamepad", GamepadConfig), sim=section("sim", SimConfig),
         foxglove=section("foxglove", FoxgloveConfig),
-        gaits=_parse_gaits(rd, data.get("gaits")),
+        gaits=_parse_gaits(rd, data.get("gaits")), pose=section("pose", PoseConfig),
     )
     _check_relations(config, rd)
     return config

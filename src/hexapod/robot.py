@@ -22,7 +22,7 @@ from __future__ import annotations
 import dataclasses
 import logging
 import math
-from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -50,9 +50,8 @@ class RobotStateError(RuntimeError):
     """A request the robot cannot carry out in its current state (e.g. a pose move before `start()`)."""
 
 
-@dataclass(frozen=True)
-class TickReport:
-    """What one `Robot.step` did. Angles rad, positions mm (body frame), counts PCA9685.
+class TickReport(NamedTuple):
+    """What one `Robot.step` did (an immutable value). Angles rad, positions mm (body frame), counts PCA9685.
 
     twist: the twist this tick executed (forward mm/s, yaw rate rad/s): `executed`
     ramped by the acceleration limits; zero outside standing / walking / stopping.
@@ -87,6 +86,9 @@ class TickReport:
     pose_scale: float = 1.0
     battery: BatteryStatus | None = None
     pi_supply: ThrottledFlags | None = None
+
+
+_STILL = Twist(0.0, 0.0)
 
 
 def pose_joint_angles(config: RobotConfig, name: str) -> NDArray:
@@ -462,7 +464,7 @@ class Robot:
             log.error("unknown gait %r ignored; known: %s", command.gait, ", ".join(self.planner.gaits))
             command = dataclasses.replace(command, gait=None)
         self.ticks += 1
-        self._tick_twist = Twist(0.0, 0.0)
+        self._tick_twist = _STILL
         self._stance = None
         self._watch_power()
         if self._state is RobotState.OFF:
@@ -500,7 +502,7 @@ class Robot:
             # Standing, a pose change moves every foot in the body frame: exact inverse kinematics, as the
             # staged moves do (Jacobian increments would accumulate with no period-end reset to clear them).
             q = self.integrator.reset(step.positions) if posed and not self.planner.active else self.integrator.step(step)
-            if not np.all(np.isfinite(q)):
+            if not math.isfinite(sum(q.ravel().tolist())):  # any NaN or ±inf, in floats
                 raise UnreachableError("joint integration produced a non-finite angle")
         except (UnreachableError, SingularPoseError) as exc:
             q = self._recover(step.positions, exc)

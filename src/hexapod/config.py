@@ -31,15 +31,21 @@ from hexapod.model.servo_mapping import joint_to_servo_degrees
 
 __all__ = [
     "LEG_NAMES",
+    "MAX_CELL_VOLTS",
+    "POWER_SENSORS",
+    "SENSOR_DEFAULT_ADDRESS",
     "BoardConfig",
     "ConfigError",
+    "DividerConfig",
     "FoxgloveConfig",
     "GaitConfig",
     "GamepadConfig",
     "I2cConfig",
     "JointConfig",
     "LegConfig",
+    "PoseConfig",
     "PosesConfig",
+    "PowerConfig",
     "PwmConfig",
     "RobotConfig",
     "SafetyConfig",
@@ -58,6 +64,23 @@ LEG_NAMES = ("left_front", "left_middle", "left_rear", "right_front", "right_mid
 """Leg keys in order: index 0…5 are the thesis' legs 1…6."""
 
 JOINT_NAMES = ("coxa", "femur", "tibia")
+
+POWER_SENSORS = ("none", "ina219", "ina226", "ads1115")
+"""[power] sensor choices."""
+
+SENSOR_DEFAULT_ADDRESS = {"ina219": 0x40, "ina226": 0x40, "ads1115": 0x48}
+"""The address each battery sensor answers with its address pins at GND (the datasheets' default)."""
+
+SENSOR_MAX_BUS_VOLTS = {"ina219": 26.0, "ina226": 36.0}
+"""V, the highest bus (common-mode) voltage each INA's datasheet allows."""
+
+ADS1115_MAX_FULL_SCALE = 6.144
+"""V, the ADS1115's widest input range (PGA ±6.144 V)."""
+
+MAX_CELL_VOLTS = 4.35
+"""V, a full high-voltage LiPo cell: a pack reading above cells × this is not a voltage but a sensor fault."""
+
+_ALLCALL_ADDRESS = 0x70  # every PCA9685 answers it at power-on (MODE1.ALLCALL) and after a brown-out
 
 
 class ConfigError(ValueError):
@@ -104,6 +127,21 @@ class GaitConfig:
                                       hi=100_000.0)
     max_yaw_acceleration: float = setting(2.0, "rad/s², rate limit on yaw rate (tick mode)", positive=True, hi=1_000.0)
     workspace_margin: float = setting(10.0, "mm kept from the edge of a leg's workspace", nonnegative=True)
+
+
+@dataclass(frozen=True)
+class PoseConfig:
+    """[pose]: how fast and how far the body pose may move (the limits of `hexapod.control.pose`)."""
+
+    max_linear_rate: float = setting(40.0, "mm/s, fastest shift or height change of the body", positive=True)
+    max_angular_rate: float = setting(math.radians(30.0), "rad/s, fastest roll, pitch or yaw change", positive=True)
+    max_shift: float = setting(40.0, "mm, largest |x| and |y| shift", nonnegative=True)
+    max_height: float = setting(40.0, "mm, largest |z| (raise or lower)", nonnegative=True)
+    max_tilt: float = setting(math.radians(15.0), "rad, largest |roll| and |pitch|", nonnegative=True, hi=math.pi / 2)
+    max_yaw: float = setting(math.radians(20.0), "rad, largest |yaw|", nonnegative=True, hi=math.pi / 2)
+    walking_fraction: float = setting(0.5, "share of the absolute limits allowed while walking", lo=0.0, hi=1.0)
+    workspace_margin: float = setting(10.0, "mm every foot keeps from the edge of its workspace under the pose",
+                                      nonnegative=True)
 
 
 @dataclass(frozen=True)
@@ -205,6 +243,15 @@ class GamepadConfig:
     deadman_button: int = setting(-1, "hold to walk; −1 = none", lo=-1, hi=63)
     stop_button: int = setting(1, "immediate stop (B)", lo=-1, hi=63)
     gait_button: int = setting(3, "next gait of the robot's gait table, cycling (Y); −1 = none", lo=-1, hi=63)
+    pose_button: int = setting(5, "hold for pose mode (RB): the sticks shift and tilt the body; −1 = none",
+                               lo=-1, hi=63)
+    pose_reset_button: int = setting(6, "body pose back to neutral (Back); −1 = none", lo=-1, hi=63)
+    roll_axis: int = setting(3, "pose mode: roll, stick right = right side down (right stick horizontal)", lo=0, hi=31)
+    invert_roll: bool = setting(False, "flip so that the stick to the right reads positive")
+    pitch_axis: int = setting(4, "pose mode: pitch, stick forward = nose down (right stick vertical)", lo=0, hi=31)
+    invert_pitch: bool = setting(True, "flip so that the stick forward reads positive (most pads read it negative)")
+    height_hat: int = setting(0, "hat (D-pad) whose up/down raises/lowers the body; −1 = none", lo=-1, hi=15)
+    height_step: float = setting(10.0, "mm the body rises or lowers per D-pad press", positive=True)
     timeout: float = setting(2.0, "s without any event from the pad while walking → treated as lost (frozen receiver)",
                         positive=True, hi=60.0)
 
@@ -229,6 +276,73 @@ class SimConfig:
     floor_friction: float = setting(0.8, "floor friction; a contact uses the larger of foot and floor", positive=True)
     foot_radius: float = setting(12.0, "mm", positive=True)
     timestep: float = setting(0.002, "s, physics step; must divide [timing] dt", lo=1e-5, hi=0.1)
+    battery_cell_volts: float = setting(3.9, "V per cell, the simulated pack's open-circuit voltage ([power] cells "
+                                        "of them)", lo=0.0, hi=MAX_CELL_VOLTS)
+    battery_resistance: float = setting(0.08, "Ω, the simulated pack's internal resistance plus its wiring",
+                                        nonnegative=True)
+    battery_amps_per_nm: float = setting(1.0, "A drawn from the pack per N·m of servo torque (|τ| of all servos "
+                                         "summed)", nonnegative=True)
+    battery_idle_amps: float = setting(0.5, "A drawn with every servo limp (Pi, boards, servo electronics)",
+                                       nonnegative=True)
+
+
+@dataclass(frozen=True)
+class DividerConfig:
+    """[power] divider: the resistor divider between the pack and an ADS1115 input."""
+
+    ratio: float = setting(doc="pack volts per volt at the pin: (R_top + R_bottom) / R_bottom", lo=1.0)
+    channel: int = setting(0, "ADS1115 input AIN0–AIN3, measured against GND", lo=0, hi=3)
+
+
+@dataclass(frozen=True)
+class PowerConfig:
+    """[power]: the battery sensor and what the robot does when the pack runs low (README, Power).
+
+    Thresholds are per cell (V); the pack's are cells × these. Timing counts
+    robot time: a sample every round(1 / (sample_rate · Δt)) ticks.
+    """
+
+    sensor: str = setting("none", "battery sensor chip", choices=POWER_SENSORS)
+    address: int = setting(0x40, "7-bit I2C address (default: the chip's, INA 0x40, ADS1115 0x48)", lo=0x03, hi=0x77)
+    shunt_ohms: float = setting(0.1, "Ω, the INA's shunt (modules ship with 0.1 Ω: an INA219 saturates at 3.2 A)",
+                                positive=True)
+    divider: DividerConfig | None = None
+    """ADS1115: its input and the divider ratio (an inline table)."""
+    cells: int = setting(3, "LiPo cells in series", lo=1, hi=12)
+    warn: float = setting(3.5, "V per cell: below it (averaged, for `hold` s) the speed is capped", lo=0.0,
+                          hi=MAX_CELL_VOLTS)
+    critical: float = setting(3.3, "V per cell: below it the robot walks out, sits down and releases", lo=0.0,
+                              hi=MAX_CELL_VOLTS)
+    restore: float = setting(3.6, "V per cell: above it (for `hold` s) full speed and standing up are allowed again",
+                             lo=0.0, hi=MAX_CELL_VOLTS)
+    sample_rate: float = setting(10.0, "Hz, battery readings per second of robot time", lo=0.1, hi=1000.0)
+    average: float = setting(1.0, "s, the moving average the thresholds are compared with", positive=True)
+    hold: float = setting(5.0, "s the average must stay beyond a threshold before the robot acts", nonnegative=True)
+    warn_speed: float = setting(0.5, "fraction of [gait] max_speed and max_spin allowed at warn", lo=0.05, hi=1.0)
+    throttled_path: str = setting("/sys/devices/platform/soc/soc:firmware/get_throttled",
+                                  "the Raspberry Pi firmware's throttled flags (hex); \"\" = do not watch")
+
+    @property
+    def enabled(self) -> bool:
+        return self.sensor != "none"
+
+    @property
+    def pack_warn(self) -> float:
+        """V, the pack's warn threshold."""
+        return self.cells * self.warn
+
+    @property
+    def pack_critical(self) -> float:
+        return self.cells * self.critical
+
+    @property
+    def pack_restore(self) -> float:
+        return self.cells * self.restore
+
+    @property
+    def pack_max(self) -> float:
+        """V: readings above this are physically impossible for `cells` cells (a sensor fault)."""
+        return self.cells * MAX_CELL_VOLTS
 
 
 @dataclass(frozen=True)
@@ -257,6 +371,8 @@ class RobotConfig:
     foxglove: FoxgloveConfig
     gaits: Mapping[str, Gait] = field(default_factory=lambda: BUILTIN_GAITS)
     """Every gait this robot can walk, by name: the built-in ones, then [gaits.NAME] in file order."""
+    pose: PoseConfig = PoseConfig()
+    power: PowerConfig = PowerConfig()
 
     @property
     def i2c_bus(self) -> int:
@@ -448,8 +564,8 @@ class TomlReader:
         return value
 
 
-_TOP_KEYS = ("timing", "gait", "gaits", "geometry", "legs", "i2c", "boards", "pwm", "poses", "safety", "gamepad", "sim",
-             "foxglove")
+_TOP_KEYS = ("timing", "gait", "gaits", "pose", "geometry", "legs", "i2c", "boards", "pwm", "poses", "safety", "gamepad",
+             "sim", "foxglove", "power")
 _LEG_KEYS = ("origin", "start", "board", "joints")
 
 
@@ -527,7 +643,8 @@ def parse_config(data: dict, file: str = "<robot description>") -> RobotConfig:
         boards=boards, pwm=pwm, poses=section("poses", PosesConfig), safety=section("safety", SafetyConfig),
         gamepad=section("gamepad", GamepadConfig), sim=section("sim", SimConfig),
         foxglove=section("foxglove", FoxgloveConfig),
-        gaits=_parse_gaits(rd, data.get("gaits")),
+        gaits=_parse_gaits(rd, data.get("gaits")), pose=section("pose", PoseConfig),
+        power=_parse_power(rd, rd.table(data, "power", required=False)),
     )
     _check_relations(config, rd)
     return config
@@ -540,7 +657,7 @@ def _check_relations(config: RobotConfig, rd: TomlReader) -> None:
         if board.address in by_address:
             raise rd.error(f"boards.{board.name}.address",
                            f"0x{board.address:02X} is already used by board '{by_address[board.address]}'")
-        if board.address == 0x70:
+        if board.address == _ALLCALL_ADDRESS:
             raise rd.error(f"boards.{board.name}.address", "0x70 is the PCA9685 ALLCALL address")
         by_address[board.address] = board.name
     pwm = config.pwm
@@ -569,6 +686,55 @@ def _check_relations(config: RobotConfig, rd: TomlReader) -> None:
     _check_gaits(config, rd)
     _check_poses(config, rd)
     _check_walkable(config, rd)
+    _check_power(config, rd)
+
+
+def _parse_power(rd: TomlReader, table: dict) -> PowerConfig:
+    """[power] key by key; an absent address is the chosen chip's default."""
+    power = rd.dataclass(PowerConfig, {k: v for k, v in table.items() if k != "divider"}, "power", skip=("divider",))
+    if "divider" in table:
+        if not isinstance(table["divider"], dict):
+            raise rd.error("power.divider", "must be a table, e.g. divider = { channel = 0, ratio = 4.0 }")
+        power = dataclasses.replace(power, divider=rd.dataclass(DividerConfig, table["divider"], "power.divider"))
+    if power.enabled and "address" not in table:
+        power = dataclasses.replace(power, address=SENSOR_DEFAULT_ADDRESS[power.sensor])
+    return power
+
+
+def _check_power(config: RobotConfig, rd: TomlReader) -> None:
+    """A sensor address nobody else answers, thresholds in order, a sensor that can measure the pack."""
+    power = config.power
+    if not power.enabled:
+        return
+    chip = power.sensor.upper()
+    default = f" (the {chip}'s default)" if power.address == SENSOR_DEFAULT_ADDRESS[power.sensor] else ""
+    for board in config.boards.values():
+        if board.address == power.address:
+            raise rd.error("power.address", f"0x{power.address:02X}{default} is also board '{board.name}''s address "
+                           f"(boards.{board.name}.address): two chips cannot share an address; strap the sensor's "
+                           "address pins to another one and set power.address")
+    if power.address == _ALLCALL_ADDRESS:
+        raise rd.error("power.address", "0x70 is the ALLCALL address every PCA9685 board answers at power-on and "
+                       "after a brown-out (boards.*): choose another sensor address")
+    if not power.critical < power.warn < power.restore:
+        raise rd.error("power.warn", f"the thresholds must rise critical < warn < restore, got critical "
+                       f"{power.critical}, warn {power.warn}, restore {power.restore} V per cell")
+    full = power.pack_max
+    if power.sensor in SENSOR_MAX_BUS_VOLTS and full > SENSOR_MAX_BUS_VOLTS[power.sensor]:
+        raise rd.error("power.cells", f"{power.cells} cells reach {full:.2f} V, beyond the {chip}'s "
+                       f"{SENSOR_MAX_BUS_VOLTS[power.sensor]:g} V bus input")
+    if power.sensor == "ads1115":
+        if power.divider is None:
+            raise rd.error("power.divider", "the ADS1115 measures the pack through a resistor divider: give its "
+                           "input and ratio, e.g. divider = { channel = 0, ratio = 4.0 } for 30 kΩ over 10 kΩ")
+        at_pin = full / power.divider.ratio
+        if at_pin > ADS1115_MAX_FULL_SCALE:
+            raise rd.error("power.divider.ratio", f"a full {power.cells}-cell pack ({full:.2f} V) puts {at_pin:.2f} V "
+                           f"on the pin, beyond the ADS1115's ±{ADS1115_MAX_FULL_SCALE} V range (and its supply): "
+                           f"use a ratio of at least {full / 3.3:.2f}")
+    if power.sample_rate * config.timing.dt > 1.0:
+        raise rd.error("power.sample_rate", f"{power.sample_rate:g} Hz is faster than the control loop "
+                       f"(Δt = {config.timing.dt:g} s)")
 
 
 def _check_timing(config: RobotConfig, rd: TomlReader) -> None:

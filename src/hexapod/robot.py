@@ -11,6 +11,9 @@ States (`RobotState`): OFF → start() → STANDING_UP → STANDING ⇄ WALKING 
 STOPPING → STANDING …; sit() / shutdown() → SITTING_DOWN → SITTING (sit) or
 OFF (shutdown, servos released or held as configured); pose moves run in
 POSING. Discrete requests arrive as `Request` values (`Robot.request`).
+A critical battery ([power], control/power.py) walks out and sits down, then
+releases or holds the servos as [safety] on_exit says, and keeps the robot
+from standing up until the pack is restored; at warn the speed is capped.
 Units: rad for joints, mm for feet (body frame: x right, y forward, z up).
 """
 
@@ -19,16 +22,20 @@ from __future__ import annotations
 import dataclasses
 import logging
 import math
-from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
 
 from hexapod.config import JOINT_NAMES, RobotConfig
+from hexapod.control.pose import PoseLimiter
+from hexapod.control.power import BatteryStatus, PowerLevel, PowerMonitor, cap_command
 from hexapod.control.state import Action, Request, RobotState
+from hexapod.drivers.pi_supply import ThrottledFlags
 from hexapod.drivers.servo import ServoArray
 from hexapod.gait import Command, GaitPlanner, JointIntegrator, Limited, Odometry, Twist, unwrap_coxa
 from hexapod.kinematics import SingularPoseError, UnreachableError, leg_forward, leg_to_body
+from hexapod.model.body_pose import NEUTRAL_POSE, BodyPose
 from hexapod.model.numeric import smoothstep
 from hexapod.model.poses import POSE_NAMES, named_pose
 from hexapod.model.support import stability_margin
@@ -43,9 +50,8 @@ class RobotStateError(RuntimeError):
     """A request the robot cannot carry out in its current state (e.g. a pose move before `start()`)."""
 
 
-@dataclass(frozen=True)
-class TickReport:
-    """What one `Robot.step` did. Angles rad, positions mm (body frame), counts PCA9685.
+class TickReport(NamedTuple):
+    """What one `Robot.step` did (an immutable value). Angles rad, positions mm (body frame), counts PCA9685.
 
     twist: the twist this tick executed (forward mm/s, yaw rate rad/s): `executed`
     ramped by the acceleration limits; zero outside standing / walking / stopping.
@@ -54,7 +60,13 @@ class TickReport:
     the start pose, heading counter-clockwise), see `hexapod.gait.Odometry`.
     gait: the gait walked (its name); stance_count: the feet down as planned;
     stability_margin: mm from the body centre's projection to the nearest edge
-    of the support polygon of those feet, negative outside (NaN when off).
+    of the support polygon of those feet, negative outside (NaN when off); both
+    on the level floor, with the body where its pose puts it over the feet.
+    pose: the body pose executed (mm, rad), on its way to the command's within
+    the [pose] limits; pose_scale: the factor in [0, 1] the workspace shrank
+    the (clamped) commanded pose by (1 = not at all).
+    battery: the pack after the latest sample (None without a [power] sensor);
+    pi_supply: the Pi firmware's throttled flags (None where there are none).
     """
 
     state: RobotState
@@ -70,6 +82,13 @@ class TickReport:
     gait: str = "tripod"
     stance_count: int = 6
     stability_margin: float = math.nan
+    pose: BodyPose = NEUTRAL_POSE
+    pose_scale: float = 1.0
+    battery: BatteryStatus | None = None
+    pi_supply: ThrottledFlags | None = None
+
+
+_STILL = Twist(0.0, 0.0)
 
 
 def pose_joint_angles(config: RobotConfig, name: str) -> NDArray:
@@ -123,7 +142,8 @@ class Robot:
     """The hexapod: six legs, two PCA9685 boards, the tripod gait.
 
     Parameters: `config` a validated RobotConfig; `bus` the `SMBusLike` shared
-    by all boards; `servos` lets a caller pass a ready ServoArray.
+    by all boards (and the [power] battery sensor); `servos` lets a caller pass
+    a ready ServoArray.
     """
 
     def __init__(self, config: RobotConfig, bus: SMBusLike, *, servos: ServoArray | None = None,
@@ -134,6 +154,9 @@ class Robot:
             config, bus, retries=config.i2c.retries, health_interval=config.i2c.health_interval,
             lost_after=config.i2c.lost_after)
         self.planner = GaitPlanner.from_config(config, responsiveness=responsiveness)
+        self.pose_limiter = PoseLimiter(config.pose, self.planner)
+        self.pose_offset = NEUTRAL_POSE
+        """Added to every commanded pose before the limits (a levelling controller's correction), mm and rad."""
         names = [leg.name for leg in config.legs]
         self.integrator = JointIntegrator(integration or config.timing.integration, config.geometry,
                                           config.origins, self.dt, leg_names=names,
@@ -151,6 +174,9 @@ class Robot:
         self.ticks = 0
         self._odometry = Odometry()
         self._tick_twist = Twist(0.0, 0.0)
+        self.power = PowerMonitor(config.power, self.dt, bus, bus_number=config.i2c_bus, retries=config.i2c.retries)
+        self._limp = False  # sitting with the servos released after a critical battery
+        self._power_deadline: int | None = None  # the tick by which a critical battery's sit must be done
         self.integrator.q = pose_joint_angles(config, config.safety.power_on_pose)
 
     # -- read-only state -------------------------------------------------------------------------------
@@ -189,6 +215,11 @@ class Robot:
         return self.planner.twist
 
     @property
+    def pose(self) -> BodyPose:
+        """The body pose being executed over the feet (mm, rad; neutral in the staged moves)."""
+        return self.pose_limiter.pose
+
+    @property
     def odometry(self) -> Odometry:
         """Dead reckoning of the executed twist since `start()` (odom frame, REP 103; mm, mm, rad)."""
         return self._odometry
@@ -220,6 +251,7 @@ class Robot:
             log.warning("start() ignored: the robot is already running (state %s)", self._state)
             return
         q0 = pose_joint_angles(self.config, self.config.safety.power_on_pose) if q0 is None else np.array(q0, dtype=float)
+        self.power.begin()  # an absent battery sensor stops the start before any servo moves
         self.integrator.q = q0
         self._odometry = Odometry()
         self.servos.begin(q0, now=self.time)  # the pulses are preloaded before the boards wake: no other pose
@@ -252,10 +284,11 @@ class Robot:
                 self.shutdown()
 
     def stand(self) -> None:
-        """Stand up (from sitting) — a no-op while standing or walking, and once a shutdown was asked for."""
+        """Stand up (from sitting) — a no-op while standing or walking, and once a shutdown was asked for;
+        refused while the battery is critical."""
         if self._refused_after_shutdown(Request.STAND):
             return
-        if self._state in (RobotState.SITTING, RobotState.SITTING_DOWN):
+        if self._state in (RobotState.SITTING, RobotState.SITTING_DOWN) and self._power_allows("standing up"):
             self._begin_move("stand", then=RobotState.STANDING, state=RobotState.STANDING_UP)
 
     def stop(self) -> None:
@@ -277,7 +310,8 @@ class Robot:
 
         A pending sit, pose or shutdown is dropped in favour of the hold.
         """
-        if self._state in (RobotState.WALKING, RobotState.STOPPING) and not self._shutdown:
+        if self._state in (RobotState.WALKING, RobotState.STOPPING) and not self._shutdown \
+                and self._power_deadline is None:  # a critical battery's sit-down is not dropped
             self._pending = Request.HOLD
             self._walk_out()
 
@@ -309,6 +343,8 @@ class Robot:
             return
         if self._state is RobotState.OFF:
             raise RobotStateError(f"cannot move to pose {name!r} while the robot is off: call start() first")
+        if name not in ("sit", "transport") and not self._power_allows(f"moving to the {name} pose"):
+            return
         self._move_to(name)
 
     def _move_to(self, name: str) -> None:
@@ -316,10 +352,22 @@ class Robot:
             self._pending = Request.to_pose(name)
             self._walk_out()
             return
+        if self._state is RobotState.STANDING and not self.pose.is_neutral:
+            self._pending = Request.to_pose(name)  # the body pose returns to neutral first (see step)
+            return
         self._pending = None
         self.planner.reset()
+        self.pose_limiter.reset()
         then = {"stand": RobotState.STANDING, "sit": RobotState.SITTING}.get(name, RobotState.POSING)
         self._begin_move(name, then=then, state=RobotState.POSING)
+
+    def _power_allows(self, what: str) -> bool:
+        if self.power.stand_allowed:
+            return True
+        p = self.config.power
+        log.warning("%s refused: the battery is critical (%s); it needs %.2f V for %.1f s", what,
+                    self.power.battery.describe(), p.pack_restore, p.hold)
+        return False
 
     def release(self) -> None:
         """Every channel full OFF now: the servos go limp."""
@@ -334,10 +382,15 @@ class Robot:
         return False
 
     def _request(self, request: Request) -> None:
-        """SIT or QUIT: at once where the robot stands still or moves a pose, after the steps when walking."""
+        """SIT or QUIT: at once where the robot stands still or moves a pose, after the steps when walking.
+
+        Standing with the body posed, the request waits until the pose is back at neutral (see `step`).
+        """
         if self._state in (RobotState.WALKING, RobotState.STOPPING):
             self._pending = request
             self._walk_out()
+        elif self._state is RobotState.STANDING and not self.pose.is_neutral:
+            self._pending = request
         elif self._state in (RobotState.STANDING, RobotState.POSING, RobotState.STANDING_UP,
                              RobotState.SITTING) or self._motion is not None:
             self._pending = None
@@ -379,6 +432,7 @@ class Robot:
             if np.allclose(here[:, :2], there[:, :2], atol=1.0):
                 feet = (here, there)
         self._motion = _Motion(self, q_to, self.config.safety.joint_speed, feet=feet)
+        self._limp = False
         self._after_motion = then
         self._state = state
 
@@ -390,7 +444,14 @@ class Robot:
                 self.servos.off()
         elif then is RobotState.STANDING:
             self.planner.reset()
+            self.pose_limiter.reset()
             self.integrator.q = self._stand_q.copy()
+        elif then is RobotState.SITTING and self._power_deadline is not None:
+            self._power_deadline = None
+            if self.config.safety.on_exit == "release":
+                self.servos.off()
+                self._limp = True
+            log.warning("battery critical: sitting, servos %s ([safety] on_exit)", "released" if self._limp else "held")
 
     # -- the tick --------------------------------------------------------------------------------------
     def step(self, command: Command | None = None) -> TickReport:
@@ -404,8 +465,9 @@ class Robot:
             log.error("unknown gait %r ignored; known: %s", command.gait, ", ".join(self.planner.gaits))
             command = dataclasses.replace(command, gait=None)
         self.ticks += 1
-        self._tick_twist = Twist(0.0, 0.0)
+        self._tick_twist = _STILL
         self._stance = None
+        self._watch_power()
         if self._state is RobotState.OFF:
             return self._report(command, None)
         if self._motion is not None:
@@ -415,17 +477,33 @@ class Robot:
                 self._end_motion(self._after_motion)
             return self._report(command, counts)
         if self._state in (RobotState.SITTING, RobotState.POSING):
+            if self._limp:
+                return self._report(command, None)
             counts = self._write(self.integrator.q)
             return self._report(command, counts)
 
         wanted = Command.stop() if self._pending is not None else command
-        self._last = self.planner.set_command(wanted)
+        fraction = self.power.speed_fraction
+        if fraction < 1.0:  # a low battery caps the speed
+            wanted, cap = cap_command(wanted, self.config.gait.max_speed, self.config.gait.max_spin, fraction)
+        before, pose = self._limit_pose(command, wanted)
+        self._last = self.planner.set_command(wanted, pose=None if pose.is_neutral else pose)
+        if fraction < 1.0 and cap < 1.0:
+            self._last = self._last._replace(scale=self._last.scale * cap, reasons=(
+                *self._last.reasons, f"battery low: speed capped at {100 * fraction:.0f}%"))
         step = self.planner.step()
         self._tick_twist = step.twist
         self._odometry = self._odometry.advance(step.twist, self.dt)
+        self._stance = step.positions[~step.swing]  # the planned stance feet, in the neutral (level) frame
+        posed = not (before.is_neutral and pose.is_neutral)
+        if posed:  # the planned feet into the posed body frame (its step's twist becomes (0, 0): see in_body)
+            pose = self.pose_limiter.secure(step.positions)
+            step = step.in_body(before, pose)
         try:
-            q = self.integrator.step(step)
-            if not np.all(np.isfinite(q)):
+            # Standing, a pose change moves every foot in the body frame: exact inverse kinematics, as the
+            # staged moves do (Jacobian increments would accumulate with no period-end reset to clear them).
+            q = self.integrator.reset(step.positions) if posed and not self.planner.active else self.integrator.step(step)
+            if not math.isfinite(sum(q.ravel().tolist())):  # any NaN or ±inf, in floats
                 raise UnreachableError("joint integration produced a non-finite angle")
         except (UnreachableError, SingularPoseError) as exc:
             q = self._recover(step.positions, exc)
@@ -435,12 +513,41 @@ class Robot:
         else:
             self._state = RobotState.STANDING
         self._swing = step.swing
-        self._stance = step.positions[~step.swing]
         counts = self._write(q)
-        if self._state is RobotState.STANDING and self._pending is not None:
+        if self._state is RobotState.STANDING and self._pending is not None and (
+                self.pose.is_neutral or not self._levelling_first()):
             request, self._pending = self._pending, None
             self._finish_request(request)
         return self._report(command, counts)
+
+    def _watch_power(self) -> None:
+        """Sample the battery and the Pi's flags (robot time); a critical battery starts the sit-down."""
+        change = self.power.tick(self.ticks)
+        if change is PowerLevel.CRITICAL and not self._shutdown and self._state is not RobotState.OFF:
+            self._power_deadline = self.ticks + math.ceil(self.config.safety.stop_timeout / self.dt)
+            self._request(Request.SIT)
+        if self._power_deadline is not None and self.ticks >= self._power_deadline:
+            self._power_deadline = None
+            log.error("battery critical: not sitting after [safety] stop_timeout = %.1f s: releasing the servos now",
+                      self.config.safety.stop_timeout)
+            self.release()
+
+    def _limit_pose(self, command: Command, wanted: Command) -> tuple[BodyPose, BodyPose]:
+        """(pose at the tick's start, pose for its end). The target is the operator's pose (plus `pose_offset`),
+        neutral while a staged move (sit, shutdown, a named pose) waits for it."""
+        before = self.pose_limiter.pose
+        if self._levelling_first():
+            target = NEUTRAL_POSE
+        else:
+            target = command.pose if self.pose_offset.is_neutral else command.pose + self.pose_offset
+        walking = self.planner.active or not wanted.is_stop
+        limited = self.pose_limiter.step(target, walking=walking, twist=self.planner.twist,
+                                         positions=self.planner.positions)
+        return before, limited.pose
+
+    def _levelling_first(self) -> bool:
+        """A staged move is pending: the body pose goes back to neutral before it starts."""
+        return self._pending is not None and self._pending.action in (Action.SIT, Action.QUIT, Action.POSE)
 
     def _recover(self, planned: NDArray, exc: Exception) -> NDArray:
         """A tick the Jacobian could not take: fall back to inverse kinematics, else hold and stop."""
@@ -462,14 +569,16 @@ class Robot:
 
     def _report(self, command: Command, counts) -> TickReport:
         feet = self.foot_positions
+        pose = self.pose_limiter.pose
         if self._state is RobotState.OFF:
             stance, margin = 0, math.nan
         else:  # walking: the planned stance feet; otherwise all six feet are taken to be down
-            down = self._stance if self._stance is not None else feet
-            stance, margin = len(down), stability_margin(down.tolist())
+            down = self._stance if self._stance is not None else pose.feet_in_neutral(feet)
+            stance, margin = len(down), stability_margin(down.tolist(), (pose.x, pose.y))
         return TickReport(self._state, command, self._last.command, self._last.scale, self.planner.phase,
                           self.integrator.q.copy(), feet, counts, self._tick_twist, self._odometry,
-                          self.planner.gait.name, stance, margin)
+                          self.planner.gait.name, stance, margin, pose, self.pose_limiter.last.scale,
+                          self.power.battery, self.power.pi_flags)
 
     def describe_joint(self, leg: int, joint: int) -> str:
         """"left_front coxa": the leg's name and the joint's."""

@@ -203,7 +203,9 @@ _STATE_SCHEMA = {
         "state": {"type": "string"}, "driver": {"type": "string", "description": "local, foxglove, web, … or none"},
         "input_connected": {"type": "boolean"}, "phase": {"type": "number"},
         "scale": {"type": "number", "description": "factor the gait's limits applied to the command"},
-        "stance_count": {"type": "integer"}, "period_error_ms": {"type": "number"}, "overruns": {"type": "integer"},
+        "gait": {"type": "string"}, "stance_count": {"type": "integer"},
+        "stability_margin": {"type": ["number", "null"], "description": "mm to the support polygon's edge"},
+        "period_error_ms": {"type": "number"}, "overruns": {"type": "integer"},
         "odometry": {"type": "object", "properties": {"x": {"type": "number"}, "y": {"type": "number"},
                                                       "heading": {"type": "number"}}},
     },
@@ -410,14 +412,15 @@ class FoxgloveBridge:
         if contacts is not None:
             for leg, touching in zip(legs, contacts, strict=True):
                 leg["contact"] = bool(touching)
-        stance = 6 - sum(swing)
+        stance = int(getattr(report, "stance_count", 6 - sum(swing)))
         ch["/hexapod/legs"].log({"legs": legs, "stance": stance}, log_time=ns)
 
         odo = report.odometry
         state = {
             "state": str(report.state), "driver": extra.get("driver", "local"),
             "input_connected": bool(extra.get("input_connected", True)), "phase": float(report.phase),
-            "scale": float(report.scale), "stance_count": stance,
+            "scale": float(report.scale), "gait": str(report.gait), "stance_count": stance,
+            "stability_margin": _finite(report.stability_margin),
             "period_error_ms": float(extra.get("period_error", 0.0)) * 1e3, "overruns": int(extra.get("overruns", 0)),
             "odometry": {"x": odo.x, "y": odo.y, "heading": odo.heading},
             "command": report.command.describe(), "limited": report.executed.describe(),
@@ -444,6 +447,12 @@ class FoxgloveBridge:
             self._channels["/log"].log(m.Log(timestamp=stamp, level=levels.get(record.levelno, m.LogLevel.Info),
                                              message=record.getMessage(), name=record.name, file=record.pathname,
                                              line=record.lineno), log_time=ns)
+
+
+def _finite(value: float) -> float | None:
+    """JSON has no NaN: a value that is not finite goes out as null."""
+    value = float(value)
+    return value if math.isfinite(value) else None
 
 
 def _twist_message(twist: Twist, text: str) -> dict[str, Any]:

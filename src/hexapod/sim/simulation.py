@@ -18,6 +18,14 @@ the feet, their contacts and slip, the joints and — when a `Robot` is
 attached — the commanded and executed twist, so `summary()` can say how well
 the gait walked. Units in the public API: mm, rad, s (MuJoCo itself runs in
 SI: m, kg, N·m).
+
+The pack is a `Battery`: its open-circuit voltage ([sim] battery_cell_volts
+× [power] cells, or a `--battery FILE` profile on simulated time) minus the
+sag of [sim] battery_resistance under the current the servos draw —
+battery_idle_amps plus battery_amps_per_nm × the summed |torque| of all 18
+actuators, updated every control Δt. The [power] sensor's emulator sits on
+the SimBus and reads it, so the robot's power policy sees the sag its own
+walking causes.
 """
 
 from __future__ import annotations
@@ -33,7 +41,7 @@ from numpy.typing import NDArray
 
 from hexapod.config import JOINT_NAMES, RobotConfig
 from hexapod.control.state import RobotState
-from hexapod.emulators import FakeBus, FakeMPU6050
+from hexapod.emulators import Battery, FakeBus, FakeMPU6050, VoltageProfile, attach_power_sensor
 from hexapod.gait import Odometry
 from hexapod.model import shapes
 from hexapod.model.numeric import wrap_angle
@@ -321,10 +329,12 @@ class SimRecord:
     feet (n, 6, 3) mm world positions of the foot points; contact (n, 6) bool;
     slip (n, 6) mm cumulative horizontal slip of each foot while in contact;
     q and target (n, 6, 3) rad, the joints and their servo targets (NaN =
-    limp); torque (n, 6, 3) N·m actuator torques; qpos (n, nq) MuJoCo's raw
-    state (for rendering). With a robot attached: state (n,) str; commanded
+    limp); torque (n, 6, 3) N·m actuator torques; battery (n,) V at the pack's
+    terminals; qpos (n, nq) MuJoCo's raw state (for rendering). With a robot attached: state (n,) str; commanded
     and executed (n, 2) twists (forward mm/s, yaw rad/s); swing (n, 6) bool;
-    planned (n, 6, 3) mm the controller's feet in the body frame.
+    planned (n, 6, 3) mm the controller's feet in the body frame; pose and
+    pose_command (n, 6) the body pose executed and commanded (x, y, z mm,
+    roll, pitch, yaw rad; see `BodyPose`).
     """
 
     t: NDArray
@@ -336,12 +346,15 @@ class SimRecord:
     q: NDArray
     target: NDArray
     torque: NDArray
+    battery: NDArray
     qpos: NDArray
     state: NDArray
     commanded: NDArray
     executed: NDArray
     swing: NDArray
     planned: NDArray
+    pose: NDArray
+    pose_command: NDArray
 
     def __len__(self) -> int:
         return len(self.t)
@@ -374,12 +387,15 @@ class _Rows:
     q: list = field(default_factory=list)
     target: list = field(default_factory=list)
     torque: list = field(default_factory=list)
+    battery: list = field(default_factory=list)
     qpos: list = field(default_factory=list)
     state: list = field(default_factory=list)
     commanded: list = field(default_factory=list)
     executed: list = field(default_factory=list)
     swing: list = field(default_factory=list)
     planned: list = field(default_factory=list)
+    pose: list = field(default_factory=list)
+    pose_command: list = field(default_factory=list)
 
 
 def _rpy(quat: NDArray) -> tuple[float, float, float]:
@@ -428,11 +444,13 @@ class Simulation:
     wrong offset to see what a mis-calibrated robot does. `timestep` (s)
     overrides [sim] timestep. The robot starts resting in its power-on pose
     ([safety] power_on_pose, "sit" by default) with every servo limp, a hair
-    above the floor.
+    above the floor. `battery` (a VoltageProfile on simulated time) replaces the
+    pack's constant open-circuit voltage.
     """
 
     def __init__(self, config: RobotConfig, *, as_built: RobotConfig | None = None,
-                 timestep: float | None = None, terrain: Terrain | None = None) -> None:
+                 timestep: float | None = None, terrain: Terrain | None = None,
+                 battery: VoltageProfile | None = None) -> None:
         try:
             import mujoco
         except ImportError as exc:  # pragma: no cover - depends on the extra
@@ -492,6 +510,12 @@ class Simulation:
         self.bus = SimBus(self, self.as_built)
         self.imu = self.bus.attach(FakeMPU6050())
         """The emulated MPU6050 (0x68 on the robot's bus), fed from the model's gyro and accelerometer."""
+        s, power = config.sim, self.as_built.power
+        emf = battery if battery is not None else VoltageProfile.constant(power.cells * s.battery_cell_volts)
+        self.battery = Battery(emf, self.clock, resistance=s.battery_resistance)
+        self.battery.load_amps = s.battery_idle_amps
+        self.power_sensor = attach_power_sensor(self.bus, power, self.battery.reading)
+        """The emulated [power] sensor on the bus (None for sensor = "none")."""
         self._place_at_rest()
         self._sample()
 
@@ -653,7 +677,11 @@ class Simulation:
         rows.slip.append(self._slip.copy())
         rows.q.append(d.qpos[self._qadr])
         rows.target.append(self._targets.copy())
-        rows.torque.append(d.actuator_force[self._act])
+        torque = d.actuator_force[self._act]
+        rows.torque.append(torque)
+        s = self.config.sim
+        self.battery.load_amps = s.battery_idle_amps + s.battery_amps_per_nm * float(np.abs(torque).sum())
+        rows.battery.append(self.battery.reading()[0])
         rows.qpos.append(d.qpos.copy())
         robot = self._robot
         if robot is not None:
@@ -662,12 +690,16 @@ class Simulation:
             rows.executed.append(tuple(robot.twist))
             rows.swing.append(robot.swing)
             rows.planned.append(robot.foot_positions)
+            rows.pose.append(robot.pose.as_array())
+            rows.pose_command.append(robot.limited.command.pose.as_array())
         else:
             rows.state.append("")
             rows.commanded.append((math.nan, math.nan))
             rows.executed.append((math.nan, math.nan))
             rows.swing.append([False] * 6)
             rows.planned.append(np.full((6, 3), np.nan))
+            rows.pose.append(np.full(6, np.nan))
+            rows.pose_command.append(np.full(6, np.nan))
 
     # -- read-outs --------------------------------------------------------------------------------------
     @property
@@ -729,10 +761,11 @@ class Simulation:
         return SimRecord(
             t=np.array(r.t), body=np.array(r.body), rpy=np.array(r.rpy), feet=np.array(r.feet),
             contact=np.array(r.contact, dtype=bool), slip=np.array(r.slip), q=np.array(r.q),
-            target=np.array(r.target), torque=np.array(r.torque), qpos=np.array(r.qpos),
+            target=np.array(r.target), torque=np.array(r.torque), battery=np.array(r.battery), qpos=np.array(r.qpos),
             state=np.array(r.state, dtype=object), commanded=np.array(r.commanded, dtype=float),
             executed=np.array(r.executed, dtype=float), swing=np.array(r.swing, dtype=bool),
-            planned=np.array(r.planned, dtype=float))
+            planned=np.array(r.planned, dtype=float), pose=np.array(r.pose, dtype=float).reshape(-1, 6),
+            pose_command=np.array(r.pose_command, dtype=float).reshape(-1, 6))
 
     @property
     def real_time_factor(self) -> float:
@@ -756,10 +789,10 @@ class Simulation:
         least-squares circle fit of the body path) with radius_rms,
         drift (largest distance from the start point), mean_speed (along the
         heading) and commanded_speed, height_mean / height_std, max_roll /
-        max_pitch, foot_slip (total, all feet) and slip_speed (mean per foot in
+        max_pitch (absolute) and roll_mean / pitch_mean (signed), foot_slip (total, all feet) and slip_speed (mean per foot in
         contact, mm/s), contact_agreement (fraction of samples where contact
         matches the planned stance), tracking_rms (joint error, rad), fell and
-        fell_reason, real_time_factor.
+        fell_reason, battery_mean / battery_min (V at the pack's terminals), real_time_factor.
         """
         whole = start is None and end is None
         return summarize(self.record, self.standing_height, start, end,
@@ -784,7 +817,7 @@ class Simulation:
 
 
 FALL_TILT = 0.3
-"""rad: a body rolled or pitched further than this has fallen (issue 6)."""
+"""rad: a body rolled or pitched further than this from its commanded body pose has fallen (issue 6)."""
 
 
 def summarize(record: SimRecord, standing_height: float, start: float | None = None, end: float | None = None,
@@ -838,7 +871,9 @@ def summarize(record: SimRecord, standing_height: float, start: float | None = N
     err = record.q[idx] - record.target[idx]
     err = err[np.isfinite(err)]
     low = height < standing_height / 2
-    tilted = (roll > FALL_TILT) | (pitch > FALL_TILT)
+    # Tilted: against the body pose the controller executed (a commanded roll is not a fall).
+    posed = np.nan_to_num(record.pose[idx, 3:5])
+    tilted = (np.abs(record.rpy[idx, 0] - posed[:, 0]) > FALL_TILT) | (np.abs(record.rpy[idx, 1] - posed[:, 1]) > FALL_TILT)
     reason = ""
     if low.any():
         reason = f"body {height.min():.0f} mm above the floor at t = {t[np.argmax(low)]:.2f} s (standing: " \
@@ -860,10 +895,12 @@ def summarize(record: SimRecord, standing_height: float, start: float | None = N
         "executed_yaw_rate": float(np.mean(executed[known, 1])) if known.any() else math.nan,
         "height_mean": float(height.mean()), "height_std": float(height.std()),
         "max_roll": float(roll.max()), "max_pitch": float(pitch.max()),
+        "roll_mean": float(np.mean(record.rpy[idx, 0])), "pitch_mean": float(np.mean(record.rpy[idx, 1])),
         "foot_slip": float(slip.sum()), "slip_speed": float(slip.sum() / contact_time) if contact_time > 0 else 0.0,
         "contact_agreement": agreement,
         "tracking_rms": float(np.sqrt(np.mean(err**2))) if err.size else math.nan,
         "fell": bool(low.any() or tilted.any()), "fell_reason": reason,
+        "battery_mean": float(record.battery[idx].mean()), "battery_min": float(record.battery[idx].min()),
     })
     return out
 
@@ -895,11 +932,13 @@ def format_summary(s: dict[str, Any], *, title: str = "simulation", fit: bool = 
         f"fitted radius {radius_text}",
         f"  mean speed {_num(s['mean_speed'], '+.1f')} mm/s vs commanded {_num(s['commanded_speed'], '+.1f')} mm/s; "
         f"yaw rate {_num(s['yaw_rate'], '+.3f')} rad/s vs commanded {_num(s['commanded_yaw_rate'], '+.3f')} rad/s",
-        f"  body height {s['height_mean']:.1f} ± {s['height_std']:.1f} mm; max |roll| {s['max_roll']:.3f} rad, "
-        f"max |pitch| {s['max_pitch']:.3f} rad",
+        f"  body height {s['height_mean']:.1f} ± {s['height_std']:.1f} mm; roll {s['roll_mean']:+.3f} rad mean, "
+        f"max |roll| {s['max_roll']:.3f} rad; pitch {s['pitch_mean']:+.3f} rad mean, max |pitch| {s['max_pitch']:.3f} rad",
         f"  foot slip {s['foot_slip']:.1f} mm in total ({s['slip_speed']:.2f} mm/s per foot on the ground); "
         f"contact matches the planned stance {_num(100 * s['contact_agreement'], '.0f')}% of the time; "
         f"joint tracking error {_num(math.degrees(s['tracking_rms']), '.2f')}° rms",
+        f"  battery {s['battery_mean']:.2f} V on average, lowest {s['battery_min']:.2f} V (the sag under the "
+        "servos' load)",
         f"  fell: {'YES — ' + s['fell_reason'] if s['fell'] else 'no'}",
     ]
     return "\n".join(lines)

@@ -64,6 +64,7 @@ __all__ = [
     "SMBusLike",
     "actual_frequency",
     "bus_supports_i2c",
+    "bus_text",
     "call_with_retries",
     "channel_bytes",
     "channel_counts",
@@ -203,7 +204,8 @@ class HardwareError(RuntimeError):
         self.errno = errno
 
 
-def _bus_text(bus_number: int | None) -> str:
+def bus_text(bus_number: int | None) -> str:
+    """'I2C bus 1 (/dev/i2c-1)', or 'the I2C bus' when the number is not known — for messages."""
     return f"I2C bus {bus_number} (/dev/i2c-{bus_number})" if bus_number is not None else "the I2C bus"
 
 
@@ -258,6 +260,12 @@ def call_with_retries(fn: Callable[..., Any], args: Sequence[Any], retries: int,
             failures += 1
             if delay > 0:
                 sleep(delay)
+
+
+def _power_of_ten(n: int) -> bool:
+    while n >= 10 and n % 10 == 0:
+        n //= 10
+    return n == 1
 
 
 def bus_supports_i2c(bus: SMBusLike) -> bool:
@@ -357,6 +365,8 @@ class PCA9685:
         """Set when a bus error had to be retried: the chip may have reset (checked by the next health check)."""
         self.errors = 0
         """Bus errors that were retried successfully."""
+        self.retried_calls = 0
+        """Transfers that needed at least one retry."""
         self.recoveries = 0
         """Re-initialisations after the board was found reset."""
 
@@ -368,7 +378,7 @@ class PCA9685:
     @property
     def label(self) -> str:
         """'PCA9685 board 'left' at 0x40 on I2C bus 1 (/dev/i2c-1)' — for messages."""
-        return f"PCA9685 board '{self.name}' at 0x{self.address:02X} on {_bus_text(self.bus_number)}"
+        return f"PCA9685 board '{self.name}' at 0x{self.address:02X} on {bus_text(self.bus_number)}"
 
     @property
     def prescale(self) -> int:
@@ -423,7 +433,10 @@ class PCA9685:
         if failures:
             self.errors += failures
             self.suspect = True
-            log.warning("%s: %s needed %d retr%s", self.label, what, failures, "y" if failures == 1 else "ies")
+            self.retried_calls += 1
+            if _power_of_ten(self.retried_calls):  # a NACK storm must not flood the journal: 1st, 10th, 100th …
+                log.warning("%s: %s needed %d retr%s (%d retried transfers so far)", self.label, what, failures,
+                            "y" if failures == 1 else "ies", self.retried_calls)
         return result
 
     def _write_register(self, register: int, value: int) -> None:

@@ -13,6 +13,7 @@ from hexapod.control.pose import PoseLimiter
 from hexapod.emulators.pca9685 import FakeBus
 from hexapod.gait import Command, GaitPlanner
 from hexapod.kinematics import body_to_leg, in_workspace, leg_forward, leg_to_body
+from hexapod.model.servo_mapping import joint_to_servo_degrees
 from hexapod.robot import Robot, RobotState
 
 DEG = math.pi / 180
@@ -119,9 +120,12 @@ def test_1000_random_poses_keep_the_stance_feet_at_their_world_positions(config,
         assert report.state is RobotState.STANDING
         full += report.pose == target
         worst = max(worst, float(np.max(np.abs(world_feet(config, report) - config.start_positions))))
+        for leg in config.legs:  # every joint within its servo's travel: nothing is clamped
+            alpha = joint_to_servo_degrees(report.q[leg.index], leg)
+            assert all(j.min <= a <= j.max for j, a in zip(leg.joints, alpha, strict=True)), (leg.name, report.pose)
     assert worst < 1e-6
-    assert full > 900  # nearly all of them within the workspace as asked; the others scaled, and still exact
-    assert robot.faults == 0
+    assert full > 800  # most of them as asked (corners of the limits' box included); the others scaled, still exact
+    assert robot.faults == 0 and robot.servos.clamp_counts.sum() == 0
 
 
 # -- the limits --------------------------------------------------------------------------------------------
@@ -170,15 +174,20 @@ def test_a_pose_beyond_the_workspace_is_scaled_and_its_feet_keep_the_margin(conf
     roomy = with_pose_limits(config, max_height=200.0, max_shift=200.0)  # only the workspace limits now
     robot, _ = standing(roomy)
     margin = roomy.pose.workspace_margin
-    for target in (BodyPose(z=150.0), BodyPose(x=-120.0, roll=-0.2), BodyPose(y=-120.0, yaw=0.3)):
+    for target in (BodyPose(z=150.0), BodyPose(x=-120.0, roll=-0.2), BodyPose(y=-120.0, yaw=0.3),
+                   BodyPose(z=-60.0, roll=0.25)):
         for _ in range(400):
             report = robot.step(Command.stop(pose=target))
         assert 0.0 < report.pose_scale < 1.0
         assert report.pose == pytest.approx(target.scaled(report.pose_scale), abs=1e-9)
         legs = body_to_leg(report.feet, roomy.origins)
         assert np.all(in_workspace(legs, roomy.geometry, margin - 1e-6))  # the margin is kept …
-        assert not np.all(in_workspace(legs, roomy.geometry, margin + 0.5))  # … and not given away
+        limiter, home = robot.pose_limiter, roomy.start_positions[None]
+        assert not limiter.feasible(target.scaled(report.pose_scale + 0.002), home)  # … and no more is given away
         np.testing.assert_allclose(world_feet(roomy, report), roomy.start_positions, atol=1e-6)
+        # The body's underside (sit_z below each mount) stays the margin above the feet on the floor.
+        underside = np.column_stack((roomy.origins, np.full(6, roomy.poses.sit_z)))
+        assert np.all(report.pose.feet_in_neutral(underside)[:, 2] >= roomy.start_positions[:, 2] + margin - 1e-6)
     assert robot.faults == 0
 
 

@@ -154,7 +154,7 @@ class Robot:
             config, bus, retries=config.i2c.retries, health_interval=config.i2c.health_interval,
             lost_after=config.i2c.lost_after)
         self.planner = GaitPlanner.from_config(config, responsiveness=responsiveness)
-        self.pose_limiter = PoseLimiter(config.pose, self.planner)
+        self.pose_limiter = PoseLimiter.from_config(config, self.planner)
         self.pose_offset = NEUTRAL_POSE
         """Added to every commanded pose before the limits (a levelling controller's correction), mm and rad."""
         names = [leg.name for leg in config.legs]

@@ -10,8 +10,12 @@ robot's `pose_offset`, e.g. a levelling correction), is the target. Each tick
 2. scales the clamped target as a whole (all six components by one factor, so
    its direction is kept) until every foot keeps `workspace_margin` mm from the
    edge of its workspace, at the start positions and along the current stride
-   (`stride_envelope` of the twist being executed). That factor is the
-   reported scale; the scaled target is the goal;
+   (`stride_envelope` of the twist being executed). The workspace is what the
+   leg can reach and its servos can turn to: the leg's reach, each joint within
+   its servo's [min, max] travel, and the body's underside (at [poses] sit_z
+   below each mount, where it rests when sitting) at least `workspace_margin`
+   above the feet on the floor. That factor is the reported scale; the scaled
+   target is the goal;
 3. moves the executed pose towards the goal along a straight line in pose space
    as fast as max_linear_rate (mm/s, the norm of the x, y, z change) and
    max_angular_rate (rad/s, of the roll, pitch, yaw change) allow.
@@ -38,10 +42,12 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from hexapod.config import PoseConfig, RobotConfig
+from hexapod.config import LegConfig, PoseConfig, RobotConfig
 from hexapod.gait import GaitPlanner, Twist, stride_envelope, stride_times
-from hexapod.kinematics import body_to_leg, in_workspace
+from hexapod.kinematics import body_to_leg, in_workspace, leg_inverse
 from hexapod.model.body_pose import NEUTRAL_POSE, POSE_AXES, BodyPose
+from hexapod.model.numeric import TAU, wrap_angle
+from hexapod.model.servo_mapping import servo_degrees_to_joint
 
 __all__ = ["PoseLimited", "PoseLimiter"]
 
@@ -71,10 +77,14 @@ class PoseLimiter:
 
     limits: the [pose] section; planner: the gait planner whose feet the pose
     carries — its start positions, mounts, geometry, Δt and stride shape (half
-    period, step height) are the ones checked.
+    period, step height) are the ones checked. legs: the legs' servo
+    calibrations, whose [min, max] windows the joints must stay in (None: not
+    checked); sit_z: mm, the body's underside below each mount in foot-centre
+    terms ([poses] sit_z; None: not checked).
     """
 
-    def __init__(self, limits: PoseConfig, planner: GaitPlanner) -> None:
+    def __init__(self, limits: PoseConfig, planner: GaitPlanner, *, legs: tuple[LegConfig, ...] | None = None,
+                 sit_z: float | None = None) -> None:
         self.limits = limits
         self.planner = planner
         self.dt = planner.dt
@@ -83,11 +93,18 @@ class PoseLimiter:
         self.last = _NEUTRAL
         self._envelope: tuple[tuple, NDArray] | None = None
         self._goal: tuple[tuple, tuple[BodyPose, float, tuple[str, ...]]] | None = None
+        self._windows = None if legs is None else _servo_windows(legs)
+        self._underside = None
+        if sit_z is not None:  # the mounts at the underside's height, and the floor under each (its stance feet)
+            origins = np.asarray(planner.origins, dtype=float)
+            self._underside = (np.column_stack((origins[:, :2], np.full(len(origins), float(sit_z)))),
+                               np.asarray(planner.start, dtype=float)[:, 2])
 
     @classmethod
     def from_config(cls, config: RobotConfig, planner: GaitPlanner | None = None) -> PoseLimiter:
         """The limiter of a robot description, for `planner` (default: a new one from the same description)."""
-        return cls(config.pose, planner if planner is not None else GaitPlanner.from_config(config))
+        return cls(config.pose, planner if planner is not None else GaitPlanner.from_config(config), legs=config.legs,
+                   sit_z=config.poses.sit_z)
 
     def reset(self) -> None:
         """Back to the neutral pose at once (after a staged move put the body there)."""
@@ -111,10 +128,26 @@ class PoseLimiter:
         return (BodyPose.from_array(clamped) if reasons else target), reasons
 
     def feasible(self, pose: BodyPose, points: ArrayLike, margin: float | None = None) -> bool:
-        """Whether the neutral-frame points (..., 6, 3) mm, under `pose`, all keep `margin` (default the [pose] one)."""
+        """Whether the neutral-frame points (..., 6, 3) mm, under `pose`, are all inside the workspace.
+
+        Inside: `margin` mm (default the [pose] one) from the edge of each leg's
+        reach, every joint within its servo's window, and the body's underside
+        `margin` above the floor (see the module docstring).
+        """
         margin = self.limits.workspace_margin if margin is None else margin
-        body = pose.feet_in_body(points)
-        return bool(np.all(in_workspace(body_to_leg(body, self.planner.origins), self.planner.geometry, margin)))
+        if self._underside is not None and not pose.is_neutral:
+            corners, floor = self._underside
+            if np.any(pose.feet_in_neutral(corners)[:, 2] < floor + margin):
+                return False
+        legs = body_to_leg(pose.feet_in_body(points), self.planner.origins)
+        if not np.all(in_workspace(legs, self.planner.geometry, margin)):
+            return False
+        if self._windows is not None:
+            lo, hi = self._windows
+            q = wrap_angle(leg_inverse(legs, self.planner.geometry), (lo + hi) / 2, TAU)
+            if not np.all((q >= lo) & (q <= hi)):
+                return False
+        return True
 
     def fit(self, pose: BodyPose, points: ArrayLike, margin: float | None = None) -> float:
         """The largest factor s in [0, 1] with `pose.scaled(s)` feasible for the points (0 if none is)."""
@@ -207,6 +240,13 @@ class PoseLimiter:
         self.last = PoseLimited(self.pose, last.goal, last.scale * factor,
                                 (*last.reasons, "cut back at once: a planned foot was out of reach"))
         return self.pose
+
+
+def _servo_windows(legs: tuple[LegConfig, ...]) -> tuple[NDArray, NDArray]:
+    """(6, 3) rad each: the joint angles at the two ends of each servo's [min, max], lower and upper."""
+    ends = np.array([[servo_degrees_to_joint([j.min for j in leg.joints], leg),
+                      servo_degrees_to_joint([j.max for j in leg.joints], leg)] for leg in legs])
+    return ends.min(axis=1), ends.max(axis=1)
 
 
 def _fmt(name: str, value: float) -> str:

@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import contextlib
 import io
 import json
 import re
+import socket
 import subprocess
 import sys
 
@@ -111,7 +113,10 @@ def test_steady_9_8_v_walks_out_sits_and_releases_within_stop_timeout(files):
 
 
 @pytest.mark.slow
-def test_a_scripted_profile_reaches_warn_then_critical_with_the_status_line(files):
+def test_a_scripted_profile_reaches_warn_then_critical_with_the_status_line(files, tmp_path, monkeypatch):
+    notify = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
+    notify.bind(str(tmp_path / "notify"))
+    monkeypatch.setenv("NOTIFY_SOCKET", str(tmp_path / "notify"))
     config = load_config(files["config"])
     out = io.StringIO()
     status = run(config, RunOptions(bus="sim", input=f"script:{files['walk']}", duration=24.0, realtime=False,
@@ -128,6 +133,15 @@ def test_a_scripted_profile_reaches_warn_then_critical_with_the_status_line(file
     assert max(r["executed"] for r in rows[:warn] if r["state"] == "walking") == "+100 mm/s straight"
     text = out.getvalue()
     assert "bat 11." in text and " WARN" in text and " CRITICAL" in text and "V/cell" in text
+    # systemd hears of each change (`systemctl status hexapod`).
+    notify.setblocking(False)
+    datagrams = []
+    with contextlib.suppress(BlockingIOError):
+        while True:
+            datagrams.append(notify.recv(65536))
+    notify.close()
+    statuses = [line for d in datagrams for line in d.decode().splitlines() if line.startswith("STATUS=battery")]
+    assert [m.split(":")[0] for m in statuses] == ["STATUS=battery WARN", "STATUS=battery CRITICAL"]
 
 
 def test_battery_needs_a_sensor_and_an_emulated_bus(files, config_text, write_config, capsys):

@@ -40,6 +40,7 @@ from hexapod.app.systemd import Notifier
 from hexapod.bridges import Bridge, BridgeError
 from hexapod.config import ConfigError, RobotConfig
 from hexapod.control.loop import LoopStats, run_loop
+from hexapod.control.power import PowerLevel
 from hexapod.control.state import Action, RobotState
 from hexapod.control.telemetry import TelemetryHub
 from hexapod.emulators import VoltageProfile, load_voltage_profile
@@ -258,6 +259,7 @@ def run(config: RobotConfig, options: RunOptions, *, out=sys.stdout, backend: Ba
         t_start = clock()
         stop_deadline = math.inf
         last_status = 0.0
+        battery_level = PowerLevel.OK
         failure: BaseException | None = None
         exit_code = ExitCode.OK
         try:
@@ -302,7 +304,7 @@ def run(config: RobotConfig, options: RunOptions, *, out=sys.stdout, backend: Ba
             return source.poll()
 
         def tick(k: int) -> bool:
-            nonlocal last_status, failure
+            nonlocal last_status, failure, battery_level
             now = clock()
             try:
                 report = robot.step(operator(now))
@@ -323,6 +325,9 @@ def run(config: RobotConfig, options: RunOptions, *, out=sys.stdout, backend: Ba
                     return False
                 return True
             notifier.watchdog()
+            if report.battery is not None and report.battery.level is not battery_level:
+                battery_level = report.battery.level  # `systemctl status hexapod` shows it
+                notifier.status(f"battery {battery_level.name}: {report.battery.describe()}")
             if record is not None:
                 record.write(_record_line(now - t_start, report, stats))
             if status and now - last_status >= 0.2:

@@ -195,6 +195,13 @@ class GamepadConfig:
 
 
 @dataclass(frozen=True)
+class WebConfig:
+    """[web]: the phone page of `hexapod run --web`."""
+
+    token: str = _f("", "access token of the page and its WebSocket; empty: a new random one at every start")
+
+
+@dataclass(frozen=True)
 class SimConfig:
     """[sim]: the MuJoCo model's physical parameters."""
 
@@ -231,6 +238,7 @@ class RobotConfig:
     safety: SafetyConfig
     gamepad: GamepadConfig
     sim: SimConfig
+    web: WebConfig = field(default_factory=WebConfig)
 
     @property
     def i2c_bus(self) -> int:
@@ -371,7 +379,7 @@ class _Reader:
         return value
 
 
-_TOP_KEYS = ("timing", "gait", "geometry", "legs", "i2c", "boards", "pwm", "poses", "safety", "gamepad", "sim")
+_TOP_KEYS = ("timing", "gait", "geometry", "legs", "i2c", "boards", "pwm", "poses", "safety", "gamepad", "sim", "web")
 
 
 def parse_config(data: dict, file: str = "<robot description>") -> RobotConfig:
@@ -467,10 +475,11 @@ def parse_config(data: dict, file: str = "<robot description>") -> RobotConfig:
     config = RobotConfig(
         path=file, timing=timing, gait=gait, geometry=geometry, legs=tuple(legs), i2c=i2c,
         boards=boards, pwm=pwm, poses=section("poses", PosesConfig), safety=section("safety", SafetyConfig),
-        gamepad=section("gamepad", GamepadConfig), sim=section("sim", SimConfig),
+        gamepad=section("gamepad", GamepadConfig), sim=section("sim", SimConfig), web=section("web", WebConfig),
     )
     _check_timing(config, rd)
     _check_poses(config, rd)
+    _check_web(config, rd)
     return config
 
 
@@ -507,3 +516,13 @@ def _check_poses(config: RobotConfig, rd: _Reader) -> None:
                                f"the start pose needs servo angle {alpha:.1f}° ({JOINT_NAMES[j]}), outside "
                                f"[min, max] = [{joint.min}, {joint.max}]: fix offset/direction or the start position")
     del start
+
+
+_TOKEN_CHARS = frozenset("ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789-._~")
+
+
+def _check_web(config: RobotConfig, rd: _Reader) -> None:
+    token = config.web.token
+    if token and (len(token) < 12 or not set(token) <= _TOKEN_CHARS):
+        raise rd.error("web.token", "must be at least 12 characters of A–Z, a–z, 0–9, '-', '.', '_' or '~' "
+                       "(it goes into a URL), or empty for a new random token at every start")

@@ -50,6 +50,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from hexapod.config import RobotConfig
+from hexapod.control.state import Request
 from hexapod.control.telemetry import Sample
 from hexapod.gait import Command
 from hexapod.gamepad import map_sticks, shape_axis
@@ -271,7 +272,7 @@ class WebOperators:
             self.teleop.release(client)
             return []
         if kind in (MessageType.STAND, MessageType.SIT):
-            if not self.teleop.request(client, kind.value):
+            if not self.teleop.request(client, Request.STAND if kind is MessageType.STAND else Request.SIT):
                 return [self._refused(kind.value)]
             return []
         if kind is MessageType.GAIT:

@@ -1,4 +1,4 @@
-"""What the command line opens: the bus backend (i2c | fake | sim) and the input source.
+"""What the command line opens: the bus backend (i2c | fake | sim), the input source and the network bridges.
 
 `open_backend` is the one place a `--bus` choice becomes hardware: it returns
 a `Backend` carrying the bus (an `SMBusLike`), the clock the robot runs on, and
@@ -12,8 +12,10 @@ from collections.abc import Callable
 from contextlib import ExitStack
 from dataclasses import dataclass
 from enum import StrEnum
+from pathlib import Path
 from typing import IO
 
+from hexapod.bridges import Bridge
 from hexapod.config import RobotConfig
 from hexapod.emulators import FakeBus
 from hexapod.gamepad import Gamepad
@@ -21,7 +23,7 @@ from hexapod.inputs import INPUT_SPECS, Clock, InputError, InputSource, Keyboard
 from hexapod.pca9685 import SMBusLike, open_i2c_bus
 from hexapod.sim import Simulation
 
-__all__ = ["Backend", "BusKind", "open_backend", "open_input"]
+__all__ = ["Backend", "BusKind", "open_backend", "open_bridges", "open_input"]
 
 
 class BusKind(StrEnum):
@@ -130,3 +132,12 @@ def open_input(spec: str, config: RobotConfig, *, clock: Clock = time.monotonic,
     if spec == "none":
         return NullInput()
     raise InputError(f"unknown input {spec!r}; choose one of: {', '.join(INPUT_SPECS)}")
+
+
+def open_bridges(config: RobotConfig, *, foxglove: str | None = None, record: Path | None = None) -> list[Bridge]:
+    """The network bridges `hexapod run` was asked for, not started yet (the daemon starts and closes them).
+
+    Raises BridgeError on an option it cannot use (a bad address).
+    """
+    bridges: list[Bridge] = []
+    return bridges

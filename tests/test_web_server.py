@@ -21,8 +21,8 @@ pytest.importorskip("aiohttp", reason="the phone page needs aiohttp (pip install
 websockets = pytest.importorskip("websockets.sync.client", reason="the tests' WebSocket client: pip install websockets")
 from websockets.exceptions import ConnectionClosed, InvalidStatus  # noqa: E402
 
-from hexapod.bridges.web import WebBridge, parse_bind  # noqa: E402
-from hexapod.bridges.web.bridge import WebError  # noqa: E402
+from hexapod.bridges import BridgeError  # noqa: E402
+from hexapod.bridges.web import WebBridge  # noqa: E402
 from hexapod.control.telemetry import TelemetryHub  # noqa: E402
 from hexapod.emulators import FakeBus  # noqa: E402
 from hexapod.gait import Command  # noqa: E402
@@ -223,23 +223,8 @@ def test_an_oversized_frame_closes_that_connection_only(served):
 def test_an_address_in_use_is_a_clear_error(served, config):
     bridge = served[0]
     other = WebBridge(config, f"127.0.0.1:{bridge.port}", out=io.StringIO())
-    with pytest.raises(WebError, match=rf"cannot listen on 127.0.0.1:{bridge.port}: .*in use"):
+    with pytest.raises(BridgeError, match=rf"cannot listen on 127.0.0.1:{bridge.port}: .*in use"):
         other.start(TelemetryHub(), RemoteTeleop("web"))
-
-
-@pytest.mark.parametrize(("text", "expected"), [
-    ("8080", ("127.0.0.1", 8080)), ("0.0.0.0:80", ("0.0.0.0", 80)), ("[::1]:9000", ("::1", 9000)),
-    ("localhost:0", ("localhost", 0)),
-])
-def test_bind_addresses(text, expected):
-    assert parse_bind(text) == expected
-
-
-@pytest.mark.parametrize(("text", "why"), [("http", "number"), ("host:70000", "0–65535"), (":80", "empty"),
-                                            ("::1:80", "brackets")])
-def test_bad_bind_addresses(text, why):
-    with pytest.raises(ValueError, match=why):
-        parse_bind(text)
 
 
 def test_the_token_from_the_robot_description_is_used_and_checked(config, write_config, config_text):

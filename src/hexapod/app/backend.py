@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import IO
 
 from hexapod.bridges import Bridge
+from hexapod.bridges.web import WebBridge
 from hexapod.config import RobotConfig
 from hexapod.emulators import FakeBus
 from hexapod.gamepad import Gamepad
@@ -134,10 +135,14 @@ def open_input(spec: str, config: RobotConfig, *, clock: Clock = time.monotonic,
     raise InputError(f"unknown input {spec!r}; choose one of: {', '.join(INPUT_SPECS)}")
 
 
-def open_bridges(config: RobotConfig, *, foxglove: str | None = None, record: Path | None = None) -> list[Bridge]:
+def open_bridges(config: RobotConfig, *, foxglove: str | None = None, record: Path | None = None,
+                 web: str | None = None) -> list[Bridge]:
     """The network bridges `hexapod run` was asked for, not started yet (the daemon starts and closes them).
 
+    web: `[HOST:]PORT` of the phone page, None = off.
     Raises BridgeError on an option it cannot use (a bad address).
     """
     bridges: list[Bridge] = []
+    if web is not None:
+        bridges.append(WebBridge(config, web))
     return bridges

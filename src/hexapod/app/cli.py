@@ -80,7 +80,7 @@ def cmd_run(args) -> int:
     bus = _bus(args)
     options = RunOptions(bus=bus, input=args.input, duration=args.duration, record=args.record,
                          realtime=args.realtime if bus is BusKind.SIM else True, integration=args.integration,
-                         responsiveness=args.responsiveness)
+                         responsiveness=args.responsiveness, web=args.web)
     return run(config, options)
 
 
@@ -161,6 +161,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--input", default="gamepad", help="gamepad, keyboard, script:FILE or none")
     p.add_argument("--duration", type=float, default=None, help="stop (sit down, release) after this many seconds")
     p.add_argument("--record", type=Path, default=None, help="write one JSON line per tick to FILE")
+    p.add_argument("--web", nargs="?", const="127.0.0.1:8080", default=None, metavar="[HOST:]PORT",
+                   help="serve the phone page (default 127.0.0.1:8080, this machine only; 0.0.0.0:8080 for phones "
+                        "on the network); its address with the access token is printed at start")
     p.add_argument("--realtime", action="store_true", help="with --sim: pace the simulation at wall-clock speed")
     p.add_argument("--integration", choices=("jacobian", "exact"), default=None, help="override [timing] integration")
     p.add_argument("--responsiveness", choices=("tick", "period"), default=None,

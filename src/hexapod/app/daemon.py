@@ -57,6 +57,7 @@ class RunOptions:
     fast as the CPU allows, in lockstep). status_line: None = when `out` is a terminal.
     record: FILE.jsonl (one JSON line per tick) or FILE.mcap (the Foxglove channels).
     foxglove: `[HOST:]PORT` of the Foxglove WebSocket server, None = off.
+    web: `[HOST:]PORT` of the phone page (`hexapod.bridges.web`), None = off.
     """
 
     bus: BusKind = BusKind.I2C
@@ -68,6 +69,7 @@ class RunOptions:
     integration: str | None = None
     responsiveness: str | None = None
     foxglove: str | None = None
+    web: str | None = None
 
 
 class _Signals:
@@ -126,7 +128,8 @@ def run(config: RobotConfig, options: RunOptions, *, out=sys.stdout, backend: Ba
             return ExitCode.CONFIG
         stack.callback(source.close)
         try:
-            bridges = open_bridges(config, foxglove=options.foxglove, record=options.record) if bridges is None else bridges
+            if bridges is None:
+                bridges = open_bridges(config, foxglove=options.foxglove, record=options.record, web=options.web)
             hub, source = _start_bridges(bridges, source, stack)
         except BridgeError as exc:  # nothing has been sent to the boards yet
             print(f"hexapod: {exc}", file=sys.stderr)

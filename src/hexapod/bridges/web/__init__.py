@@ -9,8 +9,8 @@ are in `protocol.py`, the server in `server.py` (aiohttp, imported only
 when the bridge starts).
 """
 
-from hexapod.bridges.web.bridge import DEFAULT_BIND, WebBridge, parse_bind
+from hexapod.bridges.web.bridge import DEFAULT_BIND, DEFAULT_PORT, WebBridge
 from hexapod.bridges.web.protocol import Capabilities, ProtocolError, WebOperators, parse_message
 
-__all__ = ["DEFAULT_BIND", "Capabilities", "ProtocolError", "WebBridge", "WebOperators", "parse_bind",
+__all__ = ["DEFAULT_BIND", "DEFAULT_PORT", "Capabilities", "ProtocolError", "WebBridge", "WebOperators",
            "parse_message"]

@@ -51,7 +51,7 @@ from typing import Any
 
 from hexapod.config import RobotConfig
 from hexapod.control.state import Request
-from hexapod.control.telemetry import Sample
+from hexapod.control.telemetry import Sample, TelemetryHub
 from hexapod.gait import Command
 from hexapod.gamepad import map_sticks, shape_axis
 from hexapod.inputs.remote import RemoteTeleop
@@ -201,13 +201,15 @@ class WebOperators:
     config: the robot description ([gamepad] deadzone and mapping, [gait] max_speed mm/s and max_spin rad/s).
     command_options: turns the client's gait and pose choice into `Command` keyword arguments
     (given by whoever knows the Command's fields; by default the page offers neither).
+    hub: the control loop's telemetry, to log the tick a STOP arrived after.
     Called from the server's thread only; the teleop does its own locking.
     """
 
     def __init__(self, teleop: RemoteTeleop, config: RobotConfig, capabilities: Capabilities | None = None, *,
                  command_options: Callable[[WebClient], dict[str, Any]] | None = None,
-                 clock: Callable[[], float] = time.monotonic) -> None:
+                 hub: TelemetryHub | None = None, clock: Callable[[], float] = time.monotonic) -> None:
         self.teleop = teleop
+        self._hub = hub
         self.config = config
         self.capabilities = capabilities or Capabilities()
         self._command_options = command_options or (lambda client: {})
@@ -261,7 +263,8 @@ class WebOperators:
             self.teleop.claim(client)
             client.latched = not self._centred(client.sticks)
             self.teleop.submit(client, self._command(client, Command.stop()))
-            log.info("web: page %d pressed STOP", client.id)
+            sample = self._hub.latest() if self._hub is not None else None
+            log.info("web: page %d pressed STOP (after tick %s)", client.id, "?" if sample is None else sample.tick)
             return []
         if kind is MessageType.TAKE:
             if self.teleop.controller is not client:
@@ -362,10 +365,11 @@ class WebOperators:
                     self._rate = (sample.tick - self._rate_window[1]) / (now - self._rate_window[0])
                 self._rate_window = (now, sample.tick)
         stale = now - self._last_tick_at > STALE_AFTER
-        health = {"stale": stale, "tick_hz": None if stale else round(self._rate, 1)}
-        loop = None if sample is None else sample.extra.get("loop")
-        if loop is not None:
-            health["loop"] = jsonable(loop)
+        health: dict[str, Any] = {"stale": stale, "tick_hz": None if stale else round(self._rate, 1)}
+        if sample is not None:
+            error = sample.extra.get("period_error")
+            health["period_error_ms"] = None if error is None else jsonable(error * 1e3)
+            health["overruns"] = jsonable(sample.extra.get("overruns"))
         return health
 
 
@@ -384,6 +388,8 @@ def jsonable(value: Any) -> Any:
         return {f.name: jsonable(getattr(value, f.name)) for f in dataclasses.fields(value)}
     if isinstance(value, Mapping):
         return {str(k): jsonable(v) for k, v in value.items()}
+    if isinstance(value, tuple) and hasattr(value, "_asdict"):  # a NamedTuple: Odometry, Twist
+        return jsonable(value._asdict())
     if hasattr(value, "tolist"):
         return jsonable(value.tolist())
     if isinstance(value, (list, tuple)):

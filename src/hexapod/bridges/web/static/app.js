@@ -235,15 +235,22 @@
     $("command").textContent = s.command ? "asked " + s.command : "";
     $("speed").textContent = s.speed === undefined ? "—" : signed(s.speed, 0) + " mm/s";
     $("turn").textContent = turnText(s);
+    $("turn-note").textContent = s.yaw_rate ? signed(s.yaw_rate, 2) + " rad/s" + (s.yaw_rate > 0 ? " left" : " right") : "";
     $("gait-value").textContent = s.gait == null ? "—" : String(s.gait);
     $("pose-value").textContent = poseText(s.pose);
     setValue($("battery"), batteryText(s.battery));
     $("tilt").textContent = tiltText(s.tilt);
     const loop = $("loop");
     if (s.stale) setValue(loop, ["stalled", "bad"]);
-    else setValue(loop, [s.tick_hz ? s.tick_hz.toFixed(0) + " Hz" : "…", ""]);
+    else setValue(loop, [s.tick_hz ? s.tick_hz.toFixed(0) + " Hz" : "…", s.tick_hz && s.tick_hz < 45 ? "warn" : ""]);
+    const loopNote = $("loop-note");
+    loopNote.textContent = s.overruns ? s.overruns + " overruns" :
+      s.period_error_ms == null ? "" : s.period_error_ms.toFixed(1) + " ms late";
+    loopNote.title = "start of the last tick after its deadline; overruns: ticks that ended after the next deadline";
     const odo = $("odometry");
-    odo.textContent = odometryText(s.odometry);
+    odo.textContent = s.odometry ? signed(s.odometry.x / 1000, 2) + " m" : "—";
+    $("odometry-note").textContent = s.odometry ?
+      "left " + signed(s.odometry.y / 1000, 2) + " · " + signed(s.odometry.heading * 180 / Math.PI, 0) + "°" : "";
     if (s.odometry) { odo.dataset.forward = s.odometry.x; odo.dataset.left = s.odometry.y; }
     for (const button of document.querySelectorAll("#gait-buttons button")) {
       const on = button.dataset.gait === s.gait;
@@ -287,13 +294,6 @@
     const deg = (v) => signed(v * 180 / Math.PI, 1) + "°";
     if (typeof t === "object") return "r " + deg(t.roll ?? 0) + " p " + deg(t.pitch ?? 0);
     return deg(t);
-  }
-
-  function odometryText(o) {
-    if (!o || typeof o !== "object") return "—";
-    const m = (v) => signed(v / 1000, 2) + " m";
-    const heading = o.yaw ?? o.heading;
-    return m(o.x ?? 0) + (heading != null ? " " + signed(heading * 180 / Math.PI, 0) + "°" : "");
   }
 
   // -- little helpers --------------------------------------------------------------------------------

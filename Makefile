@@ -4,7 +4,9 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test lint bench clean venv
+NIPPLEJS ?= 1.0.4
+
+.PHONY: demo test lint bench clean venv vendor-nipplejs
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -30,6 +32,12 @@ lint: $(STAMP)
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/run.py --out benchmarks/results.json
+
+# The phone page's joystick, from the npm registry, unchanged (see src/hexapod/bridges/web/static/vendor/README.txt).
+vendor-nipplejs:
+	tmp=$$(mktemp -d) && cd $$tmp && npm pack --silent nipplejs@$(NIPPLEJS) >/dev/null && tar xzf nipplejs-$(NIPPLEJS).tgz \
+	  && cp package/dist/index.js $(CURDIR)/src/hexapod/bridges/web/static/vendor/nipplejs.js && rm -rf $$tmp
+	sha256sum src/hexapod/bridges/web/static/vendor/nipplejs.js
 
 clean:
 	rm -rf $(VENV) demo build src/*.egg-info .pytest_cache

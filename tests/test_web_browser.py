@@ -309,8 +309,8 @@ def test_the_phone_layout_fits_and_the_screenshot(robot, phone, tmp_path):
     shot = tmp_path / "web_phone.png"
     page.screenshot(path=str(shot))
     assert shot.stat().st_size > 20_000
-    if os.environ.get("HEXAPOD_SCREENSHOTS"):  # e.g. docs/img, to refresh the README's picture
-        shutil.copy(shot, Path(os.environ["HEXAPOD_SCREENSHOTS"]) / shot.name)
+    if os.environ.get("HEXAPOD_SCREENSHOTS"):  # docs/img refreshes the README's picture, one pixel per CSS pixel
+        page.screenshot(path=str(Path(os.environ["HEXAPOD_SCREENSHOTS"]) / shot.name), scale="css")
     page.mouse.up()
     expect(page.get_by_test_id("state")).to_have_text("standing", timeout=3_000)
 

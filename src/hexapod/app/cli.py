@@ -45,7 +45,7 @@ def cmd_plan(args) -> int:
     if args.drift:
         print()
         print(format_drift_table(config, limited.command))
-    return 0
+    return ExitCode.OK
 
 
 def format_drift_table(config: RobotConfig, command: Command) -> str:
@@ -70,7 +70,7 @@ def cmd_plot(args) -> int:
 
     for path in write_thesis_figures(config, Path(args.out)):
         print(f"wrote {path}")
-    return 0
+    return ExitCode.OK
 
 
 def cmd_run(args) -> int:
@@ -79,6 +79,7 @@ def cmd_run(args) -> int:
 
     bus = _bus(args)
     options = RunOptions(bus=bus, input=args.input, duration=args.duration, record=args.record,
+                         record_max_bytes=round(args.record_max * 1024 * 1024), restore_signals=False,
                          realtime=args.realtime if bus is BusKind.SIM else True, integration=args.integration,
                          responsiveness=args.responsiveness, web=args.web)
     return run(config, options)
@@ -93,7 +94,7 @@ def cmd_check(args) -> int:
 def cmd_demo(args) -> int:
     from hexapod.app.demo import demo
 
-    return demo(args)
+    return demo(_load(args), args.out)
 
 
 def cmd_pose(args) -> int:
@@ -121,6 +122,13 @@ def cmd_calibrate(args) -> int:
     from hexapod.app.calibrate import calibrate
 
     return calibrate(find_config(args.config), _bus(args))
+
+
+def _positive(text: str) -> float:
+    value = float(text)
+    if not math.isfinite(value) or value <= 0:
+        raise argparse.ArgumentTypeError(f"must be a positive number, got {text!r}")
+    return value
 
 
 def _radius(text: str) -> float:
@@ -160,7 +168,10 @@ def build_parser() -> argparse.ArgumentParser:
     p = with_bus(with_config(sub.add_parser("run", help="run the robot")))
     p.add_argument("--input", default="gamepad", help="gamepad, keyboard, script:FILE or none")
     p.add_argument("--duration", type=float, default=None, help="stop (sit down, release) after this many seconds")
-    p.add_argument("--record", type=Path, default=None, help="write one JSON line per tick to FILE")
+    p.add_argument("--record", type=Path, default=None,
+                   help="write one JSON line per tick to FILE (≈ 1.8 MB/min; rotated to FILE.1 at --record-max)")
+    p.add_argument("--record-max", type=_positive, default=64.0, metavar="MB",
+                   help="size at which the --record file is rotated to FILE.1 (default 64 MB: at most 2 × this on disk)")
     p.add_argument("--web", nargs="?", const="127.0.0.1:8080", default=None, metavar="[HOST:]PORT",
                    help="serve the phone page (default 127.0.0.1:8080, this machine only; 0.0.0.0:8080 for phones "
                         "on the network); its address with the access token is printed at start")

@@ -111,11 +111,16 @@ def test_malformed_messages_never_reach_the_gait_and_are_logged_once_per_page(op
     assert len(lines) == 2 and "page 1" in lines[0].getMessage() and "page 2" in lines[1].getMessage()
 
 
-def test_a_second_page_watches_until_it_takes_control_and_the_robot_stops_on_the_hand_over(operators, teleop):
+def test_a_second_page_watches_until_it_takes_control_and_the_robot_stops_on_the_hand_over(operators, teleop, clock):
     first, second = operators.connect("phone"), operators.connect("tablet")
     operators.handle(first, sticks(speed=1.0))
     operators.handle(second, sticks(speed=-1.0))
     assert teleop.poll() == Command(speed=120.0) and teleop.controller is first
+    operators.handle(first, sticks())
+    clock.t = 5.0  # the first page idles far beyond the watchdog: it still has control, the watcher still watches
+    operators.handle(second, sticks(speed=-1.0))
+    assert teleop.poll() == Command.stop() and operators.controller is first
+    operators.handle(first, sticks(speed=1.0))
     assert operators.handle(second, '{"type": "sit"}')[0]["type"] == "refused"
     operators.handle(second, '{"type": "take"}')
     assert teleop.controller is second and teleop.poll() == Command.stop()

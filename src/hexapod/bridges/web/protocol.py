@@ -18,9 +18,13 @@ Client → server, one JSON object per text frame, at most `MAX_MESSAGE` charact
     it, and the sticks are ignored until they have been seen centred (as the
     pad's stop button).
 ``{"type": "stand"}``, ``{"type": "sit"}``
-    The controlling page's requests (the first page to ask gets control).
+    The controlling page's requests.
 ``{"type": "take"}``, ``{"type": "release"}``
     Take control from whoever has it, or give it up; the robot stops either way.
+
+One page controls at a time: the first to send when nobody does, then the
+one that takes control (or presses STOP). It keeps control while idle; the
+others watch, and their sticks and requests are refused.
 ``{"type": "gait", "name": "wave"}`` — only where the server advertises gaits.
 ``{"type": "pose", "x": mm, "y": mm, "z": mm, "roll": rad, "pitch": rad, "yaw": rad}``
     — only where the server advertises pose limits; missing keys are 0.
@@ -215,6 +219,7 @@ class WebOperators:
         self._command_options = command_options or (lambda client: {})
         self._clock = clock
         self._clients: dict[int, WebClient] = {}
+        self._controller: WebClient | None = None
         self._next_id = 1
         self._last_tick = -1
         self._last_tick_at = -math.inf
@@ -232,11 +237,16 @@ class WebOperators:
         log.info("web: page %d connected from %s", client.id, peer)
         return client
 
+    @property
+    def controller(self) -> WebClient | None:
+        """The page in control, or None."""
+        return self._controller
+
     def disconnect(self, client: WebClient) -> None:
         """The page's connection is gone: if it controlled the robot, the robot stops now."""
         self._clients.pop(client.id, None)
-        was = self.teleop.controller is client
-        self.teleop.release(client)
+        was = self._controller is client
+        self._give_up(client)
         log.info("web: page %d disconnected%s", client.id, " (it had control: stopping)" if was else "")
 
     def hello(self, client: WebClient) -> dict[str, Any]:
@@ -257,38 +267,57 @@ class WebOperators:
         kind = message.type
         if kind is MessageType.STICKS:
             client.sticks = message.sticks
-            self._drive(client)
+            if self._may_drive(client):
+                self._drive(client)
             return []
         if kind is MessageType.STOP:
-            self.teleop.claim(client)
+            self._take(client)
             client.latched = not self._centred(client.sticks)
             self.teleop.submit(client, self._command(client, Command.stop()))
             sample = self._hub.latest() if self._hub is not None else None
             log.info("web: page %d pressed STOP (after tick %s)", client.id, "?" if sample is None else sample.tick)
             return []
         if kind is MessageType.TAKE:
-            if self.teleop.controller is not client:
+            if self._controller is not client:
                 log.info("web: page %d takes control; stopping while control changes hands", client.id)
-            self.teleop.claim(client)
+            self._take(client)
             return []
         if kind is MessageType.RELEASE:
-            self.teleop.release(client)
+            self._give_up(client)
             return []
         if kind in (MessageType.STAND, MessageType.SIT):
-            if not self.teleop.request(client, Request.STAND if kind is MessageType.STAND else Request.SIT):
+            if not self._may_drive(client):
                 return [self._refused(kind.value)]
+            self.teleop.request(client, Request.STAND if kind is MessageType.STAND else Request.SIT)
             return []
         if kind is MessageType.GAIT:
             return self._choose(client, "gait", message.gait)
         return self._choose(client, "pose", message.pose)
 
     def _choose(self, client: WebClient, what: str, value: Any) -> list[dict[str, Any]]:
-        controller = self.teleop.controller
-        if controller is not None and controller is not client:
+        if not self._may_drive(client):
             return [self._refused(what)]
         setattr(client, what, value)
         self._drive(client)
         return []
+
+    # Control is the bridge's own business: a page keeps it, idle or not, until it gives it up, disconnects or
+    # another page takes it (Take control, or STOP). Only the controlling page's messages reach the teleop, so
+    # the teleop's rule for abandoned channels (any sender takes over) never lets a watcher's stick drive.
+
+    def _may_drive(self, client: WebClient) -> bool:
+        if self._controller is None:
+            self._take(client)
+        return self._controller is client
+
+    def _take(self, client: WebClient) -> None:
+        self._controller = client
+        self.teleop.claim(client)
+
+    def _give_up(self, client: WebClient) -> None:
+        if self._controller is client:
+            self._controller = None
+        self.teleop.release(client)
 
     def _drive(self, client: WebClient) -> None:
         if client.latched and self._centred(client.sticks):
@@ -330,7 +359,7 @@ class WebOperators:
     def status(self, client: WebClient, sample: Sample | None) -> dict[str, Any]:
         """The 10 Hz status for one page (speeds mm/s, yaw rate rad/s, radius mm + left, angles rad)."""
         now = self._clock()
-        controller = self.teleop.controller
+        controller = self._controller
         control = "you" if controller is client else "free" if controller is None else "other"
         out: dict[str, Any] = {"type": "status", "control": control, "pages": len(self._clients),
                                "dropped": client.malformed, "latched": client.latched}

@@ -294,6 +294,28 @@ def test_closing_the_page_while_walking_stops_the_robot(robot, phone):
     wait_rows(robot, lambda rows: rows[-1]["state"] == "standing", 3)
 
 
+def test_the_gait_selector_switches_the_gait(robot, phone, config):
+    page = phone()
+    loaded(page, robot)
+    buttons = page.get_by_test_id("gait").locator("button")
+    expect(buttons).to_have_text(list(config.gaits))
+    expect(page.get_by_test_id("gait-value")).to_have_text("tripod")
+    page.get_by_test_id("gait").get_by_text("wave", exact=True).click()
+    expect(page.get_by_test_id("gait-value")).to_have_text("wave", timeout=5_000)
+    expect(page.get_by_test_id("gait").locator("button.on")).to_have_text("wave")
+    start = len(robot.rows())
+    hold_joystick(page, 0, -120)
+    expect(page.get_by_test_id("state")).to_have_text("walking", timeout=1_000)
+    page.wait_for_timeout(1_000)
+    page.mouse.up()
+    rows = wait_rows(robot, lambda rows: rows[-1]["state"] == "standing", 10)  # wave walks out a 3.6 s cycle
+    walked = [r for r in rows[start:] if r["state"] == "walking"]
+    assert walked and all(r["gait"] == "wave" for r in walked)
+    page.get_by_test_id("gait").get_by_text("tripod", exact=True).click()
+    expect(page.get_by_test_id("gait-value")).to_have_text("tripod", timeout=5_000)
+    expect(page.get_by_test_id("state")).to_have_text("standing", timeout=10_000)
+
+
 def test_the_phone_layout_fits_and_the_screenshot(robot, phone, tmp_path):
     page = phone()
     loaded(page, robot)
@@ -301,11 +323,14 @@ def test_the_phone_layout_fits_and_the_screenshot(robot, phone, tmp_path):
     expect(page.get_by_test_id("state")).to_have_text("walking", timeout=1_000)
     page.wait_for_timeout(1_500)
     # Everything a builder needs is on the first screen of a 390×844 phone, without scrolling.
-    for testid in ("state", "speed", "turn", "odometry", "loop", "joystick", "spin", "stand", "sit", "stop"):
+    for testid in ("state", "speed", "turn", "gait-value", "odometry", "loop", "joystick", "spin", "stand", "sit", "gait",
+                   "stop"):
         box = page.get_by_test_id(testid).bounding_box()
         assert box["x"] >= 0 and box["y"] >= 0 and box["x"] + box["width"] <= 390 and box["y"] + box["height"] <= 844, testid
     stop = page.get_by_test_id("stop").bounding_box()
     assert stop["width"] >= 300 and stop["height"] >= 72  # large: hit without looking
+    gait = page.get_by_test_id("gait").bounding_box()
+    assert gait["y"] + gait["height"] <= stop["y"]  # nothing the builder needs hides behind it
     shot = tmp_path / "web_phone.png"
     page.screenshot(path=str(shot))
     assert shot.stat().st_size > 20_000

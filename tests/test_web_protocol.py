@@ -38,7 +38,7 @@ def teleop(clock):
 
 @pytest.fixture()
 def operators(teleop, config, clock):
-    return WebOperators(teleop, config, clock=clock)
+    return WebOperators(teleop, config, Capabilities(), clock=clock)
 
 
 def sticks(speed=0.0, turn=0.0, spin=0.0) -> str:
@@ -161,6 +161,30 @@ def test_release_gives_control_up(operators, teleop):
     operators.handle(page, sticks(speed=1.0))
     operators.handle(page, '{"type": "release"}')
     assert teleop.controller is None and teleop.poll() == Command.stop()
+
+
+def test_a_gait_chosen_on_the_page_goes_with_the_commands_until_the_robot_walks_it(teleop, config, clock):
+    hub = TelemetryHub()
+    operators = WebOperators(teleop, config, hub=hub, clock=clock)
+    assert operators.hello(operators.connect("x"))["gaits"] == list(config.gaits)
+    assert {"tripod", "tetrapod", "ripple", "wave"} <= set(config.gaits)
+    page = operators.connect("phone")
+    operators.handle(page, '{"type": "gait", "name": "wave"}')
+    assert teleop.poll() == Command(gait="wave")  # standing still, the choice goes at once
+    operators.handle(page, sticks(speed=1.0))
+    assert teleop.poll() == Command(speed=120.0, gait="wave")
+    robot = Robot(config, FakeBus(addresses=[b.address for b in config.boards.values()]))
+    robot.start()
+    for _ in range(300):
+        hub.publish(robot.step(teleop.poll()), 0.0)
+        if hub.latest().report.gait == "wave":
+            break
+    assert hub.latest().report.gait == "wave"
+    operators.handle(page, sticks(speed=1.0))
+    assert teleop.poll() == Command(speed=120.0)  # walked: the page no longer pins the gait
+    assert operators.status(page, hub.latest())["gait"] == "wave"
+    with pytest.raises(ProtocolError, match="unknown gait 'gallop'"):
+        parse_message('{"type": "gait", "name": "gallop"}', operators.capabilities)
 
 
 def test_gaits_and_poses_are_checked_against_what_the_robot_offers():

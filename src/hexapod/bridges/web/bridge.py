@@ -6,11 +6,10 @@ import logging
 import secrets
 import socket
 import sys
-from collections.abc import Callable
 from typing import IO, Any
 
 from hexapod.bridges import LOCALHOST, BridgeError, Endpoint, is_loopback, parse_endpoint
-from hexapod.bridges.web.protocol import Capabilities, WebClient, WebOperators
+from hexapod.bridges.web.protocol import Capabilities, WebOperators
 from hexapod.config import RobotConfig
 from hexapod.control.telemetry import TelemetryHub
 from hexapod.inputs.remote import RemoteTeleop
@@ -30,8 +29,7 @@ class WebBridge:
     """`hexapod run --web`: the phone page and its WebSocket on `bind`, ``[HOST:]PORT`` (see `parse_endpoint`).
 
     config: the robot description ([web] token, [gamepad] mapping, [gait] limits).
-    capabilities / command_options: the gait and pose controls to offer and how a page's
-    choice enters a `Command` (see `WebOperators`).
+    capabilities: the gait and pose controls to offer (default: what the robot description has).
     out: where the address with its token is printed.
     """
 
@@ -40,14 +38,12 @@ class WebBridge:
 
     def __init__(self, config: RobotConfig, bind: str | Endpoint = DEFAULT_BIND, *,
                  capabilities: Capabilities | None = None,
-                 command_options: Callable[[WebClient], dict[str, Any]] | None = None,
                  out: IO[str] | None = None) -> None:
         self.config = config
         self.host, self.port = parse_endpoint(bind, default_port=DEFAULT_PORT, option="--web") \
             if isinstance(bind, str) else bind
         self.token = config.web.token or secrets.token_urlsafe(12)
-        self.capabilities = capabilities or Capabilities()
-        self._command_options = command_options
+        self.capabilities = capabilities
         self._out = out
         self._server: Any = None
         self.operators: WebOperators | None = None
@@ -60,8 +56,7 @@ class WebBridge:
             from hexapod.bridges.web.server import WebServer  # aiohttp: imported only when --web is given
         except ImportError as exc:
             raise BridgeError(f"web: the phone page needs aiohttp ({exc}): pip install 'hexapod[web]'") from exc
-        self.operators = WebOperators(teleop, self.config, self.capabilities, command_options=self._command_options,
-                                      hub=hub)
+        self.operators = WebOperators(teleop, self.config, self.capabilities, hub=hub)
         server = WebServer(self.operators, hub, host=self.host, port=self.port, token=self.token)
         try:
             server.start()

@@ -101,6 +101,11 @@ class Capabilities:
     pose_limits: Mapping[str, float] | None = None
 
 
+def capabilities_of(config: RobotConfig) -> Capabilities:
+    """What this robot offers the page: its gait table (built-in and [gaits.NAME])."""
+    return Capabilities(gaits=tuple(config.gaits))
+
+
 @dataclass(frozen=True)
 class Message:
     """One valid message: its type and values (sticks in [−1, 1]; pose in mm and rad; gait a name)."""
@@ -194,6 +199,7 @@ class WebClient:
     latched: bool = False
     """STOP was pressed with a stick deflected: sticks are ignored until seen centred."""
     gait: str | None = None
+    """A gait chosen on the page and not yet walked."""
     pose: Mapping[str, float] | None = None
     malformed: int = 0
     connected_at: float = field(default_factory=time.monotonic)
@@ -203,20 +209,18 @@ class WebOperators:
     """The pages connected to one `RemoteTeleop` channel, and what their messages do to it.
 
     config: the robot description ([gamepad] deadzone and mapping, [gait] max_speed mm/s and max_spin rad/s).
-    command_options: turns the client's gait and pose choice into `Command` keyword arguments
-    (given by whoever knows the Command's fields; by default the page offers neither).
-    hub: the control loop's telemetry, to log the tick a STOP arrived after.
+    capabilities: what the page may choose besides driving (default: the robot's gaits, see `capabilities_of`).
+    hub: the control loop's telemetry: a chosen gait goes with the page's commands until the robot walks it,
+    and the log names the tick a STOP arrived after.
     Called from the server's thread only; the teleop does its own locking.
     """
 
     def __init__(self, teleop: RemoteTeleop, config: RobotConfig, capabilities: Capabilities | None = None, *,
-                 command_options: Callable[[WebClient], dict[str, Any]] | None = None,
                  hub: TelemetryHub | None = None, clock: Callable[[], float] = time.monotonic) -> None:
         self.teleop = teleop
         self._hub = hub
         self.config = config
-        self.capabilities = capabilities or Capabilities()
-        self._command_options = command_options or (lambda client: {})
+        self.capabilities = capabilities if capabilities is not None else capabilities_of(config)
         self._clock = clock
         self._clients: dict[int, WebClient] = {}
         self._controller: WebClient | None = None
@@ -326,8 +330,14 @@ class WebOperators:
         self.teleop.submit(client, self._command(client, command))
 
     def _command(self, client: WebClient, command: Command) -> Command:
-        options = self._command_options(client)
-        return dataclasses.replace(command, **options) if options else command
+        """The command with the page's gait choice, until the robot reports walking that gait."""
+        if client.gait is None:
+            return command
+        sample = self._hub.latest() if self._hub is not None else None
+        if sample is not None and getattr(sample.report, "gait", None) == client.gait:
+            client.gait = None  # done: from now on the page's commands keep whatever gait the robot walks
+            return command
+        return dataclasses.replace(command, gait=client.gait)
 
     def _shape(self, sticks: tuple[float, float, float]) -> tuple[float, float, float]:
         deadzone = self.config.gamepad.deadzone

@@ -82,7 +82,7 @@
   }
 
   stick($("joystick"), {
-    size: 150, color: { front: "radial-gradient(circle at 40% 35%, #7fd0ff, #2b8fd6)", back: "rgba(63,182,255,.10)" },
+    size: 140, color: { front: "radial-gradient(circle at 40% 35%, #7fd0ff, #2b8fd6)", back: "rgba(63,182,255,.10)" },
   }, (x, y) => {
     sticks.speed = y; sticks.turn = x; touched.walk = true; updateSending();
   }, () => {
@@ -90,7 +90,7 @@
   });
 
   stick($("spin"), {
-    size: 120, lockX: true,
+    size: 110, lockX: true,
     color: { front: "radial-gradient(circle at 40% 35%, #ffd37a, #e0981b)", back: "rgba(0,0,0,0)" },
   }, (x) => {
     sticks.spin = x; touched.spin = true; updateSending();

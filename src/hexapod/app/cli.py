@@ -99,7 +99,7 @@ def cmd_run(args) -> int:
     options = RunOptions(bus=bus, input=args.input, duration=args.duration, record=args.record,
                          record_max_bytes=round(args.record_max * 1024 * 1024), restore_signals=False,
                          realtime=args.realtime if bus is BusKind.SIM else True, integration=args.integration,
-                         responsiveness=args.responsiveness, foxglove=args.foxglove, web=args.web)
+                         responsiveness=args.responsiveness, foxglove=args.foxglove, ros=args.ros, web=args.web)
     return run(config, options)
 
 
@@ -205,6 +205,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="serve the phone page (default 127.0.0.1:8080, this machine only; 0.0.0.0:8080 for phones "
                         "on the network); its address with the access token is printed at start")
     p.add_argument("--realtime", action="store_true", help="with --sim: pace the simulation at wall-clock speed")
+    p.add_argument("--ros", nargs="?", const="tcp/localhost:7447", default=None, metavar="ENDPOINT",
+                   help="join a ROS 2 graph over Zenoh (rmw_zenoh) via the router at ENDPOINT "
+                        "(default tcp/localhost:7447); needs the 'ros' extra")
     p.add_argument("--integration", choices=("jacobian", "exact"), default=None, help="override [timing] integration")
     p.add_argument("--responsiveness", choices=("tick", "period"), default=None,
                    help="override [timing] responsiveness")

@@ -316,6 +316,25 @@ def test_the_gait_selector_switches_the_gait(robot, phone, config):
     expect(page.get_by_test_id("state")).to_have_text("standing", timeout=10_000)
 
 
+def test_the_body_pose_sliders_raise_the_body_and_the_page_holds_it(robot, phone, config):
+    page = phone()
+    loaded(page, robot)
+    expect(page.get_by_test_id("pose-value")).to_have_text("level")
+    height = page.get_by_test_id("pose-z")
+    assert float(height.get_attribute("max")) == config.pose.max_height
+    height.fill("20")
+    expect(page.get_by_test_id("pose-value")).to_have_text("z +20", timeout=3_000)  # 40 mm/s: 0.5 s to get there
+    page.wait_for_timeout(1_500)  # untouched for three times the watchdog: the page holds the pose
+    rows = wait_rows(robot, lambda rows: abs(rows[-1]["pose"][2] - 20.0) < 1e-6, 2)
+    assert all(abs(r["pose"][2] - 20.0) < 1e-6 for r in rows[-60:])
+    page.get_by_test_id("pose-reset").click()
+    expect(page.get_by_test_id("pose-value")).to_have_text("level", timeout=3_000)
+    page.get_by_test_id("pose-pitch").fill("-5")
+    expect(page.get_by_test_id("pose-value")).to_have_text("p −5°", timeout=3_000)
+    page.context.close()  # the page goes away with the body pitched: the robot levels out
+    wait_rows(robot, lambda rows: not any(rows[-1]["pose"]), 3)
+
+
 def test_the_phone_layout_fits_and_the_screenshot(robot, phone, tmp_path):
     page = phone()
     loaded(page, robot)

@@ -15,6 +15,7 @@ from hexapod.control.telemetry import TelemetryHub
 from hexapod.emulators import FakeBus
 from hexapod.gait import Command
 from hexapod.inputs.remote import RemoteTeleop
+from hexapod.model.body_pose import BodyPose
 from hexapod.robot import Robot
 
 
@@ -185,6 +186,24 @@ def test_a_gait_chosen_on_the_page_goes_with_the_commands_until_the_robot_walks_
     assert operators.status(page, hub.latest())["gait"] == "wave"
     with pytest.raises(ProtocolError, match="unknown gait 'gallop'"):
         parse_message('{"type": "gait", "name": "gallop"}', operators.capabilities)
+
+
+def test_the_page_pose_goes_with_every_command_of_that_page(teleop, config, clock):
+    operators = WebOperators(teleop, config, clock=clock)
+    limits = operators.hello(operators.connect("x"))["pose_limits"]
+    assert limits == {"x": config.pose.max_shift, "y": config.pose.max_shift, "z": config.pose.max_height,
+                      "roll": config.pose.max_tilt, "pitch": config.pose.max_tilt, "yaw": config.pose.max_yaw}
+    page, watcher = operators.connect("phone"), operators.connect("tablet")
+    operators.handle(page, '{"type": "pose", "z": 20, "pitch": -0.1}')
+    assert teleop.poll() == Command(pose=BodyPose(z=20.0, pitch=-0.1))
+    operators.handle(page, sticks(speed=1.0))
+    assert teleop.poll() == Command(speed=120.0, pose=BodyPose(z=20.0, pitch=-0.1))
+    assert operators.handle(watcher, '{"type": "pose", "z": -20}')[0]["type"] == "refused"
+    assert operators.handle(page, '{"type": "pose", "z": 40.5}')[0]["type"] == "dropped"
+    operators.handle(page, '{"type": "stop"}')
+    assert teleop.poll() == Command(pose=BodyPose(z=20.0, pitch=-0.1))  # STOP stops the walk, the pose holds
+    operators.disconnect(page)
+    assert teleop.poll() == Command.stop() and teleop.poll().pose == BodyPose()  # gone: level
 
 
 def test_gaits_and_poses_are_checked_against_what_the_robot_offers():

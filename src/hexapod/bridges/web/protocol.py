@@ -59,6 +59,7 @@ from hexapod.control.telemetry import Sample, TelemetryHub
 from hexapod.gait import Command
 from hexapod.gamepad import map_sticks, shape_axis
 from hexapod.inputs.remote import RemoteTeleop
+from hexapod.model.body_pose import POSE_AXES, BodyPose
 
 __all__ = ["MAX_MESSAGE", "Capabilities", "Message", "MessageType", "ProtocolError", "WebClient", "WebOperators",
            "parse_message"]
@@ -87,9 +88,6 @@ class MessageType(enum.Enum):
     POSE = "pose"
 
 
-POSE_KEYS = ("x", "y", "z", "roll", "pitch", "yaw")
-"""mm for x (right), y (forward), z (up); rad for roll, pitch, yaw."""
-
 _STICK_KEYS = ("speed", "turn", "spin")
 
 
@@ -102,8 +100,11 @@ class Capabilities:
 
 
 def capabilities_of(config: RobotConfig) -> Capabilities:
-    """What this robot offers the page: its gait table (built-in and [gaits.NAME])."""
-    return Capabilities(gaits=tuple(config.gaits))
+    """What this robot offers the page: its gait table (built-in and [gaits.NAME]) and the [pose] limits (mm, rad)."""
+    pose = config.pose
+    return Capabilities(gaits=tuple(config.gaits), pose_limits={
+        "x": pose.max_shift, "y": pose.max_shift, "z": pose.max_height,
+        "roll": pose.max_tilt, "pitch": pose.max_tilt, "yaw": pose.max_yaw})
 
 
 @dataclass(frozen=True)
@@ -163,7 +164,7 @@ def parse_message(text: Any, capabilities: Capabilities | None = None) -> Messag
 
 
 def _allowed_keys(kind: MessageType) -> tuple[str, ...]:
-    return {MessageType.STICKS: _STICK_KEYS, MessageType.GAIT: ("name",), MessageType.POSE: POSE_KEYS}.get(kind, ())
+    return {MessageType.STICKS: _STICK_KEYS, MessageType.GAIT: ("name",), MessageType.POSE: POSE_AXES}.get(kind, ())
 
 
 def _values(kind: MessageType, data: dict, capabilities: Capabilities) -> Message:
@@ -184,8 +185,8 @@ def _values(kind: MessageType, data: dict, capabilities: Capabilities) -> Messag
         if capabilities.pose_limits is None:
             raise ProtocolError("pose: this robot offers no body pose")
         pose = {k: _number(data, k, capabilities.pose_limits[k], " mm" if k in "xyz" else " rad")
-                for k in POSE_KEYS if k in data}
-        return Message(kind, pose={k: pose.get(k, 0.0) for k in POSE_KEYS})
+                for k in POSE_AXES if k in data}
+        return Message(kind, pose={k: pose.get(k, 0.0) for k in POSE_AXES})
     return Message(kind)
 
 
@@ -201,6 +202,8 @@ class WebClient:
     gait: str | None = None
     """A gait chosen on the page and not yet walked."""
     pose: Mapping[str, float] | None = None
+    """The body pose set on the page (mm, rad), in every command it sends; the page keeps sending while it is
+    not level, since a silent page's channel falls back to the local input's (neutral) pose."""
     malformed: int = 0
     connected_at: float = field(default_factory=time.monotonic)
 
@@ -330,14 +333,17 @@ class WebOperators:
         self.teleop.submit(client, self._command(client, command))
 
     def _command(self, client: WebClient, command: Command) -> Command:
-        """The command with the page's gait choice, until the robot reports walking that gait."""
-        if client.gait is None:
-            return command
-        sample = self._hub.latest() if self._hub is not None else None
-        if sample is not None and getattr(sample.report, "gait", None) == client.gait:
-            client.gait = None  # done: from now on the page's commands keep whatever gait the robot walks
-            return command
-        return dataclasses.replace(command, gait=client.gait)
+        """The command with the page's body pose, and its gait choice until the robot reports walking that gait."""
+        changes: dict[str, Any] = {}
+        if client.pose is not None:
+            changes["pose"] = BodyPose(**client.pose)
+        if client.gait is not None:
+            sample = self._hub.latest() if self._hub is not None else None
+            if sample is not None and getattr(sample.report, "gait", None) == client.gait:
+                client.gait = None  # done: from now on the page's commands keep whatever gait the robot walks
+            else:
+                changes["gait"] = client.gait
+        return dataclasses.replace(command, **changes) if changes else command
 
     def _shape(self, sticks: tuple[float, float, float]) -> tuple[float, float, float]:
         deadzone = self.config.gamepad.deadzone

@@ -56,7 +56,10 @@
     send({ type: "sticks", speed: round(sticks.speed), turn: round(sticks.turn), spin: round(sticks.spin) });
   }
 
-  function touching() { return touched.walk || touched.spin || touched.keys; }
+  // A body pose off level is sent on too: a page that falls silent hands the robot back to the local input's
+  // (level) pose after 0.5 s, so holding a pose means holding the line.
+  function poseHeld() { return Object.values(pose).some((v) => v !== 0); }
+  function touching() { return touched.walk || touched.spin || touched.keys || poseHeld(); }
 
   function updateSending() {
     if (touching()) {
@@ -139,7 +142,8 @@
   function onHello(message) {
     hello = message;
     buildGaits(message.gaits || []);
-    buildPose(message.pose_limits);
+    if (!document.querySelector("#pose-sliders input")) buildPose(message.pose_limits);
+    else if (poseHeld()) { sendPose(); updateSending(); }  // reconnected with the body still posed
   }
 
   function buildGaits(gaits) {
@@ -176,12 +180,14 @@
       const input = document.createElement("input");
       Object.assign(input, { type: "range", min: -max, max: max, step: angle ? 0.5 : 1, value: 0 });
       input.dataset.pose = key;
+      input.setAttribute("data-testid", "pose-" + key);
       const shown = document.createElement("span");
       const show = () => { shown.textContent = signed(Number(input.value), angle ? 1 : 0) + " " + POSE_UNITS[key]; };
       input.addEventListener("input", () => {
         pose[key] = angle ? Number(input.value) * Math.PI / 180 : Number(input.value);
         show();
         schedulePose();
+        updateSending();
       });
       show();
       pose[key] = 0;
@@ -190,9 +196,11 @@
     }
   }
 
+  function sendPose() { send(Object.assign({ type: "pose" }, roundAll(pose))); }
+
   function schedulePose() {
     if (poseTimer !== null) return;  // at most 20 messages a second while a slider moves
-    poseTimer = setTimeout(() => { poseTimer = null; send(Object.assign({ type: "pose" }, roundAll(pose))); }, SEND_MS);
+    poseTimer = setTimeout(() => { poseTimer = null; sendPose(); }, SEND_MS);
   }
 
   $("pose-reset").addEventListener("click", () => {

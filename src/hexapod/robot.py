@@ -11,6 +11,9 @@ States (`RobotState`): OFF → start() → STANDING_UP → STANDING ⇄ WALKING 
 STOPPING → STANDING …; sit() / shutdown() → SITTING_DOWN → SITTING (sit) or
 OFF (shutdown, servos released or held as configured); pose moves run in
 POSING. Discrete requests arrive as `Request` values (`Robot.request`).
+A critical battery ([power], control/power.py) walks out and sits down, then
+releases or holds the servos as [safety] on_exit says, and keeps the robot
+from standing up until the pack is restored; at warn the speed is capped.
 Units: rad for joints, mm for feet (body frame: x right, y forward, z up).
 """
 
@@ -19,14 +22,16 @@ from __future__ import annotations
 import dataclasses
 import logging
 import math
-from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
 
 from hexapod.config import JOINT_NAMES, RobotConfig
 from hexapod.control.pose import PoseLimiter
+from hexapod.control.power import BatteryStatus, PowerLevel, PowerMonitor, cap_command
 from hexapod.control.state import Action, Request, RobotState
+from hexapod.drivers.pi_supply import ThrottledFlags
 from hexapod.drivers.servo import ServoArray
 from hexapod.gait import Command, GaitPlanner, JointIntegrator, Limited, Odometry, Twist, unwrap_coxa
 from hexapod.kinematics import SingularPoseError, UnreachableError, leg_forward, leg_to_body
@@ -45,9 +50,8 @@ class RobotStateError(RuntimeError):
     """A request the robot cannot carry out in its current state (e.g. a pose move before `start()`)."""
 
 
-@dataclass(frozen=True)
-class TickReport:
-    """What one `Robot.step` did. Angles rad, positions mm (body frame), counts PCA9685.
+class TickReport(NamedTuple):
+    """What one `Robot.step` did (an immutable value). Angles rad, positions mm (body frame), counts PCA9685.
 
     twist: the twist this tick executed (forward mm/s, yaw rate rad/s): `executed`
     ramped by the acceleration limits; zero outside standing / walking / stopping.
@@ -61,6 +65,8 @@ class TickReport:
     pose: the body pose executed (mm, rad), on its way to the command's within
     the [pose] limits; pose_scale: the factor in [0, 1] the workspace shrank
     the (clamped) commanded pose by (1 = not at all).
+    battery: the pack after the latest sample (None without a [power] sensor);
+    pi_supply: the Pi firmware's throttled flags (None where there are none).
     """
 
     state: RobotState
@@ -78,6 +84,11 @@ class TickReport:
     stability_margin: float = math.nan
     pose: BodyPose = NEUTRAL_POSE
     pose_scale: float = 1.0
+    battery: BatteryStatus | None = None
+    pi_supply: ThrottledFlags | None = None
+
+
+_STILL = Twist(0.0, 0.0)
 
 
 def pose_joint_angles(config: RobotConfig, name: str) -> NDArray:
@@ -131,7 +142,8 @@ class Robot:
     """The hexapod: six legs, two PCA9685 boards, the tripod gait.
 
     Parameters: `config` a validated RobotConfig; `bus` the `SMBusLike` shared
-    by all boards; `servos` lets a caller pass a ready ServoArray.
+    by all boards (and the [power] battery sensor); `servos` lets a caller pass
+    a ready ServoArray.
     """
 
     def __init__(self, config: RobotConfig, bus: SMBusLike, *, servos: ServoArray | None = None,
@@ -161,6 +173,9 @@ class Robot:
         self.ticks = 0
         self._odometry = Odometry()
         self._tick_twist = Twist(0.0, 0.0)
+        self.power = PowerMonitor(config.power, self.dt, bus, bus_number=config.i2c_bus, retries=config.i2c.retries)
+        self._limp = False  # sitting with the servos released after a critical battery
+        self._power_deadline: int | None = None  # the tick by which a critical battery's sit must be done
         self.integrator.q = pose_joint_angles(config, config.safety.power_on_pose)
 
     # -- read-only state -------------------------------------------------------------------------------
@@ -235,6 +250,7 @@ class Robot:
             log.warning("start() ignored: the robot is already running (state %s)", self._state)
             return
         q0 = pose_joint_angles(self.config, self.config.safety.power_on_pose) if q0 is None else np.array(q0, dtype=float)
+        self.power.begin()  # an absent battery sensor stops the start before any servo moves
         self.integrator.q = q0
         self._odometry = Odometry()
         self.servos.begin(q0, now=self.time)  # the pulses are preloaded before the boards wake: no other pose
@@ -267,10 +283,11 @@ class Robot:
                 self.shutdown()
 
     def stand(self) -> None:
-        """Stand up (from sitting) — a no-op while standing or walking, and once a shutdown was asked for."""
+        """Stand up (from sitting) — a no-op while standing or walking, and once a shutdown was asked for;
+        refused while the battery is critical."""
         if self._refused_after_shutdown(Request.STAND):
             return
-        if self._state in (RobotState.SITTING, RobotState.SITTING_DOWN):
+        if self._state in (RobotState.SITTING, RobotState.SITTING_DOWN) and self._power_allows("standing up"):
             self._begin_move("stand", then=RobotState.STANDING, state=RobotState.STANDING_UP)
 
     def stop(self) -> None:
@@ -292,7 +309,8 @@ class Robot:
 
         A pending sit, pose or shutdown is dropped in favour of the hold.
         """
-        if self._state in (RobotState.WALKING, RobotState.STOPPING) and not self._shutdown:
+        if self._state in (RobotState.WALKING, RobotState.STOPPING) and not self._shutdown \
+                and self._power_deadline is None:  # a critical battery's sit-down is not dropped
             self._pending = Request.HOLD
             self._walk_out()
 
@@ -324,6 +342,8 @@ class Robot:
             return
         if self._state is RobotState.OFF:
             raise RobotStateError(f"cannot move to pose {name!r} while the robot is off: call start() first")
+        if name not in ("sit", "transport") and not self._power_allows(f"moving to the {name} pose"):
+            return
         self._move_to(name)
 
     def _move_to(self, name: str) -> None:
@@ -339,6 +359,14 @@ class Robot:
         self.pose_limiter.reset()
         then = {"stand": RobotState.STANDING, "sit": RobotState.SITTING}.get(name, RobotState.POSING)
         self._begin_move(name, then=then, state=RobotState.POSING)
+
+    def _power_allows(self, what: str) -> bool:
+        if self.power.stand_allowed:
+            return True
+        p = self.config.power
+        log.warning("%s refused: the battery is critical (%s); it needs %.2f V for %.1f s", what,
+                    self.power.battery.describe(), p.pack_restore, p.hold)
+        return False
 
     def release(self) -> None:
         """Every channel full OFF now: the servos go limp."""
@@ -403,6 +431,7 @@ class Robot:
             if np.allclose(here[:, :2], there[:, :2], atol=1.0):
                 feet = (here, there)
         self._motion = _Motion(self, q_to, self.config.safety.joint_speed, feet=feet)
+        self._limp = False
         self._after_motion = then
         self._state = state
 
@@ -416,6 +445,12 @@ class Robot:
             self.planner.reset()
             self.pose_limiter.reset()
             self.integrator.q = self._stand_q.copy()
+        elif then is RobotState.SITTING and self._power_deadline is not None:
+            self._power_deadline = None
+            if self.config.safety.on_exit == "release":
+                self.servos.off()
+                self._limp = True
+            log.warning("battery critical: sitting, servos %s ([safety] on_exit)", "released" if self._limp else "held")
 
     # -- the tick --------------------------------------------------------------------------------------
     def step(self, command: Command | None = None) -> TickReport:
@@ -429,8 +464,9 @@ class Robot:
             log.error("unknown gait %r ignored; known: %s", command.gait, ", ".join(self.planner.gaits))
             command = dataclasses.replace(command, gait=None)
         self.ticks += 1
-        self._tick_twist = Twist(0.0, 0.0)
+        self._tick_twist = _STILL
         self._stance = None
+        self._watch_power()
         if self._state is RobotState.OFF:
             return self._report(command, None)
         if self._motion is not None:
@@ -440,12 +476,20 @@ class Robot:
                 self._end_motion(self._after_motion)
             return self._report(command, counts)
         if self._state in (RobotState.SITTING, RobotState.POSING):
+            if self._limp:
+                return self._report(command, None)
             counts = self._write(self.integrator.q)
             return self._report(command, counts)
 
         wanted = Command.stop() if self._pending is not None else command
+        fraction = self.power.speed_fraction
+        if fraction < 1.0:  # a low battery caps the speed
+            wanted, cap = cap_command(wanted, self.config.gait.max_speed, self.config.gait.max_spin, fraction)
         before, pose = self._limit_pose(command, wanted)
         self._last = self.planner.set_command(wanted, pose=None if pose.is_neutral else pose)
+        if fraction < 1.0 and cap < 1.0:
+            self._last = self._last._replace(scale=self._last.scale * cap, reasons=(
+                *self._last.reasons, f"battery low: speed capped at {100 * fraction:.0f}%"))
         step = self.planner.step()
         self._tick_twist = step.twist
         self._odometry = self._odometry.advance(step.twist, self.dt)
@@ -458,7 +502,7 @@ class Robot:
             # Standing, a pose change moves every foot in the body frame: exact inverse kinematics, as the
             # staged moves do (Jacobian increments would accumulate with no period-end reset to clear them).
             q = self.integrator.reset(step.positions) if posed and not self.planner.active else self.integrator.step(step)
-            if not np.all(np.isfinite(q)):
+            if not math.isfinite(sum(q.ravel().tolist())):  # any NaN or ±inf, in floats
                 raise UnreachableError("joint integration produced a non-finite angle")
         except (UnreachableError, SingularPoseError) as exc:
             q = self._recover(step.positions, exc)
@@ -474,6 +518,18 @@ class Robot:
             request, self._pending = self._pending, None
             self._finish_request(request)
         return self._report(command, counts)
+
+    def _watch_power(self) -> None:
+        """Sample the battery and the Pi's flags (robot time); a critical battery starts the sit-down."""
+        change = self.power.tick(self.ticks)
+        if change is PowerLevel.CRITICAL and not self._shutdown and self._state is not RobotState.OFF:
+            self._power_deadline = self.ticks + math.ceil(self.config.safety.stop_timeout / self.dt)
+            self._request(Request.SIT)
+        if self._power_deadline is not None and self.ticks >= self._power_deadline:
+            self._power_deadline = None
+            log.error("battery critical: not sitting after [safety] stop_timeout = %.1f s: releasing the servos now",
+                      self.config.safety.stop_timeout)
+            self.release()
 
     def _limit_pose(self, command: Command, wanted: Command) -> tuple[BodyPose, BodyPose]:
         """(pose at the tick's start, pose for its end). The target is the operator's pose (plus `pose_offset`),
@@ -520,7 +576,8 @@ class Robot:
             stance, margin = len(down), stability_margin(down.tolist(), (pose.x, pose.y))
         return TickReport(self._state, command, self._last.command, self._last.scale, self.planner.phase,
                           self.integrator.q.copy(), feet, counts, self._tick_twist, self._odometry,
-                          self.planner.gait.name, stance, margin, pose, self.pose_limiter.last.scale)
+                          self.planner.gait.name, stance, margin, pose, self.pose_limiter.last.scale,
+                          self.power.battery, self.power.pi_flags)
 
     def describe_joint(self, leg: int, joint: int) -> str:
         """"left_front coxa": the leg's name and the joint's."""

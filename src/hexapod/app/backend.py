@@ -20,7 +20,7 @@ from hexapod.bridges.foxglove import FOXGLOVE_PORT, FoxgloveBridge
 from hexapod.bridges.ros import RosBridge
 from hexapod.bridges.web import WebBridge
 from hexapod.config import RobotConfig
-from hexapod.emulators import FakeBus
+from hexapod.emulators import Battery, FakeBus, VoltageProfile, attach_power_sensor
 from hexapod.gamepad import Gamepad
 from hexapod.inputs import INPUT_SPECS, Clock, InputError, InputSource, KeyboardInput, NullInput, ScriptInput
 from hexapod.pca9685 import SMBusLike, open_i2c_bus
@@ -89,13 +89,17 @@ class Backend:
                    simulation=simulation)
 
 
-def open_backend(kind: BusKind | str, config: RobotConfig, stack: ExitStack, *, virtual_time: bool = False) -> Backend:
+def open_backend(kind: BusKind | str, config: RobotConfig, stack: ExitStack, *, virtual_time: bool = False,
+                 battery: VoltageProfile | None = None) -> Backend:
     """Open the backend for `--bus KIND`; `stack` closes it.
 
     i2c: smbus2 on /dev/i2c-N (HardwareError saying what to fix when it is
     missing); fake: the register-level emulator, with `virtual_time` on a clock
     that moves only when slept on (the real boards always run on the wall
-    clock); sim: the MuJoCo model, in lockstep with its physics.
+    clock); sim: the MuJoCo model, in lockstep with its physics. On fake and
+    sim the [power] sensor is emulated too, reading a pack at [sim]
+    battery_cell_volts per cell, or following `battery` (a `--battery FILE`
+    profile) on the backend's clock.
     """
     try:
         kind = BusKind(kind)
@@ -109,8 +113,14 @@ def open_backend(kind: BusKind | str, config: RobotConfig, stack: ExitStack, *, 
         fake = FakeBus(addresses=[b.address for b in config.boards.values()],
                        oscillator_hz={b.address: b.oscillator_hz for b in config.boards.values()},
                        bus_number=config.i2c_bus)
-        return Backend.emulated(fake, virtual_time=virtual_time)
-    sim = Simulation(config)
+        backend = Backend.emulated(fake, virtual_time=virtual_time)
+        s = config.sim
+        pack = Battery(battery or VoltageProfile.constant(config.power.cells * s.battery_cell_volts), backend.clock,
+                       resistance=s.battery_resistance)
+        pack.load_amps = s.battery_idle_amps
+        attach_power_sensor(fake, config.power, pack.reading)
+        return backend
+    sim = Simulation(config, battery=battery)
     stack.callback(sim.close)
     return Backend.simulated(sim)
 

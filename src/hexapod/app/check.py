@@ -1,23 +1,28 @@
-"""`hexapod check`: validate the robot description, probe the boards, list the gamepads."""
+"""`hexapod check`: validate the robot description, probe the boards and the battery sensor, read the Pi's
+supply flags, list the gamepads."""
 
 from __future__ import annotations
 
 import os
 import sys
+import time
 from contextlib import ExitStack
 from typing import IO
 
 from hexapod.app.backend import BusKind, open_backend
 from hexapod.app.exitcode import ExitCode
-from hexapod.config import ConfigError, load_config
-from hexapod.pca9685 import PCA9685, HardwareError
+from hexapod.config import ConfigError, PowerConfig, load_config
+from hexapod.drivers.ads1115 import NotReady
+from hexapod.drivers.pi_supply import read_throttled_file, read_throttled_vcgencmd
+from hexapod.drivers.power_sensor import open_power_sensor
+from hexapod.pca9685 import PCA9685, HardwareError, SMBusLike
 
 __all__ = ["check"]
 
 
 def check(path: str | os.PathLike, bus: BusKind, *, out: IO[str] | None = None) -> ExitCode:
-    """Print what was found (to `out`, default stdout); OK when all is good, HARDWARE when a board is
-    missing, CONFIG for a bad description."""
+    """Print what was found (to `out`, default stdout); OK when all is good, HARDWARE when a board or the
+    battery sensor is missing, CONFIG for a bad description."""
     out = out if out is not None else sys.stdout
     try:
         config = load_config(path)
@@ -45,6 +50,9 @@ def check(path: str | os.PathLike, bus: BusKind, *, out: IO[str] | None = None) 
                 continue
             print(f"board '{board.name}' at 0x{board.address:02X}: found (oscillator {board.oscillator_hz / 1e6:.3f} MHz, "
                   f"prescale {chip.prescale}, actual {chip.actual_frequency:.2f} Hz)", file=out)
+        if not _check_battery(config.power, backend.bus, config.i2c_bus, out):
+            status = ExitCode.HARDWARE
+    _check_pi_supply(config.power.throttled_path, out)
     try:
         from hexapod.gamepad import list_gamepads
 
@@ -54,3 +62,53 @@ def check(path: str | os.PathLike, bus: BusKind, *, out: IO[str] | None = None) 
     else:
         print(f"gamepads: {len(pads)} found" + "".join(f"\n  {p}" for p in pads), file=out)
     return status
+
+
+def _check_battery(power: PowerConfig, bus: SMBusLike, bus_number: int, out: IO[str]) -> bool:
+    """Probe and read the [power] sensor; False when it does not answer."""
+    sensor = open_power_sensor(power, bus, bus_number=bus_number)
+    if sensor is None:
+        print("battery: no sensor ([power] sensor = \"none\"): the pack is not watched", file=out)
+        return True
+    try:
+        sensor.begin()
+        try:
+            reading = sensor.read()
+        except NotReady:  # the ADS1115's first conversion takes 8 ms
+            time.sleep(0.02)
+            reading = sensor.read()
+    except (HardwareError, NotReady) as exc:
+        print(f"battery: {sensor.label}: NOT FOUND\n  {exc}", file=out)
+        return False
+    v = reading.volts
+    if not 0 <= v <= power.pack_max:
+        verdict = f"IMPOSSIBLE for {power.cells} cells (0…{power.pack_max:.2f} V): a sensor fault — check the wiring, " \
+                  "[power] cells, shunt_ohms or divider"
+    elif v < power.pack_critical:
+        verdict = f"below critical {power.pack_critical:.2f} V: charge the pack"
+    elif v < power.pack_warn:
+        verdict = f"below warn {power.pack_warn:.2f} V"
+    else:
+        verdict = f"ok (warn {power.pack_warn:.2f} V, critical {power.pack_critical:.2f} V, restore {power.pack_restore:.2f} V)"
+    amps = "" if reading.amps is None else f", {'≥ ' if reading.saturated else ''}{reading.amps:.2f} A"
+    print(f"battery: {sensor.label}: found, {v:.2f} V ({v / power.cells:.2f} V/cell){amps}: {verdict}", file=out)
+    return True
+
+
+def _check_pi_supply(path: str, out: IO[str]) -> None:
+    """The Pi's throttled flags from the kernel's file, else from vcgencmd."""
+    try:
+        flags = read_throttled_file(path) if path else None
+        source = path
+    except (OSError, ValueError) as exc:
+        print(f"Pi supply: cannot read {path}: {exc}", file=out)
+        return
+    if flags is None:
+        flags, source = read_throttled_vcgencmd(), "vcgencmd get_throttled"
+    if flags is None:
+        print(f"Pi supply: no throttled flags ({path or 'no file configured'} absent, no vcgencmd): "
+              "not a Raspberry Pi?", file=out)
+        return
+    advice = " — the Pi's 5 V supply sags: a stronger 5 V regulator (BEC) and thicker, shorter wires" \
+        if flags.under_voltage or flags.under_voltage_occurred else ""
+    print(f"Pi supply: {flags.describe()} (throttled flags 0x{flags.value:X}, {source}){advice}", file=out)

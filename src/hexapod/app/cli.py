@@ -99,7 +99,8 @@ def cmd_run(args) -> int:
     options = RunOptions(bus=bus, input=args.input, duration=args.duration, record=args.record,
                          record_max_bytes=round(args.record_max * 1024 * 1024), restore_signals=False,
                          realtime=args.realtime if bus is BusKind.SIM else True, integration=args.integration,
-                         responsiveness=args.responsiveness, foxglove=args.foxglove, ros=args.ros, web=args.web)
+                         responsiveness=args.responsiveness, foxglove=args.foxglove, ros=args.ros,
+                         battery=args.battery, web=args.web)
     return run(config, options)
 
 
@@ -211,6 +212,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--integration", choices=("jacobian", "exact"), default=None, help="override [timing] integration")
     p.add_argument("--responsiveness", choices=("tick", "period"), default=None,
                    help="override [timing] responsiveness")
+    p.add_argument("--battery", type=Path, default=None, metavar="FILE",
+                   help="with --bus fake or --sim: the pack's voltage over time (TOML [[voltage]] at = s, volts = V) "
+                        "for the emulated [power] sensor")
     p.set_defaults(func=cmd_run)
 
     p = with_bus(with_config(sub.add_parser("check", help="validate the configuration, probe the boards, list gamepads")))

@@ -24,6 +24,8 @@ from pathlib import Path
 
 import pytest
 
+from .conftest import edit_config
+
 sync_api = pytest.importorskip("playwright.sync_api", reason="the browser tests need playwright: pip install playwright")
 pytest.importorskip("aiohttp", reason="the phone page needs aiohttp: pip install 'hexapod[web]'")
 pytest.importorskip("mujoco", reason="the browser tests drive the MuJoCo simulation: pip install mujoco")
@@ -374,13 +376,22 @@ speed = 0.0
 """
 
 
-def test_the_local_input_takes_precedence_over_the_page(tmp_path, phone):
+def test_the_local_input_takes_precedence_over_the_page_and_the_battery_shows(tmp_path, phone, config_text):
     script = tmp_path / "walk.toml"
     script.write_text(SCRIPT, encoding="utf-8")
-    local = Daemon(["--bus", "fake", "--input", f"script:{script}"], tmp_path / "local.jsonl")
+    description = tmp_path / "robot.toml"  # an INA226 on the bus emulator, reading a steady 3S pack
+    description.write_text(edit_config(config_text, r'^sensor = "none".*$', 'sensor = "ina226"\naddress = 0x44\nshunt_ohms = 0.002'),
+                           encoding="utf-8")
+    pack = tmp_path / "pack.toml"
+    pack.write_text("[[voltage]]\nat = 0.0\nvolts = 11.4\n", encoding="utf-8")
+    local = Daemon(["--bus", "fake", "--config", str(description), "--battery", str(pack),
+                    "--input", f"script:{script}"], tmp_path / "local.jsonl")
     try:
         page = phone()
         page.goto(local.url)
+        expect(page.get_by_test_id("battery")).to_have_text(re.compile(r"^11\.\d\d V$"), timeout=10_000)
+        assert abs(float(page.get_by_test_id("battery").text_content().split()[0]) - 11.4) < 0.05
+        expect(page.locator("#battery-note")).to_contain_text("V/cell")
         expect(page.get_by_test_id("state")).to_have_text("walking", timeout=10_000)
         hold_joystick(page, 0, 120)  # the page asks to walk backwards while the script walks forwards
         expect(page.get_by_test_id("banner")).to_contain_text("gamepad drives")

@@ -246,7 +246,9 @@
     $("turn-note").textContent = s.yaw_rate ? signed(s.yaw_rate, 2) + " rad/s" + (s.yaw_rate > 0 ? " left" : " right") : "";
     $("gait-value").textContent = s.gait == null ? "—" : String(s.gait);
     $("pose-value").textContent = poseText(s.pose);
-    setValue($("battery"), batteryText(s.battery));
+    const battery = batteryText(s.battery);
+    setValue($("battery"), battery);
+    $("battery-note").textContent = battery[2];
     $("tilt").textContent = tiltText(s.tilt);
     const loop = $("loop");
     if (s.stale) setValue(loop, ["stalled", "bad"]);
@@ -289,12 +291,15 @@
   }
 
   function batteryText(b) {
-    if (b == null) return ["—", ""];
-    if (typeof b === "number") return [b.toFixed(2) + " V", ""];
-    const volts = b.voltage ?? b.volts ?? b.bus_voltage;
-    const text = (volts != null ? volts.toFixed(2) + " V" : "") + (b.percent != null ? " " + b.percent.toFixed(0) + "%" : "");
-    const level = b.low || b.critical || b.state === "low" || b.state === "critical" ? "bad" : "";
-    return [text || "—", level];
+    // BatteryStatus: volts, average (V), cells, amps (A or null), level ok|warn|critical, fault.
+    if (b == null) return ["—", "", ""];
+    const volts = b.average ?? b.volts;
+    const text = volts == null ? "no reading" : volts.toFixed(2) + " V";
+    let note = (volts != null && b.cells ? (volts / b.cells).toFixed(2) + " V/cell" : "") +
+      (b.amps != null ? " · " + b.amps.toFixed(1) + " A" : "");
+    if (b.fault) note = "sensor fault";
+    const level = b.level === "critical" ? "bad" : b.level === "warn" || b.fault ? "warn" : "";
+    return [text, level, note];
   }
 
   function tiltText(t) {

@@ -380,8 +380,8 @@ def test_the_local_input_takes_precedence_over_the_page_and_the_battery_shows(tm
     script = tmp_path / "walk.toml"
     script.write_text(SCRIPT, encoding="utf-8")
     description = tmp_path / "robot.toml"  # an INA226 on the bus emulator, reading a steady 3S pack
-    description.write_text(edit_config(config_text, r'^sensor = "none".*$', 'sensor = "ina226"\naddress = 0x44\nshunt_ohms = 0.002'),
-                           encoding="utf-8")
+    sensor = 'sensor = "ina226"\naddress = 0x44\nshunt_ohms = 0.002'
+    description.write_text(edit_config(config_text, r'^sensor = "none".*$', sensor), encoding="utf-8")
     pack = tmp_path / "pack.toml"
     pack.write_text("[[voltage]]\nat = 0.0\nvolts = 11.4\n", encoding="utf-8")
     local = Daemon(["--bus", "fake", "--config", str(description), "--battery", str(pack),

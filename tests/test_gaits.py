@@ -283,6 +283,11 @@ def test_margin_is_signed_and_the_report_carries_it(config):
     assert stability_margin(square) == pytest.approx(100.0)
     assert stability_margin(square, (130.0, 0.0)) == pytest.approx(-30.0)
     assert stability_margin([(0.0, 0.0), (1.0, 1.0)]) == -math.inf
+    assert stability_margin([(0.0, 0.0), (1.0, 1.0), (2.0, 2.0)]) == -math.inf
+    rng = np.random.default_rng(14)
+    for _ in range(200):  # triangles either way round, the centre inside or out: as the brute force says
+        tri = rng.uniform(-300.0, 300.0, (3, 2))
+        assert stability_margin(tri.tolist()) == pytest.approx(_independent_margin(tri), abs=1e-9)
     robot = Robot(config, FakeBus(record=False))
     off = robot.step()
     assert off.stance_count == 0 and math.isnan(off.stability_margin)

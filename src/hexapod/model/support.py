@@ -41,9 +41,17 @@ def stability_margin(points: Iterable[Sequence[float]], centre: Sequence[float] 
     lies farthest beyond. Fewer than three points not on one line support
     nothing: -inf.
     """
-    hull = support_polygon(points)
-    if len(hull) < 3:
-        return -math.inf
+    pts = [(float(p[0]), float(p[1])) for p in points]
+    if len(pts) == 3:  # a tripod's triangle, every tick: the hull is the points themselves, counter-clockwise
+        a, b, c = pts
+        turn = _cross(a, b, c)
+        if turn == 0.0:
+            return -math.inf
+        hull = [a, b, c] if turn > 0.0 else [a, c, b]
+    else:
+        hull = support_polygon(pts)
+        if len(hull) < 3:
+            return -math.inf
     cx, cy = float(centre[0]), float(centre[1])
     margin = math.inf
     for k, a in enumerate(hull):

@@ -286,6 +286,10 @@ class GaitSchedule:
     liftoff: tuple[int, ...] = field(init=False)
     touchdown_fraction: tuple[float, ...] = field(init=False)
     has_boundaries: bool = field(init=False)
+    progress_at: tuple[tuple[int, ...], ...] = field(init=False, repr=False, compare=False)
+    swing_at: tuple[NDArray, ...] = field(init=False, repr=False, compare=False)
+    lifting_at: tuple[tuple[int, ...], ...] = field(init=False, repr=False, compare=False)
+    landing_at: tuple[tuple[int, ...], ...] = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         if self.swing_ticks < 2:
@@ -305,6 +309,13 @@ class GaitSchedule:
         object.__setattr__(self, "touchdown_fraction", tuple(fractions))
         # Whether the cycle has any `boundary` tick (the ripple's overlapping swings have none).
         object.__setattr__(self, "has_boundaries", any(self.boundary(k) for k in range(cycle)))
+        # Per tick of the cycle, for the planner: each leg's progress, the swing mask, the legs lifting off and
+        # the legs starting their stance.
+        table = tuple(tuple(self.progress(k)) for k in range(cycle))
+        object.__setattr__(self, "progress_at", table)
+        object.__setattr__(self, "swing_at", tuple(np.array([p < n for p in row]) for row in table))
+        object.__setattr__(self, "lifting_at", tuple(tuple(i for i, p in enumerate(row) if p == 0) for row in table))
+        object.__setattr__(self, "landing_at", tuple(tuple(i for i, p in enumerate(row) if p == n) for row in table))
 
     @property
     def ticks_per_phase(self) -> int:
@@ -692,21 +703,27 @@ class GaitPlanner:
         tick = self.tick
         twist = self._executed_twist()
         self.twist = twist
-        progress = self.schedule.progress(tick)
+        schedule = self.schedule
+        progress = schedule.progress_at[tick]
         forward, yaw = float(twist[0]), float(twist[1])
-        settling = self._pending is not None
-        # A foot already home when a stop has come to rest has no step left to take. (The thesis' tripod steps
-        # in place until its phase ends instead; a gait without an all-feet-down instant could never finish.)
-        resting = (self.target.command.is_stop and forward == 0.0 and yaw == 0.0
-                   and (self.gait.anchor == Anchor.CENTRE or not self.schedule.has_boundaries))
-        for i, p in enumerate(progress):
-            if p == 0:
+        held = self._held
+        lifting = schedule.lifting_at[tick]
+        if lifting:
+            settling = self._pending is not None
+            # A foot already home when a stop has come to rest has no step left to take. (The thesis' tripod steps
+            # in place until its phase ends instead; a gait without an all-feet-down instant could never finish.)
+            resting = (forward == 0.0 and yaw == 0.0 and self.target.command.is_stop
+                       and (self.gait.anchor == Anchor.CENTRE or not schedule.has_boundaries))
+            for i in lifting:
                 # A new swing starts, except while settling into a gait switch or for a resting foot at home.
-                self._held[i] = settling or (resting and bool(np.all(np.abs(self.positions[i] - self.start[i]) < 1e-6)))
-            elif p >= n:
-                self._held[i] = False
-        swing = np.array([p < n and not held for p, held in zip(progress, self._held, strict=True)])
-        swinging = [i for i in range(6) if swing[i]]
+                held[i] = settling or (resting and bool(np.all(np.abs(self.positions[i] - self.start[i]) < 1e-6)))
+        for i in schedule.landing_at[tick]:
+            held[i] = False  # a stance begins: a leg held down through a swing takes part again
+        if any(held):
+            swing = np.array([p < n and not h for p, h in zip(progress, held, strict=True)])
+        else:
+            swing = schedule.swing_at[tick].copy()
+        swinging = [i for i in range(6) if progress[i] < n and not held[i]]
         for i in swinging:
             if progress[i] == 0:
                 self._liftoff[i] = self.positions[i]
@@ -717,7 +734,7 @@ class GaitPlanner:
         positions = previous.tolist()
         c, s, ex, ey = _arc_coefficients(-forward, -yaw, self.dt)
         for i in range(6):
-            if not swing[i]:
+            if i not in swinging:
                 x, y, z = positions[i]
                 positions[i] = [c * x - s * y + ex, s * x + c * y + ey, z]
 

@@ -145,6 +145,8 @@ class Robot:
         self._last = Limited(Command.stop(), 1.0, ())
         self._swing = np.zeros(6, dtype=bool)
         self._stance: NDArray | None = None
+        self._start_feet = config.start_positions
+        self._standing_margin = stability_margin(self._start_feet.tolist())  # mm, all six feet at their start
         self.faults = 0
         self.ticks = 0
         self._odometry = Odometry()
@@ -433,7 +435,8 @@ class Robot:
         else:
             self._state = RobotState.STANDING
         self._swing = step.swing
-        self._stance = step.positions[~step.swing]
+        # Not stepping, the planner holds every foot at its start: the margin is the standing one.
+        self._stance = step.positions[~step.swing] if self.planner.active else self._start_feet
         counts = self._write(q)
         if self._state is RobotState.STANDING and self._pending is not None:
             request, self._pending = self._pending, None
@@ -464,7 +467,10 @@ class Robot:
             stance, margin = 0, math.nan
         else:  # walking: the planned stance feet; otherwise all six feet are taken to be down
             down = self._stance if self._stance is not None else feet
-            stance, margin = len(down), stability_margin(down.tolist())
+            if down is self._start_feet:
+                stance, margin = 6, self._standing_margin
+            else:
+                stance, margin = len(down), stability_margin(down.tolist())
         return TickReport(self._state, command, self._last.command, self._last.scale, self.planner.phase,
                           self.integrator.q.copy(), feet, counts, self._tick_twist, self._odometry,
                           self.planner.gait.name, stance, margin)

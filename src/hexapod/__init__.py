@@ -30,6 +30,7 @@ from hexapod.gait import Command, Twist
 from hexapod.gamepad import Gamepad
 from hexapod.inputs import InputSource, KeyboardInput, NullInput, ScriptInput
 from hexapod.kinematics import LegGeometry, SingularPoseError, UnreachableError
+from hexapod.model.body_pose import BodyPose
 from hexapod.model.poses import POSE_NAMES
 from hexapod.pca9685 import PCA9685, HardwareError
 from hexapod.robot import Robot, TickReport, pose_joint_angles
@@ -41,6 +42,7 @@ __all__ = [
     "PCA9685",
     "POSE_NAMES",
     "Action",
+    "BodyPose",
     "Command",
     "ConfigError",
     "FakeBus",

@@ -99,7 +99,7 @@ def cmd_run(args) -> int:
     options = RunOptions(bus=bus, input=args.input, duration=args.duration, record=args.record,
                          record_max_bytes=round(args.record_max * 1024 * 1024), restore_signals=False,
                          realtime=args.realtime if bus is BusKind.SIM else True, integration=args.integration,
-                         responsiveness=args.responsiveness, foxglove=args.foxglove)
+                         responsiveness=args.responsiveness, foxglove=args.foxglove, ros=args.ros)
     return run(config, options)
 
 
@@ -202,6 +202,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="serve a Foxglove live view and teleop (default 127.0.0.1:8765, this machine only; "
                         "another host must be named, e.g. 0.0.0.0:8765: the protocol has no authentication)")
     p.add_argument("--realtime", action="store_true", help="with --sim: pace the simulation at wall-clock speed")
+    p.add_argument("--ros", nargs="?", const="tcp/localhost:7447", default=None, metavar="ENDPOINT",
+                   help="join a ROS 2 graph over Zenoh (rmw_zenoh) via the router at ENDPOINT "
+                        "(default tcp/localhost:7447); needs the 'ros' extra")
     p.add_argument("--integration", choices=("jacobian", "exact"), default=None, help="override [timing] integration")
     p.add_argument("--responsiveness", choices=("tick", "period"), default=None,
                    help="override [timing] responsiveness")

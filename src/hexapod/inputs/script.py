@@ -14,6 +14,7 @@ from hexapod.config import ConfigError, RobotConfig, TomlReader, read_toml, sett
 from hexapod.control.state import Request
 from hexapod.gait import GAITS, Command
 from hexapod.inputs.base import EVENTS, Clock
+from hexapod.model.body_pose import POSE_AXES, BodyPose
 
 # -- script -----------------------------------------------------------------------
 
@@ -27,6 +28,7 @@ class ScriptEntry:
     action: Request | None
     line: int
     gait: str | None = None
+    pose: tuple[tuple[str, float], ...] = ()
 
 
 @dataclass(frozen=True)
@@ -38,6 +40,12 @@ class _EntryKeys:
     radius: float | None = setting(None, "mm, + turns left")
     spin: float | None = setting(None, "rad/s in place, + counter-clockwise")
     gait: str | None = setting(None, "from now on walk this gait (a name of the robot's gait table)")
+    x: float | None = setting(None, "body pose, mm, + shifts the body right")
+    y: float | None = setting(None, "body pose, mm, + shifts the body forward")
+    z: float | None = setting(None, "body pose, mm, + raises the body")
+    roll: float | None = setting(None, "body pose, rad, + lowers the right side")
+    pitch: float | None = setting(None, "body pose, rad, + raises the nose")
+    yaw: float | None = setting(None, "body pose, rad, + turns the body counter-clockwise")
     action: str | None = setting(None, "a request", choices=EVENTS)
 
 
@@ -47,8 +55,9 @@ _HEADER = re.compile(r"^\s*\[\[\s*commands\s*\]\]")
 def load_script(path: str | os.PathLike, config: RobotConfig | None = None) -> list[ScriptEntry]:
     """Read and validate a command timeline (see `ScriptInput`); errors raise ConfigError.
 
-    With a config, speeds and spin rates are checked against gait.max_speed / max_spin, and gait names
-    against its gait table (without one, against the built-in gaits).
+    With a config, speeds and spin rates are checked against gait.max_speed / max_spin, gait names
+    against its gait table (without one, against the built-in gaits), and the pose components
+    against the [pose] limits (max_shift, max_height, max_tilt, max_yaw).
     """
     path = Path(path)
     text, data = read_toml(path, "the command script")
@@ -64,20 +73,20 @@ def load_script(path: str | os.PathLike, config: RobotConfig | None = None) -> l
         line = lines[index] if index < len(lines) else 0
         try:
             keys = rd.dataclass(_EntryKeys, table, f"commands[{index}]")
-            command = _check_entry(rd, keys, f"commands[{index}]", previous, config)
+            command, pose = _check_entry(rd, keys, f"commands[{index}]", previous, config)
         except ConfigError as exc:
             raise ConfigError(f"{exc} (entry at line {line})" if line else str(exc)) from None
         previous = keys.at
         entries.append(ScriptEntry(at=keys.at, command=command,
                                    action=None if keys.action is None else Request(keys.action), line=line,
-                                   gait=keys.gait))
+                                   gait=keys.gait, pose=pose))
     return entries
 
 
 def _check_entry(rd: TomlReader, keys: _EntryKeys, name: str, previous: float,
-                 config: RobotConfig | None) -> Command | None:
+                 config: RobotConfig | None) -> tuple[Command | None, tuple[tuple[str, float], ...]]:
     """Every check that relates an entry's keys to each other, to the previous entry and to the robot;
-    returns the entry's motion (None: it has none)."""
+    returns the entry's motion (None: it has none) and the pose components it sets."""
     if keys.at < previous:
         raise rd.error(f"{name}.at", f"{keys.at} s is before the previous entry's {previous} s: times must not "
                        "decrease")
@@ -106,9 +115,24 @@ def _check_entry(rd: TomlReader, keys: _EntryKeys, name: str, previous: float,
         known = config.gaits if config is not None else GAITS
         if keys.gait not in known:
             raise rd.error(f"{name}.gait", f"must be one of {', '.join(map(repr, known))}, got {keys.gait!r}")
-    if command is None and keys.action is None and keys.gait is None:
-        raise rd.error(name, "does nothing: give speed (and radius), spin, gait or action")
-    return command
+    pose = tuple((axis, getattr(keys, axis)) for axis in POSE_AXES if getattr(keys, axis) is not None)
+    if config is not None:
+        for axis, value in pose:
+            limit, key, unit = _pose_limit(config, axis)
+            if abs(value) > limit:
+                raise rd.error(f"{name}.{axis}", f"{value} {unit} exceeds ±pose.{key} = {limit:.4g} {unit} of "
+                               f"{config.path}")
+    if command is None and keys.action is None and keys.gait is None and not pose:
+        raise rd.error(name, "does nothing: give speed (and radius), spin, gait, a pose (x, y, z, roll, pitch, yaw) "
+                       "or action")
+    return command, pose
+
+
+def _pose_limit(config: RobotConfig, axis: str) -> tuple[float, str, str]:
+    """(limit, [pose] key, unit) of one pose component."""
+    key = {"x": "max_shift", "y": "max_shift", "z": "max_height", "roll": "max_tilt", "pitch": "max_tilt",
+           "yaw": "max_yaw"}[axis]
+    return getattr(config.pose, key), key, "mm" if axis in ("x", "y", "z") else "rad"
 
 
 class ScriptInput:
@@ -130,12 +154,21 @@ class ScriptInput:
         gait = "wave"       # from now on walk this gait (a name of the robot's gait table)
 
         [[commands]]
+        at = 9.0
+        z = -20.0           # body pose (optional, any of): x, y, z in mm (x + right,
+        pitch = 0.087       # y + forward, z + up), roll, pitch, yaw in rad (roll + =
+                            # right side down, pitch + = nose up, yaw + = left)
+
+        [[commands]]
         at = 12.0
         action = "sit"      # optional request: "stand", "sit", "toggle-stand", "hold" or "quit"
 
     Each entry's motion holds until the next entry with a motion, and a gait
     until the next entry with a gait (before the first, the robot keeps its
-    [gait] gait); the last one
+    [gait] gait); each pose component until an entry sets it again (all start
+    at 0: the pose travels with whatever motion holds, and the controller moves
+    the body there within the [pose] limits, a component beyond them is an
+    error); the last one
     holds until the end of the run; before the first, the command is a stop. An
     entry may combine a motion with an action. ``at`` must be ≥ 0 and not
     decrease; unknown keys, speed and spin together, radius without speed, and
@@ -155,6 +188,8 @@ class ScriptInput:
         self._clock = clock
         self._t0: float | None = None
         self._next = 0
+        self._motion = Command.stop()
+        self._pose = BodyPose()
         self._command = Command.stop()
         self._gait: str | None = None
         self._events: list[Request] = []
@@ -183,6 +218,8 @@ class ScriptInput:
         """Set the script's time 0 to now (otherwise the first poll does)."""
         self._t0 = self._clock()
         self._next = 0
+        self._motion = Command.stop()
+        self._pose = BodyPose()
         self._command = Command.stop()
         self._gait = None
         self._events.clear()
@@ -209,7 +246,11 @@ class ScriptInput:
         while self._next < len(self.entries) and self.entries[self._next].at <= t + self.TOLERANCE:
             entry = self.entries[self._next]
             if entry.command is not None:
-                self._command = entry.command
+                self._motion = entry.command
+            if entry.pose:
+                self._pose = self._pose.replace(**dict(entry.pose))
+            if entry.command is not None or entry.pose:
+                self._command = self._motion.with_pose(self._pose)
             if entry.gait is not None:
                 self._gait = entry.gait
             if entry.action is not None:

@@ -19,7 +19,7 @@ from __future__ import annotations
 import dataclasses
 import logging
 import math
-from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -45,9 +45,8 @@ class RobotStateError(RuntimeError):
     """A request the robot cannot carry out in its current state (e.g. a pose move before `start()`)."""
 
 
-@dataclass(frozen=True)
-class TickReport:
-    """What one `Robot.step` did. Angles rad, positions mm (body frame), counts PCA9685.
+class TickReport(NamedTuple):
+    """What one `Robot.step` did (an immutable value). Angles rad, positions mm (body frame), counts PCA9685.
 
     twist: the twist this tick executed (forward mm/s, yaw rate rad/s): `executed`
     ramped by the acceleration limits; zero outside standing / walking / stopping.
@@ -78,6 +77,9 @@ class TickReport:
     stability_margin: float = math.nan
     pose: BodyPose = NEUTRAL_POSE
     pose_scale: float = 1.0
+
+
+_STILL = Twist(0.0, 0.0)
 
 
 def pose_joint_angles(config: RobotConfig, name: str) -> NDArray:
@@ -431,7 +433,7 @@ class Robot:
             log.error("unknown gait %r ignored; known: %s", command.gait, ", ".join(self.planner.gaits))
             command = dataclasses.replace(command, gait=None)
         self.ticks += 1
-        self._tick_twist = Twist(0.0, 0.0)
+        self._tick_twist = _STILL
         self._stance = None
         if self._state is RobotState.OFF:
             return self._report(command, None)
@@ -461,7 +463,7 @@ class Robot:
             # Standing, a pose change moves every foot in the body frame: exact inverse kinematics, as the
             # staged moves do (Jacobian increments would accumulate with no period-end reset to clear them).
             q = self.integrator.reset(step.positions) if posed and not self.planner.active else self.integrator.step(step)
-            if not np.all(np.isfinite(q)):
+            if not math.isfinite(sum(q.ravel().tolist())):  # any NaN or ±inf, in floats
                 raise UnreachableError("joint integration produced a non-finite angle")
         except (UnreachableError, SingularPoseError) as exc:
             q = self._recover(step.positions, exc)

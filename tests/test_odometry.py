@@ -47,12 +47,11 @@ def test_ticks_add_up_to_the_closed_form_arc(forward, yaw, heading, t, ticks):
     for _ in range(ticks):
         stepped = stepped.advance((forward, yaw), t / ticks)
     theta = yaw * t
-    if abs(theta) > 1e-9:  # the centre of the arc is left of the start pose at v/ω
-        radius = forward / yaw
-        cx, cy = start.x - radius * math.sin(heading), start.y + radius * math.cos(heading)
-        x, y = cx + radius * math.sin(heading + theta), cy - radius * math.cos(heading + theta)
-    else:
-        x, y = start.x + forward * t * math.cos(heading), start.y + forward * t * math.sin(heading)
+    # The arc's chord: 2·(v/ω)·sin(θ/2) long, at heading + θ/2. Written with sin(θ/2)/(θ/2) it stays exact for
+    # nearly straight arcs, where the centre (v/ω to the left) is far away and cx + R·sin(…) loses its digits.
+    half = theta / 2
+    chord = forward * t * (math.sin(half) / half if half else 1.0)
+    x, y = start.x + chord * math.cos(heading + half), start.y + chord * math.sin(heading + half)
     assert stepped.x == pytest.approx(x, abs=1e-6)
     assert stepped.y == pytest.approx(y, abs=1e-6)
     assert stepped.heading == pytest.approx(heading + theta, abs=1e-9)

@@ -1,6 +1,7 @@
 """The tick's CPU cost of this tree against a pinned baseline commit, in the same run.
 
     .venv/bin/python benchmarks/tick_compare.py 6373297 --chunks 40 --ticks 250
+    .venv/bin/python benchmarks/tick_compare.py 6373297 --against 8bf8d2a   # two commits
 
 Exports the baseline with `git archive` to a temporary directory and starts
 one child process per tree and case, each with a robot walking as
@@ -81,23 +82,32 @@ class Child:
         self.proc.wait(timeout=30)
 
 
+def export(commit: str, where: Path) -> Path:
+    """The tree of `commit`, extracted to `where`."""
+    where.mkdir(parents=True)
+    archive = subprocess.run(["git", "archive", commit], cwd=ROOT, capture_output=True, check=True)
+    subprocess.run(["tar", "-x", "-C", str(where)], input=archive.stdout, check=True)
+    return where
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("baseline", help="commit to compare against (e.g. 6373297)")
     p.add_argument("--chunks", type=int, default=40, help="turns per tree and case")
     p.add_argument("--ticks", type=int, default=250, help="ticks timed per turn")
+    p.add_argument("--against", metavar="COMMIT", help="time this commit instead of the working tree")
     p.add_argument("--cases", default=",".join(CASES))
     args = p.parse_args(argv)
     cases = args.cases.split(",")
-    print(f"tick CPU time, µs: {args.chunks} × {args.ticks} ticks per tree, baseline {args.baseline} and this "
-          "tree alternating")
-    print(f"{'case':<18}{'baseline med':>14}{'p99':>9}{'this med':>12}{'p99':>9}{'ratio':>8}  state")
+    other = args.against or "this tree"
+    print(f"tick CPU time, µs: {args.chunks} × {args.ticks} ticks per tree, baseline {args.baseline} and {other} "
+          "alternating")
+    print(f"{'case':<18}{'baseline med':>14}{'p99':>9}{'other med':>12}{'p99':>9}{'ratio':>8}  state")
     with tempfile.TemporaryDirectory(prefix="hexapod-baseline-") as tmp:
-        base = Path(tmp)
-        archive = subprocess.run(["git", "archive", args.baseline], cwd=ROOT, capture_output=True, check=True)
-        subprocess.run(["tar", "-x", "-C", str(base)], input=archive.stdout, check=True)
+        base = export(args.baseline, Path(tmp) / "baseline")
+        tree = export(args.against, Path(tmp) / "against") if args.against else ROOT
         for case in cases:
-            pair = (Child(base, case), Child(ROOT, case))
+            pair = (Child(base, case), Child(tree, case))
             for _ in range(args.chunks):
                 for child in pair:
                     child.run(args.ticks)

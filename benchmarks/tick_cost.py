@@ -36,8 +36,11 @@ POSE_SWITCH = 50
 
 
 def time_ticks(robot: Robot, command: Command | None, ticks: int, *, commands: tuple[Command, ...] = (),
-               switch: int = POSE_SWITCH) -> dict[str, Any]:
-    """Step `robot` `ticks` times with `command` (or `commands` in turn, `switch` ticks each); wall and CPU µs."""
+               switch: int = POSE_SWITCH, raw: bool = False) -> dict[str, Any]:
+    """Step `robot` `ticks` times with `command` (or `commands` in turn, `switch` ticks each); wall and CPU µs.
+
+    raw: also return every tick's wall time (ns) as "wall_ns".
+    """
     wall = [0] * ticks
     cpu = [0] * ticks
     clock, cpu_clock, step = time.perf_counter_ns, time.thread_time_ns, robot.step
@@ -51,7 +54,10 @@ def time_ticks(robot: Robot, command: Command | None, ticks: int, *, commands: t
         c1 = cpu_clock()
         wall[i] = t1 - t0
         cpu[i] = c1 - c0
-    return {"ticks": ticks, "wall_us": percentiles(wall, 1e-3), "cpu_us": percentiles(cpu, 1e-3)}
+    out = {"ticks": ticks, "wall_us": percentiles(wall, 1e-3), "cpu_us": percentiles(cpu, 1e-3)}
+    if raw:
+        out["wall_ns"] = wall
+    return out
 
 
 def measure_case(integration: str, responsiveness: str, ticks: int, command: Command | None = ARC, *,

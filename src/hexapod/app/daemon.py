@@ -12,6 +12,11 @@ gait period plus the deceleration ramp) and sitting down at [safety]
 joint_speed; whatever is left after [safety] stop_timeout (8 s by default)
 is cut short by releasing the servos. The unit's TimeoutStopSec (15 s) is
 longer than that.
+
+A critical battery ([power]) sits the robot down and releases (or holds) the
+servos, but the program keeps running: the status line and the record go on
+showing the pack, and standing up works again once it is restored.
+`--battery FILE` scripts the pack the emulated sensor reads (--bus fake, --sim).
 """
 
 from __future__ import annotations
@@ -33,10 +38,11 @@ from hexapod.app.backend import Backend, BusKind, open_backend, open_bridges, op
 from hexapod.app.exitcode import ExitCode
 from hexapod.app.systemd import Notifier
 from hexapod.bridges import Bridge, BridgeError
-from hexapod.config import RobotConfig
+from hexapod.config import ConfigError, RobotConfig
 from hexapod.control.loop import LoopStats, run_loop
 from hexapod.control.state import Action, RobotState
 from hexapod.control.telemetry import TelemetryHub
+from hexapod.emulators import VoltageProfile, load_voltage_profile
 from hexapod.gait import Command
 from hexapod.inputs import InputError, InputSource
 from hexapod.inputs.remote import PriorityInput, RemoteTeleop
@@ -58,6 +64,7 @@ class RunOptions:
     record: FILE.jsonl (one JSON line per tick) or FILE.mcap (the Foxglove channels).
     foxglove: `[HOST:]PORT` of the Foxglove WebSocket server, None = off.
     ros: the Zenoh endpoint of a ROS 2 router (`tcp/HOST:PORT`), None = off.
+    battery: a voltage profile (TOML) for the emulated battery sensor (fake and sim buses).
     """
 
     bus: BusKind = BusKind.I2C
@@ -74,6 +81,7 @@ class RunOptions:
     """A JSON-lines --record rotates to FILE.1 at this size (≈ 35 min at 1.8 MB/min), so it takes ≤ 2 × this."""
     restore_signals: bool = True
     """False (the command line): the signals stay handled, then ignored, until the process exits (see _Signals)."""
+    battery: Path | None = None
 
 
 class _Signals:
@@ -167,6 +175,19 @@ class RecordError(OSError):
     """The --record file cannot be opened (exit status 2: nothing was sent to the servos)."""
 
 
+def _finite(value: float | None, digits: int) -> float | None:
+    return round(value, digits) if value is not None and math.isfinite(value) else None
+
+
+def _battery_record(report) -> dict | None:
+    """The record's "battery": V, the 1 s average (V), A, the level and a sensor fault, or None without a sensor."""
+    b = report.battery
+    if b is None:
+        return None
+    return {"volts": _finite(b.volts, 3), "average": _finite(b.average, 3), "amps": _finite(b.amps, 3),
+            "level": b.level.value, "fault": b.fault}
+
+
 def _record_line(t: float, report, stats: LoopStats) -> str:
     return json.dumps({
         "t": round(t, 6), "state": report.state, "command": report.command.describe(),
@@ -178,6 +199,8 @@ def _record_line(t: float, report, stats: LoopStats) -> str:
         "counts": None if report.counts is None else np.asarray(report.counts).astype(int).tolist(),
         "odometry": [round(report.odometry.x, 3), round(report.odometry.y, 3), round(report.odometry.heading, 6)],
         "period_error_ms": round(stats.last_error * 1e3, 4) if stats.ticks else None,
+        "battery": _battery_record(report),
+        "pi_throttled": None if report.pi_supply is None else report.pi_supply.value,
     })
 
 
@@ -194,9 +217,14 @@ def run(config: RobotConfig, options: RunOptions, *, out=sys.stdout, backend: Ba
     ends with exit status 1 and the cause on one line.
     """
     notifier = Notifier()
+    try:
+        profile = _battery_profile(config, options, backend)
+    except ConfigError as exc:
+        print(f"hexapod: {exc}", file=sys.stderr)
+        return ExitCode.CONFIG
     with ExitStack() as stack:
         try:
-            backend = backend if backend is not None else open_backend(options.bus, config, stack)
+            backend = backend if backend is not None else open_backend(options.bus, config, stack, battery=profile)
         except HardwareError as exc:
             print(f"hexapod: {exc}", file=sys.stderr)
             return ExitCode.HARDWARE
@@ -396,6 +424,19 @@ def _telemetry_extra(robot: Robot, source: InputSource, stats: LoopStats, sim: S
     return extra
 
 
+def _battery_profile(config: RobotConfig, options: RunOptions, backend: Backend | None) -> VoltageProfile | None:
+    """The --battery profile, read and checked before anything is opened; ConfigError saying what is wrong."""
+    if options.battery is None:
+        return None
+    if backend is not None or BusKind(options.bus) is BusKind.I2C:
+        raise ConfigError(f"--battery {options.battery}: a voltage profile drives the emulated battery sensor; "
+                          "use it with --bus fake or --sim")
+    if not config.power.enabled:
+        raise ConfigError(f"--battery {options.battery}: {config.path} has [power] sensor = \"none\": there is no "
+                          "battery sensor to read the profile (set sensor and address in [power])")
+    return load_voltage_profile(options.battery)
+
+
 def _paced(sim: Simulation) -> Callable[[float], None]:
     """Sleep for real, then advance the physics to the wall-clock time elapsed (--realtime).
 
@@ -423,7 +464,10 @@ def _status_text(robot: Robot, report, source: InputSource, stats: LoopStats) ->
     err = stats.recent_errors or [0.0]
     r = "straight" if math.isinf(radius) else f"R {radius:+.0f} mm"
     pad = "" if source.connected else " [input lost]"
+    power = f"  bat {report.battery.describe()}" if report.battery is not None else ""
+    if report.pi_supply is not None and report.pi_supply.short():
+        power += f"  [{report.pi_supply.short()}]"
     pose = "" if report.pose.is_neutral else f"pose {report.pose.describe()}  "
     return (f"{robot.state:<12} {report.gait:<9} v {forward:+6.1f} mm/s  ω {yaw:+.2f} rad/s  {r:<12} "
             f"phase {robot.phase:.2f}  margin {report.stability_margin:5.0f} mm  {pose}"
-            f"loop err p99 {np.percentile(np.asarray(err) * 1e3, 99):.2f} ms  overruns {stats.overruns}{pad}")
+            f"loop err p99 {np.percentile(np.asarray(err) * 1e3, 99):.2f} ms  overruns {stats.overruns}{power}{pad}")

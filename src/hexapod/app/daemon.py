@@ -66,6 +66,7 @@ class RunOptions:
     foxglove: `[HOST:]PORT` of the Foxglove WebSocket server, None = off.
     ros: the Zenoh endpoint of a ROS 2 router (`tcp/HOST:PORT`), None = off.
     battery: a voltage profile (TOML) for the emulated battery sensor (fake and sim buses).
+    web: `[HOST:]PORT` of the phone page (`hexapod.bridges.web`), None = off.
     """
 
     bus: BusKind = BusKind.I2C
@@ -78,6 +79,7 @@ class RunOptions:
     responsiveness: str | None = None
     foxglove: str | None = None
     ros: str | None = None
+    web: str | None = None
     record_max_bytes: int = 64 * 1024 * 1024
     """A JSON-lines --record rotates to FILE.1 at this size (≈ 35 min at 1.8 MB/min), so it takes ≤ 2 × this."""
     restore_signals: bool = True
@@ -239,7 +241,7 @@ def run(config: RobotConfig, options: RunOptions, *, out=sys.stdout, backend: Ba
         stack.callback(source.close)
         try:
             bridges = open_bridges(config, foxglove=options.foxglove, record=options.record,
-                                   ros=options.ros) if bridges is None else bridges
+                                   ros=options.ros, web=options.web) if bridges is None else bridges
             hub, source = _start_bridges(bridges, source, stack)
         except BridgeError as exc:  # nothing has been sent to the boards yet
             print(f"hexapod: {exc}", file=sys.stderr)

@@ -170,6 +170,8 @@ class Robot:
         self._last = Limited(Command.stop(), 1.0, ())
         self._swing = np.zeros(6, dtype=bool)
         self._stance: NDArray | None = None
+        self._start_feet = config.start_positions
+        self._standing_margin = stability_margin(self._start_feet.tolist())  # mm, all six feet at their start
         self.faults = 0
         self.ticks = 0
         self._odometry = Odometry()
@@ -494,7 +496,8 @@ class Robot:
         step = self.planner.step()
         self._tick_twist = step.twist
         self._odometry = self._odometry.advance(step.twist, self.dt)
-        self._stance = step.positions[~step.swing]  # the planned stance feet, in the neutral (level) frame
+        # The planned stance feet, in the neutral (level) frame; not stepping, every foot is at its start.
+        self._stance = step.positions[~step.swing] if self.planner.active else self._start_feet
         posed = not (before.is_neutral and pose.is_neutral)
         if posed:  # the planned feet into the posed body frame (its step's twist becomes (0, 0): see in_body)
             pose = self.pose_limiter.secure(step.positions)
@@ -574,7 +577,10 @@ class Robot:
             stance, margin = 0, math.nan
         else:  # walking: the planned stance feet; otherwise all six feet are taken to be down
             down = self._stance if self._stance is not None else pose.feet_in_neutral(feet)
-            stance, margin = len(down), stability_margin(down.tolist(), (pose.x, pose.y))
+            if down is self._start_feet and pose.x == 0.0 and pose.y == 0.0:
+                stance, margin = 6, self._standing_margin
+            else:
+                stance, margin = len(down), stability_margin(down.tolist(), (pose.x, pose.y))
         return TickReport(self._state, command, self._last.command, self._last.scale, self.planner.phase,
                           self.integrator.q.copy(), feet, counts, self._tick_twist, self._odometry,
                           self.planner.gait.name, stance, margin, pose, self.pose_limiter.last.scale,

@@ -18,6 +18,7 @@ from typing import IO
 from hexapod.bridges import Bridge, parse_endpoint
 from hexapod.bridges.foxglove import FOXGLOVE_PORT, FoxgloveBridge
 from hexapod.bridges.ros import RosBridge
+from hexapod.bridges.web import WebBridge
 from hexapod.config import RobotConfig
 from hexapod.emulators import Battery, FakeBus, VoltageProfile, attach_power_sensor
 from hexapod.gamepad import Gamepad
@@ -147,14 +148,14 @@ def open_input(spec: str, config: RobotConfig, *, clock: Clock = time.monotonic,
 
 
 def open_bridges(config: RobotConfig, *, foxglove: str | None = None, record: Path | None = None,
-                 ros: str | None = None) -> list[Bridge]:
+                 ros: str | None = None, web: str | None = None) -> list[Bridge]:
     """The network bridges `hexapod run` was asked for, not started yet (the daemon starts and closes them).
 
     foxglove: `[HOST:]PORT` of the Foxglove WebSocket server (the host defaults
     to 127.0.0.1); record: a `.mcap` file gets the Foxglove channels (written by
     the Foxglove bridge, with or without a server); ros: the Zenoh endpoint of a
-    ROS 2 router (`tcp/HOST:PORT`). Raises BridgeError on an option it cannot
-    use (a bad address).
+    ROS 2 router (`tcp/HOST:PORT`); web: `[HOST:]PORT` of the phone page.
+    Raises BridgeError on an option it cannot use (a bad address).
     """
     bridges: list[Bridge] = []
     mcap = record if record is not None and record.suffix == ".mcap" else None
@@ -163,4 +164,6 @@ def open_bridges(config: RobotConfig, *, foxglove: str | None = None, record: Pa
         bridges.append(FoxgloveBridge(config, endpoint, record=mcap))
     if ros is not None:
         bridges.append(RosBridge(config, ros))
+    if web is not None:
+        bridges.append(WebBridge(config, web))
     return bridges

@@ -21,8 +21,9 @@ from pathlib import Path
 
 import pytest
 
-from hexapod.bridges.foxglove import TOPICS, twist_to_command
+from hexapod.bridges.foxglove import OPTIONAL_TOPICS, TOPICS, twist_to_command
 from hexapod.bridges.urdf import URDF_PACKAGE_URL, build_urdf
+from hexapod.config import default_config_path
 from hexapod.gait import Command
 
 from .conftest import ROOT, edit_config
@@ -212,14 +213,43 @@ def test_malformed_twists_are_refused_by_name(text, error):
 
 # -- MCAP ----------------------------------------------------------------------------------------------
 
+SCRIPT = """
+[[commands]]
+at = 0.0
+action = "stand"
+[[commands]]
+at = 1.0
+speed = 80.0
+[[commands]]
+at = 4.0
+speed = 0.0
+[[commands]]
+at = 5.0
+z = 30.0            # mm up
+roll = 0.1          # rad, right side down
+pitch = -0.08       # rad, nose down
+"""
+THROTTLED = 0x50005  # under-voltage now, throttled now, both since boot
+
+
 @pytest.fixture(scope="module")
 def recording(tmp_path_factory):
-    """8 s of a scripted walk in the (faster than real time) simulation, recorded to MCAP."""
+    """8 s of a scripted walk, then a body pose, in the (faster than real time) simulation, recorded to MCAP.
+
+    The robot has an INA226 on the bus (the simulation's emulator reads its pack)
+    and a Pi whose firmware says "under-voltage, throttled" (the throttled file).
+    """
     tmp = tmp_path_factory.mktemp("mcap")
     path = tmp / "walk.mcap"
-    done = subprocess.run([sys.executable, "-m", "hexapod", "run", "--sim", "--input", "script:examples/tour.toml",
-                           "--duration", "8", "--record", str(path)], capture_output=True, text=True, timeout=300,
-                          cwd=ROOT)
+    (tmp / "walk.toml").write_text(SCRIPT, encoding="utf-8")
+    (tmp / "get_throttled").write_text(f"{THROTTLED:x}\n", encoding="utf-8")
+    text = edit_config(default_config_path().read_text(encoding="utf-8"), r'^sensor = "none"',
+                       'sensor = "ina226"\naddress = 0x44\nshunt_ohms = 0.01')
+    text = edit_config(text, r"^throttled_path = .*$", f'throttled_path = "{tmp / "get_throttled"}"')
+    (tmp / "robot.toml").write_text(text, encoding="utf-8")
+    done = subprocess.run([sys.executable, "-m", "hexapod", "run", "--config", str(tmp / "robot.toml"), "--sim",
+                           "--input", f"script:{tmp / 'walk.toml'}", "--duration", "8", "--record", str(path)],
+                          capture_output=True, text=True, timeout=300, cwd=ROOT)
     assert done.returncode == 0, done.stderr
     ticks = int(re.search(r"loop: (\d+) ticks", done.stdout).group(1))
     return path, ticks
@@ -238,8 +268,11 @@ def test_an_mcap_recording_reads_back_with_every_channel_and_monotonic_timestamp
         assert schemas["/tf"].name == "foxglove.FrameTransforms" and schemas["/tf"].encoding == "protobuf"
         assert schemas["/hexapod/state"].encoding == "jsonschema" and channels["/hexapod/state"].message_encoding == "json"
         counts = summary.statistics.channel_message_counts
-        for topic in ("/tf", "/joint_states", "/odom", "/hexapod/state", "/hexapod/command", "/sim/body"):
+        for topic in ("/tf", "/joint_states", "/odom", "/hexapod/body_pose", "/hexapod/state", "/hexapod/command",
+                      "/sim/body"):
             assert counts[channels[topic].id] == ticks, topic  # every tick, none skipped
+        assert schemas["/hexapod/body_pose"].name == "foxglove.PoseInFrame"
+        assert schemas["/hexapod/power"].name == "hexapod.Power" and channels["/hexapod/power"].message_encoding == "json"
         times: dict[str, list[int]] = {}
         states = []
         for _, channel, message in reader.iter_messages():
@@ -254,6 +287,73 @@ def test_an_mcap_recording_reads_back_with_every_channel_and_monotonic_timestamp
     assert max(s["odometry"]["x"] for s in states) > 50.0
     off = [s for s in states if s["state"] == "off"]
     assert off and all(s["stability_margin"] is None for s in off)  # NaN when off: null in JSON
+
+
+def _messages(path: Path, topic: str) -> list:
+    """(log time ns, message) of one topic: JSON as dicts, foxglove protobufs decoded by mcap-protobuf-support."""
+    from mcap.reader import make_reader
+    from mcap_protobuf.decoder import DecoderFactory
+
+    factory = DecoderFactory()
+    out = []
+    with path.open("rb") as f:
+        for schema, channel, message in make_reader(f).iter_messages(topics=[topic]):
+            if channel.message_encoding == "json":
+                out.append((message.log_time, json.loads(message.data, parse_constant=_strict)))
+            else:
+                out.append((message.log_time, factory.decoder_for(channel.message_encoding, schema)(message.data)))
+    return out
+
+
+def test_the_recording_carries_the_battery_and_the_pi_supply_at_the_sample_rate(recording):
+    path, ticks = recording
+    power = _messages(path, "/hexapod/power")
+    battery = [m["battery"] for _, m in power]
+    read = [b for b in battery if b["samples"] > 0]
+    assert read, "no battery reading"
+    last = read[-1]
+    assert last["cells"] == 3 and last["level"] == "ok" and last["fault"] is None
+    assert 11.0 < last["volts"] < 12.8 and 11.0 < last["average"] < 12.8  # 3 × [sim] battery_cell_volts, less the sag
+    assert last["cell_volts"] == pytest.approx(last["average"] / 3)
+    assert last["amps"] > 0.0 and "V/cell" in last["text"]
+    samples = [b["samples"] for b in read]
+    assert samples == sorted(samples) and len(set(samples)) >= 0.9 * samples[-1]  # each new sample goes out
+    assert len(power) <= samples[-1] + 10 < ticks / 2  # at the 10 Hz sample rate, not every tick
+    pi = power[-1][1]["pi"]
+    assert pi["value"] == THROTTLED and pi["hex"] == "0x50005" and pi["under_voltage"] and pi["throttled"]
+    assert pi["under_voltage_occurred"] and pi["throttled_occurred"] and "UNDER-VOLTAGE" in pi["text"]
+
+
+def test_the_recording_carries_the_executed_body_pose_in_rep_103(recording):
+    path, _ = recording
+    states = _messages(path, "/hexapod/state")
+    assert {s["pose"]["z"] for _, s in states if s["state"] == "walking"} == {0.0}
+    when, state = max(states, key=lambda item: item[1]["pose"]["z"])
+    pose = state["pose"]  # commanded: z 30 mm, roll 0.1 rad (right side down), pitch -0.08 rad (nose down)
+    assert state["state"] == "standing" and state["pose_scale"] == pytest.approx(1.0) and state["battery"] == "ok"
+    assert pose["z"] == pytest.approx(0.030, abs=1e-9) and pose["x"] == pose["y"] == pose["yaw"] == 0.0
+    assert pose["roll"] == pytest.approx(0.1, abs=1e-9) and pose["pitch"] == pytest.approx(0.08, abs=1e-9)
+
+    body = dict(_messages(path, "/hexapod/body_pose"))[when]
+    assert body.frame_id == "stance" and body.pose.position.z == pytest.approx(0.030, abs=1e-9)
+    q = body.pose.orientation
+    rotation = _matrix(q.x, q.y, q.z, q.w)
+    assert math.atan2(rotation[2][1], rotation[2][2]) == pytest.approx(0.1, abs=1e-9)  # REP 103 roll: right side down
+    assert -math.asin(rotation[2][0]) == pytest.approx(0.08, abs=1e-9)  # REP 103 pitch + = nose down
+
+    # /tf at that tick: odom → base_link is odom → stance (level, the odometry) composed with the pose
+    tf = dict(_messages(path, "/tf"))[when]
+    frames = {(t.parent_frame_id, t.child_frame_id): t for t in tf.transforms}
+    stance, base = frames["odom", "stance"], frames["odom", "base_link"]
+    assert stance.rotation.x == stance.rotation.y == 0.0 and 0.05 < stance.translation.z < 0.2
+    assert base.translation.z == pytest.approx(stance.translation.z + 0.030, abs=1e-9)
+    assert base.rotation.x != 0.0 and base.rotation.y != 0.0
+
+
+def _matrix(x, y, z, w):
+    return [[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]]
 
 
 def _strict(name):
@@ -278,6 +378,6 @@ def test_the_shipped_layout_is_the_generated_one_and_uses_the_bridge_topics():
     assert shipped == build_layout(), "regenerate: python -m hexapod.bridges.layout > src/hexapod/data/foxglove-layout.json"
     text = json.dumps(json.loads(shipped))
     used = set(re.findall(r'"(/[a-z_/]+)[.\[]', text)) | set(re.findall(r'"(/[a-z_/]+)"', text))
-    assert used <= set(TOPICS) | {CMD_VEL, "/sim/body"}, used
+    assert used <= set(TOPICS) | set(OPTIONAL_TOPICS) | {CMD_VEL}, used
     assert {"/hexapod/command", "/hexapod/executed", "/hexapod/state", CMD_VEL} <= used
     assert URDF_PACKAGE_URL in text and '"publishRate": 10.0' in text

@@ -8,9 +8,11 @@ import numpy as np
 import pytest
 
 from hexapod.app.cli import main
-from hexapod.bridges.frames import body_to_base, multiply, rotate
+from hexapod.bridges.frames import body_in_odom, body_to_base, compose, multiply, rotate, yaw_quaternion
 from hexapod.bridges.urdf import build_urdf, joint_names, joint_positions, kinematic_tree, link_transforms
+from hexapod.gait import Odometry
 from hexapod.kinematics import leg_forward, leg_to_body
+from hexapod.model.body_pose import BodyPose
 from hexapod.model.servo_mapping import servo_degrees_to_joint
 from hexapod.robot import pose_joint_angles
 
@@ -124,3 +126,21 @@ def test_hexapod_urdf_writes_the_file(tmp_path, capsys, config):
     assert out.read_text(encoding="utf-8") == build_urdf(config)
     assert main(["urdf"]) == 0
     assert capsys.readouterr().out.endswith(build_urdf(config))
+
+
+@pytest.mark.parametrize("pose", [BodyPose(), BodyPose(z=30.0, roll=0.1745, pitch=-0.1396),
+                                  BodyPose(x=12.0, y=-8.0, z=-15.0, roll=-0.05, pitch=0.2, yaw=0.3)])
+def test_odom_to_base_link_puts_the_posed_body_over_feet_that_stay_on_the_floor(config, pose):
+    """stance ∘ pose (REP 103) maps the feet, given in the posed body frame, back to where they stand on the floor."""
+    height = 95.0
+    neutral = np.array(config.start_positions, dtype=float)
+    neutral[:, 2] = -height  # every foot on the floor, `height` mm under the neutral body
+    odometry = Odometry(250.0, -40.0, 0.7)
+    stance, body = body_in_odom(odometry, pose, pose.feet_in_body(neutral))
+    assert stance[0][2] == pytest.approx(height * 1e-3) and stance[1] == yaw_quaternion(0.7)
+    translation, rotation = compose(stance, body)
+    world = np.array([rotate(rotation, foot) for foot in body_to_base(pose.feet_in_body(neutral)) * 1e-3]) + translation
+    expected = np.array([rotate(yaw_quaternion(0.7), foot) for foot in body_to_base(neutral) * 1e-3])
+    expected += (0.25, -0.04, height * 1e-3)
+    np.testing.assert_allclose(world, expected, atol=1e-12)
+    np.testing.assert_allclose(world[:, 2], 0.0, atol=1e-12)

@@ -7,18 +7,29 @@ into the `TelemetryHub`):
 =====================  ==========================  ==========================================================
 topic                  schema                      what
 =====================  ==========================  ==========================================================
-/tf                    foxglove.FrameTransforms    odom → base_link (odometry) and every link of the URDF
+/tf                    foxglove.FrameTransforms    odom → stance (the odometry), odom → base_link (stance and the
+                                                   body pose) and every link of the URDF
 /joint_states          foxglove.JointStates        the 18 joints (rad, within each servo's window)
-/odom                  foxglove.PoseInFrame        base_link in odom (REP 103), the odometry as a pose
+/odom                  foxglove.PoseInFrame        the stance frame in odom (REP 103), the odometry as a pose
 /odometry              foxglove.Odometry           the same with the executed twist as velocities (m/s, rad/s)
+/hexapod/body_pose     foxglove.PoseInFrame        the executed body pose: base_link in stance (m, REP 103)
 /robot_description     std_msgs/msg/String (JSON)  the URDF text (also the asset URDF_PACKAGE_URL)
 /hexapod/command       hexapod.Twist (JSON)        the command acted on: mm/s, rad/s, and ROS units
 /hexapod/executed      hexapod.Twist (JSON)        the twist the tick executed (after limits and ramps)
-/hexapod/state         hexapod.State (JSON)        state, who drives, phase, scale, loop health, …
+/hexapod/state         hexapod.State (JSON)        state, who drives, phase, scale, body pose, loop health, …
+/hexapod/power         hexapod.Power (JSON)        with a [power] sensor or the Pi's throttled flags: the battery
+                                                   (V, average V, V/cell, A, level, fault) and the flags, at each
+                                                   new sample or change, else once a second
 /hexapod/legs          hexapod.Legs (JSON)         swing / stance per leg, foot contacts where sensed
 /sim/body              foxglove.PoseInFrame        --sim only: where the simulated body really is, in odom
 /log                   foxglove.Log                the daemon's log messages
 =====================  ==========================  ==========================================================
+
+The stance frame is base_link with the body pose at neutral: level, at the
+odometry's pose, its height the lowest foot's; base_link sits in it where the
+executed `BodyPose` puts the body (REP 103: x forward, y left, z up in m; roll
++ = right side down, pitch + = nose down, yaw + = counter-clockwise), so the
+3D view shows the body tilting over feet that stay on the floor.
 
 Every message carries the robot's time (the start wall time plus the robot
 clock: simulated time in --sim), so a recording of a fast simulation plays
@@ -57,22 +68,29 @@ from typing import Any
 import numpy as np
 
 from hexapod.bridges import BridgeError, Endpoint, is_loopback
-from hexapod.bridges.frames import BASE_FRAME, MM, ODOM_FRAME, odom_to_base
+from hexapod.bridges.frames import BASE_FRAME, MM, ODOM_FRAME, STANCE_FRAME, Transform, body_in_odom, compose, odom_to_base
 from hexapod.bridges.urdf import URDF_PACKAGE_URL, build_urdf, joint_names, joint_positions, kinematic_tree, link_transforms
 from hexapod.config import RobotConfig
+from hexapod.control.power import BatteryStatus
 from hexapod.control.telemetry import Sample, Subscription, TelemetryHub
+from hexapod.drivers.pi_supply import ThrottledFlags
 from hexapod.gait import Command, Twist
 from hexapod.inputs.remote import RemoteTeleop
 
-__all__ = ["CMD_VEL", "FOXGLOVE_PORT", "LAYOUT_FILE", "TOPICS", "FoxgloveBridge", "layout_path", "twist_to_command"]
+__all__ = ["CMD_VEL", "FOXGLOVE_PORT", "LAYOUT_FILE", "OPTIONAL_TOPICS", "POWER_PERIOD", "TOPICS", "FoxgloveBridge",
+           "layout_path", "power_message", "twist_to_command"]
 
 log = logging.getLogger(__name__)
 
 FOXGLOVE_PORT = 8765
 CMD_VEL = "/cmd_vel"
 LAYOUT_FILE = "foxglove-layout.json"
-TOPICS = ("/tf", "/joint_states", "/odom", "/odometry", "/robot_description", "/hexapod/command", "/hexapod/executed",
-          "/hexapod/state", "/hexapod/legs", "/log")
+TOPICS = ("/tf", "/joint_states", "/odom", "/odometry", "/hexapod/body_pose", "/robot_description", "/hexapod/command",
+          "/hexapod/executed", "/hexapod/state", "/hexapod/legs", "/log")
+OPTIONAL_TOPICS = ("/hexapod/power", "/sim/body")
+"""Advertised when there is something to say: a [power] sensor or throttled flags; --sim's ground truth."""
+POWER_PERIOD = 1.0
+"""s of robot time between /hexapod/power messages when nothing changed."""
 
 _INSTALL_HINT = "the Foxglove bridge needs the foxglove-sdk package: pip install 'hexapod[foxglove]'"
 
@@ -208,6 +226,30 @@ _STATE_SCHEMA = {
         "period_error_ms": {"type": "number"}, "overruns": {"type": "integer"},
         "odometry": {"type": "object", "properties": {"x": {"type": "number"}, "y": {"type": "number"},
                                                       "heading": {"type": "number"}}},
+        "pose": {"type": "object", "description": "the executed body pose, REP 103: x forward, y left, z up (m); "
+                                                  "roll (+ right side down), pitch (+ nose down), yaw (+ CCW) (rad)",
+                 "properties": {axis: {"type": "number"} for axis in ("x", "y", "z", "roll", "pitch", "yaw")}},
+        "pose_scale": {"type": "number", "description": "factor in [0, 1] the workspace shrank the commanded pose by"},
+        "battery": {"type": ["string", "null"], "description": "ok, warn or critical; null without a [power] sensor"},
+    },
+}
+_POWER_SCHEMA = {
+    "title": "hexapod.Power",
+    "type": "object",
+    "properties": {
+        "battery": {"type": ["object", "null"], "properties": {
+            "volts": {"type": ["number", "null"], "description": "V, the latest valid reading (null before the first)"},
+            "average": {"type": ["number", "null"], "description": "V, the moving average the thresholds use"},
+            "cell_volts": {"type": ["number", "null"], "description": "V per cell of the average"},
+            "cells": {"type": "integer"}, "amps": {"type": ["number", "null"], "description": "A, null: not measured"},
+            "saturated": {"type": "boolean", "description": "the current is beyond the sensor's range"},
+            "level": {"type": "string", "description": "ok, warn, critical"},
+            "fault": {"type": ["string", "null"], "description": "why the latest sample was not a voltage"},
+            "samples": {"type": "integer"}, "text": {"type": "string"}}},
+        "pi": {"type": ["object", "null"], "description": "the Pi firmware's throttled flags (null: none)", "properties": {
+            "value": {"type": "integer"}, "hex": {"type": "string"}, "under_voltage": {"type": "boolean"},
+            "throttled": {"type": "boolean"}, "under_voltage_occurred": {"type": "boolean"},
+            "throttled_occurred": {"type": "boolean"}, "text": {"type": "string"}}},
     },
 }
 _LEGS_SCHEMA = {
@@ -253,6 +295,8 @@ class FoxgloveBridge:
         self._logs = _LogQueue()
         self._t0_ns: int | None = None
         self._last_t = 0.0
+        self._power_key: tuple | None = None
+        self._power_t = -float("inf")
         self.published = 0
         """Ticks published so far."""
 
@@ -338,6 +382,7 @@ class FoxgloveBridge:
             "/joint_states": ch.JointStatesChannel("/joint_states", context=ctx),
             "/odom": ch.PoseInFrameChannel("/odom", context=ctx),
             "/odometry": ch.OdometryChannel("/odometry", context=ctx),
+            "/hexapod/body_pose": ch.PoseInFrameChannel("/hexapod/body_pose", context=ctx),
             "/log": ch.LogChannel("/log", context=ctx),
             "/robot_description": fg.Channel("/robot_description", context=ctx, message_encoding="json", schema=fg.Schema(
                 name="std_msgs/msg/String", encoding="jsonschema", data=json.dumps(_STRING_SCHEMA).encode())),
@@ -376,15 +421,11 @@ class FoxgloveBridge:
             ch["/robot_description"].log({"data": self.urdf}, log_time=ns)
 
         feet = np.asarray(report.feet, dtype=float)
-        height = -float(feet[:, 2].min())  # mm: the lowest foot is on the floor
-        translation, rotation = odom_to_base(report.odometry, height)
-        transforms = [m.FrameTransform(timestamp=stamp, parent_frame_id=ODOM_FRAME, child_frame_id=BASE_FRAME,
-                                       translation=m.Vector3(x=translation[0], y=translation[1], z=translation[2]),
-                                       rotation=m.Quaternion(x=rotation[0], y=rotation[1], z=rotation[2], w=rotation[3]))]
-        for parent, child, xyz, (qx, qy, qz, qw) in link_transforms(self._tree, report.q):
-            transforms.append(m.FrameTransform(timestamp=stamp, parent_frame_id=parent, child_frame_id=child,
-                                               translation=m.Vector3(x=xyz[0], y=xyz[1], z=xyz[2]),
-                                               rotation=m.Quaternion(x=qx, y=qy, z=qz, w=qw)))
+        stance_tf, body_tf = body_in_odom(report.odometry, report.pose, feet)
+        transforms = [_frame_transform(m, stamp, ODOM_FRAME, STANCE_FRAME, stance_tf),
+                      _frame_transform(m, stamp, ODOM_FRAME, BASE_FRAME, compose(stance_tf, body_tf))]
+        transforms += [_frame_transform(m, stamp, parent, child, (xyz, rotation))
+                       for parent, child, xyz, rotation in link_transforms(self._tree, report.q)]
         ch["/tf"].log(m.FrameTransforms(transforms=transforms), log_time=ns)
 
         q = joint_positions(self.config, report.q).reshape(-1).tolist()
@@ -392,9 +433,10 @@ class FoxgloveBridge:
             m.JointState(name=name, position=value) for name, value in zip(self._joint_names, q, strict=True)]),
             log_time=ns)
 
-        pose = m.Pose(position=m.Vector3(x=translation[0], y=translation[1], z=translation[2]),
-                      orientation=m.Quaternion(x=rotation[0], y=rotation[1], z=rotation[2], w=rotation[3]))
+        pose = _pose(m, stance_tf)
         ch["/odom"].log(m.PoseInFrame(timestamp=stamp, frame_id=ODOM_FRAME, pose=pose), log_time=ns)
+        ch["/hexapod/body_pose"].log(m.PoseInFrame(timestamp=stamp, frame_id=STANCE_FRAME, pose=_pose(m, body_tf)),
+                                     log_time=ns)
         forward, yaw = report.twist
         ch["/odometry"].log(m.Odometry(timestamp=stamp, frame_id=ODOM_FRAME, body_frame_id=BASE_FRAME, pose=pose,
                                        linear_velocity=m.Vector3(x=forward * MM, y=0.0, z=0.0),
@@ -424,18 +466,33 @@ class FoxgloveBridge:
             "period_error_ms": float(extra.get("period_error", 0.0)) * 1e3, "overruns": int(extra.get("overruns", 0)),
             "odometry": {"x": odo.x, "y": odo.y, "heading": odo.heading},
             "command": report.command.describe(), "limited": report.executed.describe(),
+            "pose": _pose_rep103(report.pose), "pose_scale": float(report.pose_scale),
+            "battery": None if report.battery is None else report.battery.level.value,
         }
         truth = extra.get("ground_truth")
         if truth is not None:
             state["ground_truth"] = {"x": truth.x, "y": truth.y, "heading": truth.heading}
             if "/sim/body" not in ch:
                 ch["/sim/body"] = self._fg.channels.PoseInFrameChannel("/sim/body", context=self._context)
-            t_xyz, t_rot = odom_to_base(truth, height)
-            ch["/sim/body"].log(m.PoseInFrame(timestamp=stamp, frame_id=ODOM_FRAME, pose=m.Pose(
-                position=m.Vector3(x=t_xyz[0], y=t_xyz[1], z=t_xyz[2]),
-                orientation=m.Quaternion(x=t_rot[0], y=t_rot[1], z=t_rot[2], w=t_rot[3]))), log_time=ns)
+            ch["/sim/body"].log(m.PoseInFrame(timestamp=stamp, frame_id=ODOM_FRAME,
+                                              pose=_pose(m, odom_to_base(truth, stance_tf[0][2] / MM))), log_time=ns)
         ch["/hexapod/state"].log(state, log_time=ns)
+        self._publish_power(report.battery, report.pi_supply, sample.t, ns)
         self.published += 1
+
+    def _publish_power(self, battery: BatteryStatus | None, pi: ThrottledFlags | None, t: float, ns: int) -> None:
+        """/hexapod/power at each new sample or change of level, fault or flags, else every POWER_PERIOD s."""
+        if battery is None and pi is None:
+            return
+        key = (None if battery is None else (battery.samples, battery.level, battery.fault, battery.saturated),
+               None if pi is None else pi.value)
+        if key == self._power_key and t - self._power_t < POWER_PERIOD - 1e-9:
+            return
+        self._power_key, self._power_t = key, t
+        if "/hexapod/power" not in self._channels:
+            self._channels["/hexapod/power"] = self._fg.Channel("/hexapod/power", schema=_POWER_SCHEMA,
+                                                                context=self._context)
+        self._channels["/hexapod/power"].log(power_message(battery, pi), log_time=ns)
 
     def _publish_logs(self) -> None:
         m = self._fg.messages
@@ -447,6 +504,39 @@ class FoxgloveBridge:
             self._channels["/log"].log(m.Log(timestamp=stamp, level=levels.get(record.levelno, m.LogLevel.Info),
                                              message=record.getMessage(), name=record.name, file=record.pathname,
                                              line=record.lineno), log_time=ns)
+
+
+def power_message(battery: BatteryStatus | None, pi: ThrottledFlags | None) -> dict[str, Any]:
+    """The /hexapod/power message (hexapod.Power): volts V, amps A, NaN as null."""
+    message: dict[str, Any] = {"battery": None, "pi": None}
+    if battery is not None:
+        message["battery"] = {
+            "volts": _finite(battery.volts), "average": _finite(battery.average),
+            "cell_volts": _finite(battery.cell_volts), "cells": battery.cells,
+            "amps": None if battery.amps is None else _finite(battery.amps), "saturated": battery.saturated,
+            "level": battery.level.value, "fault": battery.fault, "samples": battery.samples, "text": battery.describe()}
+    if pi is not None:
+        message["pi"] = {"value": pi.value, "hex": f"0x{pi.value:X}", "under_voltage": pi.under_voltage,
+                         "throttled": pi.throttled, "under_voltage_occurred": pi.under_voltage_occurred,
+                         "throttled_occurred": pi.throttled_occurred, "text": pi.describe()}
+    return message
+
+
+def _pose_rep103(pose: Any) -> dict[str, float]:
+    """A `BodyPose` (body frame, mm, rad) in REP 103 axes, m and rad (see `pose_quaternion` for the angles' signs)."""
+    return {"x": pose.y * MM, "y": -pose.x * MM, "z": pose.z * MM, "roll": pose.roll, "pitch": -pose.pitch,
+            "yaw": pose.yaw}
+
+
+def _frame_transform(m: Any, stamp: Any, parent: str, child: str, transform: Transform) -> Any:
+    (x, y, z), (qx, qy, qz, qw) = transform
+    return m.FrameTransform(timestamp=stamp, parent_frame_id=parent, child_frame_id=child,
+                            translation=m.Vector3(x=x, y=y, z=z), rotation=m.Quaternion(x=qx, y=qy, z=qz, w=qw))
+
+
+def _pose(m: Any, transform: Transform) -> Any:
+    (x, y, z), (qx, qy, qz, qw) = transform
+    return m.Pose(position=m.Vector3(x=x, y=y, z=z), orientation=m.Quaternion(x=qx, y=qy, z=qz, w=qw))
 
 
 def _finite(value: float) -> float | None:

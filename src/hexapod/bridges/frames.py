@@ -14,6 +14,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from hexapod.gait import Odometry
+from hexapod.model.body_pose import BodyPose, pose_rotation
 
 __all__ = [
     "BASE_FRAME",
@@ -21,10 +22,15 @@ __all__ = [
     "BODY_YAW",
     "MM",
     "ODOM_FRAME",
+    "STANCE_FRAME",
     "Quaternion",
+    "Transform",
+    "body_in_odom",
     "body_to_base",
+    "compose",
     "multiply",
     "odom_to_base",
+    "pose_quaternion",
     "rotate",
     "rpy_quaternion",
     "yaw_quaternion",
@@ -36,12 +42,17 @@ MM = 1e-3
 ODOM_FRAME = "odom"
 BASE_FRAME = "base_link"
 BODY_FRAME = "body"
+STANCE_FRAME = "stance"
+"""base_link with the body pose at neutral: the odometry's pose (level) at the neutral standing height."""
 
 BODY_YAW = -math.pi / 2
 """rad: the body frame (x right, y forward) is base_link (x forward, y left) turned by this about z."""
 
 Quaternion = tuple[float, float, float, float]
 """(x, y, z, w), unit length."""
+
+Transform = tuple[tuple[float, float, float], Quaternion]
+"""A frame in its parent: translation (m) and rotation."""
 
 
 def body_to_base(points: ArrayLike) -> NDArray:
@@ -79,6 +90,38 @@ def rotate(q: Quaternion, v: ArrayLike) -> NDArray:
     return v + 2.0 * np.cross(u, np.cross(u, v) + w * v)
 
 
-def odom_to_base(odometry: Odometry, height: float) -> tuple[tuple[float, float, float], Quaternion]:
+def odom_to_base(odometry: Odometry, height: float) -> Transform:
     """The transform odom → base_link: translation (m) and rotation, for a body `height` mm above the floor."""
     return (odometry.x * MM, odometry.y * MM, height * MM), yaw_quaternion(odometry.heading)
+
+
+def pose_quaternion(pose: BodyPose) -> Quaternion:
+    """The body pose's rotation in REP 103 axes: roll about x forward, pitch about y left, yaw about z.
+
+    The body frame's roll (about y forward, + = right side down) is REP 103's
+    roll; its pitch (about x right, + = nose up) is REP 103's −pitch (+ = nose
+    down); yaw is the same. Rz·Rx_body·Ry_body becomes Rz·Ry·Rx, URDF's order.
+    """
+    return rpy_quaternion(pose.roll, -pose.pitch, pose.yaw)
+
+
+def body_in_odom(odometry: Odometry, pose: BodyPose, feet: ArrayLike) -> tuple[Transform, Transform]:
+    """(odom → stance, stance → base_link) from the odometry, the executed body pose and the feet (6, 3), mm, body frame.
+
+    The feet are put back into the neutral standing frame (R·p + t, see
+    `BodyPose`); the lowest is on the floor, which sets the stance frame's
+    height. base_link sits in stance where the pose puts it, turned by
+    `pose_quaternion`; `compose` gives odom → base_link.
+    """
+    t = np.array([pose.x, pose.y, pose.z])
+    neutral = np.asarray(feet, dtype=float) @ pose_rotation(pose.roll, pose.pitch, pose.yaw).T + t
+    offset = body_to_base(t) * MM
+    return (odom_to_base(odometry, -float(neutral[:, 2].min())),
+            ((float(offset[0]), float(offset[1]), float(offset[2])), pose_quaternion(pose)))
+
+
+def compose(parent: Transform, child: Transform) -> Transform:
+    """The transform parent ∘ child (a frame given in a frame given in the outer one): translation, rotation."""
+    (pt, pq), (ct, cq) = parent, child
+    xyz = np.asarray(pt, dtype=float) + rotate(pq, ct)
+    return (float(xyz[0]), float(xyz[1]), float(xyz[2])), multiply(pq, cq)

@@ -3,7 +3,7 @@
 A 3D view (the URDF from the server's asset, following base_link in the odom
 frame, the odometry pose and, in --sim, the true body), plots of the commanded
 against the executed speed and yaw rate, the state and who drives, the legs in
-swing, the stability margin, the log and a Teleop panel on /cmd_vel at 10 Hz (above the 2 Hz the
+swing, the stability margin, the body pose, the battery, the log and a Teleop panel on /cmd_vel at 10 Hz (above the 2 Hz the
 0.5 s watchdog needs).
 
 Regenerate after a change: ``python -m hexapod.bridges.layout > src/hexapod/data/foxglove-layout.json``
@@ -45,6 +45,7 @@ def build_layout() -> str:
         topics={
             "/odom": fl.BaseRendererPoseTopicSettings(visible=True, type="arrow", color="#3b82f6"),
             "/sim/body": fl.BaseRendererPoseTopicSettings(visible=True, type="arrow", color="#22c55e"),
+            "/hexapod/body_pose": fl.BaseRendererPoseTopicSettings(visible=True, type="axis"),
         },
     ))
     teleop = fl.TeleopPanel(title="drive (Twist on /cmd_vel)", config=fl.TeleopConfig(
@@ -66,6 +67,11 @@ def build_layout() -> str:
     yaw = plot("yaw rate: commanded vs executed", [("/hexapod/command.yaw_rate", "commanded"),
                                                    ("/hexapod/executed.yaw_rate", "executed")], "rad/s")
     margin = plot("stability margin", [("/hexapod/state.stability_margin", "margin")], "mm")
+    body = plot("body pose (REP 103: roll + right down, pitch + nose down)",
+                [("/hexapod/state.pose.roll", "roll"), ("/hexapod/state.pose.pitch", "pitch"),
+                 ("/hexapod/state.pose.yaw", "yaw"), ("/hexapod/state.pose_scale", "pose scale")], "rad")
+    battery = plot("battery", [("/hexapod/power.battery.average", "average"), ("/hexapod/power.battery.volts", "V"),
+                               ("/hexapod/power.battery.amps", "A")], "V, A")
     logs = fl.LogPanel(title="log", config=fl.LogConfig(topic_to_render="/log"))
     raw = fl.RawMessagesPanel(title="state (raw)", config=fl.RawMessagesConfig(topic_path="/hexapod/state"))
 
@@ -81,7 +87,7 @@ def build_layout() -> str:
 
     layout = fl.Layout(content=row(
         column(three_d, row(teleop, raw), proportions=[3, 1]),
-        column(speed, yaw, margin, states, logs),
+        column(speed, yaw, margin, body, battery, states, logs),
         proportions=[3, 2]))
     return json.dumps(json.loads(layout.to_json()), indent=2, ensure_ascii=False) + "\n"
 

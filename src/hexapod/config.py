@@ -25,17 +25,21 @@ from typing import Any, get_type_hints
 import numpy as np
 
 from hexapod.kinematics import LegGeometry, UnreachableError, body_to_leg, leg_inverse
+from hexapod.model.axes import AXES_DEFAULT, parse_axes
 from hexapod.model.servo_mapping import joint_to_servo_degrees
 
 __all__ = [
     "LEG_NAMES",
     "BoardConfig",
     "ConfigError",
+    "ContactsConfig",
     "GaitConfig",
     "GamepadConfig",
     "I2cConfig",
+    "ImuConfig",
     "JointConfig",
     "LegConfig",
+    "LevellingConfig",
     "PosesConfig",
     "PwmConfig",
     "RobotConfig",
@@ -122,6 +126,8 @@ class LegConfig:
     start: tuple[float, float, float]
     board: str
     joints: tuple[JointConfig, JointConfig, JointConfig]
+    contact_pin: int | None = None
+    """BCM pin of the leg's foot-contact switch ([contacts]); None: no switch."""
 
     @property
     def side(self) -> str:
@@ -222,6 +228,44 @@ class SimConfig:
 
 
 @dataclass(frozen=True)
+class ContactsConfig:
+    """[contacts]: a foot-contact switch per leg (its pin is [legs.NAME] contact_pin), and feet that find the ground."""
+
+    enabled: bool = setting(False, "read the switches; swinging feet search for the ground and stop on it")
+    pull: str = setting("up", "the inputs' bias resistor", choices=("up", "down", "none"))
+    pressed: str = setting("low", "the pin level of a pressed switch", choices=("low", "high"))
+    step_depth: float = setting(30.0, "mm below its nominal touchdown height a swinging foot searches for the ground",
+                                nonnegative=True, hi=40.0)
+    height_rate: float = setting(20.0, "mm/s, fastest the body's height and tilt follow the stance feet", positive=True)
+
+
+@dataclass(frozen=True)
+class ImuConfig:
+    """[imu]: the MPU6050 on the robot's I2C bus, for the body's attitude."""
+
+    enabled: bool = setting(False, "read the IMU every tick")
+    address: int = setting(0x68, "7-bit I2C address: 0x68 with AD0 low, 0x69 high", lo=0x03, hi=0x77)
+    axes: tuple[str, str, str] = setting(AXES_DEFAULT, "the body axis each chip axis x, y, z points along, "
+                                         "e.g. [\"y\", \"-x\", \"z\"] for a chip turned 90° to the left")
+    calibration_time: float = setting(2.0, "s standing still, before standing up, over which the gyro bias is estimated",
+                                      positive=True, hi=30.0)
+    stop_tilt_deg: float = setting(30.0, "deg of measured roll or pitch beyond which the robot stops ([safety] on_exit)",
+                                   positive=True, hi=90.0)
+
+
+@dataclass(frozen=True)
+class LevellingConfig:
+    """[levelling]: the PI controller that keeps the body level through the body pose (needs [imu])."""
+
+    enabled: bool = setting(False, "level the body on slopes")
+    kp: float = setting(0.3, "proportional gain (deg of correction per deg of tilt error)", nonnegative=True)
+    ki: float = setting(2.0, "1/s, integral gain", nonnegative=True)
+    deadband_deg: float = setting(0.5, "deg of tilt error ignored", nonnegative=True, hi=10.0)
+    max_correction_deg: float = setting(12.0, "deg, largest roll or pitch correction", positive=True, hi=45.0)
+    max_rate_deg: float = setting(20.0, "deg/s, fastest change of the correction", positive=True)
+
+
+@dataclass(frozen=True)
 class RobotConfig:
     """The whole robot description."""
 
@@ -237,6 +281,9 @@ class RobotConfig:
     safety: SafetyConfig
     gamepad: GamepadConfig
     sim: SimConfig
+    contacts: ContactsConfig = ContactsConfig()
+    imu: ImuConfig = ImuConfig()
+    levelling: LevellingConfig = LevellingConfig()
 
     @property
     def i2c_bus(self) -> int:
@@ -340,6 +387,11 @@ class TomlReader:
             raise self.error(key, f"must be a list of {length} numbers, got {value!r}")
         return tuple(self.number(v, f"{key}[{i}]") for i, v in enumerate(value))
 
+    def strings(self, value: Any, key: str, length: int) -> tuple[str, ...]:
+        if not isinstance(value, list) or len(value) != length or not all(isinstance(v, str) for v in value):
+            raise self.error(key, f"must be a list of {length} strings, got {value!r}")
+        return tuple(value)
+
     def unknown(self, table: dict, allowed, key: str) -> None:
         for name in table:
             if name not in allowed:
@@ -380,6 +432,8 @@ class TomlReader:
             if not isinstance(raw, str):
                 raise self.error(key, f"must be a string, got {raw!r}")
             value = raw
+        elif getattr(hint, "__origin__", None) is tuple and all(arg is str for arg in hint.__args__):
+            value = self.strings(raw, key, len(hint.__args__))
         elif getattr(hint, "__origin__", None) is tuple:
             value = self.vector(raw, key, len(hint.__args__))
         else:  # pragma: no cover - schema error
@@ -397,8 +451,11 @@ class TomlReader:
         return value
 
 
-_TOP_KEYS = ("timing", "gait", "geometry", "legs", "i2c", "boards", "pwm", "poses", "safety", "gamepad", "sim")
+_TOP_KEYS = ("timing", "gait", "geometry", "legs", "i2c", "boards", "pwm", "poses", "safety", "gamepad", "sim",
+             "contacts", "imu", "levelling")
 _LEG_KEYS = ("origin", "start", "board", "joints")
+_LEG_OPTIONAL = ("contact_pin",)
+_BCM_PINS = (0, 27)
 
 
 def parse_config(data: dict, file: str = "<robot description>") -> RobotConfig:
@@ -450,7 +507,7 @@ def parse_config(data: dict, file: str = "<robot description>") -> RobotConfig:
         table = legs_table[name]
         if not isinstance(table, dict):
             raise rd.error(key, "must be a table")
-        rd.unknown(table, _LEG_KEYS, key)
+        rd.unknown(table, _LEG_KEYS + _LEG_OPTIONAL, key)
         for k in _LEG_KEYS:
             if k not in table:
                 raise rd.error(f"{key}.{k}", "missing key")
@@ -468,12 +525,19 @@ def parse_config(data: dict, file: str = "<robot description>") -> RobotConfig:
             if "channel" not in raw:
                 raise rd.error(f"{jkey}.channel", "missing key")
             joints.append(rd.dataclass(JointConfig, raw, jkey))
-        legs.append(LegConfig(name=name, index=index, origin=origin, start=start, board=board, joints=tuple(joints)))
+        pin = None
+        if "contact_pin" in table:
+            pin = rd.value(table["contact_pin"], int, f"{key}.contact_pin",
+                           {"lo": _BCM_PINS[0], "hi": _BCM_PINS[1]})
+        legs.append(LegConfig(name=name, index=index, origin=origin, start=start, board=board, joints=tuple(joints),
+                              contact_pin=pin))
 
     config = RobotConfig(
         path=file, timing=timing, gait=gait, geometry=geometry, legs=tuple(legs), i2c=i2c,
         boards=boards, pwm=pwm, poses=section("poses", PosesConfig), safety=section("safety", SafetyConfig),
         gamepad=section("gamepad", GamepadConfig), sim=section("sim", SimConfig),
+        contacts=section("contacts", ContactsConfig), imu=section("imu", ImuConfig),
+        levelling=section("levelling", LevellingConfig),
     )
     _check_relations(config, rd)
     return config
@@ -513,6 +577,40 @@ def _check_relations(config: RobotConfig, rd: TomlReader) -> None:
             used[slot] = jkey
     _check_timing(config, rd)
     _check_poses(config, rd)
+    _check_sensors(config, rd)
+
+
+_I2C_PINS = {2: "SDA", 3: "SCL"}  # GPIO2/3 carry /dev/i2c-1 on a Raspberry Pi
+
+
+def _check_sensors(config: RobotConfig, rd: TomlReader) -> None:
+    """The IMU's address against the boards', its axes; the contact pins; levelling needs the IMU."""
+    imu = config.imu
+    try:
+        parse_axes(imu.axes)
+    except ValueError as exc:
+        raise rd.error("imu.axes", str(exc)) from None
+    if imu.enabled:
+        for board in config.boards.values():
+            if board.address == imu.address:
+                raise rd.error("imu.address", f"0x{imu.address:02X} is the address of PCA9685 board '{board.name}': "
+                               "give the IMU 0x68 or 0x69 (AD0) and the boards others")
+        if imu.address == 0x70:
+            raise rd.error("imu.address", "0x70 is the PCA9685 ALLCALL address")
+    if config.levelling.enabled and not imu.enabled:
+        raise rd.error("levelling.enabled", "levelling needs the IMU: set [imu] enabled = true")
+    pins: dict[int, str] = {}
+    for leg in config.legs:
+        key = f"legs.{leg.name}.contact_pin"
+        if leg.contact_pin is None:
+            if config.contacts.enabled:
+                raise rd.error(key, "missing key: [contacts] is enabled, so every leg needs the BCM pin of its switch")
+            continue
+        if leg.contact_pin in pins:
+            raise rd.error(key, f"GPIO{leg.contact_pin} is already the switch of {pins[leg.contact_pin]}")
+        if leg.contact_pin in _I2C_PINS and config.i2c.bus == 1:
+            raise rd.error(key, f"GPIO{leg.contact_pin} is {_I2C_PINS[leg.contact_pin]} of the I2C bus 1")
+        pins[leg.contact_pin] = leg.name
 
 
 def _check_timing(config: RobotConfig, rd: TomlReader) -> None:

@@ -12,6 +12,13 @@ STOPPING → STANDING …; sit() / shutdown() → SITTING_DOWN → SITTING (sit)
 OFF (shutdown, servos released or held as configured); pose moves run in
 POSING. Discrete requests arrive as `Request` values (`Robot.request`).
 Units: rad for joints, mm for feet (body frame: x right, y forward, z up).
+
+Sensors, each off unless the description enables it: the foot-contact
+switches ([contacts], through gpiozero on the injected `pin_factory`) let the
+feet find the ground (`hexapod.control.ground`); the MPU6050 ([imu], on the
+same bus as the boards) gives the body's tilt (`hexapod.control.attitude`),
+which the levelling ([levelling], `hexapod.control.levelling`) corrects and
+which stops the robot safely when it tips beyond [imu] stop_tilt_deg or falls.
 """
 
 from __future__ import annotations
@@ -19,12 +26,18 @@ from __future__ import annotations
 import logging
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 from hexapod.config import JOINT_NAMES, RobotConfig
+from hexapod.control.attitude import Attitude, ImuStatus, Tilt
+from hexapod.control.ground import FootState, GroundFinder
+from hexapod.control.levelling import Levelling
 from hexapod.control.state import Action, Request, RobotState
+from hexapod.drivers.contacts import ContactSwitches, Level, Pull
+from hexapod.drivers.mpu6050 import MPU6050
 from hexapod.drivers.servo import ServoArray
 from hexapod.gait import Command, GaitPlanner, JointIntegrator, Limited, Odometry, Twist, unwrap_coxa
 from hexapod.kinematics import SingularPoseError, UnreachableError, leg_forward, leg_to_body
@@ -36,6 +49,11 @@ __all__ = ["POSE_NAMES", "Request", "Robot", "RobotState", "TickReport", "pose_j
 
 log = logging.getLogger(__name__)
 
+FALL_G = 0.3
+"""g: a specific force below this is free fall."""
+FALL_TICKS = 3
+"""Ticks of free fall in a row that are a fall."""
+
 @dataclass(frozen=True)
 class TickReport:
     """What one `Robot.step` did. Angles rad, positions mm (body frame), counts PCA9685.
@@ -45,6 +63,12 @@ class TickReport:
     odometry: that twist integrated along its arcs since `start()` —
     (x mm, y mm, heading rad) in the odom frame, REP 103 (x forward, y left of
     the start pose, heading counter-clockwise), see `hexapod.gait.Odometry`.
+
+    The sensors (None where the description has none): contacts (6,) bool,
+    the debounced switches; ground, each foot's `FootState`; imu, the IMU's
+    `ImuStatus`; tilt, the measured (roll, pitch) rad (+ roll = right side
+    down, + pitch = nose up); levelling, the correction (roll, pitch) rad the
+    levelling adds to the commanded pose.
     """
 
     state: RobotState
@@ -57,6 +81,11 @@ class TickReport:
     counts: NDArray | None
     twist: Twist
     odometry: Odometry
+    contacts: NDArray | None = None
+    ground: tuple[FootState, ...] | None = None
+    imu: ImuStatus | None = None
+    tilt: Tilt | None = None
+    levelling: Tilt | None = None
 
 
 def pose_joint_angles(config: RobotConfig, name: str) -> NDArray:
@@ -64,6 +93,9 @@ def pose_joint_angles(config: RobotConfig, name: str) -> NDArray:
     return named_pose(name, start_positions=config.start_positions, origins=config.origins, geometry=config.geometry,
                       sit_z=config.poses.sit_z, transport_deg=config.poses.transport,
                       left=[leg.side == "left" for leg in config.legs], names=[leg.name for leg in config.legs])
+
+
+_LEVELLING_STATES = (RobotState.STANDING, RobotState.WALKING, RobotState.STOPPING)
 
 
 class _Motion:
@@ -110,11 +142,15 @@ class Robot:
     """The hexapod: six legs, two PCA9685 boards, the tripod gait.
 
     Parameters: `config` a validated RobotConfig; `bus` the `SMBusLike` shared
-    by all boards; `servos` lets a caller pass a ready ServoArray.
+    by all boards (and the IMU); `pin_factory` the gpiozero pin factory of
+    the contact switches (None: gpiozero's default, the Pi's GPIO; tests and
+    the simulation pass a `MockFactory`); `servos` lets a caller pass a ready
+    ServoArray. HardwareError when a contact switch's pin cannot be opened.
     """
 
-    def __init__(self, config: RobotConfig, bus: SMBusLike, *, servos: ServoArray | None = None,
-                 integration: str | None = None, responsiveness: str | None = None) -> None:
+    def __init__(self, config: RobotConfig, bus: SMBusLike, *, pin_factory: Any = None,
+                 servos: ServoArray | None = None, integration: str | None = None,
+                 responsiveness: str | None = None) -> None:
         self.config = config
         self.dt = config.timing.dt
         self.servos = servos if servos is not None else ServoArray(
@@ -136,6 +172,24 @@ class Robot:
         self._odometry = Odometry()
         self._tick_twist = Twist(0.0, 0.0)
         self.integrator.q = pose_joint_angles(config, config.safety.power_on_pose)
+        self.fault: str | None = None
+        """Why the robot stopped itself (a tilt beyond [imu] stop_tilt_deg, a fall), else None."""
+        self.contacts: ContactSwitches | None = None
+        self.ground: GroundFinder | None = None
+        if config.contacts.enabled:
+            self.contacts = ContactSwitches([leg.contact_pin for leg in config.legs], names,
+                                            pull=Pull(config.contacts.pull), pressed=Level(config.contacts.pressed),
+                                            pin_factory=pin_factory)
+            self.ground = GroundFinder(config.start_positions, names, swing_ticks=config.timing.half_period_ticks,
+                                       dt=self.dt, step_height=config.gait.step_height,
+                                       step_depth=config.contacts.step_depth, height_rate=config.contacts.height_rate,
+                                       present=self.contacts.present)
+        self.imu = MPU6050(bus, config.imu.address, axes=config.imu.axes,
+                           bus_number=config.i2c_bus) if config.imu.enabled else None
+        self.attitude: Attitude | None = None
+        self.levelling = Levelling(config.levelling, self.dt) if config.levelling.enabled else None
+        self._free_fall = 0
+        self._contact_state: NDArray | None = None
 
     # -- read-only state -------------------------------------------------------------------------------
     @property
@@ -199,7 +253,14 @@ class Robot:
         q0 = pose_joint_angles(self.config, self.config.safety.power_on_pose) if q0 is None else np.array(q0, dtype=float)
         self.integrator.q = q0
         self._odometry = Odometry()
+        self.fault = None
         self.servos.begin(q0, now=self.time)  # the pulses are preloaded before the boards wake: no other pose
+        if self.imu is not None:
+            self.imu.begin()
+            if self.attitude is None:
+                self.attitude = Attitude(self.imu, self.dt,
+                                         calibration_ticks=math.ceil(self.config.imu.calibration_time / self.dt - 1e-9))
+            self.attitude.recalibrate()  # while sitting still, before standing up
         self._write(q0)
         self._shutdown = False
         self._begin_move("stand", then=RobotState.STANDING, state=RobotState.STANDING_UP)
@@ -329,6 +390,8 @@ class Robot:
         self._motion = _Motion(self, q_to, self.config.safety.joint_speed, feet=feet)
         self._after_motion = then
         self._state = state
+        if self.ground is not None:
+            self.ground.reset()
 
     def _end_motion(self, then: RobotState) -> None:
         self._motion = None
@@ -352,6 +415,13 @@ class Robot:
         self._tick_twist = Twist(0.0, 0.0)
         if self._state is RobotState.OFF:
             return self._report(command, None)
+        contacts, tilt = self._read_sensors()
+        if self._state is RobotState.OFF:  # the sensors stopped it
+            return self._report(command, None)
+        if self.levelling is not None:
+            self.levelling.step(tilt, active=self._motion is None and self._state in _LEVELLING_STATES)
+        if self._motion is not None and self._state is RobotState.STANDING_UP and self._calibrating:
+            return self._report(command, self._write(self.integrator.q))  # sit still while the gyro bias is measured
         if self._motion is not None:
             q = self.integrator.q = self._motion.next()
             counts = self._write(q)
@@ -367,6 +437,12 @@ class Robot:
         step = self.planner.step()
         self._tick_twist = step.twist
         self._odometry = self._odometry.advance(step.twist, self.dt)
+        if self.ground is not None:
+            step = self.ground.step(step, contacts)
+            if self.ground.stop_reason is not None:
+                log.error("%s: stopping the walk", self.ground.stop_reason)
+                self.ground.clear_stop()
+                self.hold()
         try:
             q = self.integrator.step(step)
             if not np.all(np.isfinite(q)):
@@ -384,6 +460,40 @@ class Robot:
             request, self._pending = self._pending, None
             self._finish_request(request)
         return self._report(command, counts)
+
+    # -- the sensors -----------------------------------------------------------------------------------
+    @property
+    def _calibrating(self) -> bool:
+        return self.attitude is not None and self.attitude.status is ImuStatus.CALIBRATING
+
+    def _read_sensors(self) -> tuple[NDArray | None, Tilt | None]:
+        """This tick's debounced switches and measured tilt; a tilt beyond the limit or a fall stops the robot."""
+        contacts = self.contacts.update() if self.contacts is not None else None
+        self._contact_state = contacts
+        if self.attitude is None:
+            return contacts, None
+        tilt = self.attitude.update()
+        if tilt is not None:
+            limit = math.radians(self.config.imu.stop_tilt_deg)
+            if abs(tilt.roll) > limit or abs(tilt.pitch) > limit:
+                self._safe_stop(f"the body tilted to roll {math.degrees(tilt.roll):+.0f}°, pitch "
+                                f"{math.degrees(tilt.pitch):+.0f}° (beyond imu.stop_tilt_deg = "
+                                f"{self.config.imu.stop_tilt_deg:g}°)")
+            accel = self.attitude.accel_g
+            self._free_fall = self._free_fall + 1 if float(np.linalg.norm(accel)) < FALL_G else 0
+            if self._free_fall >= FALL_TICKS:
+                self._safe_stop(f"free fall ({FALL_TICKS} ticks below {FALL_G:g} g)")
+        return contacts, tilt
+
+    def _safe_stop(self, reason: str) -> None:
+        """Stop at once: the servos released or held as [safety] on_exit says; `fault` says why."""
+        self.fault = reason
+        log.error("safety stop: %s; servos %s", reason,
+                  "released" if self.config.safety.on_exit == "release" else "held")
+        self._motion = None
+        self._pending = None
+        self.planner.reset()
+        self._end_motion(RobotState.OFF)
 
     def _recover(self, planned: NDArray, exc: Exception) -> NDArray:
         """A tick the Jacobian could not take: fall back to inverse kinematics, else hold and stop."""
@@ -404,9 +514,15 @@ class Robot:
         return counts
 
     def _report(self, command: Command, counts) -> TickReport:
+        attitude = self.attitude
         return TickReport(self._state, command, self._last.command, self._last.scale, self.planner.phase,
                           self.integrator.q.copy(), self.foot_positions, counts, self._tick_twist,
-                          self._odometry)
+                          self._odometry,
+                          contacts=None if self._contact_state is None else self._contact_state.copy(),
+                          ground=None if self.ground is None else tuple(self.ground.state),
+                          imu=None if attitude is None else attitude.status,
+                          tilt=None if attitude is None else attitude.tilt,
+                          levelling=None if self.levelling is None else self.levelling.correction)
 
     def describe_joint(self, leg: int, joint: int) -> str:
         """"left_front coxa": the leg's name and the joint's."""

@@ -23,6 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from hexapod.model.axes import AXES_DEFAULT, parse_axes
 from hexapod.pca9685 import HardwareError, SMBusLike
 
 __all__ = [
@@ -72,31 +73,6 @@ AFS_SEL_4G = 1 << 3
 GYRO_LSB_PER_DPS = 65.5
 ACCEL_LSB_PER_G = 8192.0
 
-AXES_DEFAULT = ("x", "y", "z")
-"""Chip axes as body axes: chip x = body x (right), y = forward, z = up."""
-
-
-def parse_axes(axes: Sequence[str]) -> NDArray:
-    """The 3×3 matrix M with body = M · chip, from three signed body-axis names per chip axis.
-
-    ``axes[i]`` names the body axis that chip axis i points along, e.g.
-    ("y", "-x", "z") for a chip mounted turned 90° counter-clockwise. Each body
-    axis must appear once; ValueError otherwise.
-    """
-    if len(axes) != 3:
-        raise ValueError(f"axes needs three entries (chip x, y, z), got {list(axes)!r}")
-    m = np.zeros((3, 3))
-    for chip, name in enumerate(axes):
-        sign = -1.0 if name.startswith("-") else 1.0
-        body = name.lstrip("+-")
-        if body not in ("x", "y", "z"):
-            raise ValueError(f"axes entry {name!r} is not one of x, y, z, -x, -y, -z")
-        m["xyz".index(body), chip] = sign
-    if not np.allclose(np.abs(m).sum(axis=1), 1.0):
-        raise ValueError(f"axes {list(axes)!r} must name each body axis once")
-    return m
-
-
 @dataclass(frozen=True)
 class ImuSample:
     """One burst: acceleration (g) and angular rate (°/s, bias removed) in body axes, temperature (°C)."""
@@ -115,7 +91,7 @@ class MPU6050:
     """The IMU at `address` on `bus`. Nothing is sent before `begin()`.
 
     bus: an `SMBusLike` (the robot's, shared with the PCA9685 boards).
-    axes: see `parse_axes`.
+    axes: see `hexapod.model.axes.parse_axes`.
     """
 
     def __init__(self, bus: SMBusLike, address: int = MPU6050_ADDRESS, *, axes: Sequence[str] = AXES_DEFAULT,
@@ -126,9 +102,14 @@ class MPU6050:
         self.to_body = parse_axes(axes)
         self.gyro_bias_dps = np.zeros(3)
 
-    def _where(self) -> str:
+    @property
+    def label(self) -> str:
+        """"MPU6050 at 0x68 on bus 1": the chip as messages name it."""
         bus = f" on bus {self.bus_number}" if self.bus_number is not None else ""
         return f"MPU6050 at 0x{self.address:02X}{bus}"
+
+    def _where(self) -> str:
+        return self.label
 
     def _error(self, what: str, exc: OSError | None = None) -> HardwareError:
         detail = f": {exc.strerror or exc}" if exc is not None else ""

@@ -10,13 +10,16 @@ chip's do. `freeze()` models a chip whose data stop updating while it still
 ACKs; the bus's own fault injection covers a chip that stops answering.
 
 The physical state is given in the chip's own axes: acceleration in g
-(the specific force: +1 g on z when level and still), rates in °/s.
+(the specific force: +1 g on z when level and still), rates in °/s. A real
+chip adds its zero-rate offset and noise: `gyro_bias_dps` and, with a
+`noise_seed`, Gaussian noise of the datasheet's densities over the 44 Hz
+filter (about 0.05 °/s and 3 mg rms), so no two bursts of a live chip are equal.
 """
 
 from __future__ import annotations
 
 import numpy as np
-from numpy.typing import ArrayLike
+from numpy.typing import ArrayLike, NDArray
 
 from hexapod.drivers.mpu6050 import (
     ACCEL_CONFIG,
@@ -36,6 +39,10 @@ __all__ = ["FakeMPU6050"]
 _DATA_END = ACCEL_XOUT_H + 14
 _GYRO_LSB_PER_DPS = (131.0, 65.5, 32.8, 16.4)  # FS_SEL 0…3
 _ACCEL_LSB_PER_G = (16384.0, 8192.0, 4096.0, 2048.0)  # AFS_SEL 0…3
+GYRO_NOISE_DPS = 0.05
+"""°/s rms: 0.005 °/s/√Hz over the 44 Hz filter."""
+ACCEL_NOISE_G = 0.003
+"""g rms: 400 µg/√Hz over the 44 Hz filter."""
 
 
 def _int16(value: float) -> int:
@@ -45,9 +52,12 @@ def _int16(value: float) -> int:
 class FakeMPU6050:
     """An MPU6050 at `address` (0x68 with AD0 low). Same bus-side interface as the emulated PCA9685."""
 
-    def __init__(self, address: int = MPU6050_ADDRESS, *, who_am_i: int = WHO_AM_I_VALUE) -> None:
+    def __init__(self, address: int = MPU6050_ADDRESS, *, who_am_i: int = WHO_AM_I_VALUE,
+                 gyro_bias_dps: ArrayLike = (0.0, 0.0, 0.0), noise_seed: int | None = None) -> None:
         self.address = address
         self.who_am_i = who_am_i
+        self.gyro_bias_dps: NDArray = np.asarray(gyro_bias_dps, dtype=float).reshape(3)
+        self._rng = np.random.default_rng(noise_seed) if noise_seed is not None else None
         self.accel_g = np.array([0.0, 0.0, 1.0])
         self.gyro_dps = np.zeros(3)
         self.temperature_c = 25.0
@@ -82,8 +92,12 @@ class FakeMPU6050:
             return
         accel_lsb = _ACCEL_LSB_PER_G[self.regs[ACCEL_CONFIG] >> 3 & 3]
         gyro_lsb = _GYRO_LSB_PER_DPS[self.regs[GYRO_CONFIG] >> 3 & 3]
-        words = [*(a * accel_lsb for a in self.accel_g), (self.temperature_c - 36.53) * 340.0,
-                 *(g * gyro_lsb for g in self.gyro_dps)]
+        accel, gyro = self.accel_g, self.gyro_dps + self.gyro_bias_dps
+        if self._rng is not None:
+            accel = accel + self._rng.normal(0.0, ACCEL_NOISE_G, 3)
+            gyro = gyro + self._rng.normal(0.0, GYRO_NOISE_DPS, 3)
+        words = [*(a * accel_lsb for a in accel), (self.temperature_c - 36.53) * 340.0,
+                 *(g * gyro_lsb for g in gyro)]
         self.regs[ACCEL_XOUT_H:_DATA_END] = b"".join(_int16(w).to_bytes(2, "big", signed=True) for w in words)
 
     # -- bus side ---------------------------------------------------------------------------

@@ -33,6 +33,7 @@ from numpy.typing import NDArray
 
 from hexapod.config import JOINT_NAMES, RobotConfig
 from hexapod.control.state import RobotState
+from hexapod.drivers.mpu6050 import MPU6050_ADDRESS
 from hexapod.emulators import FakeBus, FakeMPU6050
 from hexapod.model.numeric import wrap_angle
 from hexapod.model.servo_mapping import joint_to_servo_degrees, servo_degrees_to_joint
@@ -63,6 +64,9 @@ _FOOT_MASS_SHARE = 0.1  # of the tibia mass, in the foot sphere
 
 TOUCH_THRESHOLD = 0.5
 """N: a foot's touch sensor above this counts as a pressed contact switch."""
+
+SIM_GYRO_BIAS_DPS = (0.4, -0.6, 0.3)
+"""°/s: the simulated MPU6050's zero-rate offset (the datasheet allows ±20), for the gyro calibration to remove."""
 
 _GROUND = 'contype="1" conaffinity="2"'
 
@@ -499,8 +503,10 @@ class Simulation:
         self._wall_last = 0.0
         self.closed = False
         self.bus = SimBus(self, self.as_built)
-        self.imu = self.bus.attach(FakeMPU6050())
-        """The emulated MPU6050 (0x68 on the robot's bus), fed from the model's gyro and accelerometer."""
+        address = config.imu.address if config.imu.enabled else MPU6050_ADDRESS
+        self.imu = self.bus.attach(FakeMPU6050(address, gyro_bias_dps=SIM_GYRO_BIAS_DPS, noise_seed=0))
+        """The emulated MPU6050 ([imu] address, 0x68 by default, on the robot's bus), fed from the model's gyro and
+        accelerometer, with a real chip's zero-rate offset and noise."""
         self._place_at_rest()
         self._sample()
 

@@ -1,0 +1,171 @@
+"""The body's attitude from the MPU6050: the gyro bias, the AHRS filter and the IMU's health, tick by tick.
+
+`Attitude.update()` runs once per control tick: one burst from the IMU (the
+driver's `read`), then
+
+- while calibrating (the robot sits still before standing up): the gyro
+  rates are collected for `calibration_ticks` ticks and their mean becomes the
+  gyro bias (`MPU6050.calibrate_gyro`);
+- afterwards: the sample goes into x-io's Fusion AHRS (the `imufusion`
+  package; gyro in °/s, accelerometer in g, a fixed sample period Δt) and the
+  body's roll and pitch come from its quaternion.
+
+An IMU that stops answering, returns a non-finite value or the very same
+14 bytes for `FROZEN_TICKS` ticks in a row (a live chip's noise never does)
+has FAILED: one warning names why, and no tilt is reported from then on — the
+robot walks on without levelling.
+
+Angles: rad, in the body pose's convention — roll about the body's forward
+axis (+ = right side down), pitch about its right axis (+ = nose up).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from enum import StrEnum
+from typing import NamedTuple
+
+import numpy as np
+from numpy.typing import NDArray
+
+from hexapod.drivers.mpu6050 import GYRO_LSB_PER_DPS, MPU6050
+from hexapod.pca9685 import HardwareError
+
+__all__ = ["FROZEN_TICKS", "LEVEL", "Attitude", "ImuStatus", "Tilt"]
+
+log = logging.getLogger(__name__)
+
+FROZEN_TICKS = 10
+"""Identical bursts in a row that mean the chip's data stopped updating."""
+AHRS_GAIN = 0.5
+ACCELERATION_REJECTION_DEG = 10.0
+REJECTION_TIMEOUT_S = 5.0
+STILL_SPREAD_DPS = 2.0
+"""°/s: a gyro axis varying more than this (standard deviation) while calibrating means the robot moved."""
+GYRO_RANGE_DPS = 32768 / GYRO_LSB_PER_DPS
+
+
+class ImuStatus(StrEnum):
+    """What the IMU is doing."""
+
+    CALIBRATING = "calibrating"
+    """Measuring the gyro bias: the robot must sit still."""
+    READY = "ready"
+    """The attitude is being estimated."""
+    FAILED = "failed"
+    """Stopped answering, NaN or frozen data: no attitude any more (`Attitude.failure` says why)."""
+
+
+class Tilt(NamedTuple):
+    """Body roll and pitch in rad (+ roll = right side down, + pitch = nose up)."""
+
+    roll: float
+    pitch: float
+
+
+LEVEL = Tilt(0.0, 0.0)
+"""No tilt."""
+
+
+class Attitude:
+    """Roll and pitch of the body from `imu` (an `MPU6050`, already begun), one `update` per tick of `dt` s.
+
+    calibration_ticks: ticks of standing still over which the gyro bias is measured.
+    """
+
+    def __init__(self, imu: MPU6050, dt: float, *, calibration_ticks: int) -> None:
+        import imufusion  # the robot's AHRS; imported where it is needed (only robots with an IMU)
+
+        if calibration_ticks < 1:
+            raise ValueError("the gyro calibration needs at least one tick")
+        self.imu = imu
+        self.dt = float(dt)
+        self.calibration_ticks = int(calibration_ticks)
+        self.status = ImuStatus.CALIBRATING
+        self.failure: str | None = None
+        self.tilt: Tilt | None = None
+        """The latest estimate (None while calibrating or after a failure)."""
+        self.accel_g: NDArray | None = None
+        """The latest acceleration (g, body axes): the specific force, (0, 0, 1) standing level and still."""
+        self._fusion = imufusion
+        self._samples: list[NDArray] = []
+        self._last_raw: tuple | None = None
+        self._repeats = 0
+        self._ahrs = self._new_ahrs()
+
+    def _new_ahrs(self):
+        fusion = self._fusion
+        settings = fusion.AhrsSettings()
+        settings.convention = fusion.CONVENTION_NWU  # earth z up, like the body frame's
+        settings.gain = AHRS_GAIN
+        settings.gyroscope_range = GYRO_RANGE_DPS
+        settings.acceleration_rejection = ACCELERATION_REJECTION_DEG
+        settings.magnetic_rejection = 0.0
+        settings.rejection_timeout = REJECTION_TIMEOUT_S
+        settings.sample_rate = 1.0 / self.dt
+        ahrs = fusion.Ahrs()
+        ahrs.set_settings(settings)
+        ahrs.set_sample_period(self.dt)
+        return ahrs
+
+    @property
+    def ok(self) -> bool:
+        return self.status is not ImuStatus.FAILED
+
+    def recalibrate(self) -> None:
+        """Measure the gyro bias again from the next `calibration_ticks` updates (the robot sits still)."""
+        if self.ok:
+            self.status = ImuStatus.CALIBRATING
+            self._samples = []
+            self.tilt = None
+
+    def update(self) -> Tilt | None:
+        """Read the IMU once (this tick) and return the body's tilt (None while calibrating or failed)."""
+        if not self.ok:
+            return None
+        try:
+            sample = self.imu.read()
+        except HardwareError as exc:
+            return self._fail(f"stopped answering ({exc})")
+        raw = (*sample.accel_g.tolist(), *sample.gyro_dps.tolist(), sample.temperature_c)
+        if not sample.finite:
+            return self._fail(f"returned a non-finite value {raw}")
+        self._repeats = self._repeats + 1 if raw == self._last_raw else 0
+        self._last_raw = raw
+        if self._repeats >= FROZEN_TICKS - 1:
+            return self._fail(f"returned the same data {FROZEN_TICKS} ticks in a row (frozen)")
+        self.accel_g = sample.accel_g
+        if self.status is ImuStatus.CALIBRATING:
+            self._samples.append(sample.gyro_dps)
+            if len(self._samples) >= self.calibration_ticks:
+                self._finish_calibration()
+            return None
+        self._ahrs.update_no_magnetometer(sample.gyro_dps, sample.accel_g)
+        m = self._fusion.quaternion_to_matrix(self._ahrs.get_quaternion())
+        # Columns of m are the body axes in the earth frame: x (right) and y (forward) give roll and pitch.
+        roll = math.asin(max(-1.0, min(1.0, -float(m[2, 0]))))
+        pitch = math.asin(max(-1.0, min(1.0, float(m[2, 1]))))
+        if not (math.isfinite(roll) and math.isfinite(pitch)):
+            return self._fail("the attitude filter produced a non-finite angle")
+        self.tilt = Tilt(roll, pitch)
+        return self.tilt
+
+    def _finish_calibration(self) -> None:
+        rates = np.array(self._samples)
+        spread = rates.std(axis=0)
+        if np.any(spread > STILL_SPREAD_DPS):
+            log.warning("the robot moved while the gyro bias was measured (spread %s °/s): the bias may be off",
+                        np.round(spread, 2).tolist())
+        bias = self.imu.calibrate_gyro(rates)
+        log.info("gyro bias %s °/s over %d ticks", np.round(bias, 3).tolist(), len(rates))
+        self._samples = []
+        self._ahrs = self._new_ahrs()
+        self.status = ImuStatus.READY
+
+    def _fail(self, why: str) -> None:
+        self.status = ImuStatus.FAILED
+        self.failure = f"{self.imu.label} {why}"
+        self.tilt = None
+        log.warning("IMU: %s: levelling is off from now on, the robot walks on", self.failure)
+        return None

@@ -1,0 +1,240 @@
+"""Feet that find the ground: the swing and stance of each leg adapted to what its contact switch says.
+
+The gait planner plans every foot for flat, level ground. `GroundFinder`
+takes each planned tick (`GaitStep`, neutral frame) and the debounced contact
+switches, and returns the tick with the feet where they really go:
+
+- In the second half of its swing a foot aims `step_depth` mm below its nominal
+  touchdown height (linearly, reaching that depth at the end of the swing).
+- A contact in the second half of the swing, with the foot at most
+  `step_height` above nominal, is the ground: the foot stops there and is a
+  stance foot from then on — it moves with the stance feet (the body's twist)
+  and holds the height it found. At the end of the swing nothing changes for it.
+- A foot that reaches full depth without contact holds there (in stance) and
+  reports NO_GROUND; two misses in a row on one leg ask for the walk to stop.
+- A switch still pressed 30 % into a swing (pressed since the lift-off) is a
+  fault reported with the leg's name: that leg walks blind from then on, as
+  without switches.
+- What a foot found is carried through its stance (rigidly with the other
+  stance feet) and blended out over its next swing, which aims at the ground
+  plane again.
+
+The body follows the ground: each tick the least-squares plane z = a + b·x + c·y
+through the heights (relative to nominal) of the feet on the ground is fitted,
+and the body moves towards it — up by a, tilted by the plane's roll and pitch —
+no foothold's nominal height changing faster than `height_rate` mm/s. The move
+is a rigid motion of every foot in the planner's frame (the feet stay put on
+the ground while the body moves over them), so the planner's nominal footholds
+lie on the followed plane and nothing accumulates: the feet on the ground stay
+around their nominal heights whatever the terrain. The body pose (the
+operator's, the levelling's) is taken over this followed frame, through the
+pose limiter: the body's posture over its stance feet stays within the pose
+limits.
+
+Units: mm, s; positions in the neutral frame of the body pose (the planner's).
+Tuned only in the MuJoCo simulation (see the README).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from collections.abc import Sequence
+from enum import StrEnum
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from hexapod.gait import GaitStep, Twist, arc_displacement
+from hexapod.model.numeric import smoothstep
+
+__all__ = ["MISSES_TO_STOP", "SEARCH_FROM", "STUCK_AT", "FootState", "GroundFinder", "plane_tilt"]
+
+log = logging.getLogger(__name__)
+
+SEARCH_FROM = 0.5
+"""Share of a swing after which it searches below nominal and a contact is the ground."""
+STUCK_AT = 0.3
+"""Share of a swing after which a switch pressed since lift-off is stuck."""
+MISSES_TO_STOP = 2
+"""Swings in a row on one leg without ground that stop the walk."""
+
+
+class FootState(StrEnum):
+    """Where a foot is, as the ground finder sees it."""
+
+    STANCE = "stance"
+    """On the ground: planned stance, or touched down during its swing."""
+    SWING = "swing"
+    """In the air, not searching yet (first half of the swing)."""
+    SEARCHING = "searching"
+    """Second half of the swing: descending until its switch closes."""
+    NO_GROUND = "no-ground"
+    """Reached full depth without contact: held there until its next swing."""
+    BLIND = "blind"
+    """Its switch is faulty (stuck) or absent: the leg walks as planned, without searching."""
+
+
+def plane_tilt(b: float, c: float) -> tuple[float, float]:
+    """(roll, pitch) rad of the plane z = a + b·x + c·y, as the body pose counts them (+ roll = right side down)."""
+    return -math.atan(b), math.atan(c)
+
+
+def _tilt_rotation(roll: float, pitch: float) -> NDArray:
+    """Rx(pitch)·Ry(roll): the body pose's rotation without yaw (hexapod.model.body_pose)."""
+    cr, sr, cp, sp = math.cos(roll), math.sin(roll), math.cos(pitch), math.sin(pitch)
+    return np.array([[cr, 0.0, sr], [sp * sr, cp, -sp * cr], [-cp * sr, sp, cp * cr]])
+
+
+class GroundFinder:
+    """The feet's adaptation to the ground, one tick at a time (see the module docstring).
+
+    start: (6, 3) mm the feet's start (nominal) positions; names: the legs'
+    names for messages; swing_ticks: ticks per swing; dt: s; step_height,
+    step_depth: mm; height_rate: mm/s. present: (6,) bool, the legs with a
+    switch (the others walk blind).
+    """
+
+    def __init__(self, start: ArrayLike, names: Sequence[str], *, swing_ticks: int, dt: float, step_height: float,
+                 step_depth: float, height_rate: float, present: ArrayLike | None = None) -> None:
+        self.start = np.array(start, dtype=float)
+        self.names = tuple(names)
+        self.swing_ticks = int(swing_ticks)
+        self.dt = float(dt)
+        self.step_height = float(step_height)
+        self.step_depth = float(step_depth)
+        self.height_rate = float(height_rate)
+        n = len(self.start)
+        self.blind = ~np.asarray(present, dtype=bool) if present is not None else np.zeros(n, dtype=bool)
+        self._design = np.column_stack((np.ones(n), self.start[:, 0], self.start[:, 1]))
+        self.misses = np.zeros(n, dtype=int)
+        self.faults: list[str] = []
+        """Messages of the faults found so far (a stuck switch), one per leg."""
+        self.stop_reason: str | None = None
+        """Set when the walk should stop (two misses in a row on one leg); cleared by `clear_stop`."""
+        self.reset()
+
+    def reset(self) -> None:
+        """Every foot on the ground at its planned position, nothing followed (after a staged move)."""
+        n = len(self.start)
+        self.offset = np.zeros((n, 3))
+        """(6, 3) mm where each foot is relative to where the planner has it."""
+        self.state = [FootState.BLIND if b else FootState.STANCE for b in self.blind]
+        self.plane = (0.0, 0.0, 0.0)
+        """(height mm, roll rad, pitch rad) of the plane through the feet on the ground, relative to the body's
+        nominal, as last fitted: what the body is moving towards."""
+        self._progress = np.full(n, -1)  # ticks into the current swing, −1 in planned stance
+        self._landed = np.zeros(n, dtype=bool)
+        self._pressed_since_liftoff = np.zeros(n, dtype=bool)
+        self._liftoff = np.zeros((n, 3))
+        self._on_ground = np.ones(n, dtype=bool)
+
+    def clear_stop(self) -> None:
+        self.stop_reason = None
+
+    @property
+    def on_ground(self) -> NDArray:
+        """(6,) bool: the feet the finder has on the ground (in stance, or touched down during the swing)."""
+        return self._on_ground.copy()
+
+    # -- the tick --------------------------------------------------------------------------------------
+    def step(self, step: GaitStep, contacts: NDArray) -> GaitStep:
+        """The planned tick with each foot where the ground lets it go; `contacts` (6,) bool, debounced, read now.
+
+        The returned step's twist is (0, 0) whenever a foot leaves its plan, so the
+        Jacobian integration takes the chords of the adapted feet as they are.
+        """
+        planned, before = step.positions, step.previous
+        actual_before = before + self.offset
+        out = planned.copy()
+        twist = Twist(*step.twist)
+        for i in range(len(planned)):
+            if step.swing[i]:
+                out[i] = self._swing(i, step, actual_before[i], bool(contacts[i]), twist)
+            else:
+                out[i] = self._stance(i, step, actual_before[i], twist)
+        out = self._follow_ground(out, planned)
+        self.offset = out - planned
+        if not np.any(self.offset):
+            return step
+        return step._replace(positions=out, previous=actual_before, twist=Twist(0.0, 0.0))
+
+    def _stance(self, i: int, step: GaitStep, actual: NDArray, twist: Twist) -> NDArray:
+        if self._progress[i] >= 0:  # the swing ended this tick
+            self._end_swing(i)
+        # The offset rides along with the stance feet: rotated by the tick's yaw, as the planner moves them.
+        theta = -twist[1] * self.dt
+        c, s = math.cos(theta), math.sin(theta)
+        dx, dy, dz = actual - step.previous[i]
+        return step.positions[i] + (c * dx - s * dy, s * dx + c * dy, dz)
+
+    def _end_swing(self, i: int) -> None:
+        self._progress[i] = -1
+        if self.blind[i] or self._landed[i]:
+            self._on_ground[i] = True
+            return
+        self.misses[i] += 1
+        self.state[i] = FootState.NO_GROUND
+        log.warning("%s found no ground %.0f mm below its nominal touchdown height (%d in a row)",
+                    self.names[i], self.step_depth, self.misses[i])
+        if self.misses[i] >= MISSES_TO_STOP and self.stop_reason is None:
+            self.stop_reason = f"{self.names[i]} found no ground {self.misses[i]} swings in a row"
+
+    def _swing(self, i: int, step: GaitStep, actual: NDArray, pressed: bool, twist: Twist) -> NDArray:
+        n = self.swing_ticks
+        if self._progress[i] < 0:  # lift-off
+            self._progress[i] = 0
+            self._landed[i] = False
+            self._liftoff[i] = actual - step.previous[i]
+            self._pressed_since_liftoff[i] = pressed
+            self._on_ground[i] = False
+            if not self.blind[i]:
+                self.state[i] = FootState.SWING
+        k = int(self._progress[i])
+        self._progress[i] = k + 1
+        if self._landed[i]:  # touched down early: a stance foot until the plan's swing ends
+            return arc_displacement(actual, (-twist[0], -twist[1]), self.dt)
+        done = k / n  # how far into the swing the foot was when the switch was read
+        if not self.blind[i]:
+            self._pressed_since_liftoff[i] &= pressed
+            if self._pressed_since_liftoff[i] and done >= STUCK_AT:
+                self._fault(i)
+            elif pressed and done >= SEARCH_FROM and actual[2] - self.start[i, 2] <= self.step_height + 1e-9:
+                self._landed[i] = True
+                self._on_ground[i] = True
+                self.misses[i] = 0
+                self.state[i] = FootState.STANCE
+                return arc_displacement(actual, (-twist[0], -twist[1]), self.dt)
+        s = (k + 1) / n
+        target = step.positions[i] + self._liftoff[i] * (1.0 - smoothstep(s))
+        if not self.blind[i] and s > SEARCH_FROM:
+            target[2] -= self.step_depth * (s - SEARCH_FROM) / (1.0 - SEARCH_FROM)
+            self.state[i] = FootState.SEARCHING
+        return target
+
+    def _fault(self, i: int) -> None:
+        self.blind[i] = True
+        self.state[i] = FootState.BLIND
+        message = (f"{self.names[i]}: contact switch still pressed {STUCK_AT:.0%} into the swing (stuck or shorted?): "
+                   "that leg walks blind from now on")
+        self.faults.append(message)
+        log.error("%s", message)
+
+    # -- the body follows the ground -------------------------------------------------------------------
+    def _follow_ground(self, feet: NDArray, planned: NDArray) -> NDArray:
+        """The feet after the body moved one tick towards the plane through the feet on the ground."""
+        ground = self._on_ground
+        if ground.sum() < 3 or np.linalg.matrix_rank(self._design[ground]) < 3:
+            return feet
+        heights = feet[ground, 2] - planned[ground, 2]
+        fit, *_ = np.linalg.lstsq(self._design[ground], heights, rcond=None)
+        self.plane = (float(fit[0]), *plane_tilt(fit[1], fit[2]))
+        fastest = float(np.max(np.abs(self._design @ fit)))
+        limit = self.height_rate * self.dt
+        if fastest > limit:
+            fit = fit * (limit / fastest)
+        a, b, c = fit
+        if a == 0.0 and b == 0.0 and c == 0.0:
+            return feet
+        # The body moves up by a and tilts with the plane over feet that stay put: p → Rᵀ(p − t).
+        return (feet - (0.0, 0.0, a)) @ _tilt_rotation(*plane_tilt(b, c))

@@ -1,0 +1,81 @@
+"""Levelling: a PI controller on roll and pitch whose output is a body-pose correction.
+
+The error is the measured tilt minus the tilt the operator's pose commands
+(`Command.pose`): a body told to lean 5° to the right is level when it leans
+5°. With a deadband of `deadband_deg` (errors within it count as zero, larger
+ones less the band, so the output is continuous) the correction is
+
+    u = −(Kp·e + Ki·∫e dt),
+
+clamped to ±`max_correction_deg` (the integral too: no wind-up) and moved by
+at most `max_rate_deg`/s per tick. The robot adds it to the commanded pose,
+so the pose limiter's bounds and workspace scaling apply to it (docs/model.md,
+"Body pose"). While inactive (standing up, sitting down, an IMU that failed)
+the correction returns to zero at the same rate.
+
+Config in degrees ([levelling]); the interface in rad. The defaults (Kp 0.3,
+Ki 2 s⁻¹) were tuned only in the MuJoCo simulation (see the README).
+"""
+
+from __future__ import annotations
+
+import math
+
+from hexapod.config import LevellingConfig
+from hexapod.control.attitude import LEVEL, Tilt
+
+__all__ = ["Levelling"]
+
+
+def _deadband(error: float, band: float) -> float:
+    return math.copysign(max(0.0, abs(error) - band), error)
+
+
+def _clamp(value: float, limit: float) -> float:
+    return max(-limit, min(limit, value))
+
+
+class Levelling:
+    """The PI levelling of [levelling], one `step` per control tick of `dt` s (see the module docstring)."""
+
+    def __init__(self, config: LevellingConfig, dt: float) -> None:
+        self.config = config
+        self.dt = float(dt)
+        self.kp = config.kp
+        self.ki = config.ki
+        self.deadband = math.radians(config.deadband_deg)
+        self.limit = math.radians(config.max_correction_deg)
+        self.rate = math.radians(config.max_rate_deg)
+        self.correction = LEVEL
+        """The correction (rad) to add to the commanded pose's roll and pitch."""
+        self.error = LEVEL
+        """The last error (measured − commanded, rad), before the deadband."""
+        self._integral = [0.0, 0.0]
+
+    def reset(self) -> None:
+        self.correction = LEVEL
+        self.error = LEVEL
+        self._integral = [0.0, 0.0]
+
+    def step(self, measured: Tilt | None, commanded: Tilt = LEVEL, *, active: bool = True) -> Tilt:
+        """One tick: the correction for the measured tilt (rad); None or `active` False: back to zero."""
+        if measured is None or not active:
+            out = [self._towards(c, 0.0) for c in self.correction]
+            self._integral = [_clamp(o, self.limit) for o in out]  # resumes from where the output is
+            self.error = LEVEL
+            self.correction = Tilt(*out)
+            return self.correction
+        errors = (measured.roll - commanded.roll, measured.pitch - commanded.pitch)
+        out = []
+        for axis, error in enumerate(errors):
+            e = _deadband(error, self.deadband)
+            self._integral[axis] = _clamp(self._integral[axis] - self.ki * e * self.dt, self.limit)
+            wanted = _clamp(self._integral[axis] - self.kp * e, self.limit)
+            out.append(self._towards(self.correction[axis], wanted))
+        self.error = Tilt(*errors)
+        self.correction = Tilt(*out)
+        return self.correction
+
+    def _towards(self, value: float, goal: float) -> float:
+        step = self.rate * self.dt
+        return value + _clamp(goal - value, step)

@@ -88,6 +88,9 @@ def test_the_robot_reports_the_executed_twist_integrated(config):
     for _ in range(20):
         report = robot.step(Command.stop())
         assert report.odometry == held and report.twist == (0.0, 0.0)  # standing still: it does not creep
+    robot.shutdown()  # a new start (from off: start() while running is ignored) begins at zero again
+    while not robot.is_off:
+        robot.step()
     robot.start()
     assert robot.odometry == Odometry()
     assert np.isfinite(held).all()

@@ -13,16 +13,16 @@ from contextlib import ExitStack
 from dataclasses import dataclass
 from enum import StrEnum
 from pathlib import Path
-from typing import IO
+from typing import IO, Any
 
 from hexapod.bridges import Bridge, parse_endpoint
 from hexapod.bridges.foxglove import FOXGLOVE_PORT, FoxgloveBridge
 from hexapod.config import RobotConfig
-from hexapod.emulators import FakeBus
+from hexapod.emulators import FakeBus, FakeMPU6050
 from hexapod.gamepad import Gamepad
 from hexapod.inputs import INPUT_SPECS, Clock, InputError, InputSource, KeyboardInput, NullInput, ScriptInput
 from hexapod.pca9685 import SMBusLike, open_i2c_bus
-from hexapod.sim import Simulation
+from hexapod.sim import Simulation, Terrain
 
 __all__ = ["Backend", "BusKind", "open_backend", "open_bridges", "open_input"]
 
@@ -57,7 +57,10 @@ class Backend:
     (sleeping advances it), and on the emulator either the wall clock or a
     virtual clock. emulator: the `FakeBus` behind `bus` (the simulation's
     `SimBus` is one), to decode what the servos would get; None on real
-    boards. simulation: the MuJoCo model, or None.
+    boards. simulation: the MuJoCo model, or None. pin_factory: the gpiozero
+    pin factory of the foot-contact switches — None on the robot (gpiozero's
+    default, the Pi's GPIO), a `MockFactory` on the emulator (pins idle: no
+    switch pressed) and in the simulation (driven by the feet's touch sensors).
     """
 
     kind: BusKind
@@ -66,6 +69,7 @@ class Backend:
     sleep: Callable[[float], None] = time.sleep
     emulator: FakeBus | None = None
     simulation: Simulation | None = None
+    pin_factory: Any = None
 
     @classmethod
     def hardware(cls, bus: SMBusLike) -> Backend:
@@ -73,27 +77,42 @@ class Backend:
         return cls(BusKind.I2C, bus)
 
     @classmethod
-    def emulated(cls, bus: FakeBus, *, virtual_time: bool = True) -> Backend:
+    def emulated(cls, bus: FakeBus, *, virtual_time: bool = True, pin_factory: Any = None) -> Backend:
         """The emulator `bus`; with `virtual_time` its clock moves only when slept on (moves finish at once)."""
         if not virtual_time:
-            return cls(BusKind.FAKE, bus, emulator=bus)
+            return cls(BusKind.FAKE, bus, emulator=bus, pin_factory=pin_factory)
         t = _VirtualTime()
-        return cls(BusKind.FAKE, bus, t.clock, t.sleep, emulator=bus)
+        return cls(BusKind.FAKE, bus, t.clock, t.sleep, emulator=bus, pin_factory=pin_factory)
 
     @classmethod
-    def simulated(cls, simulation: Simulation) -> Backend:
-        """The simulation's boards, in lockstep with its physics (sleeping advances it)."""
+    def simulated(cls, simulation: Simulation, *, pin_factory: Any = None) -> Backend:
+        """The simulation's boards, in lockstep with its physics (sleeping advances it).
+
+        `pin_factory`: a gpiozero `MockFactory` whose contact pins the simulation drives (see
+        `Simulation.connect_contact_pins`), None for a robot without switches.
+        """
         return cls(BusKind.SIM, simulation.bus, simulation.clock, simulation.advance, emulator=simulation.bus,
-                   simulation=simulation)
+                   simulation=simulation, pin_factory=pin_factory)
 
 
-def open_backend(kind: BusKind | str, config: RobotConfig, stack: ExitStack, *, virtual_time: bool = False) -> Backend:
+def _mock_pins(config: RobotConfig):
+    """A gpiozero MockFactory for the contact switches, or None when [contacts] is off."""
+    if not config.contacts.enabled:
+        return None
+    from gpiozero.pins.mock import MockFactory  # only robots with switches need gpiozero's pins
+
+    return MockFactory()
+
+
+def open_backend(kind: BusKind | str, config: RobotConfig, stack: ExitStack, *, virtual_time: bool = False,
+                 terrain: Terrain | None = None) -> Backend:
     """Open the backend for `--bus KIND`; `stack` closes it.
 
     i2c: smbus2 on /dev/i2c-N (HardwareError saying what to fix when it is
     missing); fake: the register-level emulator, with `virtual_time` on a clock
     that moves only when slept on (the real boards always run on the wall
-    clock); sim: the MuJoCo model, in lockstep with its physics.
+    clock); sim: the MuJoCo model on `terrain` (default flat), in lockstep with
+    its physics, its feet's touch sensors driving the contact pins.
     """
     try:
         kind = BusKind(kind)
@@ -107,10 +126,15 @@ def open_backend(kind: BusKind | str, config: RobotConfig, stack: ExitStack, *, 
         fake = FakeBus(addresses=[b.address for b in config.boards.values()],
                        oscillator_hz={b.address: b.oscillator_hz for b in config.boards.values()},
                        bus_number=config.i2c_bus)
-        return Backend.emulated(fake, virtual_time=virtual_time)
-    sim = Simulation(config)
+        if config.imu.enabled:  # level and still, with a real chip's noise
+            fake.attach(FakeMPU6050(config.imu.address, noise_seed=0))
+        return Backend.emulated(fake, virtual_time=virtual_time, pin_factory=_mock_pins(config))
+    sim = Simulation(config, terrain=terrain)
     stack.callback(sim.close)
-    return Backend.simulated(sim)
+    pins = _mock_pins(config)
+    if pins is not None:
+        sim.connect_contact_pins(pins, [leg.contact_pin for leg in config.legs])
+    return Backend.simulated(sim, pin_factory=pins)
 
 
 def open_input(spec: str, config: RobotConfig, *, clock: Clock = time.monotonic,

@@ -198,7 +198,7 @@ def run_pose(config: RobotConfig, backend: Backend, name: str, *, release: bool 
         what = "every servo" if n_known == 0 else f"{len(assumed)} servos ({', '.join(assumed)})"
         print(f"start: {what} released or unknown, assumed in the power-on pose '{power_on}' "
               f"([safety] power_on_pose); {n_known} read back from the boards", file=out)
-    robot = Robot(config, backend.bus)
+    robot = Robot(config, backend.bus, pin_factory=backend.pin_factory)
     robot.start(q0)
     robot.move_to_pose(name)
     dt = config.timing.dt

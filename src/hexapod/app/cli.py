@@ -94,8 +94,21 @@ def cmd_run(args) -> int:
     options = RunOptions(bus=bus, input=args.input, duration=args.duration, record=args.record,
                          record_max_bytes=round(args.record_max * 1024 * 1024), restore_signals=False,
                          realtime=args.realtime if bus is BusKind.SIM else True, integration=args.integration,
-                         responsiveness=args.responsiveness, foxglove=args.foxglove)
+                         responsiveness=args.responsiveness, foxglove=args.foxglove, terrain=args.terrain)
+    if args.terrain != "flat" and bus is not BusKind.SIM:
+        print("hexapod run: --terrain needs --sim (the real robot walks on the real ground)", file=sys.stderr)
+        return ExitCode.CONFIG
     return run(config, options)
+
+
+def _terrain(text: str) -> str:
+    """--terrain: checked by `Terrain.parse` (flat, slope:DEG, step:MM, rough:MM)."""
+    from hexapod.sim import Terrain
+
+    try:
+        return str(Terrain.parse(text))
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
 
 
 def cmd_check(args) -> int:
@@ -194,6 +207,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="serve a Foxglove live view and teleop (default 127.0.0.1:8765, this machine only; "
                         "another host must be named, e.g. 0.0.0.0:8765: the protocol has no authentication)")
     p.add_argument("--realtime", action="store_true", help="with --sim: pace the simulation at wall-clock speed")
+    p.add_argument("--terrain", type=_terrain, default="flat", metavar="KIND",
+                   help="with --sim: the ground — flat, slope:DEG (rising to the left), step:MM (300 mm ahead) "
+                        "or rough:MM (±MM bumps)")
     p.add_argument("--integration", choices=("jacobian", "exact"), default=None, help="override [timing] integration")
     p.add_argument("--responsiveness", choices=("tick", "period"), default=None,
                    help="override [timing] responsiveness")

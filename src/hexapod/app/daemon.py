@@ -42,7 +42,7 @@ from hexapod.inputs import InputError, InputSource
 from hexapod.inputs.remote import PriorityInput, RemoteTeleop
 from hexapod.pca9685 import HardwareError
 from hexapod.robot import Robot
-from hexapod.sim import Simulation
+from hexapod.sim import Simulation, Terrain
 
 __all__ = ["RunOptions", "run"]
 
@@ -72,6 +72,8 @@ class RunOptions:
     """A JSON-lines --record rotates to FILE.1 at this size (≈ 35 min at 1.8 MB/min), so it takes ≤ 2 × this."""
     restore_signals: bool = True
     """False (the command line): the signals stay handled, then ignored, until the process exits (see _Signals)."""
+    terrain: str = "flat"
+    """With a simulation: the ground (`hexapod.sim.Terrain.parse`: flat, slope:DEG, step:MM, rough:MM)."""
 
 
 class _Signals:
@@ -166,14 +168,30 @@ class RecordError(OSError):
 
 
 def _record_line(t: float, report, stats: LoopStats) -> str:
-    return json.dumps({
+    line = {
         "t": round(t, 6), "state": report.state, "command": report.command.describe(),
         "executed": report.executed.describe(), "scale": round(report.scale, 4), "phase": round(report.phase, 4),
         "q": np.round(report.q, 6).tolist(), "feet": np.round(report.feet, 3).tolist(),
         "counts": None if report.counts is None else np.asarray(report.counts).astype(int).tolist(),
         "odometry": [round(report.odometry.x, 3), round(report.odometry.y, 3), round(report.odometry.heading, 6)],
         "period_error_ms": round(stats.last_error * 1e3, 4) if stats.ticks else None,
-    })
+    }
+    line.update(_sensor_fields(report))
+    return json.dumps(line)
+
+
+def _sensor_fields(report) -> dict:
+    """The sensors' part of a record line, only for the sensors the robot has (rad for angles)."""
+    fields: dict = {}
+    if report.contacts is not None:
+        fields["contacts"] = [bool(c) for c in report.contacts]
+        fields["ground"] = [str(s) for s in report.ground]
+    if report.imu is not None:
+        fields["imu"] = str(report.imu)
+        fields["tilt"] = None if report.tilt is None else [round(a, 6) for a in report.tilt]
+    if report.levelling is not None:
+        fields["levelling"] = [round(a, 6) for a in report.levelling]
+    return fields
 
 
 def run(config: RobotConfig, options: RunOptions, *, out=sys.stdout, backend: Backend | None = None,
@@ -191,7 +209,8 @@ def run(config: RobotConfig, options: RunOptions, *, out=sys.stdout, backend: Ba
     notifier = Notifier()
     with ExitStack() as stack:
         try:
-            backend = backend if backend is not None else open_backend(options.bus, config, stack)
+            backend = backend if backend is not None else open_backend(options.bus, config, stack,
+                                                                       terrain=Terrain.parse(options.terrain))
         except HardwareError as exc:
             print(f"hexapod: {exc}", file=sys.stderr)
             return ExitCode.HARDWARE
@@ -209,7 +228,12 @@ def run(config: RobotConfig, options: RunOptions, *, out=sys.stdout, backend: Ba
         except BridgeError as exc:  # nothing has been sent to the boards yet
             print(f"hexapod: {exc}", file=sys.stderr)
             return ExitCode.CONFIG
-        robot = Robot(config, backend.bus, integration=options.integration, responsiveness=options.responsiveness)
+        try:
+            robot = Robot(config, backend.bus, pin_factory=backend.pin_factory, integration=options.integration,
+                          responsiveness=options.responsiveness)
+        except HardwareError as exc:  # a contact switch's pin: nothing has been sent to the boards yet
+            print(f"hexapod: {exc}", file=sys.stderr)
+            return ExitCode.HARDWARE
         if sim is not None:
             sim.attach(robot)  # the summary compares the walk with the commanded twist
         jsonl = options.record is not None and options.record.suffix != ".mcap"  # .mcap: the Foxglove bridge records
@@ -326,6 +350,8 @@ def run(config: RobotConfig, options: RunOptions, *, out=sys.stdout, backend: Ba
         if status:
             out.write("\n")
         print(stats.format(), file=out)
+        if robot.fault is not None:
+            print(f"safety stop: {robot.fault}", file=out)
         if sim is not None:
             print(sim.summary_text(), file=out)
         if signals.received not in (None, -1, -2):
@@ -417,5 +443,7 @@ def _status_text(robot: Robot, report, source: InputSource, stats: LoopStats) ->
     err = stats.recent_errors or [0.0]
     r = "straight" if math.isinf(radius) else f"R {radius:+.0f} mm"
     pad = "" if source.connected else " [input lost]"
+    tilt = "" if report.tilt is None else (f"  roll {math.degrees(report.tilt.roll):+.1f}° "
+                                           f"pitch {math.degrees(report.tilt.pitch):+.1f}°")
     return (f"{robot.state:<12} v {forward:+6.1f} mm/s  ω {yaw:+.2f} rad/s  {r:<12} phase {robot.phase:.2f}  "
-            f"loop err p99 {np.percentile(np.asarray(err) * 1e3, 99):.2f} ms  overruns {stats.overruns}{pad}")
+            f"loop err p99 {np.percentile(np.asarray(err) * 1e3, 99):.2f} ms  overruns {stats.overruns}{tilt}{pad}")

@@ -4,11 +4,16 @@
 driver's `read`), then
 
 - while calibrating (the robot sits still before standing up): the gyro
-  rates are collected for `calibration_ticks` ticks and their mean becomes the
-  gyro bias (`MPU6050.calibrate_gyro`);
+  bias (`MPU6050.calibrate_gyro`) is the mean rate over the first
+  `calibration_ticks` ticks in a row that were still (no axis varying by more
+  than STILL_SPREAD_DPS) — a robot settling onto a slope after power-on is not
+  still; after CALIBRATION_PATIENCE × that many ticks the latest ones are
+  taken, with a warning;
 - afterwards: the sample goes into x-io's Fusion AHRS (the `imufusion`
   package; gyro in °/s, accelerometer in g, a fixed sample period Δt) and the
-  body's roll and pitch come from its quaternion.
+  body's roll and pitch come from its quaternion. The filter starts from the
+  tilt the accelerometer measured over the still window (its start-up phase,
+  which would trust the accelerometer during the stand-up, is skipped).
 
 An IMU that stops answering, returns a non-finite value or the very same
 14 bytes for `FROZEN_TICKS` ticks in a row (a live chip's noise never does)
@@ -23,6 +28,7 @@ from __future__ import annotations
 
 import logging
 import math
+from collections import deque
 from enum import StrEnum
 from typing import NamedTuple
 
@@ -41,8 +47,10 @@ FROZEN_TICKS = 10
 AHRS_GAIN = 0.5
 ACCELERATION_REJECTION_DEG = 10.0
 REJECTION_TIMEOUT_S = 5.0
-STILL_SPREAD_DPS = 2.0
+STILL_SPREAD_DPS = 0.5
 """°/s: a gyro axis varying more than this (standard deviation) while calibrating means the robot moved."""
+CALIBRATION_PATIENCE = 5
+"""The gyro calibration waits at most this many calibration times for the robot to be still."""
 GYRO_RANGE_DPS = 32768 / GYRO_LSB_PER_DPS
 
 
@@ -68,6 +76,18 @@ LEVEL = Tilt(0.0, 0.0)
 """No tilt."""
 
 
+def _level_quaternion(up: NDArray) -> NDArray:
+    """(w, x, y, z): the body's attitude (yaw 0) for a still accelerometer reading `up` (g, body axes).
+
+    The body pose's rotation Rx(pitch)·Ry(roll) takes `up` to the earth's z: pitch = asin(u_y), roll = atan2(−u_x, u_z).
+    """
+    u = up / np.linalg.norm(up)
+    pitch = math.asin(max(-1.0, min(1.0, float(u[1]))))
+    roll = math.atan2(-float(u[0]), float(u[2]))
+    cp, sp, cr, sr = math.cos(pitch / 2), math.sin(pitch / 2), math.cos(roll / 2), math.sin(roll / 2)
+    return np.array([cp * cr, sp * cr, cp * sr, sp * sr])  # (cp, sp, 0, 0) ⊗ (cr, 0, sr, 0)
+
+
 class Attitude:
     """Roll and pitch of the body from `imu` (an `MPU6050`, already begun), one `update` per tick of `dt` s.
 
@@ -89,7 +109,8 @@ class Attitude:
         self.accel_g: NDArray | None = None
         """The latest acceleration (g, body axes): the specific force, (0, 0, 1) standing level and still."""
         self._fusion = imufusion
-        self._samples: list[NDArray] = []
+        self._samples: deque[tuple[NDArray, NDArray]] = deque(maxlen=self.calibration_ticks)
+        self._waited = 0
         self._last_raw: tuple | None = None
         self._repeats = 0
         self._ahrs = self._new_ahrs()
@@ -117,7 +138,8 @@ class Attitude:
         """Measure the gyro bias again from the next `calibration_ticks` updates (the robot sits still)."""
         if self.ok:
             self.status = ImuStatus.CALIBRATING
-            self._samples = []
+            self._samples.clear()
+            self._waited = 0
             self.tilt = None
 
     def update(self) -> Tilt | None:
@@ -137,30 +159,37 @@ class Attitude:
             return self._fail(f"returned the same data {FROZEN_TICKS} ticks in a row (frozen)")
         self.accel_g = sample.accel_g
         if self.status is ImuStatus.CALIBRATING:
-            self._samples.append(sample.gyro_dps)
-            if len(self._samples) >= self.calibration_ticks:
-                self._finish_calibration()
+            self._calibrate(sample.gyro_dps, sample.accel_g)
             return None
         self._ahrs.update_no_magnetometer(sample.gyro_dps, sample.accel_g)
         m = self._fusion.quaternion_to_matrix(self._ahrs.get_quaternion())
-        # Columns of m are the body axes in the earth frame: x (right) and y (forward) give roll and pitch.
-        roll = math.asin(max(-1.0, min(1.0, -float(m[2, 0]))))
+        # m takes body axes to the earth's; its last row is the earth's up in body axes: (−cos p·sin r, sin p, cos p·cos r).
+        roll = math.atan2(-float(m[2, 0]), float(m[2, 2]))
         pitch = math.asin(max(-1.0, min(1.0, float(m[2, 1]))))
         if not (math.isfinite(roll) and math.isfinite(pitch)):
             return self._fail("the attitude filter produced a non-finite angle")
         self.tilt = Tilt(roll, pitch)
         return self.tilt
 
-    def _finish_calibration(self) -> None:
-        rates = np.array(self._samples)
+    def _calibrate(self, rate: NDArray, accel: NDArray) -> None:
+        self._samples.append((rate, accel))
+        self._waited += 1
+        if len(self._samples) < self.calibration_ticks:
+            return
+        rates = np.array([r for r, _ in self._samples])
         spread = rates.std(axis=0)
         if np.any(spread > STILL_SPREAD_DPS):
-            log.warning("the robot moved while the gyro bias was measured (spread %s °/s): the bias may be off",
-                        np.round(spread, 2).tolist())
+            if self._waited < CALIBRATION_PATIENCE * self.calibration_ticks:
+                return  # not still yet: slide on
+            log.warning("the robot did not sit still while the gyro bias was measured (spread %s °/s): "
+                        "the bias may be off", np.round(spread, 2).tolist())
         bias = self.imu.calibrate_gyro(rates)
         log.info("gyro bias %s °/s over %d ticks", np.round(bias, 3).tolist(), len(rates))
-        self._samples = []
+        up = np.mean([a for _, a in self._samples], axis=0)
+        self._samples.clear()
         self._ahrs = self._new_ahrs()
+        self._ahrs.set_quaternion(_level_quaternion(up))
+        self._ahrs.skip_startup()
         self.status = ImuStatus.READY
 
     def _fail(self, why: str) -> None:

@@ -17,6 +17,7 @@ import math
 import os
 import tomllib
 import types
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
@@ -26,6 +27,7 @@ import numpy as np
 
 from hexapod.kinematics import LegGeometry, UnreachableError, body_to_leg, in_workspace, leg_inverse
 from hexapod.model.axes import AXES_DEFAULT, parse_axes
+from hexapod.model.gaits import BUILTIN_GAITS, MIN_STANCE, Anchor, Gait, tick_stance_counts
 from hexapod.model.servo_mapping import joint_to_servo_degrees
 
 __all__ = [
@@ -95,8 +97,9 @@ class TimingConfig:
 
 @dataclass(frozen=True)
 class GaitConfig:
-    """[gait]: stride shape and the limits the planner enforces."""
+    """[gait]: the gait walked by default, stride shape and the limits the planner enforces."""
 
+    gait: str = setting("tripod", "the gait walked at start-up: a built-in one or one of [gaits.NAME]")
     step_height: float = setting(30.0, "mm, swing height h", nonnegative=True)
     max_speed: float = setting(120.0, "mm/s, body-centre speed", positive=True, hi=10_000.0)
     max_foot_speed: float = setting(200.0, "mm/s, fastest foot relative to the body", positive=True, hi=10_000.0)
@@ -204,6 +207,7 @@ class GamepadConfig:
     stand_button: int = setting(7, "toggles stand/sit (Start)", lo=-1, hi=63)
     deadman_button: int = setting(-1, "hold to walk; −1 = none", lo=-1, hi=63)
     stop_button: int = setting(1, "immediate stop (B)", lo=-1, hi=63)
+    gait_button: int = setting(3, "next gait of the robot's gait table, cycling (Y); −1 = none", lo=-1, hi=63)
     timeout: float = setting(2.0, "s without any event from the pad while walking → treated as lost (frozen receiver)",
                         positive=True, hi=60.0)
 
@@ -292,6 +296,8 @@ class RobotConfig:
     gamepad: GamepadConfig
     sim: SimConfig
     foxglove: FoxgloveConfig
+    gaits: Mapping[str, Gait] = field(default_factory=lambda: BUILTIN_GAITS)
+    """Every gait this robot can walk, by name: the built-in ones, then [gaits.NAME] in file order."""
     contacts: ContactsConfig = ContactsConfig()
     imu: ImuConfig = ImuConfig()
     levelling: LevellingConfig = LevellingConfig()
@@ -493,8 +499,8 @@ class TomlReader:
         return value
 
 
-_TOP_KEYS = ("timing", "gait", "geometry", "legs", "i2c", "boards", "pwm", "poses", "safety", "gamepad", "sim", "foxglove",
-             "contacts", "imu", "levelling")
+_TOP_KEYS = ("timing", "gait", "gaits", "geometry", "legs", "i2c", "boards", "pwm", "poses", "safety", "gamepad", "sim",
+             "foxglove", "contacts", "imu", "levelling")
 _LEG_KEYS = ("origin", "start", "board", "joints")
 _LEG_OPTIONAL = ("contact_pin",)
 _BCM_PINS = (0, 27)
@@ -579,6 +585,7 @@ def parse_config(data: dict, file: str = "<robot description>") -> RobotConfig:
         boards=boards, pwm=pwm, poses=section("poses", PosesConfig), safety=section("safety", SafetyConfig),
         gamepad=section("gamepad", GamepadConfig), sim=section("sim", SimConfig),
         foxglove=section("foxglove", FoxgloveConfig),
+        gaits=_parse_gaits(rd, data.get("gaits")),
         contacts=section("contacts", ContactsConfig), imu=section("imu", ImuConfig),
         levelling=section("levelling", LevellingConfig),
     )
@@ -619,6 +626,7 @@ def _check_relations(config: RobotConfig, rd: TomlReader) -> None:
                                f"channel {joint.channel} of board '{leg.board}' is already used by {used[slot]}")
             used[slot] = jkey
     _check_timing(config, rd)
+    _check_gaits(config, rd)
     _check_poses(config, rd)
     _check_walkable(config, rd)
     _check_sensors(config, rd)
@@ -669,6 +677,55 @@ def _check_timing(config: RobotConfig, rd: TomlReader) -> None:
     if abs(steps - round(steps)) > 1e-6 * max(1.0, steps) or round(steps) < 1:
         raise rd.error("sim.timestep", f"{config.sim.timestep:g} s must divide [timing] dt = {config.timing.dt:g} s "
                        "into whole physics steps")
+
+
+@dataclass(frozen=True)
+class _GaitKeys:
+    """[gaits.NAME]: a gait of the robot's own (see `hexapod.model.gaits.Gait`)."""
+
+    duty: float = setting(doc="β, the fraction of the cycle a foot is in stance, in (0, 1)")
+    phase: tuple[float, float, float, float, float, float] = setting(doc="each leg's lift-off phase φ in [0, 1), legs 1–6")
+    anchor: str = setting(Anchor.CENTRE.value, "where home lies on the stride", choices=tuple(a.value for a in Anchor))
+
+
+def _parse_gaits(rd: TomlReader, table: Any) -> Mapping[str, Gait]:
+    """[gaits.NAME] duty = β, phase = [φ1 … φ6], anchor = "centre" | "start": the built-in gaits plus these."""
+    gaits = dict(BUILTIN_GAITS)
+    if table is None:
+        return types.MappingProxyType(gaits)
+    if not isinstance(table, dict):
+        raise rd.error("gaits", f"must be a table of [gaits.NAME] tables, got {type(table).__name__}")
+    for name, raw in table.items():
+        key = f"gaits.{name}"
+        if name in BUILTIN_GAITS:
+            raise rd.error(key, f"'{name}' is a built-in gait ({', '.join(BUILTIN_GAITS)}); give yours another name")
+        if not isinstance(raw, dict):
+            raise rd.error(key, "must be a table { duty = β, phase = [φ of legs 1–6] }")
+        keys = rd.dataclass(_GaitKeys, raw, key)
+        if not 0.0 < keys.duty < 1.0:
+            raise rd.error(f"{key}.duty", f"the duty factor β (fraction of the cycle in stance) must lie in (0, 1), "
+                           f"got {keys.duty!r}")
+        for i, p in enumerate(keys.phase):
+            if not 0.0 <= p < 1.0:
+                raise rd.error(f"{key}.phase[{i}]", f"leg {i + 1}'s lift-off phase must lie in [0, 1), got {p!r}")
+        try:
+            gaits[name] = Gait(name, keys.duty, keys.phase, Anchor(keys.anchor))
+        except ValueError as exc:
+            raise rd.error(f"{key}.phase", str(exc)) from None
+    return types.MappingProxyType(gaits)
+
+
+def _check_gaits(config: RobotConfig, rd: TomlReader) -> None:
+    if config.gait.gait not in config.gaits:
+        raise rd.error("gait.gait", f"unknown gait {config.gait.gait!r}; known: {', '.join(config.gaits)}")
+    swing_ticks = config.timing.half_period_ticks
+    for gait in config.gaits.values():
+        counts = tick_stance_counts(gait, swing_ticks)
+        if min(counts) < MIN_STANCE:
+            k = counts.index(min(counts))
+            raise rd.error(f"gaits.{gait.name}.phase",
+                           f"on the control grid (swing = {swing_ticks} ticks of Δt = {config.timing.dt} s) only "
+                           f"{min(counts)} feet are down in tick {k} of the cycle; at least {MIN_STANCE} must be")
 
 
 def _check_poses(config: RobotConfig, rd: TomlReader) -> None:

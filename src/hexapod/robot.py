@@ -205,6 +205,7 @@ class Robot:
         self.levelling = Levelling(config.levelling, self.dt) if config.levelling.enabled else None
         self._free_fall = 0
         self._contact_state: NDArray | None = None
+        self._ground_halt = False  # the feet found no ground: walking waits for a stop command
 
     # -- read-only state -------------------------------------------------------------------------------
     @property
@@ -487,16 +488,22 @@ class Robot:
             counts = self._write(self.integrator.q)
             return self._report(command, counts)
 
+        if self._ground_halt:
+            if command.is_stop:
+                self._ground_halt = False
+            else:  # the walk stopped for want of ground resumes only after the operator let go
+                command = dataclasses.replace(command, speed=0.0, radius=math.inf, turn_rate=None)
         wanted = Command.stop() if self._pending is not None else command
         self._last = self.planner.set_command(wanted)
         step = self.planner.step()
         self._tick_twist = step.twist
         self._odometry = self._odometry.advance(step.twist, self.dt)
         if self.ground is not None:
-            step = self.ground.step(step, contacts)
+            step = self.ground.step(step, contacts, self.contacts.raw)
             if self.ground.stop_reason is not None:
-                log.error("%s: stopping the walk", self.ground.stop_reason)
+                log.error("%s: stopping the walk (it goes on after a stop command)", self.ground.stop_reason)
                 self.ground.clear_stop()
+                self._ground_halt = True
                 self.hold()
         try:
             q = self.integrator.step(step)

@@ -58,6 +58,13 @@ STUCK_AT = 0.3
 """Share of a swing after which a switch pressed since lift-off is stuck."""
 MISSES_TO_STOP = 2
 """Swings in a row on one leg without ground that stop the walk."""
+WARP = True
+RISE = 0.2
+DEPTH_POWER = 1
+STEP_UP = 10.0
+"""mm above nominal: a touchdown this high is on a step up (or its edge)."""
+SETTLE = 10.0
+"""mm a foot that touched down on a step up goes on along its swing, over the ground: off the step's edge, onto it."""
 
 
 class FootState(StrEnum):
@@ -128,6 +135,9 @@ class GroundFinder:
         self._pressed_since_liftoff = np.zeros(n, dtype=bool)
         self._liftoff = np.zeros((n, 3))
         self._on_ground = np.ones(n, dtype=bool)
+        self._settle = np.zeros(n)  # mm a foot on a step up still goes on along its swing
+        self._lift_planned = self.start.copy()  # where the plan lifted each foot off
+        self._lag = np.zeros((n, 2))  # mm the swing is behind its plan, over the ground, after touching something
 
     def clear_stop(self) -> None:
         self.stop_reason = None
@@ -138,19 +148,23 @@ class GroundFinder:
         return self._on_ground.copy()
 
     # -- the tick --------------------------------------------------------------------------------------
-    def step(self, step: GaitStep, contacts: NDArray) -> GaitStep:
-        """The planned tick with each foot where the ground lets it go; `contacts` (6,) bool, debounced, read now.
+    def step(self, step: GaitStep, contacts: NDArray, touching: NDArray | None = None) -> GaitStep:
+        """The planned tick with each foot where the ground lets it go.
 
-        The returned step's twist is (0, 0) whenever a foot leaves its plan, so the
-        Jacobian integration takes the chords of the adapted feet as they are.
+        contacts: (6,) bool, the debounced switches read now (touchdown, lift-off,
+        stuck); touching: the raw readings (a foot on its way up that touches
+        something), default the debounced ones. The returned step's twist is
+        (0, 0) whenever a foot leaves its plan, so the Jacobian integration takes
+        the chords of the adapted feet as they are.
         """
+        touching = contacts if touching is None else touching
         planned, before = step.positions, step.previous
         actual_before = before + self.offset
         out = planned.copy()
         twist = Twist(*step.twist)
         for i in range(len(planned)):
             if step.swing[i]:
-                out[i] = self._swing(i, step, actual_before[i], bool(contacts[i]), twist)
+                out[i] = self._swing(i, step, actual_before[i], bool(contacts[i]), bool(touching[i]), twist)
             else:
                 out[i] = self._stance(i, step, actual_before[i], twist)
         out = self._follow_ground(out, planned)
@@ -180,12 +194,15 @@ class GroundFinder:
         if self.misses[i] >= MISSES_TO_STOP and self.stop_reason is None:
             self.stop_reason = f"{self.names[i]} found no ground {self.misses[i]} swings in a row"
 
-    def _swing(self, i: int, step: GaitStep, actual: NDArray, pressed: bool, twist: Twist) -> NDArray:
+    def _swing(self, i: int, step: GaitStep, actual: NDArray, pressed: bool, touching: bool,
+               twist: Twist) -> NDArray:
         n = self.swing_ticks
         if self._progress[i] < 0:  # lift-off
             self._progress[i] = 0
             self._landed[i] = False
             self._liftoff[i] = actual - step.previous[i]
+            self._lift_planned[i] = step.previous[i]
+            self._lag[i] = 0.0
             self._pressed_since_liftoff[i] = pressed
             self._on_ground[i] = False
             if not self.blind[i]:
@@ -193,7 +210,7 @@ class GroundFinder:
         k = int(self._progress[i])
         self._progress[i] = k + 1
         if self._landed[i]:  # touched down early: a stance foot until the plan's swing ends
-            return arc_displacement(actual, (-twist[0], -twist[1]), self.dt)
+            return self._touched_down(i, step, actual, twist)
         done = k / n  # how far into the swing the foot was when the switch was read
         if not self.blind[i]:
             self._pressed_since_liftoff[i] &= pressed
@@ -204,13 +221,48 @@ class GroundFinder:
                 self._on_ground[i] = True
                 self.misses[i] = 0
                 self.state[i] = FootState.STANCE
-                return arc_displacement(actual, (-twist[0], -twist[1]), self.dt)
+                self._settle[i] = SETTLE if actual[2] - self.start[i, 2] > STEP_UP else 0.0
+                return self._touched_down(i, step, actual, twist)
         s = (k + 1) / n
-        target = step.positions[i] + self._liftoff[i] * (1.0 - smoothstep(s))
-        if not self.blind[i] and s > SEARCH_FROM:
-            target[2] -= self.step_depth * (s - SEARCH_FROM) / (1.0 - SEARCH_FROM)
+        blend = smoothstep(s)
+        target = step.positions[i] + self._liftoff[i] * (1.0 - blend)
+        if self.blind[i]:
+            return target
+        if WARP:
+            # Clear what the foot may meet: up and down faster than the plan's h·sin(πs), the height held in
+            # between, and the way forward mostly covered up there (smoothstep progress instead of even).
+            target[2] += self.step_height * (min(1.0, math.sin(math.pi * s) / math.sin(math.pi * RISE))
+                                             - math.sin(math.pi * s))
+            target[:2] += (step.positions[i, :2] - self._lift_planned[i, :2]) * (blend / s - 1.0)
+        if s > SEARCH_FROM:
+            target[2] -= self.step_depth * ((s - SEARCH_FROM) / (1.0 - SEARCH_FROM)) ** DEPTH_POWER
             self.state[i] = FootState.SEARCHING
+        elif touching:
+            # Touching something on the way up (a riser behind or in front): rise first, go on when free —
+            # the foot stays put over the ground meanwhile instead of pushing into it.
+            here = arc_displacement(actual, (-twist[0], -twist[1]), self.dt)
+            self._lag[i] = target[:2] - here[:2]
+            target[:2] = here[:2]
+            return target
+        if self._lag[i].any():  # caught up by the end of the swing
+            ahead = 1.0 - smoothstep(k / n)
+            self._lag[i] *= (1.0 - blend) / ahead if ahead > 0.0 else 0.0
+            target[:2] -= self._lag[i]
         return target
+
+    def _touched_down(self, i: int, step: GaitStep, actual: NDArray, twist: Twist) -> NDArray:
+        """A foot on the ground during its planned swing: it stays put on the ground (moves as a stance foot) —
+        after a touchdown on a step up, first `SETTLE` mm on along its swing, so it does not rest on the edge."""
+        stance = arc_displacement(actual, (-twist[0], -twist[1]), self.dt)
+        if self._settle[i] <= 0.0:
+            return stance
+        ahead = actual[:2] + (step.positions[i, :2] - step.previous[i, :2]) - stance[:2]  # over the ground
+        length = math.hypot(*ahead)
+        move = min(length, self._settle[i])
+        self._settle[i] -= move
+        if length > 0.0:
+            stance[:2] += ahead * (move / length)
+        return stance
 
     def _fault(self, i: int) -> None:
         self.blind[i] = True

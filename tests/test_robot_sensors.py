@@ -60,7 +60,7 @@ def test_without_sensors_the_report_has_none_and_nothing_is_opened(config):
 
 def test_the_robot_opens_its_switches_and_imu_and_sits_still_while_the_gyro_bias_is_measured(config):
     cfg = sensing(config)
-    robot, bus, chip, pins = rig(cfg)
+    robot, _, chip, pins = rig(cfg)
     assert robot.contacts.pins == (17, 27, 22, 5, 6, 13)
     assert chip.sleeping
     q0 = robot.joint_angles
@@ -80,7 +80,7 @@ def test_the_robot_opens_its_switches_and_imu_and_sits_still_while_the_gyro_bias
 
 
 def test_an_absent_imu_is_a_hardware_error_naming_its_address_before_anything_moves(config):
-    robot, bus, _, _ = rig(sensing(config, contacts=False), chip=False)
+    robot, _, _, _ = rig(sensing(config, contacts=False), chip=False)
     with pytest.raises(HardwareError, match="0x68"):
         robot.start()
 
@@ -122,7 +122,7 @@ def test_a_tilt_beyond_30_degrees_stops_the_robot_as_safety_on_exit_says(config,
 
 def test_feet_that_find_no_ground_stop_the_walk_and_a_stuck_switch_is_named(config, caplog):
     cfg = sensing(config, imu=False, levelling=False)
-    robot, bus, _, pins = rig(cfg, chip=False)
+    robot, _, _, pins = rig(cfg, chip=False)
     press(cfg, pins, range(6))
     stand(robot)
     press(cfg, pins, [4])  # every switch but right_middle's opens for good: the robot stands over a void

@@ -17,7 +17,7 @@ The pieces, each usable alone:
 - `GaitSchedule` — which legs swing at which tick, for any gait
   (`TripodSchedule(n)` is the thesis' tripod).
 - `limit_command` — scales a command down so no foot is too fast and no stride
-  leaves the workspace.
+  leaves the workspace (with the body at its pose over the feet).
 - `GaitPlanner` — the planned foot positions tick by tick, with the command
   read once a period (the thesis) or every tick with rate limits.
 - `JointIntegrator` — planned feet → joint angles, by the thesis' Jacobian
@@ -26,6 +26,7 @@ The pieces, each usable alone:
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -47,6 +48,7 @@ from hexapod.kinematics import (
     leg_jacobian_solve_rows,
     leg_to_body,
 )
+from hexapod.model.body_pose import NEUTRAL_POSE, BodyPose
 from hexapod.model.gaits import BUILTIN_GAITS, Anchor, Gait, cycle_ticks
 from hexapod.model.numeric import smoothstep, wrap_angle
 
@@ -69,6 +71,8 @@ __all__ = [
     "foot_velocities",
     "limit_command",
     "simulate_gait",
+    "stride_envelope",
+    "stride_times",
     "swing_height",
     "unwrap_coxa",
 ]
@@ -105,12 +109,16 @@ class Command:
     turn_rate: set only by `Command.spin`: turning in place at this yaw rate
         (rad/s, positive = counter-clockwise) with the body centre still.
     gait: the gait to walk (a name of the robot's gait table); None keeps the current one.
+    pose: the body pose wanted over the feet (mm, rad; see `BodyPose`), held
+        while standing and carried into walking; the controller moves towards it
+        within the [pose] limits (`hexapod.control.pose`).
     """
 
     speed: float = 0.0
     radius: float = math.inf
     turn_rate: float | None = None
     gait: str | None = None
+    pose: BodyPose = NEUTRAL_POSE
 
     def __post_init__(self) -> None:
         if not math.isfinite(self.speed):
@@ -129,26 +137,32 @@ class Command:
                              "overflows; use a larger radius or Command.spin(rate)")
         if self.gait is not None and (not isinstance(self.gait, str) or not self.gait):
             raise ValueError(f"Command.gait must be a gait's name or None, got {self.gait!r}")
+        if not isinstance(self.pose, BodyPose):
+            raise TypeError(f"Command.pose must be a BodyPose, got {self.pose!r}")
 
     @classmethod
-    def spin(cls, rate: float) -> Command:
-        """Turn in place at `rate` rad/s (positive = counter-clockwise, seen from above)."""
-        return cls(speed=0.0, radius=0.0, turn_rate=float(rate))
+    def spin(cls, rate: float, pose: BodyPose = NEUTRAL_POSE) -> Command:
+        """Turn in place at `rate` rad/s (positive = counter-clockwise, seen from above), the body at `pose`."""
+        return cls(speed=0.0, radius=0.0, turn_rate=float(rate), pose=pose)
 
     @classmethod
-    def stop(cls) -> Command:
-        """Stand still."""
-        return cls()
+    def stop(cls, pose: BodyPose = NEUTRAL_POSE) -> Command:
+        """Stand still, the body at `pose`."""
+        return cls(pose=pose)
+
+    def with_pose(self, pose: BodyPose) -> Command:
+        """The same motion (and gait) with another body pose."""
+        return dataclasses.replace(self, pose=pose)
 
     @classmethod
-    def from_twist(cls, twist: Twist) -> Command:
-        """The command with this (forward speed mm/s, yaw rate rad/s)."""
+    def from_twist(cls, twist: Twist, pose: BodyPose = NEUTRAL_POSE) -> Command:
+        """The command with this (forward speed mm/s, yaw rate rad/s), the body at `pose`."""
         forward, yaw = float(twist[0]), float(twist[1])
         if yaw == 0.0:
-            return cls(speed=forward)
+            return cls(speed=forward, pose=pose)
         if forward == 0.0:
-            return cls.spin(yaw)
-        return cls(speed=forward, radius=forward / yaw)
+            return cls.spin(yaw, pose=pose)
+        return cls(speed=forward, radius=forward / yaw, pose=pose)
 
     @property
     def twist(self) -> Twist:
@@ -166,14 +180,15 @@ class Command:
         return forward == 0.0 and yaw == 0.0
 
     def describe(self) -> str:
-        """Short human-readable form, e.g. '80 mm/s R=+500 mm', 'spin +0.50 rad/s', 'stop'."""
+        """Short human-readable form, e.g. '80 mm/s R=+500 mm', 'spin +0.50 rad/s', 'stop', 'stop; pose z +30 mm'."""
+        pose = "" if self.pose.is_neutral else f"; pose {self.pose.describe()}"
         if self.turn_rate is not None:
-            return f"spin {self.turn_rate:+.2f} rad/s"
+            return f"spin {self.turn_rate:+.2f} rad/s{pose}"
         if self.is_stop:
-            return "stop"
+            return f"stop{pose}"
         if math.isinf(self.radius) or abs(self.radius) >= STRAIGHT_RADIUS:
-            return f"{self.speed:+.0f} mm/s straight"
-        return f"{self.speed:+.0f} mm/s R={self.radius:+.0f} mm"
+            return f"{self.speed:+.0f} mm/s straight{pose}"
+        return f"{self.speed:+.0f} mm/s R={self.radius:+.0f} mm{pose}"
 
 
 def _as_twist(command: Command | Twist | Sequence[float]) -> tuple[float, float]:
@@ -359,6 +374,43 @@ class Limited(NamedTuple):
         return self.scale < 1.0
 
 
+def stride_times(schedule: GaitSchedule, half_period: float) -> tuple[float, float]:
+    """(ahead, behind) s of stance: how far a stride carries a foot ahead of and behind home, the same for every leg.
+
+    For the thesis' tripod one phase each way (legs 1, 3, 5 stride ahead, 2, 4, 6
+    behind); for a centred gait half a stance. `half_period`: s of one swing.
+    """
+    ratio = schedule.swing_speed_ratio
+    ahead = half_period * max(schedule.touchdown_fraction)
+    behind = max(half_period * ratio - half_period * f for f in schedule.touchdown_fraction)
+    return ahead, behind
+
+
+def stride_envelope(start: ArrayLike, twist: Twist | Sequence[float], step_height: float, ahead: float,
+                    behind: float) -> NDArray:
+    """(6, 6, 3) mm: the points a stride under `twist` carries the feet through, in the neutral frame.
+
+    From `start` (6, 3): along the twist's arcs half-way and all of `ahead` s
+    ahead and `behind` s behind (see `stride_times`), and the lifted mid-swing
+    points `step_height` mm up, ahead and behind — what `limit_command` and the
+    pose limiter check against the workspace. `arc_displacement`'s motion, in
+    one broadcast.
+    """
+    start = np.asarray(start, dtype=float)
+    forward, yaw = float(twist[0]), float(twist[1])
+    k = np.array([_arc_coefficients(sign * forward, sign * yaw, t)
+                  for sign, t in ((1.0, 0.5 * ahead), (1.0, ahead), (-1.0, 0.5 * behind), (-1.0, behind))])
+    c, s, ex, ey = (k[:, i, None] for i in range(4))
+    x, y = start[:, 0], start[:, 1]
+    moved = np.empty((4, *start.shape))
+    moved[..., 0] = c * x - s * y + ex
+    moved[..., 1] = s * x + c * y + ey
+    moved[..., 2] = start[:, 2]
+    lifted = moved[[0, 2]]
+    lifted[..., 2] += step_height
+    return np.concatenate((moved, lifted))
+
+
 def limit_command(
     command: Command,
     start: ArrayLike,
@@ -373,6 +425,7 @@ def limit_command(
     margin: float = 0.0,
     schedule: GaitSchedule | None = None,
     first_steps: tuple[ArrayLike, ArrayLike] | None = None,
+    pose: BodyPose | None = None,
 ) -> Limited:
     """Scale `command` (speed and yaw rate together, so the radius is kept) until it is feasible.
 
@@ -385,6 +438,10 @@ def limit_command(
     phases of `half_period` s). `first_steps` = (feet (6, 3) mm, stance s (6,)):
     after a gait switch, each foot still walks from where it is for that long
     before its first swing; those paths must stay inside the workspace too.
+    `pose`: the body pose over the feet (docs/model.md, "Body pose"); the
+    workspace is checked with the body there, so a lowered or tilted body walks
+    with shorter strides where its workspace demands. The limited command
+    keeps the command's pose.
     """
     forward, yaw = command.twist
     if forward == 0.0 and yaw == 0.0:
@@ -392,11 +449,9 @@ def limit_command(
     start = np.asarray(start, dtype=float)
     if schedule is None:
         schedule = TripodSchedule(2)
-    # The stride's reach ahead of and behind home (s of stance), the same for every leg: for the thesis'
-    # tripod one phase each way (legs 1, 3, 5 stride ahead, 2, 4, 6 behind), for a centred gait half a stance.
     ratio = schedule.swing_speed_ratio
-    ahead_time = half_period * max(schedule.touchdown_fraction)
-    behind_time = max(half_period * ratio - half_period * f for f in schedule.touchdown_fraction)
+    ahead_time, behind_time = stride_times(schedule, half_period)
+    posed = pose is not None and not pose.is_neutral
     scale = 1.0
     reasons: list[str] = []
     if abs(forward) > max_speed:
@@ -413,16 +468,11 @@ def limit_command(
 
     def stride_points(s: float) -> NDArray:
         tw = (forward * s, yaw * s)
-        ahead = arc_displacement(start[None], tw, (fractions * ahead_time)[:, None])
-        behind = arc_displacement(start[None], (-tw[0], -tw[1]), (fractions * behind_time)[:, None])
-        lifted = arc_displacement(start, tw, 0.5 * ahead_time)
-        lifted[:, 2] += step_height
-        lifted_back = arc_displacement(start, (-tw[0], -tw[1]), 0.5 * behind_time)
-        lifted_back[:, 2] += step_height
-        parts = [ahead, behind, lifted[None], lifted_back[None]]
-        if first_steps is not None:
-            parts.append(arc_displacement(feet_now[None], (-tw[0], -tw[1]), fractions[:, None] * walked[None, :]))
-        return np.concatenate(parts)
+        points = stride_envelope(start, tw, step_height, ahead_time, behind_time)
+        if first_steps is None:
+            return points
+        first = arc_displacement(feet_now[None], (-tw[0], -tw[1]), fractions[:, None] * walked[None, :])
+        return np.concatenate((points, first))
 
     points = stride_points(scale)
     fastest = float(np.max(np.linalg.norm(foot_velocities(points, (forward * scale, yaw * scale)), axis=-1)))
@@ -431,20 +481,24 @@ def limit_command(
     if fastest > max_foot_speed:
         scale *= max_foot_speed / fastest
         reasons.append(f"fastest foot {fastest:.0f} mm/s > max_foot_speed {max_foot_speed:.0f}")
+        points = None
 
-    def feasible(s: float) -> bool:
-        return bool(np.all(in_workspace(body_to_leg(stride_points(s), origins), geometry, margin)))
+    def feasible(s: float, points: NDArray | None = None) -> bool:
+        points = stride_points(s) if points is None else points
+        if posed:
+            points = pose.feet_in_body(np.concatenate((start[None], points)))
+        return bool(np.all(in_workspace(body_to_leg(points, origins), geometry, margin)))
 
-    if not feasible(scale):
+    if not feasible(scale, points):
         lo, hi = 0.0, scale
         for _ in range(20):
             mid = 0.5 * (lo + hi)
             lo, hi = (mid, hi) if feasible(mid) else (lo, mid)
         scale = lo
-        reasons.append("stride would leave the workspace")
+        reasons.append("stride would leave the workspace" + (f" with the body at {pose.describe()}" if posed else ""))
     if scale >= 1.0:
         return Limited(command, 1.0, ())
-    return Limited(Command.from_twist(Twist(forward * scale, yaw * scale)), scale, tuple(reasons))
+    return Limited(Command.from_twist(Twist(forward * scale, yaw * scale), pose=command.pose), scale, tuple(reasons))
 
 
 class GaitStep(NamedTuple):
@@ -455,7 +509,7 @@ class GaitStep(NamedTuple):
     swing: (6,) bool, the legs in swing during the tick (the rest are in stance, on the ground).
     tick: index of the tick in its cycle (0 … N−1).
     period_end: whether this tick completed a gait cycle (or ended the walk, or a gait switch began).
-    twist: the (rate-limited) twist the tick executed.
+    twist: the (rate-limited) twist the tick executed; (0, 0) once moved into a posed body frame (`in_body`).
     """
 
     positions: NDArray
@@ -464,6 +518,20 @@ class GaitStep(NamedTuple):
     tick: int
     period_end: bool
     twist: Twist
+
+    def in_body(self, previous_pose: BodyPose, pose: BodyPose) -> GaitStep:
+        """This tick's planned feet moved from the neutral frame into the posed body frame.
+
+        `previous` goes through the pose at the tick's start, `positions` through
+        the pose at its end (`BodyPose.feet_in_body`). The twist of a posed step
+        is (0, 0): its feet no longer follow the twist's velocity field in the
+        body frame, so the jacobian integration takes the planned chords as its
+        increments. With both poses neutral the step is returned as it is.
+        """
+        if previous_pose.is_neutral and pose.is_neutral:
+            return self
+        return self._replace(positions=pose.feet_in_body(self.positions),
+                             previous=previous_pose.feet_in_body(self.previous), twist=Twist(0.0, 0.0))
 
 
 @dataclass
@@ -593,20 +661,23 @@ class GaitPlanner:
         """A gait switch is waiting for all feet to be down, or the new gait's first steps are under way."""
         return self._pending is not None or self._first_steps is not None
 
-    def limits(self, command: Command, gait: Gait | None = None) -> Limited:
-        """`command` as `gait`'s limits (default: the current gait's) let it through; see `limit_command`."""
+    def limits(self, command: Command, gait: Gait | None = None, pose: BodyPose | None = None) -> Limited:
+        """`command` as `gait`'s limits (default: the current gait's) let it through, the body at `pose`
+        (None = neutral); see `limit_command`."""
         schedule = self.schedule if gait is None or gait == self.gait else GaitSchedule(gait, self.schedule.swing_ticks)
         return limit_command(
             command, self.start, self.origins, self.geometry, half_period=self.half_period,
             step_height=self.step_height, max_speed=self.max_speed, max_foot_speed=self.max_foot_speed,
             max_spin=self.max_spin, margin=self.workspace_margin, schedule=schedule,
-            first_steps=self._first_steps if gait is None or gait == self.gait else None,
+            first_steps=self._first_steps if gait is None or gait == self.gait else None, pose=pose,
         )
 
-    def set_command(self, command: Command) -> Limited:
+    def set_command(self, command: Command, pose: BodyPose | None = None) -> Limited:
         """Set the target command; returns it as limited (scale < 1 says it was scaled down).
 
         A `command.gait` not in `gaits` raises ValueError (nothing changes).
+        `pose`: the body pose being executed over the planned feet (the pose
+        limiter's output), for the workspace check of the stride; None = neutral.
         """
         if command.gait is not None and command.gait != self.gait.name:
             wanted = self.gaits.get(command.gait)
@@ -620,13 +691,13 @@ class GaitPlanner:
         elif command.gait is not None and self._pending is not None:
             self._pending = None  # asked back for the gait it walks: no switch
         self._command = command
-        key = (command, self.gait.name, self._pending, self._first_steps is not None)
+        key = (command, self.gait.name, self._pending, self._first_steps is not None, pose)
         if self._limit_cache is not None and self._limit_cache[0] == key:
             self.target = self._limit_cache[1]
             return self.target
-        limited = self.limits(command)
+        limited = self.limits(command, pose=pose)
         if self._pending is not None:  # settling into the switch: within both gaits' limits
-            other = self.limits(command, self._pending)
+            other = self.limits(command, self._pending, pose=pose)
             if other.scale < limited.scale:
                 limited = other
         self._limit_cache = (key, limited)
@@ -657,6 +728,23 @@ class GaitPlanner:
         if scale >= 1.0:
             return Twist(*target)
         return Twist(self.twist.forward + scale * dv, self.twist.yaw_rate + scale * dw)
+
+    def _within_foot_speed(self, twist: Twist, feet: NDArray, swing: NDArray) -> Twist:
+        """`twist` scaled down (radius kept) until no stance foot, where it stands, moves faster than max_foot_speed.
+
+        `limit_command` bounds the speeds along the nominal strides; a foot that landed
+        short (catching up on a changed command) may stand farther from the turning
+        centre, and the stance feet all move with the body's one twist.
+        """
+        forward, yaw = float(twist[0]), float(twist[1])
+        if forward == 0.0 and yaw == 0.0:
+            return twist
+        fastest = max((math.hypot(yaw * y, forward + yaw * x) for (x, y, _), lifted in zip(
+            feet.tolist(), swing.tolist(), strict=True) if not lifted), default=0.0)
+        if fastest <= self.max_foot_speed * (1.0 + 1e-9):
+            return twist
+        scale = self.max_foot_speed / fastest
+        return Twist(forward * scale, yaw * scale)
 
     def _at_home(self) -> bool:
         return bool(np.max(np.abs(self.positions - self.start)) < 1e-6)
@@ -706,6 +794,9 @@ class GaitPlanner:
             elif p >= n:
                 self._held[i] = False
         swing = np.array([p < n and not held for p, held in zip(progress, self._held, strict=True)])
+        twist = self._within_foot_speed(twist, previous, swing)
+        self.twist = twist
+        forward, yaw = float(twist[0]), float(twist[1])
         swinging = [i for i in range(6) if swing[i]]
         for i in swinging:
             if progress[i] == 0:
@@ -798,12 +889,22 @@ class JointIntegrator:
     linearisation error accumulates over a period and is cleared by the reset
     to the planned (start) pose at each period end (`reset_each_period`).
 
+    The thesis' reset is a jump. With `max_foot_speed` (mm/s; the robot passes
+    [gait] max_foot_speed) no foot ever moves faster than that horizontally:
+    the reset is applied as far as the limit allows in that tick and the rest
+    is carried into the following ticks, and a Jacobian step whose
+    linearisation error would make a foot too fast is held back the same way
+    (docs/model.md, "Joint integration, drift and the reset"). Where nothing would exceed the limit the joints
+    are exactly the thesis' (the reset at a period end included). Without it
+    (the thesis' figures, `simulate_gait`) the reset jumps.
+
     mode "exact": q = leg_inverse(planned(t+Δt)) every tick; nothing
     accumulates and no reset is needed.
     """
 
     def __init__(self, mode: str, geometry: LegGeometry, origins: ArrayLike, dt: float, *,
-                 reset_each_period: bool = True, leg_names: Sequence[str] | None = None) -> None:
+                 reset_each_period: bool = True, leg_names: Sequence[str] | None = None,
+                 max_foot_speed: float | None = None) -> None:
         if mode not in ("jacobian", "exact"):
             raise ValueError(f"integration mode must be 'jacobian' or 'exact', got {mode!r}")
         self.mode = mode
@@ -812,8 +913,13 @@ class JointIntegrator:
         self.dt = dt
         self.reset_each_period = reset_each_period
         self.leg_names = list(leg_names) if leg_names is not None else None
+        self.max_foot_speed = max_foot_speed
         self.q = np.zeros((6, 3))
         self._origin_rows = [(*o, 0.0)[:3] for o in self.origins.tolist()]
+        self._pending: list[tuple[float, float, float]] | None = None
+        """mm, body frame: the part of the reset (and of held-back steps) still to apply, per foot."""
+        self._settled: tuple[NDArray, list] | None = None
+        """(q, its feet) after the last step: when self.q is still that array, its feet need no new FK."""
 
     def inverse(self, feet_body: ArrayLike) -> NDArray:
         """Joint angles for body-frame feet (mm), q1 kept continuous with the current angles.
@@ -854,13 +960,57 @@ class JointIntegrator:
         if self.mode == "exact":
             self.q = self.inverse(step.positions)
             return self.q
-        if self.q.shape == step.positions.shape == (len(self.origins), 3):
-            self.q = self._jacobian_step_floats(step)
-        else:
-            self.q = self._jacobian_step_arrays(step)
-        if step.period_end and self.reset_each_period:
+        six = self.q.shape == step.positions.shape == (len(self.origins), 3)
+        q = self._jacobian_step_floats(step) if six else self._jacobian_step_arrays(step)
+        if self.max_foot_speed is not None and six:
+            self.q = self._within_foot_speed(q, step)
+        elif step.period_end and self.reset_each_period:
             self.q = self.inverse(step.positions)
+        else:
+            self.q = q
         return self.q
+
+    def _within_foot_speed(self, q: NDArray, step: GaitStep) -> NDArray:
+        """The Jacobian step `q` and the period-end reset, neither moving a foot faster than max_foot_speed.
+
+        Each foot aims at where the step puts it plus what is pending (at a period
+        end: the planned position, the thesis' reset); its horizontal move this tick
+        is cut to max_foot_speed·Δt and the remainder stays pending. Vertical
+        corrections are applied at once, as the thesis' reset does.
+        """
+        settled = self._settled
+        old = settled[1] if settled is not None and settled[0] is self.q else self._feet_rows(self.q.tolist())
+        if settled is None or settled[0] is not self.q:
+            self._pending = None  # the joints were set from outside (a stand-up, a re-seed): nothing carries over
+        new = self._feet_rows(q.tolist())
+        reset = step.period_end and self.reset_each_period
+        if reset:
+            targets = step.positions.tolist()
+        elif self._pending is not None:
+            targets = [(x + px, y + py, z + pz) for (x, y, z), (px, py, pz) in zip(new, self._pending, strict=True)]
+        else:
+            targets = new
+        limit = self.max_foot_speed * self.dt * (1.0 + 1e-9)
+        achieved, pending, moved = [], [], []
+        for (tx, ty, tz), (ox, oy, _), (nx, ny, nz) in zip(targets, old, new, strict=True):
+            dx, dy = tx - ox, ty - oy
+            distance = math.hypot(dx, dy)
+            if distance > limit:
+                ax, ay = ox + dx * limit / distance, oy + dy * limit / distance
+                achieved.append((ax, ay, tz))
+                pending.append((tx - ax, ty - ay, 0.0))
+            else:
+                achieved.append((tx, ty, tz))
+                pending.append((0.0, 0.0, 0.0))
+            moved.append((tx, ty, tz) != (nx, ny, nz) or distance > limit)
+        self._pending = pending if any(p != (0.0, 0.0, 0.0) for p in pending) else None
+        if any(moved):
+            self.q = q  # inverse() keeps q1 continuous with these angles
+            ik = self.inverse(achieved).tolist()
+            q = np.array([ik[i] if moved[i] else row for i, row in enumerate(q.tolist())])
+            new = [achieved[i] if moved[i] else new[i] for i in range(len(new))]
+        self._settled = (q, new)
+        return q
 
     def _jacobian_step_arrays(self, step: GaitStep) -> NDArray:
         """The thesis' Jacobian increment, q + J⁻¹(q)·Δs, for any number of legs (numpy)."""

@@ -99,7 +99,8 @@ def cmd_run(args) -> int:
     options = RunOptions(bus=bus, input=args.input, duration=args.duration, record=args.record,
                          record_max_bytes=round(args.record_max * 1024 * 1024), restore_signals=False,
                          realtime=args.realtime if bus is BusKind.SIM else True, integration=args.integration,
-                         responsiveness=args.responsiveness, foxglove=args.foxglove, terrain=args.terrain)
+                         responsiveness=args.responsiveness, foxglove=args.foxglove, ros=args.ros,
+                         terrain=args.terrain)
     if args.terrain != "flat" and bus is not BusKind.SIM:
         print("hexapod run: --terrain needs --sim (the real robot walks on the real ground)", file=sys.stderr)
         return ExitCode.CONFIG
@@ -215,6 +216,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="serve a Foxglove live view and teleop (default 127.0.0.1:8765, this machine only; "
                         "another host must be named, e.g. 0.0.0.0:8765: the protocol has no authentication)")
     p.add_argument("--realtime", action="store_true", help="with --sim: pace the simulation at wall-clock speed")
+    p.add_argument("--ros", nargs="?", const="tcp/localhost:7447", default=None, metavar="ENDPOINT",
+                   help="join a ROS 2 graph over Zenoh (rmw_zenoh) via the router at ENDPOINT "
+                        "(default tcp/localhost:7447); needs the 'ros' extra")
     p.add_argument("--terrain", type=_terrain, default="flat", metavar="KIND",
                    help="with --sim: the ground — flat, slope:DEG (rising to the left), step:MM (300 mm ahead) "
                         "or rough:MM (±MM bumps)")

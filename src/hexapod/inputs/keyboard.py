@@ -8,13 +8,14 @@ import os
 import sys
 import termios
 import time
-from typing import IO
+from typing import IO, ClassVar
 
 from hexapod.config import RobotConfig
 from hexapod.control.state import Request
 from hexapod.gait import Command
 from hexapod.inputs.base import Clock, InputError
 from hexapod.inputs.terminal import ESCAPE_TIMEOUT, RawTerminal
+from hexapod.model.body_pose import BodyPose
 
 # -- keyboard ---------------------------------------------------------------------
 
@@ -22,8 +23,17 @@ _ACTIONS = {
     "up": "up", "w": "up", "down": "down", "s": "down", "left": "left", "a": "left", "right": "right", "d": "right",
     "q": "spin-left", "e": "spin-right", " ": "stop", "x": "toggle-stand", "enter": "toggle-stand",
     "g": "next-gait",
+    "r": "raise", "f": "lower", "i": "shift-forward", "k": "shift-back", "j": "shift-left", "l": "shift-right",
+    "y": "nose-up", "h": "nose-down", "u": "roll-left", "o": "roll-right", "n": "yaw-left", "m": "yaw-right",
+    "c": "centre",
 }
 """Key (`KeyDecoder` name, letters in lower case) → action."""
+_POSE_KEYS = {
+    "raise": ("z", 1), "lower": ("z", -1), "shift-forward": ("y", 1), "shift-back": ("y", -1),
+    "shift-left": ("x", -1), "shift-right": ("x", 1), "nose-up": ("pitch", 1), "nose-down": ("pitch", -1),
+    "roll-left": ("roll", -1), "roll-right": ("roll", 1), "yaw-left": ("yaw", 1), "yaw-right": ("yaw", -1),
+}
+"""Pose action → (component, direction): each press moves that component one step (`KeyboardInput.POSE_STEPS`)."""
 
 
 class KeyboardInput:
@@ -39,12 +49,26 @@ class KeyboardInput:
                               min_radius = 150 mm the arcs are 450, 225 and 150 mm
     q / e                     spin in place counter-clockwise / clockwise, one step of
                               max_spin / SPIN_STEPS each press (25 % of gait.max_spin)
-    space                     stop (speed, turn and spin back to zero)
+    space                     stop (speed, turn and spin back to zero; the pose holds)
+    r / f                     body pose: raise / lower the body one step (max_height / 4)
+    i / k, j / l              body pose: shift forward / back, left / right one step
+                              (max_shift / 4)
+    y / h                     body pose: pitch nose up / down one step (max_tilt / 3)
+    u / o                     body pose: roll the left / right side down one step
+                              (max_tilt / 3)
+    n / m                     body pose: yaw left / right one step (max_yaw / 4)
+    c                         body pose back to neutral (the robot moves it there at
+                              the [pose] rate limits)
     g                         next gait of the robot's gait table (tripod → tetrapod →
                               ripple → wave → the description's own → tripod …)
     Enter / x                 `Request.TOGGLE_STAND` (stand up / sit down)
     Ctrl-C / Ctrl-D           `Request.QUIT`, and stop
     ========================  ==========================================================
+
+    With the [pose] defaults a step is 10 mm of shift or height, 5° of tilt
+    or yaw; each component stops at its [pose] limit. The pose is held while
+    standing, carried into walking (the robot halves the limits while it
+    walks), and kept through a stop, a timeout and a lost terminal.
 
     Walking keys cancel a spin and spin keys cancel walking (speed and turn back
     to zero): the robot either walks on an arc or turns in place. Turning with
@@ -65,6 +89,8 @@ class KeyboardInput:
     SPEED_STEPS = 5
     TURN_STEPS = 3
     SPIN_STEPS = 4
+    # Key presses from neutral to each pose component's [pose] limit.
+    POSE_STEPS: ClassVar[dict[str, int]] = {"x": 4, "y": 4, "z": 4, "roll": 3, "pitch": 3, "yaw": 4}
     ESCAPE_WAIT = ESCAPE_TIMEOUT  # s to wait for the rest of an escape sequence before dropping it
 
     def __init__(self, config: RobotConfig, stdin_fd: int | IO | None = None, *, clock: Clock = time.monotonic,
@@ -88,6 +114,11 @@ class KeyboardInput:
         self._gaits = list(config.gaits)
         self._gait_index = self._gaits.index(config.gait.gait)
         self._gait: str | None = None  # None until g is first pressed: the robot keeps its own gait
+        p = config.pose
+        self._pose_limits = {"x": p.max_shift, "y": p.max_shift, "z": p.max_height, "roll": p.max_tilt,
+                             "pitch": p.max_tilt, "yaw": p.max_yaw}
+        self._pose_levels = dict.fromkeys(self._pose_limits, 0)
+        self._pose = BodyPose()
         self._log = logging.getLogger(__name__)
         self._speed = 0  # levels, see the class docstring
         self._turn = 0
@@ -102,7 +133,7 @@ class KeyboardInput:
         except termios.error as exc:
             raise InputError(f"--input keyboard: cannot set up the terminal: {exc}") from exc
         self._log.info("keyboard: ↑↓/ws speed, ←→/ad turn, q/e spin, space stop, g gait, Enter/x stand/sit, "
-                       "Ctrl-C quit")
+                       "Ctrl-C quit; pose: r/f height, i/k j/l shift, y/h pitch, u/o roll, n/m yaw, c centre")
 
     @property
     def connected(self) -> bool:
@@ -115,7 +146,7 @@ class KeyboardInput:
     def poll(self) -> Command:
         """Read the keys typed since the last call and return the latched command."""
         if self._closed:
-            return Command.stop()
+            return Command.stop(pose=self._pose)
         now = self._clock()
         before = self._command()
         self._read(now)
@@ -123,9 +154,9 @@ class KeyboardInput:
         if self._timeout is not None and not command.is_stop and now - self._last_key >= self._timeout:
             self._log.warning("keyboard: no key for %.1f s while moving; stopping", now - self._last_key)
             self._speed = self._turn = self._spin = 0
-            command = Command.stop()
+            command = Command.stop(pose=self._pose)
         if self._eof:
-            command = Command.stop()
+            command = Command.stop(pose=self._pose)
         if command != before:
             self._log.info("keyboard: %s", command.describe())
         return command
@@ -154,14 +185,15 @@ class KeyboardInput:
         return command if self._gait is None else dataclasses.replace(command, gait=self._gait)
 
     def _motion(self) -> Command:
+        pose = self._pose
         if self._spin:
-            return Command.spin(self._spin / self.SPIN_STEPS * self._max_spin)
+            return Command.spin(self._spin / self.SPIN_STEPS * self._max_spin, pose=pose)
         if self._speed:
             speed = self._speed / self.SPEED_STEPS * self._max_speed
             if not self._turn:
-                return Command(speed=speed)
-            return Command(speed=speed, radius=self.TURN_STEPS * self._min_radius / self._turn)
-        return Command.stop()
+                return Command(speed=speed, pose=pose)
+            return Command(speed=speed, radius=self.TURN_STEPS * self._min_radius / self._turn, pose=pose)
+        return Command.stop(pose=pose)
 
     def _read(self, now: float) -> None:
         if self._eof:
@@ -196,6 +228,8 @@ class KeyboardInput:
         self._last_key = now
         if key == "toggle-stand":
             self._events.append(Request.TOGGLE_STAND)
+        elif key in _POSE_KEYS or key == "centre":
+            self._pose_key(key)
         elif key == "next-gait":
             self._gait_index = (self._gait_index + 1) % len(self._gaits)
             self._gait = self._gaits[self._gait_index]
@@ -215,4 +249,12 @@ class KeyboardInput:
             step = 1 if key == "spin-left" else -1
             self._spin = max(-self.SPIN_STEPS, min(self.SPIN_STEPS, self._spin + step))
 
-
+    def _pose_key(self, key: str) -> None:
+        if key == "centre":
+            self._pose_levels = dict.fromkeys(self._pose_levels, 0)
+        else:
+            axis, step = _POSE_KEYS[key]
+            n = self.POSE_STEPS[axis]
+            self._pose_levels[axis] = max(-n, min(n, self._pose_levels[axis] + step))
+        self._pose = BodyPose(**{axis: level / self.POSE_STEPS[axis] * self._pose_limits[axis]
+                                 for axis, level in self._pose_levels.items()})

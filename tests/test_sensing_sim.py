@@ -8,6 +8,7 @@ import dataclasses
 import math
 from functools import cache
 
+import numpy as np
 import pytest
 
 pytest.importorskip("mujoco")
@@ -31,17 +32,49 @@ def sensing(*, contacts: bool = False, imu: bool = False, levelling: bool = Fals
                      levelling=dataclasses.replace(c.levelling, enabled=levelling))
 
 
-def walk(terrain: str, seconds: float, command: Command = WALK, **sensors) -> tuple[dict, Robot, Simulation]:
-    """Stand up on `terrain`, walk `command` for `seconds`: the simulation's summary of the walk, the robot, the
-    simulation."""
+def robot_on(terrain: str, **sensors) -> tuple[Simulation, Robot]:
+    """The robot in the simulation on `terrain`, its switches on MockFactory pins the feet drive, standing up."""
     config = sensing(**sensors)
     sim = Simulation(config, terrain=Terrain.parse(terrain))
     pins = MockFactory()
     sim.connect_contact_pins(pins, [leg.contact_pin for leg in config.legs])
     robot = Robot(config, sim.bus, pin_factory=pins)
-    t0 = stand_up(sim, robot)
+    stand_up(sim, robot, settle=0.0)
+    return sim, robot
+
+
+def walk(terrain: str, seconds: float, command: Command = WALK, **sensors) -> tuple[dict, Robot, Simulation]:
+    """Stand up on `terrain`, walk `command` for `seconds`: the simulation's summary of the walk, the robot, the
+    simulation."""
+    sim, robot = robot_on(terrain, **sensors)
+    t0 = sim.clock()
     step_lockstep(sim, robot, command, seconds)
     return sim.summary(t0, sim.clock()), robot, sim
+
+
+def attitude_deg(sim: Simulation, start: float) -> np.ndarray:
+    """(n, 2) the body's true roll and pitch (deg) in the physics since `start` (s)."""
+    record = sim.record
+    return np.degrees(record.rpy[record.window(start, None), :2])
+
+
+@pytest.mark.parametrize("levelling", [True, False], ids=["levelling", "without"])
+def test_on_an_8_degree_slope_levelling_holds_the_body_level_standing_and_walking_across(levelling):
+    sim, robot = robot_on("slope:8", levelling=levelling)
+    t0 = sim.clock()
+    step_lockstep(sim, robot, None, 3.0)
+    roll, pitch = attitude_deg(sim, sim.clock())[-1]
+    if not levelling:
+        assert roll == pytest.approx(8.0, abs=1.0) and abs(pitch) < 1.0
+        return
+    assert abs(roll) < 1.0 and abs(pitch) < 1.0, (roll, pitch)  # 3 s after standing up
+    assert math.degrees(robot.pose.roll) == pytest.approx(-8.0, abs=1.0)  # through the body pose
+    t1 = sim.clock()
+    step_lockstep(sim, robot, WALK, 8.0)  # across the slope (it rises to the left)
+    rms = np.sqrt(np.mean(attitude_deg(sim, t1) ** 2, axis=0))
+    assert rms.max() < 2.0, rms
+    assert sim.summary(t1, sim.clock())["forward"] > 500.0
+    assert not sim.summary(t0, sim.clock())["fell"]
 
 
 @cache
@@ -49,11 +82,12 @@ def flat_blind() -> dict:
     return walk("flat", 8.0)[0]
 
 
-def test_on_flat_ground_the_feet_that_find_it_walk_as_far_as_blind_ones_within_1_percent():
-    with_contacts, robot, _ = walk("flat", 8.0, contacts=True)
+@pytest.mark.parametrize("levelling", [True, False], ids=["contacts+levelling", "contacts"])
+def test_on_flat_ground_the_sensing_robot_walks_as_far_as_the_blind_one_within_1_percent(levelling):
+    sensing_walk, robot, _ = walk("flat", 8.0, contacts=True, levelling=levelling)
     blind = flat_blind()
-    assert not with_contacts["fell"] and robot.ground.faults == []
-    assert with_contacts["forward"] == pytest.approx(blind["forward"], rel=0.01)
+    assert not sensing_walk["fell"] and robot.ground.faults == []
+    assert sensing_walk["forward"] == pytest.approx(blind["forward"], rel=0.01)
     assert robot.ground.misses.max() == 0
 
 

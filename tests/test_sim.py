@@ -308,7 +308,11 @@ def test_demo_writes_the_summary_and_the_pictures(tmp_path, capsys):
     lowered = segments["walk z -20 mm pitch +5°"]
     assert lowered["forward"] > 0.7 * 80.0 * 6.0 and lowered["pitch_mean"] > 0
     assert segments["level, stop"]["max_roll"] < 0.02
-    for picture in ("sim_path", "sim_feet", "sim_joints", "sim_body", "fig5_1_velocities_R100"):
+    # The terrain walk: across an 8° slope the sensing robot stays level, the blind one does not.
+    terrain = summary["terrain_walk"]
+    assert terrain["switches + levelling"]["walking_rms_roll_deg"] < 2.0 < 6.0 < terrain["blind"]["walking_rms_roll_deg"]
+    assert "Terrain walk on slope:8" in out
+    for picture in ("sim_path", "sim_feet", "sim_joints", "sim_body", "sim_terrain", "fig5_1_velocities_R100"):
         assert (tmp_path / f"{picture}.png").stat().st_size > 20_000
 
 

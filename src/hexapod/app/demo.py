@@ -15,6 +15,7 @@ tables.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import logging
 import math
@@ -73,6 +74,70 @@ def run_tour(config: RobotConfig, tour=TOUR, *, integration: str | None = None):
     sim.advance(0.5)
     windows.append(("sit down", t_sit, sim.clock()))
     return sim, robot, windows, time.perf_counter() - wall
+
+
+TERRAIN = "slope:8"
+"""The terrain walk after the tour: an 8° slope rising to the left, walked across."""
+TERRAIN_STAND = 3.0
+"""s standing on it before walking (the levelling settles)."""
+TERRAIN_WALK = (Command(80.0), 8.0)
+
+
+def with_sensors(config: RobotConfig) -> RobotConfig:
+    """The robot description with its foot-contact switches, its IMU and the levelling on."""
+    return config.replace(contacts=dataclasses.replace(config.contacts, enabled=True),
+                          imu=dataclasses.replace(config.imu, enabled=True),
+                          levelling=dataclasses.replace(config.levelling, enabled=True))
+
+
+def run_terrain_walk(config: RobotConfig, terrain: str = TERRAIN, *, sensing: bool = True):
+    """Stand on `terrain` for TERRAIN_STAND s, walk TERRAIN_WALK across it; with `sensing` the switches (gpiozero
+    MockFactory pins driven by the feet) and the levelling are on. Returns (simulation, [(name, start s, end s)])."""
+    from gpiozero.pins.mock import MockFactory
+
+    from hexapod.robot import Robot
+    from hexapod.sim import Segment, Simulation, Terrain, run_segments, stand_up
+
+    config = with_sensors(config) if sensing else config
+    sim = Simulation(config, terrain=Terrain.parse(terrain))
+    pins = MockFactory()
+    sim.connect_contact_pins(pins, [leg.contact_pin for leg in config.legs])
+    robot = Robot(config, sim.bus, pin_factory=pins)
+    stand_up(sim, robot, settle=0.0)
+    command, seconds = TERRAIN_WALK
+    windows = run_segments(sim, robot, [Segment("stand", None, TERRAIN_STAND),
+                                        Segment(f"walk across, {command.describe()}", command, seconds)])
+    return sim, windows
+
+
+def _rms_deg(record, window) -> tuple[float, float]:
+    idx = record.window(window[1], window[2])
+    roll, pitch = np.sqrt(np.mean(np.degrees(record.rpy[idx, :2]) ** 2, axis=0))
+    return float(roll), float(pitch)
+
+
+def plot_terrain(runs: dict[str, tuple[Any, list]], path: Path, *, terrain: str = TERRAIN) -> Path:
+    """Body roll and pitch over the terrain walk, one line per run (e.g. with and without the sensors)."""
+    plt = _pyplot()
+    fig, axes = plt.subplots(2, 1, figsize=(10, 5.5), sharex=True)
+    for (label, (sim, windows)), colour in zip(runs.items(), _SEGMENT_COLOURS, strict=False):
+        record = sim.record
+        t0 = windows[0][1]
+        idx = record.window(t0, None)
+        for ax, k, name in ((axes[0], 0, "roll"), (axes[1], 1, "pitch")):
+            ax.plot(record.t[idx] - t0, np.degrees(record.rpy[idx, k]), color=colour, lw=1.0, label=label)
+            ax.set_ylabel(f"{name} [deg]")
+    walk_start = runs[next(iter(runs))][1][1][1] - runs[next(iter(runs))][1][0][1]
+    for ax in axes:
+        ax.axvline(walk_start, color="k", ls=":", lw=0.8)
+        ax.axhline(0.0, color="0.6", lw=0.6)
+        ax.legend(fontsize=8, loc="upper right")
+    axes[0].set_title(f"Standing on, then walking across, {terrain} (dotted: walking starts)", fontsize=10)
+    axes[1].set_xlabel("t [s] after standing up (simulated)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
 
 
 # -- pictures -----------------------------------------------------------------------------------------------
@@ -408,6 +473,32 @@ def _jsonable(value: Any) -> Any:
     return value
 
 
+def _terrain_demo(config: RobotConfig, out: Path) -> Path:
+    """The terrain walk with the switches and levelling on, and blind; prints both, plots them, adds to summary.json."""
+    command, seconds = TERRAIN_WALK
+    print(f"\nTerrain walk on {TERRAIN}: stand {TERRAIN_STAND:g} s, then {command.describe()} for {seconds:g} s "
+          "across the slope — with the foot switches and the levelling on, and blind:")
+    runs = {"switches + levelling": run_terrain_walk(config), "blind": run_terrain_walk(config, sensing=False)}
+    results = {}
+    for label, (sim, windows) in runs.items():
+        stand, walk = windows
+        roll, pitch = np.degrees(sim.record.rpy[sim.record.window(stand[2], stand[2])[-1], :2])
+        rms = _rms_deg(sim.record, walk)
+        s = sim.summary(walk[1], walk[2])
+        results[label] = {"standing_roll_deg": float(roll), "standing_pitch_deg": float(pitch),
+                          "walking_rms_roll_deg": rms[0], "walking_rms_pitch_deg": rms[1], **s}
+        print(f"  {label:<21} standing: roll {roll:+.1f}°, pitch {pitch:+.1f}°; walking: rms roll {rms[0]:.1f}°, "
+              f"pitch {rms[1]:.1f}°, forward {s['forward']:+.0f} mm, fell: {'YES' if s['fell'] else 'no'}")
+    summary_path = out / "summary.json"
+    summary = json.loads(summary_path.read_text(encoding="utf-8"))
+    summary["terrain_walk"] = {"terrain": TERRAIN, **results}
+    summary_path.write_text(json.dumps(_jsonable(summary), indent=2) + "\n", encoding="utf-8")
+    path = plot_terrain(runs, out / "sim_terrain.png")
+    for sim, _ in runs.values():
+        sim.close()
+    return path
+
+
 def demo(config: RobotConfig, out: str | os.PathLike, *, video: bool = True) -> ExitCode:
     """`hexapod demo`: the simulated tour, its summary and pictures (and a GIF with `video`) written to `out`."""
     out = Path(out)
@@ -458,6 +549,8 @@ def demo(config: RobotConfig, out: str | os.PathLike, *, video: bool = True) -> 
     else:
         print(f"no video ({gl_note})")
     sim.close()
+
+    paths.append(_terrain_demo(config, out))
 
     print("\nThe thesis' tables and figures (kinematic model):")
     for radius in (100.0, 500.0, 1e9):

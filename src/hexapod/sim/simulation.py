@@ -474,8 +474,10 @@ class Simulation:
         self._torso = m.body("torso").id
         self._ground = np.zeros(m.ngeom, dtype=bool)
         self._ground[[i for i in range(m.ngeom) if (m.geom(i).name or "").startswith("ground")]] = True
-        self._gyro = slice(m.sensor("imu_gyro").adr[0], m.sensor("imu_gyro").adr[0] + 3)
-        self._accel = slice(m.sensor("imu_accel").adr[0], m.sensor("imu_accel").adr[0] + 3)
+        gyro, accel = m.sensor("imu_gyro").adr[0], m.sensor("imu_accel").adr[0]
+        self._imu = np.r_[gyro:gyro + 3, accel:accel + 3]  # gyro (rad/s), then accelerometer (m/s²)
+        self._imu_sum = np.zeros(6)
+        self._imu_steps = 0
         self._touch = np.array([m.sensor(f"{n}_touch").adr[0] for n in names])
         self._pins: list[tuple[int, Any]] = []
         self._foot_of_geom = np.full(m.ngeom, -1)
@@ -591,6 +593,8 @@ class Simulation:
                 self._decode()
             mj.mj_step(m, d)
             self._steps += 1
+            self._imu_sum += d.sensordata[self._imu]
+            self._imu_steps += 1
             self._accumulate_slip()
             if self._steps % self._sample_every == 0:
                 self._sample()
@@ -622,9 +626,16 @@ class Simulation:
         self._slip += np.where(contact, np.hypot(vx, vy), 0.0) * (self.timestep / MM)
 
     def _feed_sensors(self) -> None:
-        """Hand the model's sensor readings to the emulated chips and pins (every control Δt)."""
+        """Hand the model's sensor readings to the emulated chips and pins (every control Δt).
+
+        The IMU gets the mean over the physics steps since the last time, as the chip's low-pass filter and
+        its sampling between two control ticks average it: rates whose integral is the tick's rotation.
+        """
         d = self.data
-        self.imu.set_motion(d.sensordata[self._accel] / 9.81, np.degrees(d.sensordata[self._gyro]))
+        imu = self._imu_sum / self._imu_steps if self._imu_steps else d.sensordata[self._imu]
+        self._imu_sum = np.zeros(6)
+        self._imu_steps = 0
+        self.imu.set_motion(imu[3:] / 9.81, np.degrees(imu[:3]))
         if self._pins:
             touch = d.sensordata[self._touch]
             for leg, pin in self._pins:

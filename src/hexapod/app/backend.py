@@ -19,7 +19,7 @@ from hexapod.bridges import Bridge, parse_endpoint
 from hexapod.bridges.foxglove import FOXGLOVE_PORT, FoxgloveBridge
 from hexapod.bridges.ros import RosBridge
 from hexapod.config import RobotConfig
-from hexapod.emulators import FakeBus, FakeMPU6050
+from hexapod.emulators import Battery, FakeBus, FakeMPU6050, VoltageProfile, attach_power_sensor
 from hexapod.gamepad import Gamepad
 from hexapod.inputs import INPUT_SPECS, Clock, InputError, InputSource, KeyboardInput, NullInput, ScriptInput
 from hexapod.pca9685 import SMBusLike, open_i2c_bus
@@ -105,15 +105,19 @@ def _mock_pins(config: RobotConfig):
     return MockFactory()
 
 
+
 def open_backend(kind: BusKind | str, config: RobotConfig, stack: ExitStack, *, virtual_time: bool = False,
-                 terrain: Terrain | None = None) -> Backend:
+                 battery: VoltageProfile | None = None, terrain: Terrain | None = None) -> Backend:
     """Open the backend for `--bus KIND`; `stack` closes it.
 
     i2c: smbus2 on /dev/i2c-N (HardwareError saying what to fix when it is
     missing); fake: the register-level emulator, with `virtual_time` on a clock
     that moves only when slept on (the real boards always run on the wall
     clock); sim: the MuJoCo model on `terrain` (default flat), in lockstep with
-    its physics, its feet's touch sensors driving the contact pins.
+    its physics, its feet's touch sensors driving the contact pins. On fake and
+    sim the [power] sensor is emulated too, reading a pack at [sim]
+    battery_cell_volts per cell, or following `battery` (a `--battery FILE`
+    profile) on the backend's clock; on fake the IMU too, level and still.
     """
     try:
         kind = BusKind(kind)
@@ -129,8 +133,14 @@ def open_backend(kind: BusKind | str, config: RobotConfig, stack: ExitStack, *, 
                        bus_number=config.i2c_bus)
         if config.imu.enabled:  # level and still, with a real chip's noise
             fake.attach(FakeMPU6050(config.imu.address, noise_seed=0))
-        return Backend.emulated(fake, virtual_time=virtual_time, pin_factory=_mock_pins(config))
-    sim = Simulation(config, terrain=terrain)
+        backend = Backend.emulated(fake, virtual_time=virtual_time, pin_factory=_mock_pins(config))
+        s = config.sim
+        pack = Battery(battery or VoltageProfile.constant(config.power.cells * s.battery_cell_volts), backend.clock,
+                       resistance=s.battery_resistance)
+        pack.load_amps = s.battery_idle_amps
+        attach_power_sensor(fake, config.power, pack.reading)
+        return backend
+    sim = Simulation(config, battery=battery, terrain=terrain)
     stack.callback(sim.close)
     pins = _mock_pins(config)
     if pins is not None:

@@ -100,6 +100,7 @@ def cmd_run(args) -> int:
                          record_max_bytes=round(args.record_max * 1024 * 1024), restore_signals=False,
                          realtime=args.realtime if bus is BusKind.SIM else True, integration=args.integration,
                          responsiveness=args.responsiveness, foxglove=args.foxglove, ros=args.ros,
+                         battery=args.battery,
                          terrain=args.terrain)
     if args.terrain != "flat" and bus is not BusKind.SIM:
         print("hexapod run: --terrain needs --sim (the real robot walks on the real ground)", file=sys.stderr)
@@ -225,6 +226,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--integration", choices=("jacobian", "exact"), default=None, help="override [timing] integration")
     p.add_argument("--responsiveness", choices=("tick", "period"), default=None,
                    help="override [timing] responsiveness")
+    p.add_argument("--battery", type=Path, default=None, metavar="FILE",
+                   help="with --bus fake or --sim: the pack's voltage over time (TOML [[voltage]] at = s, volts = V) "
+                        "for the emulated [power] sensor")
     p.set_defaults(func=cmd_run)
 
     p = with_bus(with_config(sub.add_parser("check", help="validate the configuration, probe the boards, list gamepads")))

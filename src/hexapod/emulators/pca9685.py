@@ -465,8 +465,9 @@ class FakeBus:
         if self.nack_probability and (self.nack_addresses is None or address in self.nack_addresses) \
                 and self.rng.random() < self.nack_probability:
             raise _nack()
-        if address == GENERAL_CALL_ADDRESS:
-            return None if read else list(self.devices.values())  # PCA9685s obey the software reset
+        if address == GENERAL_CALL_ADDRESS:  # the PCA9685s obey the software reset, and sensors that say so
+            return None if read else [*self.devices.values(),
+                                      *(s for s in self.sensors.values() if getattr(s, "GENERAL_CALL_RESET", False))]
         device = self.devices.get(address) or self.sensors.get(address)
         if device is not None:
             return [device]

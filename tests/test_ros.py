@@ -32,7 +32,8 @@ from hexapod.inputs.remote import RemoteTeleop  # noqa: E402
 from hexapod.robot import Robot  # noqa: E402
 
 CONFIG = load_config()
-TYPES = ("geometry_msgs/msg/Twist", "sensor_msgs/msg/JointState", "nav_msgs/msg/Odometry", "tf2_msgs/msg/TFMessage")
+TYPES = ("geometry_msgs/msg/Twist", "sensor_msgs/msg/JointState", "nav_msgs/msg/Odometry", "tf2_msgs/msg/TFMessage",
+         "sensor_msgs/msg/BatteryState")
 
 
 def free_port() -> int:
@@ -238,3 +239,39 @@ def test_a_twist_drives_hexapod_run_sim_ros_forward_and_silence_stops_it(router,
     assert walking, "it never walked"
     last_command = max(r["t"] for r in rows if r["command"] != Command.stop().describe())
     assert last_command - walking[0] < 3.6  # the watchdog stopped it 0.5 s after the publisher went quiet
+
+
+def test_battery_state_goes_out_per_sample_with_a_power_sensor(router, tmp_path):
+    import dataclasses
+
+    from hexapod.emulators import Battery, FakeINA226, VoltageProfile
+
+    power = dataclasses.replace(CONFIG.power, sensor="ina226", address=0x44, shunt_ohms=0.01,
+                                throttled_path=str(tmp_path / "get_throttled"))
+    config = CONFIG.replace(power=power)
+    hub = TelemetryHub()
+    ros = RosBridge(config, f"tcp/127.0.0.1:{router}", node="hexapod_battery")
+    ros.start(hub, None)
+    got: list = []
+    sub = sdk.ROS2Subscriber("/battery_state", "sensor_msgs/msg/BatteryState", got.append, router_port=router)
+    time.sleep(0.3)
+    bus = FakeBus(record=False)
+    robot = Robot(config, bus)
+    chip = bus.attach(FakeINA226(0x44, shunt_ohms=0.01))
+    pack = Battery(VoltageProfile((0.0,), (11.1,), (0.0,)), lambda: robot.ticks * robot.dt, resistance=0.0)
+    pack.load_amps = 1.5
+    chip.source = pack.reading
+    robot.start()
+    for _ in range(20):
+        report = robot.step(None)
+        hub.publish(report, robot.ticks * robot.dt)
+        time.sleep(0.01)
+    assert wait_for(lambda: len(got) >= 1)
+    message = got[-1]
+    assert message.voltage == pytest.approx(11.1, abs=0.01)
+    assert message.current == pytest.approx(-1.5, abs=0.01)  # ROS: negative while discharging
+    assert message.present and message.power_supply_technology == 3 and len(message.cell_voltage) == 3
+    assert len(got) <= report.battery.samples  # one per sample, not one per tick
+    sub.close()
+    hub.close()
+    ros.close()

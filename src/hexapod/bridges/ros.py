@@ -22,7 +22,9 @@ SI units):
   watchdog, one publisher at a time, the local input first);
 - published every tick: ``/joint_states`` (sensor_msgs/JointState, the 18
   joints named LEG_coxa/femur/tibia as in the URDF), ``/odom``
-  (nav_msgs/Odometry), ``/tf`` (tf2_msgs/TFMessage: odom → base_link).
+  (nav_msgs/Odometry), ``/tf`` (tf2_msgs/TFMessage: odom → base_link);
+  ``/battery_state`` (sensor_msgs/BatteryState) with a `[power]` sensor, once per
+  battery sample (10 Hz): pack voltage V and current A, per-cell values unknown.
 
 The bridge runs on its own threads (Zenoh's, and one publisher thread fed by
 the `TelemetryHub`); the control thread never waits on it.
@@ -163,8 +165,11 @@ class RosBridge:
         node_token = f"{ADMIN_SPACE}/{self.domain}/{zid}/{node_id}/{node_id}/NN/%/{ns}/{self.node}"
         self._tokens.append(liveliness.declare_token(node_token))
         published = ["/joint_states", "/odom", "/tf"]
+        if self.config.power.sensor != "none":
+            published.append("/battery_state")
         types = {"/joint_states": "sensor_msgs/msg/JointState", "/odom": "nav_msgs/msg/Odometry",
-                 "/tf": "tf2_msgs/msg/TFMessage", "/cmd_vel": "geometry_msgs/msg/Twist"}
+                 "/tf": "tf2_msgs/msg/TFMessage", "/cmd_vel": "geometry_msgs/msg/Twist",
+                 "/battery_state": "sensor_msgs/msg/BatteryState"}
         subscribed = ["/cmd_vel"] if teleop is not None and self.teleop else []
         for entity, topic in enumerate([*published, *subscribed], start=1):
             kind = "MS" if topic == "/cmd_vel" else "MP"
@@ -222,6 +227,7 @@ class RosBridge:
     def _publish_loop(self) -> None:
         hub = self._hub
         last = -1
+        battery = 0
         while not self._stop.is_set() and hub is not None:
             sample = hub.wait_newer(last, timeout=0.2)
             if sample is None:
@@ -230,7 +236,7 @@ class RosBridge:
                 continue
             last = sample.tick
             try:
-                self._publish(sample)
+                battery = self._publish(sample, battery)
             except Exception as exc:  # the bridge must never take the robot down
                 log.warning("ROS 2 bridge: publishing failed: %s", exc)
 
@@ -242,7 +248,8 @@ class RosBridge:
         publisher.put(payload, attachment=attachment)
         self.published += 1
 
-    def _publish(self, sample: Any) -> None:
+    def _publish(self, sample: Any, last_battery: int = 0) -> int:
+        """Publish one tick; returns the battery samples seen (a BatteryState goes out per new sample)."""
         t = self._types.types
         stamp_ns = time.time_ns()
         stamp = t["builtin_interfaces/msg/Time"](sec=stamp_ns // 1_000_000_000, nanosec=stamp_ns % 1_000_000_000)
@@ -269,6 +276,22 @@ class RosBridge:
             transform=t["geometry_msgs/msg/Transform"](translation=vec(x=x_mm / 1000.0, y=y_mm / 1000.0, z=0.0),
                                                         rotation=quat))
         self._put("/tf", t["tf2_msgs/msg/TFMessage"](transforms=[transform]), stamp_ns)
+        if report.battery is not None and "/battery_state" in self._publishers and report.battery.samples > last_battery:
+            self._put("/battery_state", self._battery_state(header(stamp=stamp, frame_id="base_link"), report.battery),
+                      stamp_ns)
+        return report.battery.samples if report.battery is not None else last_battery
+
+    def _battery_state(self, header: Any, battery: Any) -> Any:
+        """sensor_msgs/BatteryState from a `BatteryStatus`: pack volts and amps measured, the rest unknown (NaN)."""
+        message = self._types.types["sensor_msgs/msg/BatteryState"]
+        nan = math.nan
+        health = 5 if battery.fault is not None else 1  # UNSPEC_FAILURE / GOOD
+        return message(header=header, voltage=battery.volts, temperature=nan,
+                       current=nan if battery.amps is None else -battery.amps,  # ROS: negative while discharging
+                       charge=nan, capacity=nan, design_capacity=nan, percentage=nan,
+                       power_supply_status=2, power_supply_health=health, power_supply_technology=3,  # discharging, LiPo
+                       present=battery.fault is None, cell_voltage=np.full(battery.cells, nan, dtype=np.float32),
+                       cell_temperature=np.zeros(0, dtype=np.float32), location="", serial_number="")
 
 
 def twist_to_command(linear_x: float, angular_z: float) -> Command:

@@ -40,6 +40,7 @@ from hexapod.app.systemd import Notifier
 from hexapod.bridges import Bridge, BridgeError
 from hexapod.config import ConfigError, RobotConfig
 from hexapod.control.loop import LoopStats, run_loop
+from hexapod.control.power import PowerLevel
 from hexapod.control.state import Action, RobotState
 from hexapod.control.telemetry import TelemetryHub
 from hexapod.emulators import VoltageProfile, load_voltage_profile
@@ -65,6 +66,7 @@ class RunOptions:
     foxglove: `[HOST:]PORT` of the Foxglove WebSocket server, None = off.
     ros: the Zenoh endpoint of a ROS 2 router (`tcp/HOST:PORT`), None = off.
     battery: a voltage profile (TOML) for the emulated battery sensor (fake and sim buses).
+    web: `[HOST:]PORT` of the phone page (`hexapod.bridges.web`), None = off.
     """
 
     bus: BusKind = BusKind.I2C
@@ -77,6 +79,7 @@ class RunOptions:
     responsiveness: str | None = None
     foxglove: str | None = None
     ros: str | None = None
+    web: str | None = None
     record_max_bytes: int = 64 * 1024 * 1024
     """A JSON-lines --record rotates to FILE.1 at this size (≈ 35 min at 1.8 MB/min), so it takes ≤ 2 × this."""
     restore_signals: bool = True
@@ -238,7 +241,7 @@ def run(config: RobotConfig, options: RunOptions, *, out=sys.stdout, backend: Ba
         stack.callback(source.close)
         try:
             bridges = open_bridges(config, foxglove=options.foxglove, record=options.record,
-                                   ros=options.ros) if bridges is None else bridges
+                                   ros=options.ros, web=options.web) if bridges is None else bridges
             hub, source = _start_bridges(bridges, source, stack)
         except BridgeError as exc:  # nothing has been sent to the boards yet
             print(f"hexapod: {exc}", file=sys.stderr)
@@ -258,6 +261,7 @@ def run(config: RobotConfig, options: RunOptions, *, out=sys.stdout, backend: Ba
         t_start = clock()
         stop_deadline = math.inf
         last_status = 0.0
+        battery_level = PowerLevel.OK
         failure: BaseException | None = None
         exit_code = ExitCode.OK
         try:
@@ -302,7 +306,7 @@ def run(config: RobotConfig, options: RunOptions, *, out=sys.stdout, backend: Ba
             return source.poll()
 
         def tick(k: int) -> bool:
-            nonlocal last_status, failure
+            nonlocal last_status, failure, battery_level
             now = clock()
             try:
                 report = robot.step(operator(now))
@@ -323,6 +327,9 @@ def run(config: RobotConfig, options: RunOptions, *, out=sys.stdout, backend: Ba
                     return False
                 return True
             notifier.watchdog()
+            if report.battery is not None and report.battery.level is not battery_level:
+                battery_level = report.battery.level  # `systemctl status hexapod` shows it
+                notifier.status(f"battery {battery_level.name}: {report.battery.describe()}")
             if record is not None:
                 record.write(_record_line(now - t_start, report, stats))
             if status and now - last_status >= 0.2:

@@ -257,6 +257,13 @@ class GamepadConfig:
 
 
 @dataclass(frozen=True)
+class WebConfig:
+    """[web]: the phone page of `hexapod run --web`."""
+
+    token: str = setting("", "access token of the page and its WebSocket; empty: a new random one at every start")
+
+
+@dataclass(frozen=True)
 class SimConfig:
     """[sim]: the MuJoCo model's physical parameters."""
 
@@ -369,6 +376,7 @@ class RobotConfig:
     gamepad: GamepadConfig
     sim: SimConfig
     foxglove: FoxgloveConfig
+    web: WebConfig
     gaits: Mapping[str, Gait] = field(default_factory=lambda: BUILTIN_GAITS)
     """Every gait this robot can walk, by name: the built-in ones, then [gaits.NAME] in file order."""
     pose: PoseConfig = PoseConfig()
@@ -565,7 +573,7 @@ class TomlReader:
 
 
 _TOP_KEYS = ("timing", "gait", "gaits", "pose", "geometry", "legs", "i2c", "boards", "pwm", "poses", "safety", "gamepad",
-             "sim", "foxglove", "power")
+             "sim", "foxglove", "power", "web")
 _LEG_KEYS = ("origin", "start", "board", "joints")
 
 
@@ -642,11 +650,12 @@ def parse_config(data: dict, file: str = "<robot description>") -> RobotConfig:
         path=file, timing=timing, gait=gait, geometry=geometry, legs=tuple(legs), i2c=i2c,
         boards=boards, pwm=pwm, poses=section("poses", PosesConfig), safety=section("safety", SafetyConfig),
         gamepad=section("gamepad", GamepadConfig), sim=section("sim", SimConfig),
-        foxglove=section("foxglove", FoxgloveConfig),
+        foxglove=section("foxglove", FoxgloveConfig), web=section("web", WebConfig),
         gaits=_parse_gaits(rd, data.get("gaits")), pose=section("pose", PoseConfig),
         power=_parse_power(rd, rd.table(data, "power", required=False)),
     )
     _check_relations(config, rd)
+    _check_web(config, rd)
     return config
 
 
@@ -894,3 +903,13 @@ def _check_walkable(config: RobotConfig, rd: TomlReader) -> None:
                 raise rd.error("gait.step_height", f"{config.gait.step_height:g} mm: lifted that high while "
                                f"{what}, the foot of {leg.name} leaves the leg's reach (less than "
                                f"gait.workspace_margin = {margin:g} mm to spare)")
+
+
+_TOKEN_CHARS = frozenset("ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789-._~")
+
+
+def _check_web(config: RobotConfig, rd: TomlReader) -> None:
+    token = config.web.token
+    if token and (len(token) < 12 or not set(token) <= _TOKEN_CHARS):
+        raise rd.error("web.token", "must be at least 12 characters of A–Z, a–z, 0–9, '-', '.', '_' or '~' "
+                       "(it goes into a URL), or empty for a new random token at every start")

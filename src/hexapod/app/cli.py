@@ -100,7 +100,7 @@ def cmd_run(args) -> int:
                          record_max_bytes=round(args.record_max * 1024 * 1024), restore_signals=False,
                          realtime=args.realtime if bus is BusKind.SIM else True, integration=args.integration,
                          responsiveness=args.responsiveness, foxglove=args.foxglove, ros=args.ros,
-                         battery=args.battery)
+                         battery=args.battery, web=args.web)
     return run(config, options)
 
 
@@ -202,6 +202,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--foxglove", nargs="?", const="127.0.0.1:8765", default=None, metavar="[HOST:]PORT",
                    help="serve a Foxglove live view and teleop (default 127.0.0.1:8765, this machine only; "
                         "another host must be named, e.g. 0.0.0.0:8765: the protocol has no authentication)")
+    p.add_argument("--web", nargs="?", const="127.0.0.1:8080", default=None, metavar="[HOST:]PORT",
+                   help="serve the phone page (default 127.0.0.1:8080, this machine only; 0.0.0.0:8080 for phones "
+                        "on the network); its address with the access token is printed at start")
     p.add_argument("--realtime", action="store_true", help="with --sim: pace the simulation at wall-clock speed")
     p.add_argument("--ros", nargs="?", const="tcp/localhost:7447", default=None, metavar="ENDPOINT",
                    help="join a ROS 2 graph over Zenoh (rmw_zenoh) via the router at ENDPOINT "

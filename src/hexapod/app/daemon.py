@@ -49,7 +49,7 @@ from hexapod.inputs import InputError, InputSource
 from hexapod.inputs.remote import PriorityInput, RemoteTeleop
 from hexapod.pca9685 import HardwareError
 from hexapod.robot import Robot
-from hexapod.sim import Simulation
+from hexapod.sim import Simulation, Terrain
 
 __all__ = ["RunOptions", "run"]
 
@@ -85,6 +85,8 @@ class RunOptions:
     restore_signals: bool = True
     """False (the command line): the signals stay handled, then ignored, until the process exits (see _Signals)."""
     battery: Path | None = None
+    terrain: str = "flat"
+    """With a simulation: the ground (`hexapod.sim.Terrain.parse`: flat, slope:DEG, step:MM, rough:MM)."""
 
 
 class _Signals:
@@ -192,7 +194,7 @@ def _battery_record(report) -> dict | None:
 
 
 def _record_line(t: float, report, stats: LoopStats) -> str:
-    return json.dumps({
+    line = {
         "t": round(t, 6), "state": report.state, "command": report.command.describe(),
         "executed": report.executed.describe(), "scale": round(report.scale, 4), "phase": round(report.phase, 4),
         "gait": report.gait, "stance_count": report.stance_count,
@@ -204,7 +206,23 @@ def _record_line(t: float, report, stats: LoopStats) -> str:
         "period_error_ms": round(stats.last_error * 1e3, 4) if stats.ticks else None,
         "battery": _battery_record(report),
         "pi_throttled": None if report.pi_supply is None else report.pi_supply.value,
-    })
+    }
+    line.update(_sensor_fields(report))
+    return json.dumps(line)
+
+
+def _sensor_fields(report) -> dict:
+    """The sensors' part of a record line, only for the sensors the robot has (rad for angles)."""
+    fields: dict = {}
+    if report.contacts is not None:
+        fields["contacts"] = [bool(c) for c in report.contacts]
+        fields["ground"] = [str(s) for s in report.ground]
+    if report.imu is not None:
+        fields["imu"] = str(report.imu)
+        fields["tilt"] = None if report.tilt is None else [round(a, 6) for a in report.tilt]
+    if report.levelling is not None:
+        fields["levelling"] = [round(a, 6) for a in report.levelling]
+    return fields
 
 
 def run(config: RobotConfig, options: RunOptions, *, out=sys.stdout, backend: Backend | None = None,
@@ -227,7 +245,8 @@ def run(config: RobotConfig, options: RunOptions, *, out=sys.stdout, backend: Ba
         return ExitCode.CONFIG
     with ExitStack() as stack:
         try:
-            backend = backend if backend is not None else open_backend(options.bus, config, stack, battery=profile)
+            backend = backend if backend is not None else open_backend(options.bus, config, stack, battery=profile,
+                                                                       terrain=Terrain.parse(options.terrain))
         except HardwareError as exc:
             print(f"hexapod: {exc}", file=sys.stderr)
             return ExitCode.HARDWARE
@@ -246,7 +265,12 @@ def run(config: RobotConfig, options: RunOptions, *, out=sys.stdout, backend: Ba
         except BridgeError as exc:  # nothing has been sent to the boards yet
             print(f"hexapod: {exc}", file=sys.stderr)
             return ExitCode.CONFIG
-        robot = Robot(config, backend.bus, integration=options.integration, responsiveness=options.responsiveness)
+        try:
+            robot = Robot(config, backend.bus, pin_factory=backend.pin_factory, integration=options.integration,
+                          responsiveness=options.responsiveness)
+        except HardwareError as exc:  # a contact switch's pin: nothing has been sent to the boards yet
+            print(f"hexapod: {exc}", file=sys.stderr)
+            return ExitCode.HARDWARE
         if sim is not None:
             sim.attach(robot)  # the summary compares the walk with the commanded twist
         jsonl = options.record is not None and options.record.suffix != ".mcap"  # .mcap: the Foxglove bridge records
@@ -367,6 +391,8 @@ def run(config: RobotConfig, options: RunOptions, *, out=sys.stdout, backend: Ba
         if status:
             out.write("\n")
         print(stats.format(), file=out)
+        if robot.fault is not None:
+            print(f"safety stop: {robot.fault}", file=out)
         if sim is not None:
             print(sim.summary_text(), file=out)
         if signals.received not in (None, -1, -2):
@@ -475,6 +501,8 @@ def _status_text(robot: Robot, report, source: InputSource, stats: LoopStats) ->
     if report.pi_supply is not None and report.pi_supply.short():
         power += f"  [{report.pi_supply.short()}]"
     pose = "" if report.pose.is_neutral else f"pose {report.pose.describe()}  "
+    tilt = "" if report.tilt is None else (f"  roll {math.degrees(report.tilt.roll):+.1f}° "
+                                           f"pitch {math.degrees(report.tilt.pitch):+.1f}°")
     return (f"{robot.state:<12} {report.gait:<9} v {forward:+6.1f} mm/s  ω {yaw:+.2f} rad/s  {r:<12} "
             f"phase {robot.phase:.2f}  margin {report.stability_margin:5.0f} mm  {pose}"
-            f"loop err p99 {np.percentile(np.asarray(err) * 1e3, 99):.2f} ms  overruns {stats.overruns}{power}{pad}")
+            f"loop err p99 {np.percentile(np.asarray(err) * 1e3, 99):.2f} ms  overruns {stats.overruns}{tilt}{power}{pad}")

@@ -246,6 +246,8 @@ def recording(tmp_path_factory):
     text = edit_config(default_config_path().read_text(encoding="utf-8"), r'^sensor = "none"',
                        'sensor = "ina226"\naddress = 0x44\nshunt_ohms = 0.01')
     text = edit_config(text, r"^throttled_path = .*$", f'throttled_path = "{tmp / "get_throttled"}"')
+    for section in ("contacts", "imu", "levelling"):
+        text = edit_config(text, rf"^(\[{section}\][^\n]*\n)enabled = false", r"\1enabled = true")
     (tmp / "robot.toml").write_text(text, encoding="utf-8")
     done = subprocess.run([sys.executable, "-m", "hexapod", "run", "--config", str(tmp / "robot.toml"), "--sim",
                            "--input", f"script:{tmp / 'walk.toml'}", "--duration", "8", "--record", str(path)],
@@ -328,18 +330,29 @@ def test_the_recording_carries_the_executed_body_pose_in_rep_103(recording):
     path, _ = recording
     states = _messages(path, "/hexapod/state")
     assert {s["pose"]["z"] for _, s in states if s["state"] == "walking"} == {0.0}
-    when, state = max(states, key=lambda item: item[1]["pose"]["z"])
-    pose = state["pose"]  # commanded: z 30 mm, roll 0.1 rad (right side down), pitch -0.08 rad (nose down)
+    when, state = [(t, s) for t, s in states if s["pose"]["z"] > 0.0299][-1]  # the longest settled in the pose
+    pose, levelling = state["pose"], state["levelling"]
     assert state["state"] == "standing" and state["pose_scale"] == pytest.approx(1.0) and state["battery"] == "ok"
+    # commanded: z 30 mm, roll 0.1 rad (right side down), pitch -0.08 rad (nose down), plus the levelling's correction
     assert pose["z"] == pytest.approx(0.030, abs=1e-9) and pose["x"] == pose["y"] == pose["yaw"] == 0.0
-    assert pose["roll"] == pytest.approx(0.1, abs=1e-9) and pose["pitch"] == pytest.approx(0.08, abs=1e-9)
+    assert pose["roll"] == pytest.approx(0.1 + levelling["roll"], abs=1e-9)
+    assert pose["pitch"] == pytest.approx(0.08 + levelling["pitch"], abs=1e-9)
+    assert levelling["roll"] != 0.0 and levelling["pitch"] != 0.0
+    # the simulated IMU (MPU6050 emulator on the physics) measures the tilt the pose gave the body, REP 103 signs
+    imu = state["imu"]
+    assert imu["status"] == "ready"
+    assert imu["roll"] == pytest.approx(0.1, abs=0.03) and imu["pitch"] == pytest.approx(0.08, abs=0.03)
+    assert abs(imu["yaw"]) < 0.02 and abs(imu["angular_velocity"][0]) < 0.2
+    assert imu["linear_acceleration"][2] == pytest.approx(9.8 * math.cos(0.1) * math.cos(0.08), abs=1.0)
+    assert imu["linear_acceleration"][1] > 0.3  # rolled right side down: gravity's reaction leans to the left (+y)
+    assert states[0][1]["imu"]["status"] == "calibrating" and states[0][1]["imu"]["roll"] is None
 
     body = dict(_messages(path, "/hexapod/body_pose"))[when]
     assert body.frame_id == "stance" and body.pose.position.z == pytest.approx(0.030, abs=1e-9)
     q = body.pose.orientation
     rotation = _matrix(q.x, q.y, q.z, q.w)
-    assert math.atan2(rotation[2][1], rotation[2][2]) == pytest.approx(0.1, abs=1e-9)  # REP 103 roll: right side down
-    assert -math.asin(rotation[2][0]) == pytest.approx(0.08, abs=1e-9)  # REP 103 pitch + = nose down
+    assert math.atan2(rotation[2][1], rotation[2][2]) == pytest.approx(pose["roll"], abs=1e-9)  # + right side down
+    assert -math.asin(rotation[2][0]) == pytest.approx(pose["pitch"], abs=1e-9)  # REP 103 pitch + = nose down
 
     # /tf at that tick: odom → base_link is odom → stance (level, the odometry) composed with the pose
     tf = dict(_messages(path, "/tf"))[when]
@@ -348,6 +361,18 @@ def test_the_recording_carries_the_executed_body_pose_in_rep_103(recording):
     assert stance.rotation.x == stance.rotation.y == 0.0 and 0.05 < stance.translation.z < 0.2
     assert base.translation.z == pytest.approx(stance.translation.z + 0.030, abs=1e-9)
     assert base.rotation.x != 0.0 and base.rotation.y != 0.0
+
+
+def test_the_recording_carries_the_contact_switches_and_the_ground_finder(recording):
+    path, _ = recording
+    states = {t: s["state"] for t, s in _messages(path, "/hexapod/state")}
+    legs = _messages(path, "/hexapod/legs")
+    assert all(len(m["legs"]) == 6 and all("switch" in leg and "ground" in leg for leg in m["legs"]) for _, m in legs)
+    walking = [leg for t, m in legs if states[t] == "walking" for leg in m["legs"]]
+    assert {"stance", "swing", "searching"} <= {leg["ground"] for leg in walking}
+    assert {True, False} == {leg["switch"] for leg in walking}
+    standing = [leg for t, m in legs if states[t] == "standing" for leg in m["legs"]]
+    assert sum(leg["switch"] for leg in standing) > 0.9 * len(standing)  # feet down press their switches
 
 
 def _matrix(x, y, z, w):

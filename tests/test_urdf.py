@@ -8,7 +8,16 @@ import numpy as np
 import pytest
 
 from hexapod.app.cli import main
-from hexapod.bridges.frames import body_in_odom, body_to_base, compose, multiply, rotate, yaw_quaternion
+from hexapod.bridges.frames import (
+    body_in_odom,
+    body_to_base,
+    compose,
+    imu_to_base,
+    multiply,
+    quaternion_rpy,
+    rotate,
+    yaw_quaternion,
+)
 from hexapod.bridges.urdf import build_urdf, joint_names, joint_positions, kinematic_tree, link_transforms
 from hexapod.gait import Odometry
 from hexapod.kinematics import leg_forward, leg_to_body
@@ -144,3 +153,20 @@ def test_odom_to_base_link_puts_the_posed_body_over_feet_that_stay_on_the_floor(
     expected += (0.25, -0.04, height * 1e-3)
     np.testing.assert_allclose(world, expected, atol=1e-12)
     np.testing.assert_allclose(world[:, 2], 0.0, atol=1e-12)
+
+
+@pytest.mark.parametrize(("roll", "pitch", "yaw"), [(0.0, 0.0, 0.0), (0.1745, -0.1396, 0.0), (-0.3, 0.2, 1.1)])
+def test_an_imu_reading_turns_into_rep_103_with_the_body_poses_signs(roll, pitch, yaw):
+    """A body at (roll, pitch, yaw) in the body pose's convention reads, in REP 103, roll, −pitch (nose down +), yaw."""
+    pose = BodyPose(roll=roll, pitch=pitch, yaw=yaw)
+    body_q = np.array(_quaternion_of(pose.rotation))  # (w, x, y, z) body axes → earth (body-style axes)
+    q, gyro, accel = imu_to_base(body_q, (0.1, 0.2, 0.3), (0.0, 0.0, 9.8))
+    assert quaternion_rpy(q) == pytest.approx((roll, -pitch, yaw), abs=1e-12)
+    np.testing.assert_allclose(gyro, (0.2, -0.1, 0.3))  # about forward, left, up
+    np.testing.assert_allclose(accel, (0.0, 0.0, 9.8))
+
+
+def _quaternion_of(m):
+    """(w, x, y, z) of a rotation matrix (its trace is > −1 for the angles above)."""
+    w = math.sqrt(1.0 + m[0, 0] + m[1, 1] + m[2, 2]) / 2
+    return w, (m[2, 1] - m[1, 2]) / (4 * w), (m[0, 2] - m[2, 0]) / (4 * w), (m[1, 0] - m[0, 1]) / (4 * w)

@@ -35,7 +35,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from hexapod.config import JOINT_NAMES, RobotConfig
-from hexapod.control.attitude import Attitude, ImuStatus, Tilt
+from hexapod.control.attitude import Attitude, ImuReading, ImuStatus, Tilt
 from hexapod.control.ground import FootState, GroundFinder
 from hexapod.control.levelling import Levelling
 from hexapod.control.pose import PoseLimiter
@@ -90,7 +90,9 @@ class TickReport(NamedTuple):
     the debounced switches; ground, each foot's `FootState`; imu, the IMU's
     `ImuStatus`; tilt, the measured (roll, pitch) rad (+ roll = right side
     down, + pitch = nose up); levelling, the correction (roll, pitch) rad the
-    levelling adds to the commanded pose.
+    levelling adds to the commanded pose; imu_reading, this tick's sample and
+    the filter's full attitude (quaternion, rad/s, m/s², body axes; None while
+    calibrating or failed), for the bridges.
     """
 
     state: RobotState
@@ -115,6 +117,7 @@ class TickReport(NamedTuple):
     imu: ImuStatus | None = None
     tilt: Tilt | None = None
     levelling: Tilt | None = None
+    imu_reading: ImuReading | None = None
 
 
 _STILL = Twist(0.0, 0.0)
@@ -716,7 +719,8 @@ class Robot:
                           ground=None if self.ground is None else tuple(self.ground.state),
                           imu=None if attitude is None else attitude.status,
                           tilt=None if attitude is None else attitude.tilt,
-                          levelling=None if self.levelling is None else self.levelling.correction)
+                          levelling=None if self.levelling is None else self.levelling.correction,
+                          imu_reading=None if attitude is None else attitude.reading)
 
     def describe_joint(self, leg: int, joint: int) -> str:
         """"left_front coxa": the leg's name and the joint's."""

@@ -16,11 +16,13 @@ topic                  schema                      what
 /robot_description     std_msgs/msg/String (JSON)  the URDF text (also the asset URDF_PACKAGE_URL)
 /hexapod/command       hexapod.Twist (JSON)        the command acted on: mm/s, rad/s, and ROS units
 /hexapod/executed      hexapod.Twist (JSON)        the twist the tick executed (after limits and ramps)
-/hexapod/state         hexapod.State (JSON)        state, who drives, phase, scale, body pose, loop health, …
+/hexapod/state         hexapod.State (JSON)        state, who drives, phase, scale, body pose, IMU attitude,
+                                                   levelling, battery level, loop health, …
 /hexapod/power         hexapod.Power (JSON)        with a [power] sensor or the Pi's throttled flags: the battery
                                                    (V, average V, V/cell, A, level, fault) and the flags, at each
                                                    new sample or change, else once a second
-/hexapod/legs          hexapod.Legs (JSON)         swing / stance per leg, foot contacts where sensed
+/hexapod/legs          hexapod.Legs (JSON)         swing / stance per leg, the contact switches and the ground
+                                                   finder's state ([contacts]), the simulated contacts (--sim)
 /sim/body              foxglove.PoseInFrame        --sim only: where the simulated body really is, in odom
 /log                   foxglove.Log                the daemon's log messages
 =====================  ==========================  ==========================================================
@@ -68,7 +70,18 @@ from typing import Any
 import numpy as np
 
 from hexapod.bridges import BridgeError, Endpoint, is_loopback
-from hexapod.bridges.frames import BASE_FRAME, MM, ODOM_FRAME, STANCE_FRAME, Transform, body_in_odom, compose, odom_to_base
+from hexapod.bridges.frames import (
+    BASE_FRAME,
+    MM,
+    ODOM_FRAME,
+    STANCE_FRAME,
+    Transform,
+    body_in_odom,
+    compose,
+    imu_to_base,
+    odom_to_base,
+    quaternion_rpy,
+)
 from hexapod.bridges.urdf import URDF_PACKAGE_URL, build_urdf, joint_names, joint_positions, kinematic_tree, link_transforms
 from hexapod.config import RobotConfig
 from hexapod.control.power import BatteryStatus
@@ -78,7 +91,7 @@ from hexapod.gait import Command, Twist
 from hexapod.inputs.remote import RemoteTeleop
 
 __all__ = ["CMD_VEL", "FOXGLOVE_PORT", "LAYOUT_FILE", "OPTIONAL_TOPICS", "POWER_PERIOD", "TOPICS", "FoxgloveBridge",
-           "layout_path", "power_message", "twist_to_command"]
+           "imu_message", "layout_path", "power_message", "twist_to_command"]
 
 log = logging.getLogger(__name__)
 
@@ -231,6 +244,15 @@ _STATE_SCHEMA = {
                  "properties": {axis: {"type": "number"} for axis in ("x", "y", "z", "roll", "pitch", "yaw")}},
         "pose_scale": {"type": "number", "description": "factor in [0, 1] the workspace shrank the commanded pose by"},
         "battery": {"type": ["string", "null"], "description": "ok, warn or critical; null without a [power] sensor"},
+        "imu": {"type": ["object", "null"], "description": "with an [imu]; angles REP 103 like pose", "properties": {
+            "status": {"type": "string", "description": "calibrating, ready, failed"},
+            "roll": {"type": ["number", "null"]}, "pitch": {"type": ["number", "null"]},
+            "yaw": {"type": ["number", "null"], "description": "rad, integrated gyro (drifts)"},
+            "angular_velocity": {"type": ["array", "null"], "description": "rad/s about x forward, y left, z up"},
+            "linear_acceleration": {"type": ["array", "null"], "description": "m/s², gravity included"}}},
+        "levelling": {"type": ["object", "null"], "description": "the correction (rad, REP 103) the levelling adds "
+                                                                   "to the commanded pose", "properties": {
+            "roll": {"type": "number"}, "pitch": {"type": "number"}}},
     },
 }
 _POWER_SCHEMA = {
@@ -257,7 +279,10 @@ _LEGS_SCHEMA = {
     "type": "object",
     "properties": {
         "legs": {"type": "array", "items": {"type": "object", "properties": {
-            "name": {"type": "string"}, "swing": {"type": "boolean"}, "contact": {"type": "boolean"},
+            "name": {"type": "string"}, "swing": {"type": "boolean"},
+            "contact": {"type": "boolean", "description": "--sim: the simulated foot touches the floor"},
+            "switch": {"type": "boolean", "description": "the foot's contact switch, debounced ([contacts])"},
+            "ground": {"type": "string", "description": "the ground finder: stance, swing, searching, no-ground, blind"},
             "foot": {"type": "array", "items": {"type": "number"}, "description": "mm, base_link"}}}},
         "stance": {"type": "integer"},
     },
@@ -454,6 +479,12 @@ class FoxgloveBridge:
         if contacts is not None:
             for leg, touching in zip(legs, contacts, strict=True):
                 leg["contact"] = bool(touching)
+        if report.contacts is not None:
+            for leg, pressed in zip(legs, report.contacts, strict=True):
+                leg["switch"] = bool(pressed)
+        if report.ground is not None:
+            for leg, foot in zip(legs, report.ground, strict=True):
+                leg["ground"] = str(foot)
         stance = int(getattr(report, "stance_count", 6 - sum(swing)))
         ch["/hexapod/legs"].log({"legs": legs, "stance": stance}, log_time=ns)
 
@@ -468,6 +499,9 @@ class FoxgloveBridge:
             "command": report.command.describe(), "limited": report.executed.describe(),
             "pose": _pose_rep103(report.pose), "pose_scale": float(report.pose_scale),
             "battery": None if report.battery is None else report.battery.level.value,
+            "imu": None if report.imu is None else imu_message(report.imu, report.imu_reading),
+            "levelling": None if report.levelling is None else {"roll": report.levelling.roll,
+                                                                 "pitch": -report.levelling.pitch},
         }
         truth = extra.get("ground_truth")
         if truth is not None:
@@ -519,6 +553,18 @@ def power_message(battery: BatteryStatus | None, pi: ThrottledFlags | None) -> d
         message["pi"] = {"value": pi.value, "hex": f"0x{pi.value:X}", "under_voltage": pi.under_voltage,
                          "throttled": pi.throttled, "under_voltage_occurred": pi.under_voltage_occurred,
                          "throttled_occurred": pi.throttled_occurred, "text": pi.describe()}
+    return message
+
+
+def imu_message(status: Any, reading: Any) -> dict[str, Any]:
+    """The IMU in /hexapod/state: its status and, when ready, roll, pitch, yaw (rad), rad/s and m/s², all REP 103."""
+    message: dict[str, Any] = {"status": str(status), "roll": None, "pitch": None, "yaw": None,
+                               "angular_velocity": None, "linear_acceleration": None}
+    if reading is not None:
+        q, gyro, accel = imu_to_base(*reading)
+        message["roll"], message["pitch"], message["yaw"] = quaternion_rpy(q)
+        message["angular_velocity"] = [float(v) for v in gyro]
+        message["linear_acceleration"] = [float(v) for v in accel]
     return message
 
 

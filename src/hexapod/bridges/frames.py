@@ -28,9 +28,11 @@ __all__ = [
     "body_in_odom",
     "body_to_base",
     "compose",
+    "imu_to_base",
     "multiply",
     "odom_to_base",
     "pose_quaternion",
+    "quaternion_rpy",
     "rotate",
     "rpy_quaternion",
     "yaw_quaternion",
@@ -125,3 +127,27 @@ def compose(parent: Transform, child: Transform) -> Transform:
     (pt, pq), (ct, cq) = parent, child
     xyz = np.asarray(pt, dtype=float) + rotate(pq, ct)
     return (float(xyz[0]), float(xyz[1]), float(xyz[2])), multiply(pq, cq)
+
+
+def imu_to_base(orientation: ArrayLike, angular_velocity: ArrayLike,
+                linear_acceleration: ArrayLike) -> tuple[Quaternion, NDArray, NDArray]:
+    """An IMU reading in body axes → REP 103 (base_link axes): orientation (x, y, z, w), rad/s, m/s².
+
+    orientation: (w, x, y, z), body axes → the filter's earth frame (z up, in
+    body-style axes); the result takes base_link axes to that earth frame in
+    REP 103 axes (x forward, y left), the body frame's fixed turn conjugated in.
+    """
+    w, x, y, z = (float(v) for v in orientation)
+    turn = yaw_quaternion(BODY_YAW)
+    inverse = (-turn[0], -turn[1], -turn[2], turn[3])
+    return (multiply(multiply(turn, (x, y, z, w)), inverse), body_to_base(angular_velocity),
+            body_to_base(linear_acceleration))
+
+
+def quaternion_rpy(q: Quaternion) -> tuple[float, float, float]:
+    """REP 103 roll (about x), pitch (about y), yaw (about z), rad, of q = Rz(yaw)·Ry(pitch)·Rx(roll)."""
+    x, y, z, w = q
+    roll = math.atan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
+    pitch = math.asin(max(-1.0, min(1.0, 2.0 * (w * y - z * x))))
+    yaw = math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+    return roll, pitch, yaw

@@ -3,7 +3,8 @@
 A 3D view (the URDF from the server's asset, following base_link in the odom
 frame, the odometry pose and, in --sim, the true body), plots of the commanded
 against the executed speed and yaw rate, the state and who drives, the legs in
-swing, the stability margin, the body pose, the battery, the log and a Teleop panel on /cmd_vel at 10 Hz (above the 2 Hz the
+swing, the stability margin, the body pose against the IMU's attitude and the levelling,
+the battery, the log and a Teleop panel on /cmd_vel at 10 Hz (above the 2 Hz the
 0.5 s watchdog needs).
 
 Regenerate after a change: ``python -m hexapod.bridges.layout > src/hexapod/data/foxglove-layout.json``
@@ -67,9 +68,12 @@ def build_layout() -> str:
     yaw = plot("yaw rate: commanded vs executed", [("/hexapod/command.yaw_rate", "commanded"),
                                                    ("/hexapod/executed.yaw_rate", "executed")], "rad/s")
     margin = plot("stability margin", [("/hexapod/state.stability_margin", "margin")], "mm")
-    body = plot("body pose (REP 103: roll + right down, pitch + nose down)",
-                [("/hexapod/state.pose.roll", "roll"), ("/hexapod/state.pose.pitch", "pitch"),
-                 ("/hexapod/state.pose.yaw", "yaw"), ("/hexapod/state.pose_scale", "pose scale")], "rad")
+    body = plot("body pose vs IMU (REP 103: roll + right down, pitch + nose down)",
+                [("/hexapod/state.pose.roll", "pose roll"), ("/hexapod/state.pose.pitch", "pose pitch"),
+                 ("/hexapod/state.imu.roll", "IMU roll"), ("/hexapod/state.imu.pitch", "IMU pitch"),
+                 ("/hexapod/state.levelling.roll", "levelling roll"),
+                 ("/hexapod/state.levelling.pitch", "levelling pitch"),
+                 ("/hexapod/state.pose_scale", "pose scale")], "rad")
     battery = plot("battery", [("/hexapod/power.battery.average", "average"), ("/hexapod/power.battery.volts", "V"),
                                ("/hexapod/power.battery.amps", "A")], "V, A")
     logs = fl.LogPanel(title="log", config=fl.LogConfig(topic_to_render="/log"))

@@ -38,7 +38,7 @@ from numpy.typing import NDArray
 from hexapod.drivers.mpu6050 import GYRO_LSB_PER_DPS, MPU6050
 from hexapod.pca9685 import HardwareError
 
-__all__ = ["FROZEN_TICKS", "LEVEL", "Attitude", "ImuStatus", "Tilt"]
+__all__ = ["FROZEN_TICKS", "GRAVITY", "LEVEL", "Attitude", "ImuReading", "ImuStatus", "Tilt"]
 
 log = logging.getLogger(__name__)
 
@@ -75,6 +75,24 @@ class Tilt(NamedTuple):
 LEVEL = Tilt(0.0, 0.0)
 """No tilt."""
 
+GRAVITY = 9.80665
+"""m/s² per g (the standard gravity)."""
+
+
+class ImuReading(NamedTuple):
+    """This tick's IMU sample and the filter's attitude, body axes (x right, y forward, z up), for the outside world.
+
+    orientation: (w, x, y, z), the unit quaternion taking body axes to the
+    filter's earth frame (z up; x, y: the body's at the end of the gyro
+    calibration — yaw is integrated gyro, no magnetometer: it drifts).
+    angular_velocity: rad/s about the body axes (bias removed).
+    linear_acceleration: m/s², the accelerometer's (gravity included: +9.8 up when still).
+    """
+
+    orientation: tuple[float, float, float, float]
+    angular_velocity: tuple[float, float, float]
+    linear_acceleration: tuple[float, float, float]
+
 
 def _level_quaternion(up: NDArray) -> NDArray:
     """(w, x, y, z): the body's attitude (yaw 0) for a still accelerometer reading `up` (g, body axes).
@@ -108,6 +126,8 @@ class Attitude:
         """The latest estimate (None while calibrating or after a failure)."""
         self.accel_g: NDArray | None = None
         """The latest acceleration (g, body axes): the specific force, (0, 0, 1) standing level and still."""
+        self.reading: ImuReading | None = None
+        """This tick's sample and attitude (None while calibrating or after a failure)."""
         self._fusion = imufusion
         self._samples: deque[tuple[NDArray, NDArray]] = deque(maxlen=self.calibration_ticks)
         self._waited = 0
@@ -158,6 +178,7 @@ class Attitude:
         if self._repeats >= FROZEN_TICKS - 1:
             return self._fail(f"returned the same data {FROZEN_TICKS} ticks in a row (frozen)")
         self.accel_g = sample.accel_g
+        self.reading = None
         if self.status is ImuStatus.CALIBRATING:
             self._calibrate(sample.gyro_dps, sample.accel_g)
             return None
@@ -169,6 +190,9 @@ class Attitude:
         if not (math.isfinite(roll) and math.isfinite(pitch)):
             return self._fail("the attitude filter produced a non-finite angle")
         self.tilt = Tilt(roll, pitch)
+        w, x, y, z = (float(v) for v in self._ahrs.get_quaternion())
+        self.reading = ImuReading((w, x, y, z), tuple(np.radians(sample.gyro_dps).tolist()),
+                                  tuple((sample.accel_g * GRAVITY).tolist()))
         return self.tilt
 
     def _calibrate(self, rate: NDArray, accel: NDArray) -> None:
@@ -196,5 +220,6 @@ class Attitude:
         self.status = ImuStatus.FAILED
         self.failure = f"{self.imu.label} {why}"
         self.tilt = None
+        self.reading = None
         log.warning("IMU: %s: levelling is off from now on, the robot walks on", self.failure)
         return None

@@ -15,6 +15,8 @@ import time
 from typing import Any
 
 from common import ARC, default_config, percentiles, stand_up
+from hexapod.app.demo import with_sensors
+from hexapod.emulators import FakeMPU6050
 from hexapod.emulators.pca9685 import FakeBus
 from hexapod.gait import Command
 from hexapod.model.body_pose import BodyPose
@@ -85,6 +87,46 @@ def measure_case(integration: str, responsiveness: str, ticks: int, command: Com
     return result
 
 
+def measure_sensing(ticks: int, command: Command = ARC) -> dict[str, Any]:
+    """The arc walked with the foot switches (gpiozero MockFactory pins), the MPU6050 (the emulator, with its noise)
+    and the levelling on: each switch is pressed while its planned foot is down (at most 1 mm above nominal), set
+    between the ticks; the tick itself reads the pins and the IMU, runs the AHRS, the ground finder and the PI."""
+    from gpiozero.pins.mock import MockFactory
+
+    config = with_sensors(default_config())
+    bus = FakeBus(addresses=[b.address for b in config.boards.values()], record=False)
+    bus.attach(FakeMPU6050(noise_seed=0))
+    pins = MockFactory()
+    robot = Robot(config, bus, pin_factory=pins)
+    leg_pins = [pins.pin(leg.contact_pin) for leg in config.legs]
+    nominal = config.start_positions[:, 2] + 1.0
+
+    def press() -> None:
+        down = robot.foot_positions[:, 2] <= nominal
+        for pin, pressed in zip(leg_pins, down.tolist(), strict=True):
+            pin.drive_low() if pressed else pin.drive_high()
+
+    for pin in leg_pins:
+        pin.drive_low()
+    stand_up(robot, after_tick=press)
+    for _ in range(2 * round(config.timing.gait_period / config.timing.dt)):
+        robot.step(command)
+        press()
+    wall = [0] * ticks
+    cpu = [0] * ticks
+    clock, cpu_clock = time.perf_counter_ns, time.thread_time_ns
+    for i in range(ticks):
+        c0, t0 = cpu_clock(), clock()
+        robot.step(command)
+        t1, c1 = clock(), cpu_clock()
+        wall[i], cpu[i] = t1 - t0, c1 - c0
+        press()
+    return {"ticks": ticks, "wall_us": percentiles(wall, 1e-3), "cpu_us": percentiles(cpu, 1e-3),
+            "command": command.describe() + " with the switches, the IMU and the levelling", "state": robot.state,
+            "faults": robot.faults, "imu": robot.attitude.status,
+            "ground_faults": len(robot.ground.faults), "misses": int(robot.ground.misses.sum())}
+
+
 GAPS_MS = (1.0, 5.0, 20.0)
 """Busy-wait gaps before each tick for `cold_ticks` (ms)."""
 
@@ -117,7 +159,8 @@ def cold_ticks(ticks: int, gaps_ms: tuple[float, ...] = GAPS_MS) -> dict[str, An
 
 def run(ticks: int, cold: int = 500) -> dict[str, Any]:
     """All cases, plus standing still; keys '<integration>/<responsiveness>', 'standing', 'posed' (the arc with the
-    body lowered and nose up), 'pose moving' (the arc while the pose moves between POSES); 'cold'."""
+    body lowered and nose up), 'pose moving' (the arc while the pose moves between POSES), 'sensing' (the arc with
+    the switches, the IMU and the levelling on); 'cold'."""
     out: dict[str, Any] = {}
     for integration, responsiveness in CASES:
         out[f"{integration}/{responsiveness}"] = measure_case(integration, responsiveness, ticks)
@@ -126,5 +169,6 @@ def run(ticks: int, cold: int = 500) -> dict[str, Any]:
     moving = measure_case("jacobian", "tick", ticks, commands=tuple(ARC.with_pose(p) for p in POSES))
     moving["command"] += f" ⇄ {POSES[1].describe()}"
     out["pose moving"] = moving
+    out["sensing"] = measure_sensing(ticks)
     out["cold"] = cold_ticks(cold)
     return out

@@ -36,7 +36,8 @@ def test_machine_and_command_are_recorded(results):
 
 
 def test_tick_cost_has_both_integration_modes(results):
-    for case in ("jacobian/tick", "exact/tick", "jacobian/period", "exact/period", "standing", "posed", "pose moving"):
+    for case in ("jacobian/tick", "exact/tick", "jacobian/period", "exact/period", "standing", "posed", "pose moving",
+                 "sensing"):
         c = results["tick"][case]
         assert c["ticks"] == 200 and c["faults"] == 0
         assert 0 < c["wall_us"]["median"] <= c["wall_us"]["p99"] <= c["wall_us"]["max"]
@@ -45,6 +46,8 @@ def test_tick_cost_has_both_integration_modes(results):
     assert results["tick"]["standing"]["state"] == "standing"
     assert "pose z -20 mm, pitch +5.0°" in results["tick"]["posed"]["command"]
     assert "⇄ x +10 mm" in results["tick"]["pose moving"]["command"]
+    sensing = results["tick"]["sensing"]
+    assert sensing["state"] == "walking" and sensing["imu"] == "ready" and sensing["misses"] == 0
     assert set(results["tick"]["cold"]) == {"1 ms", "5 ms", "20 ms"}
     assert all(g["ticks"] == 5 for g in results["tick"]["cold"].values())
 

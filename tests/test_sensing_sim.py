@@ -106,3 +106,19 @@ def test_ten_seconds_on_rough_ground_of_15_mm_bumps_without_a_fall():
     rough, _, _ = walk("rough:15", 10.0, contacts=True)
     assert not rough["fell"], rough["fell_reason"]
     assert rough["forward"] > 0.9 * 80.0 * 10.0 - 50.0  # it got across, not stuck in the bumps
+
+
+def test_a_robot_that_falls_stops_and_releases_its_servos():
+    sim, robot = robot_on("flat", imu=True)
+    step_lockstep(sim, robot, WALK, 1.0)
+    # Picked up 300 mm and dropped: the accelerometer reads free fall.
+    sim.data.qpos[2] += 0.3
+    sim.data.qvel[:] = 0.0
+    sim._mj.mj_forward(sim.model, sim.data)
+    for _ in range(20):
+        robot.step(WALK)
+        sim.advance(robot.dt)
+        if robot.is_off:
+            break
+    assert robot.is_off and robot.fault.startswith("free fall")
+    assert sim.limp.all()  # [safety] on_exit = "release": every servo limp

@@ -113,7 +113,7 @@ class GroundFinder:
         self.height_rate = float(height_rate)
         n = len(self.start)
         self.blind = ~np.asarray(present, dtype=bool) if present is not None else np.zeros(n, dtype=bool)
-        self._design = np.column_stack((np.ones(n), self.start[:, 0], self.start[:, 1]))
+        self._start_xy = [(float(x), float(y)) for x, y in self.start[:, :2]]
         self.misses = np.zeros(n, dtype=int)
         self.faults: list[str] = []
         """Messages of the faults found so far (a stuck switch), one per leg."""
@@ -275,18 +275,36 @@ class GroundFinder:
     # -- the body follows the ground -------------------------------------------------------------------
     def _follow_ground(self, feet: NDArray, planned: NDArray) -> NDArray:
         """The feet after the body moved one tick towards the plane through the feet on the ground."""
-        ground = self._on_ground
-        if ground.sum() < 3 or np.linalg.matrix_rank(self._design[ground]) < 3:
+        fit = self._fit_plane(feet[:, 2] - planned[:, 2])
+        if fit is None:
             return feet
-        heights = feet[ground, 2] - planned[ground, 2]
-        fit, *_ = np.linalg.lstsq(self._design[ground], heights, rcond=None)
-        self.plane = (float(fit[0]), *plane_tilt(fit[1], fit[2]))
-        fastest = float(np.max(np.abs(self._design @ fit)))
+        a, b, c = fit
+        self.plane = (a, *plane_tilt(b, c))
+        fastest = max(abs(a + b * x + c * y) for x, y in self._start_xy)
         limit = self.height_rate * self.dt
         if fastest > limit:
-            fit = fit * (limit / fastest)
-        a, b, c = fit
+            a, b, c = (v * limit / fastest for v in (a, b, c))
         if a == 0.0 and b == 0.0 and c == 0.0:
             return feet
         # The body moves up by a and tilts with the plane over feet that stay put: p → Rᵀ(p − t).
         return (feet - (0.0, 0.0, a)) @ _tilt_rotation(*plane_tilt(b, c))
+
+    def _fit_plane(self, heights: NDArray) -> tuple[float, float, float] | None:
+        """Least squares z = a + b·x + c·y through the feet on the ground (x, y at their starts); None without
+        three of them off one line. The 3×3 normal equations in plain floats (numpy's overhead dominates here)."""
+        n = sx = sy = sxx = sxy = syy = sz = sxz = syz = 0.0
+        for (x, y), z, down in zip(self._start_xy, heights.tolist(), self._on_ground.tolist(), strict=True):
+            if down:
+                n += 1.0
+                sx, sy, sxx, sxy, syy = sx + x, sy + y, sxx + x * x, sxy + x * y, syy + y * y
+                sz, sxz, syz = sz + z, sxz + x * z, syz + y * z
+        if n < 3.0:
+            return None
+        # Cramer's rule on [[n, sx, sy], [sx, sxx, sxy], [sy, sxy, syy]] · (a, b, c) = (sz, sxz, syz).
+        det = n * (sxx * syy - sxy * sxy) - sx * (sx * syy - sxy * sy) + sy * (sx * sxy - sxx * sy)
+        if abs(det) < 1e-6 * max(1.0, sxx * syy):
+            return None
+        a = (sz * (sxx * syy - sxy * sxy) - sx * (sxz * syy - sxy * syz) + sy * (sxz * sxy - sxx * syz)) / det
+        b = (n * (sxz * syy - syz * sxy) - sz * (sx * syy - sxy * sy) + sy * (sx * syz - sxz * sy)) / det
+        c = (n * (sxx * syz - sxy * sxz) - sx * (sx * syz - sxz * sy) + sz * (sx * sxy - sxx * sy)) / det
+        return a, b, c

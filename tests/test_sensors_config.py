@@ -51,6 +51,8 @@ BAD = [
     ((), r'^axes = \["x", "y", "z"\]', 'axes = ["right", "y", "z"]', "imu.axes", "not one of x, y, z"),
     (("imu",), r"^address = 0x68", "address = 0x41", "imu.address", "PCA9685 board 'right'"),
     ((), r"^address = 0x68", "address = 0x80", "imu.address", "at most 119"),
+    (("imu",), r'^sensor = "none"(.*)\n# address = 0x44', 'sensor = "ina226"\\1\naddress = 0x68', "imu.address",
+     "also the [power] sensor's address"),
     ((), r"^calibration_time = 2.0", "calibration_time = 0", "imu.calibration_time", "must be positive"),
     (("levelling",), r"^kp = 0.3", "kp = 0.3", "levelling.enabled", "needs the IMU"),
     ((), r"^ki = 2.0", "ki = -1", "levelling.ki", "must not be negative"),

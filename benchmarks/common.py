@@ -7,9 +7,12 @@ from __future__ import annotations
 
 import os
 import platform
+import re
 import subprocess
 import sys
+import tempfile
 from collections.abc import Callable, Sequence
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -102,3 +105,52 @@ def machine_info() -> dict[str, Any]:
         info["smbus2"] = None
     info["executable"] = sys.executable
     return info
+
+
+DAEMON_LOOP_LINE = re.compile(r"loop: (\d+) ticks.*?period error median ([\d.]+) ms, p99 ([\d.]+) ms.*?"
+                              r"tick median ([\d.]+) ms, p99 ([\d.]+) ms; overruns (\d+)")
+"""The closing line `hexapod run` prints (`LoopStats.format`)."""
+
+
+def arc_script(folder: Path) -> Path:
+    """A command script (`--input script:FILE`) that stands up and walks `ARC` until the run ends."""
+    path = folder / "arc.toml"
+    path.write_text(f'[[commands]]\nat = 0.0\naction = "stand"\n\n[[commands]]\nat = 0.0\nspeed = {ARC.speed}\n'
+                    f"radius = {ARC.radius}\n", encoding="utf-8")
+    return path
+
+
+def daemon_loop(out: str) -> dict[str, float] | None:
+    """The figures of `hexapod run`'s closing loop line in `out` (ms; counts), or None when it printed none."""
+    m = DAEMON_LOOP_LINE.search(out)
+    if m is None:
+        return None
+    return {"ticks": int(m.group(1)), "period_error_median_ms": float(m.group(2)),
+            "period_error_p99_ms": float(m.group(3)), "tick_median_ms": float(m.group(4)),
+            "tick_p99_ms": float(m.group(5)), "overruns": int(m.group(6))}
+
+
+def daemon_rounds(variants: Sequence[str], seconds: float, rounds: int,
+                  one: Callable[[str, float, Path], dict[str, Any]]) -> dict[str, Any]:
+    """`rounds` rounds of `one(variant, seconds_each, arc_script)` over `variants`, interleaved so that a change in
+    the machine's load hits all alike; `seconds / rounds` s each (at least 2); per variant the medians of the rounds."""
+    per = max(seconds / rounds, 2.0)
+    runs: dict[str, list[dict[str, Any]]] = {v: [] for v in variants}
+    with tempfile.TemporaryDirectory() as tmp:
+        script = arc_script(Path(tmp))
+        for _ in range(rounds):
+            for variant in variants:
+                runs[variant].append(one(variant, per, script))
+    out: dict[str, Any] = {"available": True, "seconds_each": per, "rounds": rounds, "runs": runs}
+    for variant, rows in runs.items():
+        out[variant] = {key: float(sorted(r[key] for r in rows)[len(rows) // 2])
+                        for key in ("tick_median_ms", "tick_p99_ms", "period_error_median_ms", "period_error_p99_ms")}
+    return out
+
+
+def start_daemon(script: Path, seconds: float, *options: str) -> subprocess.Popen:
+    """`hexapod run --bus fake --input script:SCRIPT --duration S OPTIONS…` in a child process (text pipes)."""
+    args = [sys.executable, "-m", "hexapod", "run", "--bus", "fake", "--input", f"script:{script}",
+            "--duration", str(seconds), *options]
+    return subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            cwd=Path(__file__).resolve().parents[1])

@@ -21,34 +21,20 @@ import re
 import shutil
 import subprocess
 import sys
-import tempfile
 import threading
 import time
 from pathlib import Path
 from typing import Any
 
-from common import ARC
+from common import daemon_loop, daemon_rounds, start_daemon
 
 ROOT = Path(__file__).resolve().parents[1]
 CLIENT = ROOT / "tests" / "foxglove_client"
 VARIANTS = ("baseline", "server", "client")
-_LOOP = re.compile(r"loop: (\d+) ticks.*?period error median ([\d.]+) ms, p99 ([\d.]+) ms.*?"
-                   r"tick median ([\d.]+) ms, p99 ([\d.]+) ms; overruns (\d+)")
-
-
-def _script(folder: Path) -> Path:
-    path = folder / "arc.toml"
-    path.write_text(f'[[commands]]\nat = 0.0\naction = "stand"\n\n[[commands]]\nat = 0.0\nspeed = {ARC.speed}\n'
-                    f"radius = {ARC.radius}\n", encoding="utf-8")
-    return path
 
 
 def _one(variant: str, seconds: float, script: Path) -> dict[str, Any]:
-    args = [sys.executable, "-m", "hexapod", "run", "--bus", "fake", "--input", f"script:{script}",
-            "--duration", str(seconds)]
-    if variant != "baseline":
-        args += ["--foxglove", "127.0.0.1:0"]
-    proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT)
+    proc = start_daemon(script, seconds, *(() if variant == "baseline" else ("--foxglove", "127.0.0.1:0")))
     client: subprocess.Popen | None = None
     err: list[str] = []
     port = threading.Event()
@@ -80,12 +66,9 @@ def _one(variant: str, seconds: float, script: Path) -> dict[str, Any]:
         lines = [json.loads(line) for line in text.splitlines() if line.startswith("{")]
         summary = [e for e in lines if e["event"] == "summary"]
         received = summary[0]["counts"] if summary else {}
-    m = _LOOP.search(out)
-    if proc.returncode != 0 or m is None:
+    result: dict[str, Any] | None = daemon_loop(out)
+    if proc.returncode != 0 or result is None:
         raise RuntimeError(f"hexapod run ({variant}) failed ({proc.returncode}): {out[-500:]} {''.join(err)[-500:]}")
-    result = {"ticks": int(m.group(1)), "period_error_median_ms": float(m.group(2)),
-              "period_error_p99_ms": float(m.group(3)), "tick_median_ms": float(m.group(4)),
-              "tick_p99_ms": float(m.group(5)), "overruns": int(m.group(6))}
     if received is not None:
         result["client_messages"] = received
     return result
@@ -99,17 +82,8 @@ def run(seconds: float, rounds: int = 3) -> dict[str, Any]:
         import foxglove  # noqa: F401
     except ImportError:
         return {"available": False, "reason": "foxglove-sdk is not installed (pip install 'hexapod[foxglove]')"}
-    per = max(seconds / rounds, 2.0)
-    runs: dict[str, list[dict[str, Any]]] = {v: [] for v in VARIANTS}
-    with tempfile.TemporaryDirectory() as tmp:
-        script = _script(Path(tmp))
-        for _ in range(rounds):
-            for variant in VARIANTS:
-                runs[variant].append(_one(variant, per, script))
-    out: dict[str, Any] = {"available": True, "seconds_each": per, "rounds": rounds, "runs": runs}
-    for variant, rows in runs.items():
-        out[variant] = {key: float(sorted(r[key] for r in rows)[len(rows) // 2])
-                        for key in ("tick_median_ms", "tick_p99_ms", "period_error_median_ms", "period_error_p99_ms")}
+    out = daemon_rounds(VARIANTS, seconds, rounds, _one)
+    runs = out["runs"]
     base = out["baseline"]["tick_median_ms"]
     out["client_tick_median_growth"] = out["client"]["tick_median_ms"] / base - 1.0
     out["server_tick_median_growth"] = out["server"]["tick_median_ms"] / base - 1.0

@@ -10,7 +10,9 @@ loop (the real-time loop at Δt: idle, loaded at the same priority, loaded at
 hexapod.service's nice −5, loaded with a 0.1 ms EEVDF slice, loaded in
 SCHED_FIFO; 10⁴ ticks = 200 s each at 20 ms, 17 minutes in all, unless
 --quick or --loop-ticks), sim (simulated s per wall-clock s), foxglove (the
-daemon's tick with and without a connected Foxglove client, 3 minutes). Benchmarks are
+daemon's tick with and without a connected Foxglove client, 3 minutes), web (the
+daemon's loop with the phone page's server, a page, and a 1 000 messages/s flood of
+mostly malformed messages, 4 minutes). Benchmarks are
 not tests: nothing here fails on a slow machine; the table says which
 targets of issue 7 were met.
 """
@@ -30,7 +32,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import common
 
-SECTIONS = ("tick", "i2c", "power", "footprint", "loop", "sim", "foxglove")
+SECTIONS = ("tick", "i2c", "power", "footprint", "loop", "sim", "foxglove", "web")
 LOOP_LABELS = {
     "idle": "idle",
     "loaded": "loaded, nice 0",
@@ -40,9 +42,9 @@ LOOP_LABELS = {
 }
 
 FULL = {"tick_ticks": 20_000, "cold_ticks": 500, "i2c_ticks": 3_000, "power_ticks": 10_000, "loop_ticks": 10_000,
-        "sim_seconds": 60.0, "foxglove_seconds": 60.0}
+        "sim_seconds": 60.0, "foxglove_seconds": 60.0, "web_seconds": 60.0}
 QUICK = {"tick_ticks": 1_000, "cold_ticks": 50, "i2c_ticks": 300, "power_ticks": 500, "loop_ticks": 100,
-         "sim_seconds": 3.0, "foxglove_seconds": 2.0}
+         "sim_seconds": 3.0, "foxglove_seconds": 2.0, "web_seconds": 2.0}
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
@@ -60,6 +62,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--sim-seconds", type=float, help="simulated seconds of walking")
     p.add_argument("--foxglove-seconds", type=float,
                    help="seconds of walking per variant (baseline, server, client), split over the rounds")
+    p.add_argument("--web-seconds", type=float,
+                   help="seconds of walking per variant (baseline, server, page, flood), split over the rounds")
     p.add_argument("--loop-variants", default=",".join(LOOP_LABELS),
                    help=f"loop variants to run (default all: {','.join(LOOP_LABELS)})")
     args = p.parse_args(argv)
@@ -124,6 +128,10 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
             import foxglove_load
 
             results["foxglove"] = foxglove_load.run(args.sizes["foxglove_seconds"], rounds=1 if args.quick else 3)
+        elif section == "web":
+            import web_load
+
+            results["web"] = web_load.run(args.sizes["web_seconds"], rounds=1 if args.quick else 3)
         print(f"[{section}] {time.perf_counter() - s0:.1f} s", file=sys.stderr, flush=True)
     results["elapsed_s"] = time.perf_counter() - t0
     results["targets"] = targets(results)
@@ -165,6 +173,12 @@ def targets(r: dict[str, Any]) -> list[dict[str, Any]]:
     if "foxglove" in r and r["foxglove"].get("available"):
         g = r["foxglove"]["client_tick_median_growth"] * 100
         add("tick median with a Foxglove client within 5 % of without", g, 5.0, "%", g <= 5.0)
+    if "web" in r and r["web"].get("available"):
+        w = r["web"]
+        p99 = w["flood"]["period_error_p99_ms"]
+        add("loop period error p99 ≤ 1 ms under a 1 000 msg/s flood of the phone page", p99, 1.0, "ms", p99 <= 1.0)
+        g = (w["flood"]["tick_median_ms"] / w["baseline"]["tick_median_ms"] - 1.0) * 100
+        add("tick median under the flood within 5 % of no bridge", g, 5.0, "%", g <= 5.0)
     return out
 
 
@@ -258,6 +272,19 @@ def table(r: dict[str, Any]) -> str:
             rows.append(("Foxglove client: /tf messages per tick", _fmt(f["client_tf_per_tick"], 2)))
         else:
             rows.append(("Foxglove load", f.get("reason", "not available")))
+    if "web" in r:
+        w = r["web"]
+        if w.get("available"):
+            for variant, label in (("baseline", "no bridge"), ("server", "phone page server, no page"),
+                                   ("page", "a page driving at 20 Hz"),
+                                   ("flood", f"a page flooding {_fmt(w['flood_rate'], 0)} msg/s, 9 in 10 malformed")):
+                v = w[variant]
+                rows.append((f"daemon loop walking, {label} ({w['rounds']} × {_fmt(w['seconds_each'], 0)} s)",
+                             f"tick median {_fmt(v['tick_median_ms'], 3)}, p99 {_fmt(v['tick_p99_ms'], 3)} ms; "
+                             f"period error median {_fmt(v['period_error_median_ms'], 3)}, "
+                             f"p99 {_fmt(v['period_error_p99_ms'], 3)} ms"))
+        else:
+            rows.append(("phone page load", w.get("reason", "not available")))
     width = max(len(a) for a, _ in rows) if rows else 10
     lines = [f"| {'measurement'.ljust(width)} | result |", f"|{'-' * (width + 2)}|--------|"]
     lines += [f"| {a.ljust(width)} | {b} |" for a, b in rows]

@@ -21,7 +21,7 @@ def results(tmp_path_factory) -> dict:
     run = subprocess.run(
         [sys.executable, str(ROOT / "benchmarks" / "run.py"), "--quick", "--tick-ticks", "200", "--cold-ticks", "5",
          "--i2c-ticks", "120", "--power-ticks", "100", "--loop-ticks", "10", "--loop-variants", "idle,loaded",
-         "--sim-seconds", "0.5", "--foxglove-seconds", "2",
+         "--sim-seconds", "0.5", "--foxglove-seconds", "2", "--web-seconds", "2",
          "--out", str(out)],
         capture_output=True, text=True, timeout=240, cwd=ROOT)
     assert run.returncode == 0, run.stderr
@@ -92,6 +92,19 @@ def test_foxglove_section(results):
         assert f[variant]["tick_median_ms"] > 0 and len(f["runs"][variant]) == f["rounds"] == 1
     assert f["client_tf_per_tick"] > 0.5  # the client really was connected and received /tf
     assert any("Foxglove client" in t["target"] for t in results["targets"])
+
+
+def test_web_section(results):
+    w = results["web"]
+    if not w["available"]:
+        assert "not installed" in w["reason"]
+        return
+    for variant in ("baseline", "server", "page", "flood"):
+        assert w[variant]["tick_median_ms"] > 0 and len(w["runs"][variant]) == w["rounds"] == 1
+    flood = w["runs"]["flood"][0]["client"]
+    assert flood["sent"] > 500 and flood["dropped"] > 0.5 * flood["sent"]  # connected, flooding, and dropped
+    assert w["runs"]["page"][0]["client"]["statuses"] > 5  # the page read its 10 Hz status
+    assert any("flood" in t["target"] for t in results["targets"])
 
 
 def test_footprint(results):

@@ -112,6 +112,21 @@ def test_malformed_messages_never_reach_the_gait_and_are_logged_once_per_page(op
     assert len(lines) == 2 and "page 1" in lines[0].getMessage() and "page 2" in lines[1].getMessage()
 
 
+def test_a_page_over_100_messages_a_second_has_the_excess_dropped_unread(operators, teleop, clock, caplog):
+    page = operators.connect("phone")
+    caplog.set_level(logging.WARNING, logger="hexapod.bridges.web.protocol")
+    for _ in range(50):  # a burst of 50 passes
+        operators.handle(page, sticks(speed=1.0))
+    operators.handle(page, sticks())  # the 51st, at the same instant, is not even read: the robot still walks
+    assert teleop.poll() == Command(speed=120.0) and page.throttled == 1
+    clock.t = 0.02  # 20 ms: two more
+    for _ in range(3):
+        operators.handle(page, sticks())
+    assert teleop.poll() == Command.stop() and page.throttled == 2
+    assert operators.status(page, None)["dropped"] == 2
+    assert sum("more than 100 messages" in r.getMessage() for r in caplog.records) == 1
+
+
 def test_a_second_page_watches_until_it_takes_control_and_the_robot_stops_on_the_hand_over(operators, teleop, clock):
     first, second = operators.connect("phone"), operators.connect("tablet")
     operators.handle(first, sticks(speed=1.0))

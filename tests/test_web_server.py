@@ -191,17 +191,21 @@ def test_abuse_from_one_page_at_1000_messages_a_second_is_dropped_logged_once_an
                 sent += 1
             time.sleep(max(0.0, started + sent / 1000 - time.monotonic()))
         assert sent >= 1900
-        # The server is still there: it answers, and the page's good commands still drive.
+        # Over the 100 messages/s budget, which of them get read is luck: a flooding page may well stop the robot.
+        time.sleep(0.25)  # the budget refills
+        ws.send(good)
+        time.sleep(0.05)
+        assert teleop.poll().speed == pytest.approx((0.5 - 0.12) / 0.88 * 120.0)
+        # The server is still there: it answers, and the page's good commands drive again.
         deadline = time.monotonic() + 5.0
         status = receive(ws, "status")
-        while status["dropped"] < sent * 0.9 * 0.999 and time.monotonic() < deadline:
+        while status["dropped"] < sent * 0.9 and time.monotonic() < deadline:
             status = receive(ws, "status")
-        assert status["dropped"] == pytest.approx(sent * 0.9, abs=10) and status["control"] == "you"
+        # The malformed nine in ten, and what went over the 100 messages/s budget unread.
+        assert sent * 0.9 <= status["dropped"] <= sent - 100 and status["control"] == "you"
         assert receive(watcher, "status")["control"] == "other"
-        assert teleop.poll().speed == pytest.approx((0.5 - 0.12) / 0.88 * 120.0)
-        assert loop.robot.state == "walking"
-    lines = [r for r in caplog.records if "malformed" in r.getMessage()]
-    assert len(lines) == 1
+    lines = [r.getMessage() for r in caplog.records]
+    assert sum("malformed" in m for m in lines) == 1 and sum("more than 100 messages a second" in m for m in lines) == 1
     # Every command the loop acted on was a valid one: the page's, or the stop.
     assert {c.describe() for c in loop.commands} <= {"stop", Command(speed=(0.5 - 0.12) / 0.88 * 120.0).describe()}
 

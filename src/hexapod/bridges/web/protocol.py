@@ -69,6 +69,10 @@ log = logging.getLogger(__name__)
 MAX_MESSAGE = 1024
 """Characters; the page's longest message (a pose) is about 110."""
 
+MAX_RATE = 100
+"""Messages a second one page may send (the page itself sends at most 40); more are dropped unread."""
+MAX_BURST = 50.0
+
 STALE_AFTER = 0.5
 """s of wall time without a new control tick before the status says the loop is not running."""
 
@@ -205,6 +209,10 @@ class WebClient:
     """The body pose set on the page (mm, rad), in every command it sends; the page keeps sending while it is
     not level, since a silent page's channel falls back to the local input's (neutral) pose."""
     malformed: int = 0
+    throttled: int = 0
+    """Messages over the rate budget, dropped unread."""
+    tokens: float = 0.0
+    refilled: float = -math.inf
     connected_at: float = field(default_factory=time.monotonic)
 
 
@@ -267,6 +275,8 @@ class WebOperators:
 
     def handle(self, client: WebClient, text: Any) -> list[dict[str, Any]]:
         """Act on one frame from `client`; returns the replies for that client (possibly none)."""
+        if not self._within_budget(client):
+            return []
         try:
             message = parse_message(text, self.capabilities)
         except ProtocolError as exc:
@@ -358,6 +368,25 @@ class WebOperators:
         return map_sticks(speed, turn, spin, self.config.gamepad, max_speed=self.config.gait.max_speed,
                           max_spin=self.config.gait.max_spin)
 
+    def _within_budget(self, client: WebClient) -> bool:
+        """A token bucket of MAX_RATE messages a second (MAX_BURST at once): the excess is dropped unread.
+
+        The page sends at most 40 a second (sticks and pose at 20 Hz each); a flood
+        costs the server's thread — and, through the GIL, the control loop — less
+        when most of it is never parsed.
+        """
+        now = self._clock()
+        client.tokens = min(MAX_BURST, client.tokens + (now - client.refilled) * MAX_RATE)
+        client.refilled = now
+        if client.tokens >= 1.0:
+            client.tokens -= 1.0
+            return True
+        client.throttled += 1
+        if client.throttled == 1:
+            log.warning("web: page %d (%s) sends more than %d messages a second: the excess is dropped unread and "
+                        "counted without a log line", client.id, client.peer, MAX_RATE)
+        return False
+
     def _malformed(self, client: WebClient, why: str) -> list[dict[str, Any]]:
         client.malformed += 1
         if client.malformed > 1:
@@ -378,7 +407,7 @@ class WebOperators:
         controller = self._controller
         control = "you" if controller is client else "free" if controller is None else "other"
         out: dict[str, Any] = {"type": "status", "control": control, "pages": len(self._clients),
-                               "dropped": client.malformed, "latched": client.latched}
+                               "dropped": client.malformed + client.throttled, "latched": client.latched}
         out.update(self._loop_health(sample, now))
         if sample is None:
             out["state"] = "no data"

@@ -204,7 +204,7 @@ class WebServer:
         if origin is not None and urlsplit(origin).netloc != request.host:
             log.warning("web: WebSocket from origin %s refused (served as %s)", origin, request.host)
             return web.Response(status=403, text="cross-site WebSocket refused")
-        ws = web.WebSocketResponse(heartbeat=2.0, max_msg_size=64 * 1024)
+        ws = web.WebSocketResponse(heartbeat=2.0, max_msg_size=64 * 1024, compress=False)
         await ws.prepare(request)
         client = self.operators.connect(request.remote or "?")
         self._sockets[client.id] = (client, ws)

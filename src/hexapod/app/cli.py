@@ -100,8 +100,22 @@ def cmd_run(args) -> int:
                          record_max_bytes=round(args.record_max * 1024 * 1024), restore_signals=False,
                          realtime=args.realtime if bus is BusKind.SIM else True, integration=args.integration,
                          responsiveness=args.responsiveness, foxglove=args.foxglove, ros=args.ros,
-                         battery=args.battery, web=args.web)
+                         battery=args.battery, web=args.web,
+                         terrain=args.terrain)
+    if args.terrain != "flat" and bus is not BusKind.SIM:
+        print("hexapod run: --terrain needs --sim (the real robot walks on the real ground)", file=sys.stderr)
+        return ExitCode.CONFIG
     return run(config, options)
+
+
+def _terrain(text: str) -> str:
+    """--terrain: checked by `Terrain.parse` (flat, slope:DEG, step:MM, rough:MM)."""
+    from hexapod.sim import Terrain
+
+    try:
+        return str(Terrain.parse(text))
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
 
 
 def cmd_check(args) -> int:
@@ -209,6 +223,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--ros", nargs="?", const="tcp/localhost:7447", default=None, metavar="ENDPOINT",
                    help="join a ROS 2 graph over Zenoh (rmw_zenoh) via the router at ENDPOINT "
                         "(default tcp/localhost:7447); needs the 'ros' extra")
+    p.add_argument("--terrain", type=_terrain, default="flat", metavar="KIND",
+                   help="with --sim: the ground — flat, slope:DEG (rising to the left), step:MM (300 mm ahead) "
+                        "or rough:MM (±MM bumps)")
     p.add_argument("--integration", choices=("jacobian", "exact"), default=None, help="override [timing] integration")
     p.add_argument("--responsiveness", choices=("tick", "period"), default=None,
                    help="override [timing] responsiveness")

@@ -41,6 +41,7 @@ from numpy.typing import NDArray
 
 from hexapod.config import JOINT_NAMES, RobotConfig
 from hexapod.control.state import RobotState
+from hexapod.drivers.mpu6050 import MPU6050_ADDRESS
 from hexapod.emulators import Battery, FakeBus, FakeMPU6050, VoltageProfile, attach_power_sensor
 from hexapod.gait import Odometry
 from hexapod.model import shapes
@@ -71,6 +72,9 @@ MM = 1e-3
 
 TOUCH_THRESHOLD = 0.5
 """N: a foot's touch sensor above this counts as a pressed contact switch."""
+
+SIM_GYRO_BIAS_DPS = (0.4, -0.6, 0.3)
+"""°/s: the simulated MPU6050's zero-rate offset (the datasheet allows ±20), for the gyro calibration to remove."""
 
 _GROUND = 'contype="1" conaffinity="2"'
 
@@ -482,8 +486,10 @@ class Simulation:
         self._torso = m.body("torso").id
         self._ground = np.zeros(m.ngeom, dtype=bool)
         self._ground[[i for i in range(m.ngeom) if (m.geom(i).name or "").startswith("ground")]] = True
-        self._gyro = slice(m.sensor("imu_gyro").adr[0], m.sensor("imu_gyro").adr[0] + 3)
-        self._accel = slice(m.sensor("imu_accel").adr[0], m.sensor("imu_accel").adr[0] + 3)
+        gyro, accel = m.sensor("imu_gyro").adr[0], m.sensor("imu_accel").adr[0]
+        self._imu = np.r_[gyro:gyro + 3, accel:accel + 3]  # gyro (rad/s), then accelerometer (m/s²)
+        self._imu_sum = np.zeros(6)
+        self._imu_steps = 0
         self._touch = np.array([m.sensor(f"{n}_touch").adr[0] for n in names])
         self._pins: list[tuple[int, Any]] = []
         self._foot_of_geom = np.full(m.ngeom, -1)
@@ -508,8 +514,10 @@ class Simulation:
         self._wall_last = 0.0
         self.closed = False
         self.bus = SimBus(self, self.as_built)
-        self.imu = self.bus.attach(FakeMPU6050())
-        """The emulated MPU6050 (0x68 on the robot's bus), fed from the model's gyro and accelerometer."""
+        address = config.imu.address if config.imu.enabled else MPU6050_ADDRESS
+        self.imu = self.bus.attach(FakeMPU6050(address, gyro_bias_dps=SIM_GYRO_BIAS_DPS, noise_seed=0))
+        """The emulated MPU6050 ([imu] address, 0x68 by default, on the robot's bus), fed from the model's gyro and
+        accelerometer, with a real chip's zero-rate offset and noise."""
         s, power = config.sim, self.as_built.power
         emf = battery if battery is not None else VoltageProfile.constant(power.cells * s.battery_cell_volts)
         self.battery = Battery(emf, self.clock, resistance=s.battery_resistance)
@@ -603,6 +611,8 @@ class Simulation:
                 self._decode()
             mj.mj_step(m, d)
             self._steps += 1
+            self._imu_sum += d.sensordata[self._imu]
+            self._imu_steps += 1
             self._accumulate_slip()
             if self._steps % self._sample_every == 0:
                 self._sample()
@@ -634,9 +644,16 @@ class Simulation:
         self._slip += np.where(contact, np.hypot(vx, vy), 0.0) * (self.timestep / MM)
 
     def _feed_sensors(self) -> None:
-        """Hand the model's sensor readings to the emulated chips and pins (every control Δt)."""
+        """Hand the model's sensor readings to the emulated chips and pins (every control Δt).
+
+        The IMU gets the mean over the physics steps since the last time, as the chip's low-pass filter and
+        its sampling between two control ticks average it: rates whose integral is the tick's rotation.
+        """
         d = self.data
-        self.imu.set_motion(d.sensordata[self._accel] / 9.81, np.degrees(d.sensordata[self._gyro]))
+        imu = self._imu_sum / self._imu_steps if self._imu_steps else d.sensordata[self._imu]
+        self._imu_sum = np.zeros(6)
+        self._imu_steps = 0
+        self.imu.set_motion(imu[3:] / 9.81, np.degrees(imu[:3]))
         if self._pins:
             touch = d.sensordata[self._touch]
             for leg, pin in self._pins:

@@ -33,7 +33,7 @@ from hexapod.robot import Robot  # noqa: E402
 
 CONFIG = load_config()
 TYPES = ("geometry_msgs/msg/Twist", "sensor_msgs/msg/JointState", "nav_msgs/msg/Odometry", "tf2_msgs/msg/TFMessage",
-         "sensor_msgs/msg/BatteryState")
+         "sensor_msgs/msg/BatteryState", "sensor_msgs/msg/Imu")
 
 
 def free_port() -> int:
@@ -272,6 +272,56 @@ def test_battery_state_goes_out_per_sample_with_a_power_sensor(router, tmp_path)
     assert message.current == pytest.approx(-1.5, abs=0.01)  # ROS: negative while discharging
     assert message.present and message.power_supply_technology == 3 and len(message.cell_voltage) == 3
     assert len(got) <= report.battery.samples  # one per sample, not one per tick
+    sub.close()
+    hub.close()
+    ros.close()
+
+
+def test_imu_data_goes_out_in_base_link_axes_with_the_ahrs_attitude(router):
+    """An emulated MPU6050 rolled 0.1 rad right side down and turning: /imu/data says so in REP 103 (x forward, y left)."""
+    import dataclasses
+
+    from hexapod.emulators import FakeMPU6050
+    from hexapod.model.body_pose import pose_rotation
+
+    config = CONFIG.replace(imu=dataclasses.replace(CONFIG.imu, enabled=True))
+    hub = TelemetryHub()
+    ros = RosBridge(config, f"tcp/127.0.0.1:{router}", node="hexapod_imu")
+    ros.start(hub, None)
+    assert "/imu/data" in ros.topics
+    got: list = []
+    sub = sdk.ROS2Subscriber("/imu/data", "sensor_msgs/msg/Imu", got.append, router_port=router)
+    time.sleep(0.3)
+    bus = FakeBus(addresses=[b.address for b in config.boards.values()], record=False)
+    chip = bus.attach(FakeMPU6050(noise_seed=5))
+    robot = Robot(config, bus)
+    robot.start()
+    for _ in range(110):  # the 2 s gyro calibration, sitting level and still: nothing to publish yet
+        report = robot.step(None)
+        hub.publish(report, robot.ticks * robot.dt)
+    up = pose_rotation(0.1, 0.0, 0.0).T @ np.array([0.0, 0.0, 1.0])  # earth's up in the body rolled right side down
+    chip.set_motion(up, (0.0, 0.0, 0.0))
+    for _ in range(300):  # 6 s for the AHRS to settle on the new tilt
+        report = robot.step(None)
+    chip.set_motion(up, (3.0, 6.0, 9.0))  # °/s about the body's x right, y forward, z up
+    for _ in range(3):
+        report = robot.step(None)
+        hub.publish(report, robot.ticks * robot.dt)
+        time.sleep(0.05)
+    assert wait_for(lambda: len(got) >= 3)
+    message = got[-1]
+    assert message.header.frame_id == "base_link"
+    q = message.orientation
+    roll = math.atan2(2 * (q.w * q.x + q.y * q.z), 1 - 2 * (q.x * q.x + q.y * q.y))
+    pitch = math.asin(2 * (q.w * q.y - q.z * q.x))
+    assert roll == pytest.approx(0.1, abs=0.01) and pitch == pytest.approx(0.0, abs=0.01)  # REP 103: + right side down
+    assert math.isclose(q.x * q.x + q.y * q.y + q.z * q.z + q.w * q.w, 1.0, rel_tol=1e-6)
+    w = message.angular_velocity  # base_link: x forward = body y, y left = −body x
+    assert (w.x, w.y, w.z) == pytest.approx(tuple(math.radians(v) for v in (6.0, -3.0, 9.0)), abs=0.01)
+    a = message.linear_acceleration
+    assert (a.x, a.y, a.z) == pytest.approx((up[1] * 9.80665, -up[0] * 9.80665, up[2] * 9.80665), abs=0.1)
+    assert a.y > 0.5  # rolled right side down: the specific force leans left
+    assert list(message.orientation_covariance) == [0.0] * 9  # unknown, not "no estimate"
     sub.close()
     hub.close()
     ros.close()

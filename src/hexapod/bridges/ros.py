@@ -24,7 +24,11 @@ SI units):
   joints named LEG_coxa/femur/tibia as in the URDF), ``/odom``
   (nav_msgs/Odometry), ``/tf`` (tf2_msgs/TFMessage: odom → base_link);
   ``/battery_state`` (sensor_msgs/BatteryState) with a `[power]` sensor, once per
-  battery sample (10 Hz): pack voltage V and current A, per-cell values unknown.
+  battery sample (10 Hz): pack voltage V and current A, per-cell values unknown;
+  ``/imu/data`` (sensor_msgs/Imu) with an `[imu]`, every tick once its gyro
+  bias is measured: the AHRS attitude (yaw is integrated gyro: it drifts),
+  angular velocity rad/s and linear acceleration m/s² (gravity included), in
+  ``base_link`` axes; covariances unknown (all zero, the ROS convention).
 
 The bridge runs on its own threads (Zenoh's, and one publisher thread fed by
 the `TelemetryHub`); the control thread never waits on it.
@@ -45,6 +49,7 @@ from typing import Any
 import numpy as np
 
 from hexapod.bridges import BridgeError
+from hexapod.bridges.frames import imu_to_base
 from hexapod.config import JOINT_NAMES, RobotConfig
 from hexapod.control.telemetry import TelemetryHub
 from hexapod.gait import Command, Twist
@@ -167,9 +172,11 @@ class RosBridge:
         published = ["/joint_states", "/odom", "/tf"]
         if self.config.power.sensor != "none":
             published.append("/battery_state")
+        if self.config.imu.enabled:
+            published.append("/imu/data")
         types = {"/joint_states": "sensor_msgs/msg/JointState", "/odom": "nav_msgs/msg/Odometry",
                  "/tf": "tf2_msgs/msg/TFMessage", "/cmd_vel": "geometry_msgs/msg/Twist",
-                 "/battery_state": "sensor_msgs/msg/BatteryState"}
+                 "/battery_state": "sensor_msgs/msg/BatteryState", "/imu/data": "sensor_msgs/msg/Imu"}
         subscribed = ["/cmd_vel"] if teleop is not None and self.teleop else []
         for entity, topic in enumerate([*published, *subscribed], start=1):
             kind = "MS" if topic == "/cmd_vel" else "MP"
@@ -279,7 +286,22 @@ class RosBridge:
         if report.battery is not None and "/battery_state" in self._publishers and report.battery.samples > last_battery:
             self._put("/battery_state", self._battery_state(header(stamp=stamp, frame_id="base_link"), report.battery),
                       stamp_ns)
+        if report.imu_reading is not None and "/imu/data" in self._publishers:
+            self._put("/imu/data", self._imu(header(stamp=stamp, frame_id="base_link"), report.imu_reading), stamp_ns)
         return report.battery.samples if report.battery is not None else last_battery
+
+    def _imu(self, header: Any, reading: Any) -> Any:
+        """sensor_msgs/Imu from an `ImuReading` (body axes) turned into base_link's (REP 103); covariances unknown."""
+        t = self._types.types
+        (qx, qy, qz, qw), gyro, accel = imu_to_base(*reading)
+        vec = t["geometry_msgs/msg/Vector3"]
+        unknown = np.zeros(9)  # all zero: the covariance is not known (−1 in [0] would say "no such estimate")
+        return t["sensor_msgs/msg/Imu"](
+            header=header, orientation=t["geometry_msgs/msg/Quaternion"](x=qx, y=qy, z=qz, w=qw),
+            orientation_covariance=unknown, angular_velocity=vec(x=float(gyro[0]), y=float(gyro[1]), z=float(gyro[2])),
+            angular_velocity_covariance=unknown,
+            linear_acceleration=vec(x=float(accel[0]), y=float(accel[1]), z=float(accel[2])),
+            linear_acceleration_covariance=unknown)
 
     def _battery_state(self, header: Any, battery: Any) -> Any:
         """sensor_msgs/BatteryState from a `BatteryStatus`: pack volts and amps measured, the rest unknown (NaN)."""

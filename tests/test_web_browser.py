@@ -24,6 +24,8 @@ from pathlib import Path
 
 import pytest
 
+from hexapod.config import default_config_path
+
 from .conftest import edit_config
 
 sync_api = pytest.importorskip("playwright.sync_api", reason="the browser tests need playwright: pip install playwright")
@@ -97,7 +99,11 @@ class Daemon:
 
 @pytest.fixture(scope="module")
 def robot(tmp_path_factory):
-    daemon = Daemon(["--sim", "--realtime", "--input", "none"], tmp_path_factory.mktemp("web") / "run.jsonl")
+    folder = tmp_path_factory.mktemp("web")
+    description = folder / "robot.toml"  # the packaged robot with the simulated MPU6050 read: the page shows the tilt
+    text = default_config_path().read_text(encoding="utf-8")
+    description.write_text(edit_config(text, r"^(\[imu\].*\n)enabled = false", r"\1enabled = true"), encoding="utf-8")
+    daemon = Daemon(["--sim", "--realtime", "--input", "none", "--config", str(description)], folder / "run.jsonl")
     yield daemon
     daemon.stop()
     assert daemon.proc.returncode == 0, "".join(daemon.log[-30:])
@@ -333,6 +339,9 @@ def test_the_body_pose_sliders_raise_the_body_and_the_page_holds_it(robot, phone
     expect(page.get_by_test_id("pose-value")).to_have_text("level", timeout=3_000)
     page.get_by_test_id("pose-pitch").fill("-5")
     expect(page.get_by_test_id("pose-value")).to_have_text("p −5°", timeout=3_000)
+    # The simulated IMU sees the nose go down (+ pitch = nose up), within the physics' degree.
+    expect(page.get_by_test_id("tilt")).to_have_text(re.compile(r"^−[4-6]\.\d°$"), timeout=3_000)
+    expect(page.locator("#tilt-note")).to_contain_text("pitch")
     page.context.close()  # the page goes away with the body pitched: the robot levels out
     wait_rows(robot, lambda rows: not any(rows[-1]["pose"]), 3)
 

@@ -182,7 +182,7 @@
       input.dataset.pose = key;
       input.setAttribute("data-testid", "pose-" + key);
       const shown = document.createElement("span");
-      const show = () => { shown.textContent = signed(Number(input.value), angle ? 1 : 0) + " " + POSE_UNITS[key]; };
+      const show = () => { shown.textContent = signed(Number(input.value), angle ? 1 : 0) + (angle ? "°" : " mm"); };
       input.addEventListener("input", () => {
         pose[key] = angle ? Number(input.value) * Math.PI / 180 : Number(input.value);
         show();
@@ -249,7 +249,9 @@
     const battery = batteryText(s.battery);
     setValue($("battery"), battery);
     $("battery-note").textContent = battery[2];
-    $("tilt").textContent = tiltText(s.tilt);
+    const tilt = tiltText(s.tilt);
+    $("tilt").textContent = tilt[0];
+    $("tilt-note").textContent = tilt[1];
     const loop = $("loop");
     if (s.stale) setValue(loop, ["stalled", "bad"]);
     else setValue(loop, [s.tick_hz ? s.tick_hz.toFixed(0) + " Hz" : "…", s.tick_hz && s.tick_hz < 45 ? "warn" : ""]);
@@ -303,11 +305,14 @@
   }
 
   function tiltText(t) {
-    if (t == null) return "—";
+    // Tilt: roll, pitch rad (+ roll = right side down, + pitch = nose up); the larger one, then which.
+    if (t == null || typeof t !== "object") return ["—", ""];
     const deg = (v) => signed(v * 180 / Math.PI, 1) + "°";
-    if (typeof t === "object") return "r " + deg(t.roll ?? 0) + " p " + deg(t.pitch ?? 0);
-    return deg(t);
+    const roll = t.roll ?? 0, pitch = t.pitch ?? 0;
+    return Math.abs(pitch) >= Math.abs(roll) ? [deg(pitch), "pitch · roll " + deg(roll)]
+      : [deg(roll), "roll · pitch " + deg(pitch)];
   }
+
 
   // -- little helpers --------------------------------------------------------------------------------
 

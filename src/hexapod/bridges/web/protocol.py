@@ -21,19 +21,25 @@ Client → server, one JSON object per text frame, at most `MAX_MESSAGE` charact
     The controlling page's requests.
 ``{"type": "take"}``, ``{"type": "release"}``
     Take control from whoever has it, or give it up; the robot stops either way.
+``{"type": "gait", "name": "wave"}``
+    One of the advertised gaits; it goes with the page's commands until the
+    robot reports walking it.
+``{"type": "pose", "x": mm, "y": mm, "z": mm, "roll": rad, "pitch": rad, "yaw": rad}``
+    Within the advertised limits; missing keys are 0. It goes with every
+    command of the page, and the page keeps sending (sticks at 20 Hz) while
+    the body is posed: a silent page's channel falls back to the local input,
+    whose pose is level.
 
 One page controls at a time: the first to send when nobody does, then the
 one that takes control (or presses STOP). It keeps control while idle; the
 others watch, and their sticks and requests are refused.
-``{"type": "gait", "name": "wave"}`` — only where the server advertises gaits.
-``{"type": "pose", "x": mm, "y": mm, "z": mm, "roll": rad, "pitch": rad, "yaw": rad}``
-    — only where the server advertises pose limits; missing keys are 0.
 
 A message that is not JSON, not an object, of an unknown type, with an
 unknown or missing key, a bool or string where a number belongs, a NaN, an
 infinity or a number outside its range is dropped: the client is told the
 first time (``{"type": "dropped", "why": …}``), the server logs it once per
-client and counts the rest, and nothing reaches the gait.
+client and counts the rest, and nothing reaches the gait. Beyond `MAX_RATE`
+messages a second (the page sends at most 40) the excess is dropped unread.
 
 Server → client: ``hello`` once (limits, capabilities, the client's id),
 ``status`` at 10 Hz (see `WebOperators.status`), ``refused`` when a request

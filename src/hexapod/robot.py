@@ -33,13 +33,13 @@ from hexapod.control.power import BatteryStatus, PowerLevel, PowerMonitor, cap_c
 from hexapod.control.state import Action, Request, RobotState
 from hexapod.drivers.pi_supply import ThrottledFlags
 from hexapod.drivers.servo import ServoArray
-from hexapod.gait import Command, GaitPlanner, JointIntegrator, Limited, Odometry, Twist, unwrap_coxa
+from hexapod.gait import GROUP_A, GROUP_B, Command, GaitPlanner, JointIntegrator, Limited, Odometry, Twist, unwrap_coxa
 from hexapod.kinematics import SingularPoseError, UnreachableError, leg_forward, leg_to_body
 from hexapod.model.body_pose import NEUTRAL_POSE, BodyPose
 from hexapod.model.numeric import smoothstep
 from hexapod.model.poses import POSE_NAMES, named_pose
 from hexapod.model.support import stability_margin
-from hexapod.pca9685 import SMBusLike
+from hexapod.pca9685 import HardwareError, SMBusLike
 
 __all__ = ["POSE_NAMES", "Request", "Robot", "RobotState", "RobotStateError", "TickReport", "pose_joint_angles"]
 
@@ -90,6 +90,10 @@ class TickReport(NamedTuple):
 
 _STILL = Twist(0.0, 0.0)
 
+HOME_TOLERANCE = 5.0
+"""mm: a foot this close to its start x, y moves straight to the standing (or sitting) pose, not in a step.
+Joint angles read back from the boards are quantised to a count (≈ 0.66°, ≈ 1.5 mm at the foot)."""
+
 
 def pose_joint_angles(config: RobotConfig, name: str) -> NDArray:
     """(6, 3) joint angles (rad) of the named pose `name` for this robot (see `named_pose`)."""
@@ -103,11 +107,12 @@ class _Motion:
 
     Interpolates in joint space, or in foot space (IK each tick) when `feet`
     are given, so feet on the floor stay on their vertical line while the body
-    rises or lowers. smoothstep timing: peak joint speed = 1.5·Δq/duration.
+    rises or lowers. smoothstep timing: peak joint speed = 1.5·Δq/duration; in
+    foot space also peak horizontal foot speed ≤ `foot_speed` (mm/s).
     """
 
     def __init__(self, robot: Robot, q_to: NDArray, joint_speed: float, *,
-                 feet: tuple[NDArray, NDArray] | None = None) -> None:
+                 feet: tuple[NDArray, NDArray] | None = None, foot_speed: float = math.inf) -> None:
         self.robot = robot
         self.q_from = robot.joint_angles.copy()
         self.q_to = unwrap_coxa(q_to, self.q_from)
@@ -120,6 +125,7 @@ class _Motion:
             a, b = feet
             path = np.array([robot.integrator.inverse(a + x * (b - a)) for x in u])
             largest = float(np.max(np.abs(np.diff(path, axis=0)))) * (len(u) - 1) * 1.02
+            largest = max(largest, float(np.max(np.hypot(*(b - a)[:, :2].T))) * joint_speed / foot_speed)
         duration = 1.5 * largest / joint_speed if largest > 0 else 0.0
         self.ticks = max(1, math.ceil(duration / robot.dt))
         self.k = 0
@@ -164,6 +170,8 @@ class Robot:
         self._stand_q = pose_joint_angles(config, "stand")
         self._state = RobotState.OFF
         self._motion: _Motion | None = None
+        self._stages: list[NDArray] | None = None
+        """Foot positions still to pass through on a staged stand-up (see `start`), or None."""
         self._after_motion = RobotState.STANDING
         self._pending: Request | None = None
         self._shutdown = False
@@ -237,11 +245,19 @@ class Robot:
     def start(self, q0: NDArray | None = None) -> None:
         """Initialise the boards and begin standing up from the configured power-on pose.
 
-        The servos' real positions are unknown: the first pulses sent are those of
-        the power-on pose ([safety] power_on_pose, "sit" by default), so a robot
-        resting in that pose does not move; from there it stands up at
-        [safety] joint_speed. `q0` (6, 3) rad overrides that start pose with joint
-        angles known otherwise (read back from the boards, see bringup.py).
+        Where the servos are: the boards are read back first. A board still driving
+        its servos (after a crash, a SIGKILL or a watchdog kill the PCA9685s keep
+        their last pulses) gives their angles, and the robot starts from there:
+        the first pulses sent are the ones the boards already hold, lifted feet
+        are lowered onto the ground, each tripod steps home (lift, across, down),
+        and the body rises or lowers to the standing height — feet on the ground
+        stay where they are, every move at [safety] joint_speed and no foot
+        faster than [gait] max_foot_speed. Servos whose position cannot be
+        known (released, board asleep or just powered on) are assumed in the
+        power-on pose ([safety] power_on_pose, "sit" by default), so a robot
+        resting in that pose does not move, and from there it stands up with
+        its feet moving straight down. `q0` (6, 3) rad overrides the start pose
+        with joint angles known otherwise (see bringup.py).
 
         Only from OFF: anywhere else the servos are already driven, and starting
         again would snap them to the start pose, so the request is ignored (with a
@@ -250,14 +266,96 @@ class Robot:
         if self._state is not RobotState.OFF:
             log.warning("start() ignored: the robot is already running (state %s)", self._state)
             return
-        q0 = pose_joint_angles(self.config, self.config.safety.power_on_pose) if q0 is None else np.array(q0, dtype=float)
+        held = False
+        if q0 is None:
+            q0, held = self._start_pose()
+        q0 = np.array(q0, dtype=float)
         self.power.begin()  # an absent battery sensor stops the start before any servo moves
         self.integrator.q = q0
         self._odometry = Odometry()
         self.servos.begin(q0, now=self.time)  # the pulses are preloaded before the boards wake: no other pose
         self._write(q0)
         self._shutdown = False
-        self._begin_move("stand", then=RobotState.STANDING, state=RobotState.STANDING_UP)
+        if held:
+            self._stand_up_from_held()
+        else:
+            self._begin_move("stand", then=RobotState.STANDING, state=RobotState.STANDING_UP)
+
+    def _start_pose(self) -> tuple[NDArray, bool]:
+        """(6, 3) rad where the servos are — read back where the boards hold them, else the power-on pose — and
+        whether any was read back."""
+        power_on = pose_joint_angles(self.config, self.config.safety.power_on_pose)
+        try:
+            held = self.servos.held_joint_angles()
+        except HardwareError as exc:  # begin() will say clearly what is wrong with the board
+            log.warning("start: could not read the boards back (%s); assuming the power-on pose", exc)
+            return power_on, False
+        known = np.isfinite(held)
+        if not known.any():
+            return power_on, False
+        log.info("start: %d of %d servos are still driven by the boards; starting from there%s", known.sum(),
+                 known.size, "" if known.all() else f" (the others assumed in the power-on pose "
+                 f"'{self.config.safety.power_on_pose}')")
+        return np.where(known, unwrap_coxa(held, power_on), power_on), True
+
+    def _stand_up_from_held(self) -> None:
+        """Stand up from a held pose (see `start`): feet to the ground, each tripod home, then up or down."""
+        here = self.foot_positions
+        if np.allclose(here[:, :2], self.config.start_positions[:, :2], atol=HOME_TOLERANCE):
+            self._begin_move("stand", then=RobotState.STANDING, state=RobotState.STANDING_UP)
+            return
+        try:
+            stages = self._steps_home(here)
+        except (UnreachableError, SingularPoseError) as exc:
+            log.warning("start: the feet cannot step home from the held pose (%s); moving the joints to the standing "
+                        "pose instead", exc)
+            self._begin_move("stand", then=RobotState.STANDING, state=RobotState.STANDING_UP)
+            return
+        self._state = RobotState.STANDING_UP
+        self._after_motion = RobotState.STANDING
+        self._stages = stages
+        self._next_stage()
+
+    def _steps_home(self, feet: NDArray) -> list[NDArray]:
+        """The foot positions (6, 3) mm to pass through from `feet` to the start x, y: lifted feet lowered onto
+        the lowest one's level, then each tripod lifted by [gait] step_height, carried home and put down.
+        UnreachableError when a leg cannot follow."""
+        start = self.config.start_positions
+        ground = float(feet[:, 2].min())
+        stages = []
+        here = feet.copy()
+        here[:, 2] = ground
+        if np.max(np.abs(here - feet)) > 0.5:
+            stages.append(here)
+        for group in (GROUP_A, GROUP_B):
+            legs = [i for i in group if math.hypot(*(here[i, :2] - start[i, :2])) > HOME_TOLERANCE]
+            if not legs:
+                continue
+            for change in ("up", "across", "down"):
+                here = here.copy()
+                if change == "up":
+                    here[legs, 2] = ground + self.config.gait.step_height
+                elif change == "across":
+                    here[legs, :2] = start[legs, :2]
+                else:
+                    here[legs, 2] = ground
+                stages.append(here)
+        before = feet
+        for stage in stages:  # the whole way must be reachable before anything moves
+            for u in (0.25, 0.5, 0.75, 1.0):
+                self.integrator.inverse(before + u * (stage - before))
+            before = stage
+        return stages
+
+    def _next_stage(self) -> None:
+        """Begin the next move of a staged stand-up; after the last, the rise (or descent) to standing height."""
+        if not self._stages:
+            self._stages = None
+            self._begin_move("stand", then=RobotState.STANDING, state=RobotState.STANDING_UP)
+            return
+        target = self._stages.pop(0)
+        self._motion = _Motion(self, self.integrator.inverse(target), self.config.safety.joint_speed,
+                               feet=(self.foot_positions, target), foot_speed=self.config.gait.max_foot_speed)
 
     def request(self, request: Request) -> None:
         """Carry out a discrete request from an input source or a caller.
@@ -429,9 +527,11 @@ class Robot:
             here = self.foot_positions
             there = leg_to_body(leg_forward(q_to, self.config.geometry), self.config.origins)
             # Feet on the floor (x, y at the start positions) move straight up or down.
-            if np.allclose(here[:, :2], there[:, :2], atol=1.0):
+            if np.allclose(here[:, :2], there[:, :2], atol=HOME_TOLERANCE):
                 feet = (here, there)
-        self._motion = _Motion(self, q_to, self.config.safety.joint_speed, feet=feet)
+        self._motion = _Motion(self, q_to, self.config.safety.joint_speed, feet=feet,
+                               foot_speed=self.config.gait.max_foot_speed)
+        self._stages = None
         self._limp = False
         self._after_motion = then
         self._state = state
@@ -474,7 +574,10 @@ class Robot:
             q = self.integrator.q = self._motion.next()
             counts = self._write(q)
             if self._motion.done:
-                self._end_motion(self._after_motion)
+                if self._stages is not None:
+                    self._next_stage()
+                else:
+                    self._end_motion(self._after_motion)
             return self._report(command, counts)
         if self._state in (RobotState.SITTING, RobotState.POSING):
             if self._limp:

@@ -35,16 +35,16 @@ from hexapod.app.backend import Backend, BusKind, open_backend
 from hexapod.app.exitcode import ExitCode
 from hexapod.config import JOINT_NAMES, RobotConfig
 from hexapod.control.loop import run_loop
+from hexapod.drivers.servo import known_joint_angles
 from hexapod.emulators import FakeBus
 from hexapod.model.numeric import smoothstep, wrap_angle
 from hexapod.model.servo_mapping import (
     counts_to_pulse_us,
     pulse_us_to_counts,
     pulse_us_to_servo_degrees,
-    servo_degrees_to_joint,
     servo_degrees_to_pulse_us,
 )
-from hexapod.pca9685 import PCA9685, HardwareError, Readback, SMBusLike, actual_frequency
+from hexapod.pca9685 import PCA9685, HardwareError, Readback, SMBusLike
 from hexapod.robot import POSE_NAMES, Robot, pose_joint_angles
 
 __all__ = [
@@ -115,25 +115,6 @@ def read_back(config: RobotConfig, bus: SMBusLike) -> dict[str, Readback]:
     A board that does not answer raises HardwareError naming it.
     """
     return {name: _board(config, bus, name).read_back() for name in config.boards}
-
-
-def known_joint_angles(config: RobotConfig, readback: dict[str, Readback]) -> NDArray:
-    """(6, 3) joint angles (rad) the servos are held at per the boards' registers; NaN where not known."""
-    q = np.full((len(config.legs), 3), np.nan)
-    for leg in config.legs:
-        rb = readback[leg.board]
-        if not rb.running:
-            continue
-        b = config.boards[leg.board]
-        frequency = actual_frequency(b.oscillator_hz, rb.prescale)
-        for j, joint in enumerate(leg.joints):
-            counts = rb.counts[joint.channel]
-            if counts is None:
-                continue
-            alpha = float(pulse_us_to_servo_degrees(counts_to_pulse_us(counts, frequency), config.pwm))
-            if -1.0 <= alpha <= config.pwm.travel_deg + 1.0:  # anything else is not one of our servo pulses
-                q[leg.index, j] = float(servo_degrees_to_joint(np.full(3, alpha), leg)[j])
-    return q
 
 
 # -- output --------------------------------------------------------------------------------------------------

@@ -23,16 +23,47 @@ from hexapod.model.servo_mapping import (
     COUNTS_PER_PERIOD,
     counts_to_pulse_us,
     pulse_us_to_counts,
+    pulse_us_to_servo_degrees,
+    servo_degrees_to_joint,
     servo_degrees_to_pulse_us,
 )
-from hexapod.pca9685 import PCA9685, HardwareError, SMBusLike, bus_supports_i2c, call_with_retries, open_i2c_bus
+from hexapod.pca9685 import (
+    PCA9685,
+    HardwareError,
+    Readback,
+    SMBusLike,
+    actual_frequency,
+    bus_supports_i2c,
+    call_with_retries,
+    open_i2c_bus,
+)
 
-__all__ = ["ServoArray"]
+__all__ = ["ServoArray", "known_joint_angles"]
 
 log = logging.getLogger(__name__)
 
 
 # -- the 18 servos -------------------------------------------------------------------------------
+
+
+def known_joint_angles(config: RobotConfig, readback: dict[str, Readback]) -> NDArray:
+    """(6, 3) joint angles (rad) the servos are held at per the boards' registers (`PCA9685.read_back`, by board
+    name); NaN where not known (board not running, channel off, or not one of this description's servo pulses)."""
+    q = np.full((len(config.legs), 3), np.nan)
+    for leg in config.legs:
+        rb = readback[leg.board]
+        if not rb.running:
+            continue
+        b = config.boards[leg.board]
+        frequency = actual_frequency(b.oscillator_hz, rb.prescale)
+        for j, joint in enumerate(leg.joints):
+            counts = rb.counts[joint.channel]
+            if counts is None:
+                continue
+            alpha = float(pulse_us_to_servo_degrees(counts_to_pulse_us(counts, frequency), config.pwm))
+            if -1.0 <= alpha <= config.pwm.travel_deg + 1.0:  # anything else is not one of our servo pulses
+                q[leg.index, j] = float(servo_degrees_to_joint(np.full(3, alpha), leg)[j])
+    return q
 
 
 class ServoArray:
@@ -257,6 +288,15 @@ class ServoArray:
         return limited
 
     # -- output ------------------------------------------------------------------------------
+
+    def held_joint_angles(self) -> NDArray:
+        """(6, 3) joint angles (rad) the boards are driving now, read back from their registers (nothing is
+        written); NaN where not known — a board asleep, just powered on or set up otherwise, a channel off.
+
+        The PCA9685 keeps driving its last pulses after a program exits (a crash, a
+        SIGKILL, a watchdog kill), so a new start can begin where the servos are.
+        """
+        return known_joint_angles(self.config, {name: board.read_back() for name, board in self.boards.items()})
 
     def begin(self, q: ArrayLike | None = None, *, now: float | None = None) -> None:
         """Initialise every board; with q, the first pulses are already q's (preloaded before the wake-up).

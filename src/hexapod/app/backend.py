@@ -119,7 +119,7 @@ def open_backend(kind: BusKind | str, config: RobotConfig, stack: ExitStack, *, 
         pack.load_amps = s.battery_idle_amps
         attach_power_sensor(fake, config.power, pack.reading)
         return backend
-    sim = Simulation(config, battery=battery)
+    sim = Simulation(config, battery=battery, record=False)  # bounded memory: only what the summary needs
     stack.callback(sim.close)
     return Backend.simulated(sim)
 

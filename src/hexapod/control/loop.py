@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 import time
+from array import array
 from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -19,26 +20,26 @@ __all__ = ["LoopStats", "StreamingHistogram", "run_loop"]
 
 
 class StreamingHistogram:
-    """Counts of values in log-spaced bins: quantiles within ±0.25 % in bounded memory, exact count, min, max.
+    """Counts of values in log-spaced bins: quantiles within ±0.25 % in fixed memory, exact count, min, max.
 
-    Bins are 0.5 % wide in |value| from 10⁻⁷ to 10³ (s, for the loop's
-    timings), one set for each sign; smaller magnitudes count as 0. At most
-    about 9 200 bins exist whatever the number of values (a dict holds the
-    ones in use), so a run of days costs the same as a run of seconds.
+    Bins are 0.5 % wide in |value| from 10⁻⁶ to 10² (s, for the loop's timings),
+    one set for each sign; smaller magnitudes count as 0, larger ones in the
+    last bin. The counts live in one array allocated up front (≈ 59 kB), so a
+    run of days costs the same as a run of seconds.
     """
 
     RELATIVE_WIDTH = 0.005
-    SMALLEST = 1e-7
-    LARGEST = 1e3
+    SMALLEST = 1e-6
+    LARGEST = 1e2
 
     def __init__(self) -> None:
         self.count = 0
         self.min = math.inf
         self.max = -math.inf
         self.total = 0.0
-        self._bins: dict[int, int] = {}
         self._log_width = math.log1p(self.RELATIVE_WIDTH)
         self._top = math.ceil(math.log(self.LARGEST / self.SMALLEST) / self._log_width)
+        self._counts = array("q", bytes(8 * (2 * self._top + 1)))  # index top + k for bin k in −top … top
 
     def add(self, value: float) -> None:
         self.count += 1
@@ -51,7 +52,7 @@ class StreamingHistogram:
         else:
             key = min(self._top, 1 + int(math.log(magnitude / self.SMALLEST) / self._log_width))
             key = key if value > 0 else -key
-        self._bins[key] = self._bins.get(key, 0) + 1
+        self._counts[self._top + key] += 1
 
     def _value(self, key: int) -> float:
         if key == 0:
@@ -60,25 +61,25 @@ class StreamingHistogram:
         return centre if key > 0 else -centre
 
     def quantile(self, q: float) -> float:
-        """The value below which a fraction q (0…1) of the values lie (the bin's centre; min/max at the ends)."""
+        """The ⌈q·n⌉-th smallest value (q in 0…1), within the bin width: its bin's centre, kept within min … max."""
         if self.count == 0:
             return 0.0
         if q <= 0.0:
             return self.min
         if q >= 1.0:
             return self.max
-        rank = q * (self.count - 1)
+        rank = max(1, math.ceil(q * self.count))
         seen = 0
-        for key in sorted(self._bins):
-            seen += self._bins[key]
-            if seen > rank:
-                return min(self.max, max(self.min, self._value(key)))
+        for index, n in enumerate(self._counts):
+            seen += n
+            if seen >= rank:
+                return min(self.max, max(self.min, self._value(index - self._top)))
         return self.max
 
     @property
     def bins(self) -> int:
-        """Bins in use (memory is proportional to this, never above ~9 200)."""
-        return len(self._bins)
+        """Bins in use (at most 2·top + 1, ≈ 7 400)."""
+        return sum(1 for n in self._counts if n)
 
 
 @dataclass

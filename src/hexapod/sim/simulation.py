@@ -31,10 +31,12 @@ walking causes.
 from __future__ import annotations
 
 import math
+from array import array
+from collections import deque
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from enum import StrEnum
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -42,7 +44,7 @@ from numpy.typing import NDArray
 from hexapod.config import JOINT_NAMES, RobotConfig
 from hexapod.control.state import RobotState
 from hexapod.emulators import Battery, FakeBus, FakeMPU6050, VoltageProfile, attach_power_sensor
-from hexapod.gait import Odometry
+from hexapod.gait import Command, Odometry, Twist
 from hexapod.model import shapes
 from hexapod.model.numeric import wrap_angle
 from hexapod.model.servo_mapping import joint_to_servo_degrees, servo_degrees_to_joint
@@ -363,7 +365,7 @@ class SimRecord:
         """Indices of the samples with start ≤ t ≤ end (s)."""
         lo = -math.inf if start is None else start - 1e-9
         hi = math.inf if end is None else end + 1e-9
-        return np.flatnonzero((self.t >= lo) & (self.t <= hi))
+        return np.arange(np.searchsorted(self.t, lo, side="left"), np.searchsorted(self.t, hi, side="right"))
 
     def feet_in_body(self) -> NDArray:
         """(n, 6, 3) mm the simulated feet in the body frame (planar pose: heading only, as the controller sees it)."""
@@ -446,11 +448,16 @@ class Simulation:
     ([safety] power_on_pose, "sit" by default) with every servo limp, a hair
     above the floor. `battery` (a VoltageProfile on simulated time) replaces the
     pack's constant open-circuit voltage.
+
+    `record=False` keeps no per-sample `record` (about 215 kB per simulated
+    second with it): only what `summary()` and `summary_text()` print, updated
+    sample by sample in bounded memory (`StreamingSummary`) — for long runs
+    (`hexapod run --sim`).
     """
 
     def __init__(self, config: RobotConfig, *, as_built: RobotConfig | None = None,
                  timestep: float | None = None, terrain: Terrain | None = None,
-                 battery: VoltageProfile | None = None) -> None:
+                 battery: VoltageProfile | None = None, record: bool = True) -> None:
         try:
             import mujoco
         except ImportError as exc:  # pragma: no cover - depends on the extra
@@ -502,6 +509,7 @@ class Simulation:
         self._slip = np.zeros(6)
         self._contact = np.zeros(6, dtype=bool)
         self._rows = _Rows()
+        self._heading = math.nan
         self._robot = None
         self._wall = 0.0
         self._wall_first: float | None = None
@@ -516,6 +524,7 @@ class Simulation:
         self.battery.load_amps = s.battery_idle_amps
         self.power_sensor = attach_power_sensor(self.bus, power, self.battery.reading)
         """The emulated [power] sensor on the bus (None for sensor = "none")."""
+        self._stream = None if record else StreamingSummary(self.standing_height)
         self._place_at_rest()
         self._sample()
 
@@ -664,26 +673,30 @@ class Simulation:
         mj, m, d = self._mj, self.model, self.data
         mj.mj_kinematics(m, d)
         self._feed_sensors()
+        roll, pitch, heading = _rpy(d.qpos[3:7])
+        if math.isfinite(self._heading):
+            heading = wrap_angle(heading, self._heading)
+        self._heading = heading
+        torque = d.actuator_force[self._act]
+        s = self.config.sim
+        self.battery.load_amps = s.battery_idle_amps + s.battery_amps_per_nm * float(np.abs(torque).sum())
+        battery = self.battery.reading()[0]
+        robot = self._robot
+        if self._stream is not None:
+            self._stream.add(self._summary_sample(roll, pitch, heading, battery, robot))
+            return
         rows = self._rows
         rows.t.append(self.clock())
         rows.body.append(d.qpos[:3] / MM)
-        roll, pitch, heading = _rpy(d.qpos[3:7])
-        if rows.rpy:
-            previous = rows.rpy[-1][2]
-            heading = wrap_angle(heading, previous)
         rows.rpy.append((roll, pitch, heading))
         rows.feet.append(d.site_xpos[self._foot_sites] / MM)
         rows.contact.append(self._contact.copy())
         rows.slip.append(self._slip.copy())
         rows.q.append(d.qpos[self._qadr])
         rows.target.append(self._targets.copy())
-        torque = d.actuator_force[self._act]
         rows.torque.append(torque)
-        s = self.config.sim
-        self.battery.load_amps = s.battery_idle_amps + s.battery_amps_per_nm * float(np.abs(torque).sum())
-        rows.battery.append(self.battery.reading()[0])
+        rows.battery.append(battery)
         rows.qpos.append(d.qpos.copy())
-        robot = self._robot
         if robot is not None:
             rows.state.append(robot.state)
             rows.commanded.append(tuple(robot.limited.command.twist))
@@ -700,6 +713,25 @@ class Simulation:
             rows.planned.append(np.full((6, 3), np.nan))
             rows.pose.append(np.full(6, np.nan))
             rows.pose_command.append(np.full(6, np.nan))
+
+    def _summary_sample(self, roll: float, pitch: float, heading: float, battery: float, robot: Any) -> _Sample:
+        """This sample as the streaming summary takes it (the quantities `summarize` reads of a record row)."""
+        x, y, z = (self.data.qpos[:3] / MM).tolist()
+        err = self.data.qpos[self._qadr] - self._targets
+        err = err[np.isfinite(err)]
+        contact = self._contact
+        if robot is None:
+            state, commanded, executed, walking, agree, posed = "", (math.nan, math.nan), (math.nan, math.nan), \
+                False, 0, (0.0, 0.0)
+        else:
+            state = robot.state
+            commanded, executed = tuple(robot.limited.command.twist), tuple(robot.twist)
+            walking = state in (RobotState.WALKING, RobotState.STOPPING)
+            agree = int(np.sum(contact == ~np.asarray(robot.swing, dtype=bool))) if walking else 0
+            posed = tuple(np.nan_to_num(robot.pose.as_array()[3:5]).tolist())
+        return _Sample(self.clock(), x, y, z, roll, pitch, heading, int(contact.sum()), float(self._slip.sum()),
+                       float(np.sum(err * err)), int(err.size), battery, state, float(commanded[0]),
+                       float(commanded[1]), float(executed[0]), float(executed[1]), walking, agree, *posed)
 
     # -- read-outs --------------------------------------------------------------------------------------
     @property
@@ -756,7 +788,10 @@ class Simulation:
 
     @property
     def record(self) -> SimRecord:
-        """Everything sampled so far, as arrays (see SimRecord)."""
+        """Everything sampled so far, as arrays (see SimRecord); RuntimeError for `record=False`."""
+        if self._stream is not None:
+            raise RuntimeError("this Simulation keeps no per-sample record (record=False): use summary() and "
+                               "summary_text()")
         r = self._rows
         return SimRecord(
             t=np.array(r.t), body=np.array(r.body), rpy=np.array(r.rpy), feet=np.array(r.feet),
@@ -795,6 +830,11 @@ class Simulation:
         fell_reason, battery_mean / battery_min (V at the pack's terminals), real_time_factor.
         """
         whole = start is None and end is None
+        if self._stream is not None:
+            if not whole:
+                raise RuntimeError("a Simulation with record=False summarises only the whole run (and its command "
+                                   "segments, in summary_text)")
+            return self._stream.summary(real_time_factor=self.real_time_factor)
         return summarize(self.record, self.standing_height, start, end,
                          real_time_factor=self.real_time_factor if whole else math.nan)
 
@@ -802,12 +842,20 @@ class Simulation:
         """`summary` as a few human-readable lines; without a window, also one line per commanded segment."""
         if start is not None or end is not None:
             return format_summary(self.summary(start, end), title=title)
-        segments = command_segments(self.record)
-        moving = [seg for seg in segments if seg[0] != "stop"]
-        text = format_summary(self.summary(), title=title, fit=len(moving) <= 1)
+        if self._stream is not None:
+            segments = self._stream.segment_summaries()
+            dropped = self._stream.dropped_segments
+        else:
+            record = self.record  # built once: the segments are windows of it (linear in the run's length)
+            segments = [(label, summarize(record, self.standing_height, a, b))
+                        for label, a, b in command_segments(record)]
+            dropped = 0
+        moving = [label for label, _ in segments if label != "stop"]
+        text = format_summary(self.summary(), title=title, fit=len(moving) + dropped <= 1)
         if segments:
-            rows = [format_segment_line(self.summary(a, b), label) for label, a, b in segments]
-            text += "\n  per command:\n" + "\n".join("    " + row for row in rows)
+            rows = [format_segment_line(figures, label) for label, figures in segments]
+            more = f"    … {dropped} earlier segments not kept\n" if dropped else ""
+            text += "\n  per command:\n" + more + "\n".join("    " + row for row in rows)
         return text
 
     def close(self) -> None:
@@ -903,6 +951,255 @@ def summarize(record: SimRecord, standing_height: float, start: float | None = N
         "battery_mean": float(record.battery[idx].mean()), "battery_min": float(record.battery[idx].min()),
     })
     return out
+
+
+class _Window:
+    """`summarize` of a run of samples, one sample at a time, in bounded memory (the twin of `summarize`).
+
+    Sums, extremes and first events are kept exactly; the body path for the circle
+    fit keeps every sample up to `POINTS` (41 s at Δt = 20 ms), then every second,
+    fourth … (the fit of a longer stretch uses an evenly thinned path).
+    `reference`: the window this one will be merged into (its start point counts
+    for the drift).
+    """
+
+    POINTS = 2048
+
+    def __init__(self, standing_height: float, reference: _Window | None = None) -> None:
+        self.standing_height = standing_height
+        self.n = 0
+        self.origin = None if reference is None else reference.origin
+        self.first_command: tuple[float, float] | None = None
+        self.sums = dict.fromkeys(("path", "along", "z", "roll", "pitch", "contact", "agree", "walking", "err2",
+                                   "errn", "battery", "cmd_v", "cmd_w", "exe_v", "exe_w", "cmd_n"), 0.0)
+        self.z_sq = 0.0
+        self.extremes = {"roll": 0.0, "pitch": 0.0, "drift": 0.0, "z_min": math.inf, "battery_min": math.inf}
+        self.low: float | None = None
+        self.tilted: tuple[float, float, float] | None = None
+        self.first: tuple | None = None
+        self.last: tuple | None = None
+        self.points = array("d")  # x0, y0, x1, y1, … mm: grows with the window up to POINTS points, 16 bytes each
+        self.stride = 1
+        self._skip = 0
+
+    def add(self, s: _Sample) -> None:
+        if self.n == 0:
+            self.first = s
+            self.origin = self.origin or (s.x, s.y)
+            self.first_command = (s.cmd_v, s.cmd_w)
+        else:
+            self._step(self.last, s)
+            self._command(s)
+        self.last = s
+        self.n += 1
+        sums, ext = self.sums, self.extremes
+        sums["z"] += s.z
+        self.z_sq += s.z * s.z
+        sums["roll"] += s.roll
+        sums["pitch"] += s.pitch
+        ext["roll"] = max(ext["roll"], abs(s.roll))
+        ext["pitch"] = max(ext["pitch"], abs(s.pitch))
+        ext["z_min"] = min(ext["z_min"], s.z)
+        ext["drift"] = max(ext["drift"], math.hypot(s.x - self.origin[0], s.y - self.origin[1]))
+        sums["contact"] += s.contacts
+        if s.walking:
+            sums["walking"] += 1
+            sums["agree"] += s.agree
+        sums["err2"] += s.err2
+        sums["errn"] += s.errn
+        sums["battery"] += s.battery
+        ext["battery_min"] = min(ext["battery_min"], s.battery)
+        if self.low is None and s.z < self.standing_height / 2:
+            self.low = s.t
+        if self.tilted is None and (abs(s.roll - s.posed_roll) > FALL_TILT or abs(s.pitch - s.posed_pitch) > FALL_TILT):
+            self.tilted = (s.t, s.roll, s.pitch)
+        self._keep((s.x, s.y))
+
+    def _step(self, a: _Sample, b: _Sample) -> None:
+        dx, dy = b.x - a.x, b.y - a.y
+        mid = 0.5 * (a.heading + b.heading)
+        self.sums["path"] += math.hypot(dx, dy)
+        self.sums["along"] += dx * -math.sin(mid) + dy * math.cos(mid)
+
+    def _command(self, s: _Sample) -> None:
+        if math.isfinite(s.cmd_v):  # a window's first sample closes the tick before it: its command is not counted
+            sums = self.sums
+            sums["cmd_v"] += s.cmd_v
+            sums["cmd_w"] += s.cmd_w
+            sums["exe_v"] += s.exe_v
+            sums["exe_w"] += s.exe_w
+            sums["cmd_n"] += 1
+
+    def _keep(self, point: tuple[float, float]) -> None:
+        if self._skip:
+            self._skip -= 1
+            return
+        self.points.extend(point)
+        self._skip = self.stride - 1
+        if len(self.points) == 2 * self.POINTS:
+            thinned = np.frombuffer(self.points, dtype=float).reshape(-1, 2)[::2]
+            self.points = array("d", thinned.ravel().tolist())
+            self.stride *= 2
+
+    def merge(self, later: _Window) -> None:
+        """Append a window that followed this one (made with reference=self)."""
+        if later.n == 0:
+            return
+        self._step(self.last, later.first)
+        self._command(later.first)
+        for key, value in later.sums.items():
+            self.sums[key] += value
+        self.z_sq += later.z_sq
+        for key in ("roll", "pitch", "drift"):
+            self.extremes[key] = max(self.extremes[key], later.extremes[key])
+        for key in ("z_min", "battery_min"):
+            self.extremes[key] = min(self.extremes[key], later.extremes[key])
+        self.low = self.low if self.low is not None else later.low
+        self.tilted = self.tilted if self.tilted is not None else later.tilted
+        self.n += later.n
+        self.last = later.last
+        for k in range(0, len(later.points), 2):
+            self._keep(later.points[k:k + 2])
+
+    def result(self, *, real_time_factor: float = math.nan) -> dict[str, Any]:
+        """The same keys and values as `summarize` over these samples."""
+        out: dict[str, Any] = {"samples": self.n, "real_time_factor": real_time_factor}
+        if self.n < 2:
+            return out
+        a, b, sums, ext = self.first, self.last, self.sums, self.extremes
+        duration = b.t - a.t
+        disp = (b.x - a.x, b.y - a.y)
+        h0 = a.heading
+        turn = b.heading - a.heading
+        mean_speed = sums["along"] / duration if duration > 0 else math.nan
+        _, _, radius, radius_rms = fit_circle(np.frombuffer(self.points, dtype=float).reshape(-1, 2))
+        sense = np.sign(mean_speed * turn) if mean_speed * turn != 0 else 1.0
+        height_mean = sums["z"] / self.n
+        contact_time = sums["contact"] * duration / (self.n - 1)
+        slip = b.slip - a.slip
+        n_cmd = sums["cmd_n"]
+        reason = ""
+        if self.low is not None:
+            reason = f"body {ext['z_min']:.0f} mm above the floor at t = {self.low:.2f} s (standing: " \
+                     f"{self.standing_height:.0f} mm)"
+        elif self.tilted is not None:
+            t, roll, pitch = self.tilted
+            reason = f"body tilted (roll {roll:+.2f}, pitch {pitch:+.2f} rad) at t = {t:.2f} s"
+        out.update({
+            "start": a.t, "end": b.t, "duration": duration,
+            "distance": math.hypot(*disp), "path_length": sums["path"],
+            "forward": disp[0] * -math.sin(h0) + disp[1] * math.cos(h0),
+            "lateral": disp[0] * math.cos(h0) + disp[1] * math.sin(h0),
+            "heading_change": turn, "yaw_rate": turn / duration if duration > 0 else math.nan,
+            "radius": float(sense * radius) if math.isfinite(radius) else math.inf, "radius_rms": radius_rms,
+            "drift": ext["drift"],
+            "mean_speed": mean_speed,
+            "commanded_speed": sums["cmd_v"] / n_cmd if n_cmd else math.nan,
+            "commanded_yaw_rate": sums["cmd_w"] / n_cmd if n_cmd else math.nan,
+            "executed_speed": sums["exe_v"] / n_cmd if n_cmd else math.nan,
+            "executed_yaw_rate": sums["exe_w"] / n_cmd if n_cmd else math.nan,
+            "height_mean": height_mean, "height_std": math.sqrt(max(0.0, self.z_sq / self.n - height_mean**2)),
+            "max_roll": ext["roll"], "max_pitch": ext["pitch"],
+            "roll_mean": sums["roll"] / self.n, "pitch_mean": sums["pitch"] / self.n,
+            "foot_slip": slip, "slip_speed": slip / contact_time if contact_time > 0 else 0.0,
+            "contact_agreement": sums["agree"] / (6 * sums["walking"]) if sums["walking"] else math.nan,
+            "tracking_rms": math.sqrt(sums["err2"] / sums["errn"]) if sums["errn"] else math.nan,
+            "fell": self.low is not None or self.tilted is not None, "fell_reason": reason,
+            "battery_mean": sums["battery"] / self.n, "battery_min": ext["battery_min"],
+        })
+        return out
+
+
+class _Sample(NamedTuple):
+    """What the streaming summary needs of one sample (mm, rad, s, V); see `SimRecord`."""
+
+    t: float
+    x: float
+    y: float
+    z: float
+    roll: float
+    pitch: float
+    heading: float
+    contacts: int
+    slip: float
+    err2: float
+    errn: int
+    battery: float
+    state: str
+    cmd_v: float
+    cmd_w: float
+    exe_v: float
+    exe_w: float
+    walking: bool
+    agree: int
+    posed_roll: float
+    posed_pitch: float
+
+
+class StreamingSummary:
+    """The figures of `Simulation.summary_text` kept as the samples arrive, in bounded memory.
+
+    The whole run's window (from the first to the last sample in which the robot
+    stood or walked) and one window per command segment (`command_segments`);
+    finished segments keep only their figures, the last `SEGMENTS` of them.
+    """
+
+    SEGMENTS = 200
+
+    def __init__(self, standing_height: float) -> None:
+        self.standing_height = standing_height
+        self._before: _Window | None = _Window(standing_height)
+        self._active: _Window | None = None
+        self._tail: _Window | None = None
+        self._segment: _Window | None = None
+        self._segment_command: tuple[float, float] | None = None
+        self.segments: deque[tuple[str, dict[str, Any]]] = deque(maxlen=self.SEGMENTS)
+        self.dropped_segments = 0
+
+    def add(self, s: _Sample) -> None:
+        active = s.state in _ACTIVE_STATES
+        if active:
+            if self._active is None:
+                self._before = None
+                self._active = _Window(self.standing_height)
+            elif self._tail is not None:
+                self._active.merge(self._tail)
+                self._tail = None
+            self._active.add(s)
+        elif self._active is not None:
+            if self._tail is None:
+                self._tail = _Window(self.standing_height, reference=self._active)
+            self._tail.add(s)
+        else:
+            self._before.add(s)
+        command = (s.cmd_v, s.cmd_w)
+        in_segment = active and math.isfinite(s.cmd_v)
+        if self._segment is not None and (not in_segment or command != self._segment_command):
+            self._close_segment()
+        if in_segment:
+            if self._segment is None:
+                self._segment = _Window(self.standing_height)
+                self._segment_command = command
+            self._segment.add(s)
+
+    def _close_segment(self) -> None:
+        window, self._segment = self._segment, None
+        if window.last.t - window.first.t >= 0.5:
+            if len(self.segments) == self.segments.maxlen:
+                self.dropped_segments += 1
+            self.segments.append((Command.from_twist(Twist(*self._segment_command)).describe(), window.result()))
+
+    def summary(self, *, real_time_factor: float = math.nan) -> dict[str, Any]:
+        window = self._active if self._active is not None else self._before
+        return window.result(real_time_factor=real_time_factor)
+
+    def segment_summaries(self) -> list[tuple[str, dict[str, Any]]]:
+        """(label, figures) of the finished segments and of the one under way (if long enough)."""
+        out = list(self.segments)
+        w = self._segment
+        if w is not None and w.last.t - w.first.t >= 0.5:
+            out.append((Command.from_twist(Twist(*self._segment_command)).describe(), w.result()))
+        return out
 
 
 def _num(value: float, fmt: str) -> str:
@@ -1018,8 +1315,6 @@ def command_segments(record: SimRecord, *, min_duration: float = 0.5) -> list[tu
         while j + 1 < n and active[j + 1] and np.array_equal(record.commanded[j + 1], record.commanded[k]):
             j += 1
         if record.t[j] - record.t[k] >= min_duration:
-            from hexapod.gait import Command, Twist
-
             label = Command.from_twist(Twist(*record.commanded[k])).describe()
             out.append((label, float(record.t[k]), float(record.t[j])))
         k = j + 1

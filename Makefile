@@ -7,7 +7,9 @@ STAMP := $(VENV)/.installed
 NODE_CLIENT := tests/foxglove_client
 NODE_STAMP := $(NODE_CLIENT)/node_modules/.installed
 
-.PHONY: demo test lint bench clean venv node-client
+NIPPLEJS ?= 1.0.4
+
+.PHONY: demo test lint bench clean venv node-client vendor-nipplejs
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -40,6 +42,12 @@ lint: $(STAMP)
 
 bench: $(STAMP) node-client
 	$(BIN)/python benchmarks/run.py --out benchmarks/results.json
+
+# The phone page's joystick, from the npm registry, unchanged (see src/hexapod/bridges/web/static/vendor/README.txt).
+vendor-nipplejs:
+	tmp=$$(mktemp -d) && cd $$tmp && npm pack --silent nipplejs@$(NIPPLEJS) >/dev/null && tar xzf nipplejs-$(NIPPLEJS).tgz \
+	  && cp package/dist/index.js $(CURDIR)/src/hexapod/bridges/web/static/vendor/nipplejs.js && rm -rf $$tmp
+	sha256sum src/hexapod/bridges/web/static/vendor/nipplejs.js
 
 clean:
 	rm -rf $(VENV) demo build src/*.egg-info .pytest_cache .cache $(NODE_CLIENT)/node_modules

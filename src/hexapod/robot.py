@@ -15,6 +15,13 @@ A critical battery ([power], control/power.py) walks out and sits down, then
 releases or holds the servos as [safety] on_exit says, and keeps the robot
 from standing up until the pack is restored; at warn the speed is capped.
 Units: rad for joints, mm for feet (body frame: x right, y forward, z up).
+
+Sensors, each off unless the description enables it: the foot-contact
+switches ([contacts], through gpiozero on the injected `pin_factory`) let the
+feet find the ground (`hexapod.control.ground`); the MPU6050 ([imu], on the
+same bus as the boards) gives the body's tilt (`hexapod.control.attitude`),
+which the levelling ([levelling], `hexapod.control.levelling`) corrects and
+which stops the robot safely when it tips beyond [imu] stop_tilt_deg or falls.
 """
 
 from __future__ import annotations
@@ -22,15 +29,20 @@ from __future__ import annotations
 import dataclasses
 import logging
 import math
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
 
 from hexapod.config import JOINT_NAMES, RobotConfig
+from hexapod.control.attitude import Attitude, ImuStatus, Tilt
+from hexapod.control.ground import FootState, GroundFinder
+from hexapod.control.levelling import Levelling
 from hexapod.control.pose import PoseLimiter
 from hexapod.control.power import BatteryStatus, PowerLevel, PowerMonitor, cap_command
 from hexapod.control.state import Action, Request, RobotState
+from hexapod.drivers.contacts import ContactSwitches, Level, Pull
+from hexapod.drivers.mpu6050 import MPU6050
 from hexapod.drivers.pi_supply import ThrottledFlags
 from hexapod.drivers.servo import ServoArray
 from hexapod.gait import GROUP_A, GROUP_B, Command, GaitPlanner, JointIntegrator, Limited, Odometry, Twist, unwrap_coxa
@@ -50,6 +62,12 @@ class RobotStateError(RuntimeError):
     """A request the robot cannot carry out in its current state (e.g. a pose move before `start()`)."""
 
 
+FALL_G = 0.3
+"""g: a specific force below this is free fall."""
+FALL_TICKS = 3
+"""Ticks of free fall in a row that are a fall."""
+
+
 class TickReport(NamedTuple):
     """What one `Robot.step` did (an immutable value). Angles rad, positions mm (body frame), counts PCA9685.
 
@@ -67,6 +85,12 @@ class TickReport(NamedTuple):
     the (clamped) commanded pose by (1 = not at all).
     battery: the pack after the latest sample (None without a [power] sensor);
     pi_supply: the Pi firmware's throttled flags (None where there are none).
+
+    The sensors (None where the description has none): contacts (6,) bool,
+    the debounced switches; ground, each foot's `FootState`; imu, the IMU's
+    `ImuStatus`; tilt, the measured (roll, pitch) rad (+ roll = right side
+    down, + pitch = nose up); levelling, the correction (roll, pitch) rad the
+    levelling adds to the commanded pose.
     """
 
     state: RobotState
@@ -86,6 +110,11 @@ class TickReport(NamedTuple):
     pose_scale: float = 1.0
     battery: BatteryStatus | None = None
     pi_supply: ThrottledFlags | None = None
+    contacts: NDArray | None = None
+    ground: tuple[FootState, ...] | None = None
+    imu: ImuStatus | None = None
+    tilt: Tilt | None = None
+    levelling: Tilt | None = None
 
 
 _STILL = Twist(0.0, 0.0)
@@ -100,6 +129,9 @@ def pose_joint_angles(config: RobotConfig, name: str) -> NDArray:
     return named_pose(name, start_positions=config.start_positions, origins=config.origins, geometry=config.geometry,
                       sit_z=config.poses.sit_z, transport_deg=config.poses.transport,
                       left=[leg.side == "left" for leg in config.legs], names=[leg.name for leg in config.legs])
+
+
+_LEVELLING_STATES = (RobotState.STANDING, RobotState.WALKING, RobotState.STOPPING)
 
 
 class _Motion:
@@ -148,19 +180,23 @@ class Robot:
     """The hexapod: six legs, two PCA9685 boards, the tripod gait.
 
     Parameters: `config` a validated RobotConfig; `bus` the `SMBusLike` shared
-    by all boards (and the [power] battery sensor); `servos` lets a caller pass
-    a ready ServoArray.
+    by all boards (the [power] battery sensor and the IMU); `pin_factory` the
+    gpiozero pin factory of the contact switches (None: gpiozero's default,
+    the Pi's GPIO; tests and the simulation pass a `MockFactory`); `servos`
+    lets a caller pass a ready ServoArray. HardwareError when a contact
+    switch's pin cannot be opened.
     """
 
-    def __init__(self, config: RobotConfig, bus: SMBusLike, *, servos: ServoArray | None = None,
-                 integration: str | None = None, responsiveness: str | None = None) -> None:
+    def __init__(self, config: RobotConfig, bus: SMBusLike, *, pin_factory: Any = None,
+                 servos: ServoArray | None = None, integration: str | None = None,
+                 responsiveness: str | None = None) -> None:
         self.config = config
         self.dt = config.timing.dt
         self.servos = servos if servos is not None else ServoArray(
             config, bus, retries=config.i2c.retries, health_interval=config.i2c.health_interval,
             lost_after=config.i2c.lost_after)
         self.planner = GaitPlanner.from_config(config, responsiveness=responsiveness)
-        self.pose_limiter = PoseLimiter(config.pose, self.planner)
+        self.pose_limiter = PoseLimiter.from_config(config, self.planner)
         self.pose_offset = NEUTRAL_POSE
         """Added to every commanded pose before the limits (a levelling controller's correction), mm and rad."""
         names = [leg.name for leg in config.legs]
@@ -178,6 +214,8 @@ class Robot:
         self._last = Limited(Command.stop(), 1.0, ())
         self._swing = np.zeros(6, dtype=bool)
         self._stance: NDArray | None = None
+        self._start_feet = config.start_positions
+        self._standing_margin = stability_margin(self._start_feet.tolist())  # mm, all six feet at their start
         self.faults = 0
         self.ticks = 0
         self._odometry = Odometry()
@@ -186,6 +224,25 @@ class Robot:
         self._limp = False  # sitting with the servos released after a critical battery
         self._power_deadline: int | None = None  # the tick by which a critical battery's sit must be done
         self.integrator.q = pose_joint_angles(config, config.safety.power_on_pose)
+        self.fault: str | None = None
+        """Why the robot stopped itself (a tilt beyond [imu] stop_tilt_deg, a fall), else None."""
+        self.contacts: ContactSwitches | None = None
+        self.ground: GroundFinder | None = None
+        if config.contacts.enabled:
+            self.contacts = ContactSwitches([leg.contact_pin for leg in config.legs], names,
+                                            pull=Pull(config.contacts.pull), pressed=Level(config.contacts.pressed),
+                                            pin_factory=pin_factory)
+            self.ground = GroundFinder(config.start_positions, names, swing_ticks=self.planner.schedule.swing_ticks,
+                                       dt=self.dt, step_height=config.gait.step_height,
+                                       step_depth=config.contacts.step_depth, height_rate=config.contacts.height_rate,
+                                       present=self.contacts.present)
+        self.imu = MPU6050(bus, config.imu.address, axes=config.imu.axes,
+                           bus_number=config.i2c_bus) if config.imu.enabled else None
+        self.attitude: Attitude | None = None
+        self.levelling = Levelling(config.levelling, self.dt) if config.levelling.enabled else None
+        self._free_fall = 0
+        self._contact_state: NDArray | None = None
+        self._ground_halt = False  # the feet found no ground: walking waits for a stop command
 
     # -- read-only state -------------------------------------------------------------------------------
     @property
@@ -273,7 +330,14 @@ class Robot:
         self.power.begin()  # an absent battery sensor stops the start before any servo moves
         self.integrator.q = q0
         self._odometry = Odometry()
+        self.fault = None
         self.servos.begin(q0, now=self.time)  # the pulses are preloaded before the boards wake: no other pose
+        if self.imu is not None:
+            self.imu.begin()
+            if self.attitude is None:
+                self.attitude = Attitude(self.imu, self.dt,
+                                         calibration_ticks=math.ceil(self.config.imu.calibration_time / self.dt - 1e-9))
+            self.attitude.recalibrate()  # while sitting still, before standing up
         self._write(q0)
         self._shutdown = False
         if held:
@@ -535,6 +599,8 @@ class Robot:
         self._limp = False
         self._after_motion = then
         self._state = state
+        if self.ground is not None:
+            self.ground.reset()
 
     def _end_motion(self, then: RobotState) -> None:
         self._motion = None
@@ -570,6 +636,13 @@ class Robot:
         self._watch_power()
         if self._state is RobotState.OFF:
             return self._report(command, None)
+        contacts, tilt = self._read_sensors()
+        if self._state is RobotState.OFF:  # the sensors stopped it
+            return self._report(command, None)
+        if self.levelling is not None:
+            self._level(tilt, command)
+        if self._motion is not None and self._state is RobotState.STANDING_UP and self._calibrating:
+            return self._report(command, self._write(self.integrator.q))  # sit still while the gyro bias is measured
         if self._motion is not None:
             q = self.integrator.q = self._motion.next()
             counts = self._write(q)
@@ -585,6 +658,11 @@ class Robot:
             counts = self._write(self.integrator.q)
             return self._report(command, counts)
 
+        if self._ground_halt:
+            if command.is_stop:
+                self._ground_halt = False
+            else:  # the walk stopped for want of ground resumes only after the operator let go
+                command = dataclasses.replace(command, speed=0.0, radius=math.inf, turn_rate=None)
         wanted = Command.stop() if self._pending is not None else command
         fraction = self.power.speed_fraction
         if fraction < 1.0:  # a low battery caps the speed
@@ -597,7 +675,17 @@ class Robot:
         step = self.planner.step()
         self._tick_twist = step.twist
         self._odometry = self._odometry.advance(step.twist, self.dt)
-        self._stance = step.positions[~step.swing]  # the planned stance feet, in the neutral (level) frame
+        if self.ground is not None:  # the feet where the ground lets them go, still in the neutral frame
+            step = self.ground.step(step, contacts, self.contacts.raw)
+            if self.ground.stop_reason is not None:
+                log.error("%s: stopping the walk (it goes on after a stop command)", self.ground.stop_reason)
+                self.ground.clear_stop()
+                self._ground_halt = True
+                self.hold()
+        # The planned stance feet, in the neutral (level) frame; not stepping, every foot is at its start (unless
+        # the feet found the ground elsewhere).
+        self._stance = step.positions[~step.swing] if self.planner.active or self.ground is not None \
+            else self._start_feet
         posed = not (before.is_neutral and pose.is_neutral)
         if posed:  # the planned feet into the posed body frame (its step's twist becomes (0, 0): see in_body)
             pose = self.pose_limiter.secure(step.positions)
@@ -634,6 +722,47 @@ class Robot:
             log.error("battery critical: not sitting after [safety] stop_timeout = %.1f s: releasing the servos now",
                       self.config.safety.stop_timeout)
             self.release()
+
+    # -- the sensors -----------------------------------------------------------------------------------
+    def _level(self, tilt: Tilt | None, command: Command) -> None:
+        """The levelling's correction for this tick, as the body pose's offset (off in the staged moves)."""
+        active = self._motion is None and self._state in _LEVELLING_STATES and not self._levelling_first()
+        correction = self.levelling.step(tilt, Tilt(command.pose.roll, command.pose.pitch), active=active)
+        self.pose_offset = NEUTRAL_POSE if correction == (0.0, 0.0) else BodyPose(roll=correction.roll,
+                                                                                  pitch=correction.pitch)
+
+    @property
+    def _calibrating(self) -> bool:
+        return self.attitude is not None and self.attitude.status is ImuStatus.CALIBRATING
+
+    def _read_sensors(self) -> tuple[NDArray | None, Tilt | None]:
+        """This tick's debounced switches and measured tilt; a tilt beyond the limit or a fall stops the robot."""
+        contacts = self.contacts.update() if self.contacts is not None else None
+        self._contact_state = contacts
+        if self.attitude is None:
+            return contacts, None
+        tilt = self.attitude.update()
+        if tilt is not None:
+            limit = math.radians(self.config.imu.stop_tilt_deg)
+            if abs(tilt.roll) > limit or abs(tilt.pitch) > limit:
+                self._safe_stop(f"the body tilted to roll {math.degrees(tilt.roll):+.0f}°, pitch "
+                                f"{math.degrees(tilt.pitch):+.0f}° (beyond imu.stop_tilt_deg = "
+                                f"{self.config.imu.stop_tilt_deg:g}°)")
+            accel = self.attitude.accel_g
+            self._free_fall = self._free_fall + 1 if float(np.linalg.norm(accel)) < FALL_G else 0
+            if self._free_fall >= FALL_TICKS:
+                self._safe_stop(f"free fall ({FALL_TICKS} ticks below {FALL_G:g} g)")
+        return contacts, tilt
+
+    def _safe_stop(self, reason: str) -> None:
+        """Stop at once: the servos released or held as [safety] on_exit says; `fault` says why."""
+        self.fault = reason
+        log.error("safety stop: %s; servos %s", reason,
+                  "released" if self.config.safety.on_exit == "release" else "held")
+        self._motion = None
+        self._pending = None
+        self.planner.reset()
+        self._end_motion(RobotState.OFF)
 
     def _limit_pose(self, command: Command, wanted: Command) -> tuple[BodyPose, BodyPose]:
         """(pose at the tick's start, pose for its end). The target is the operator's pose (plus `pose_offset`),
@@ -677,11 +806,20 @@ class Robot:
             stance, margin = 0, math.nan
         else:  # walking: the planned stance feet; otherwise all six feet are taken to be down
             down = self._stance if self._stance is not None else pose.feet_in_neutral(feet)
-            stance, margin = len(down), stability_margin(down.tolist(), (pose.x, pose.y))
+            if down is self._start_feet and pose.x == 0.0 and pose.y == 0.0:
+                stance, margin = 6, self._standing_margin
+            else:
+                stance, margin = len(down), stability_margin(down.tolist(), (pose.x, pose.y))
+        attitude = self.attitude
         return TickReport(self._state, command, self._last.command, self._last.scale, self.planner.phase,
                           self.integrator.q.copy(), feet, counts, self._tick_twist, self._odometry,
                           self.planner.gait.name, stance, margin, pose, self.pose_limiter.last.scale,
-                          self.power.battery, self.power.pi_flags)
+                          self.power.battery, self.power.pi_flags,
+                          contacts=None if self._contact_state is None else self._contact_state.copy(),
+                          ground=None if self.ground is None else tuple(self.ground.state),
+                          imu=None if attitude is None else attitude.status,
+                          tilt=None if attitude is None else attitude.tilt,
+                          levelling=None if self.levelling is None else self.levelling.correction)
 
     def describe_joint(self, leg: int, joint: int) -> str:
         """"left_front coxa": the leg's name and the joint's."""

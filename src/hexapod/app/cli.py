@@ -100,8 +100,22 @@ def cmd_run(args) -> int:
                          record_max_bytes=round(args.record_max * 1024 * 1024), restore_signals=False,
                          realtime=args.realtime if bus is BusKind.SIM else True, integration=args.integration,
                          responsiveness=args.responsiveness, foxglove=args.foxglove, ros=args.ros,
-                         battery=args.battery)
+                         battery=args.battery, web=args.web,
+                         terrain=args.terrain)
+    if args.terrain != "flat" and bus is not BusKind.SIM:
+        print("hexapod run: --terrain needs --sim (the real robot walks on the real ground)", file=sys.stderr)
+        return ExitCode.CONFIG
     return run(config, options)
+
+
+def _terrain(text: str) -> str:
+    """--terrain: checked by `Terrain.parse` (flat, slope:DEG, step:MM, rough:MM)."""
+    from hexapod.sim import Terrain
+
+    try:
+        return str(Terrain.parse(text))
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
 
 
 def cmd_check(args) -> int:
@@ -202,10 +216,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--foxglove", nargs="?", const="127.0.0.1:8765", default=None, metavar="[HOST:]PORT",
                    help="serve a Foxglove live view and teleop (default 127.0.0.1:8765, this machine only; "
                         "another host must be named, e.g. 0.0.0.0:8765: the protocol has no authentication)")
+    p.add_argument("--web", nargs="?", const="127.0.0.1:8080", default=None, metavar="[HOST:]PORT",
+                   help="serve the phone page (default 127.0.0.1:8080, this machine only; 0.0.0.0:8080 for phones "
+                        "on the network); its address with the access token is printed at start")
     p.add_argument("--realtime", action="store_true", help="with --sim: pace the simulation at wall-clock speed")
     p.add_argument("--ros", nargs="?", const="tcp/localhost:7447", default=None, metavar="ENDPOINT",
                    help="join a ROS 2 graph over Zenoh (rmw_zenoh) via the router at ENDPOINT "
                         "(default tcp/localhost:7447); needs the 'ros' extra")
+    p.add_argument("--terrain", type=_terrain, default="flat", metavar="KIND",
+                   help="with --sim: the ground — flat, slope:DEG (rising to the left), step:MM (300 mm ahead) "
+                        "or rough:MM (±MM bumps)")
     p.add_argument("--integration", choices=("jacobian", "exact"), default=None, help="override [timing] integration")
     p.add_argument("--responsiveness", choices=("tick", "period"), default=None,
                    help="override [timing] responsiveness")

@@ -323,11 +323,11 @@ class Robot:
         if self._state is not RobotState.OFF:
             log.warning("start() ignored: the robot is already running (state %s)", self._state)
             return
+        self.power.begin()  # an absent battery sensor stops the start before any servo moves (or is read)
         held = False
         if q0 is None:
             q0, held = self._start_pose()
         q0 = np.array(q0, dtype=float)
-        self.power.begin()  # an absent battery sensor stops the start before any servo moves
         self.integrator.q = q0
         self._odometry = Odometry()
         self.fault = None

@@ -141,7 +141,7 @@ def open_backend(kind: BusKind | str, config: RobotConfig, stack: ExitStack, *, 
         pack.load_amps = s.battery_idle_amps
         attach_power_sensor(fake, config.power, pack.reading)
         return backend
-    sim = Simulation(config, battery=battery, terrain=terrain)
+    sim = Simulation(config, battery=battery, terrain=terrain, record=False)  # bounded memory: what the summary needs
     stack.callback(sim.close)
     pins = _mock_pins(config)
     if pins is not None:

@@ -262,10 +262,7 @@ def test_battery_state_goes_out_per_sample_with_a_power_sensor(router, tmp_path)
     pack.load_amps = 1.5
     chip.source = pack.reading
     robot.start()
-    for _ in range(20):
-        report = robot.step(None)
-        hub.publish(report, robot.ticks * robot.dt)
-        time.sleep(0.01)
+    report = _step(robot, hub, 20, pause=0.01)
     assert wait_for(lambda: len(got) >= 1)
     message = got[-1]
     assert message.voltage == pytest.approx(11.1, abs=0.01)
@@ -296,18 +293,12 @@ def test_imu_data_goes_out_in_base_link_axes_with_the_ahrs_attitude(router):
     chip = bus.attach(FakeMPU6050(noise_seed=5))
     robot = Robot(config, bus)
     robot.start()
-    for _ in range(110):  # the 2 s gyro calibration, sitting level and still: nothing to publish yet
-        report = robot.step(None)
-        hub.publish(report, robot.ticks * robot.dt)
+    _step(robot, hub, 110)  # the 2 s gyro calibration, sitting level and still: nothing to publish yet
     up = pose_rotation(0.1, 0.0, 0.0).T @ np.array([0.0, 0.0, 1.0])  # earth's up in the body rolled right side down
     chip.set_motion(up, (0.0, 0.0, 0.0))
-    for _ in range(300):  # 6 s for the AHRS to settle on the new tilt
-        report = robot.step(None)
+    _step(robot, None, 300)  # 6 s for the AHRS to settle on the new tilt
     chip.set_motion(up, (3.0, 6.0, 9.0))  # °/s about the body's x right, y forward, z up
-    for _ in range(3):
-        report = robot.step(None)
-        hub.publish(report, robot.ticks * robot.dt)
-        time.sleep(0.05)
+    _step(robot, hub, 3, pause=0.05)
     assert wait_for(lambda: len(got) >= 3)
     message = got[-1]
     assert message.header.frame_id == "base_link"
@@ -325,3 +316,13 @@ def test_imu_data_goes_out_in_base_link_axes_with_the_ahrs_attitude(router):
     sub.close()
     hub.close()
     ros.close()
+
+
+def _step(robot, hub, ticks: int, *, pause: float = 0.0):
+    """Step the robot `ticks` times, each report into the hub (None: not published); the last report."""
+    for _ in range(ticks):
+        report = robot.step(None)
+        if hub is not None:
+            hub.publish(report, robot.ticks * robot.dt)
+        time.sleep(pause)
+    return report

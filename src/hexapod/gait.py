@@ -112,6 +112,10 @@ class Command:
     pose: the body pose wanted over the feet (mm, rad; see `BodyPose`), held
         while standing and carried into walking; the controller moves towards it
         within the [pose] limits (`hexapod.control.pose`).
+
+    ValueError at construction for what no robot could execute: a non-finite speed
+    or spin rate, a NaN radius, radius 0 with a speed, or a radius so small that
+    the yaw rate speed/radius overflows (e.g. Command(1e308, 1e-10)).
     """
 
     speed: float = 0.0

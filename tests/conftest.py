@@ -49,10 +49,3 @@ def terminal():
     for fd in (master, slave):
         with contextlib.suppress(OSError):
             os.close(fd)
-
-
-def pytest_terminal_summary(terminalreporter) -> None:
-    """Coordination notes for the team while several people work on one tree (removed before release)."""
-    note = Path("/work/notes/LEAD.txt")
-    if note.is_file():
-        terminalreporter.write_line(note.read_text(encoding="utf-8").strip(), yellow=True, bold=True)

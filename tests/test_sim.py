@@ -20,10 +20,12 @@ pytest.importorskip("mujoco")
 from hexapod.gait import Command
 from hexapod.kinematics import leg_forward, leg_to_body
 from hexapod.model.servo_mapping import joint_to_servo_degrees, servo_degrees_to_joint
+from hexapod.pca9685 import AI, FULL_BIT, LED0_ON_L, MODE1, PRE_SCALE, RESTART, SLEEP
 from hexapod.robot import Robot
 from hexapod.sim import (
     KGCM_TO_NM,
     Simulation,
+    Terrain,
     command_segments,
     fit_circle,
     model_foot_points,
@@ -154,6 +156,83 @@ def test_targets_are_decoded_from_the_boards_bytes(config):
                        for leg in config.legs])
     assert np.max(np.abs(sim.targets - wanted)) < math.radians(0.4)
     assert sim.bus.latches > 0
+
+
+def test_the_sim_bus_decodes_every_register_state_as_the_emulator_does(config):
+    """All channels decoded at once give exactly the emulator's channel-by-channel decode, clamped to the travel:
+    random pulses (many beyond the travel), full ON, full OFF, another PRE_SCALE, a sleeping board, an absent one."""
+    sim = Simulation(config)
+    bus = sim.bus
+    rng = np.random.default_rng(7)
+    addresses = sorted({board.address for board in config.boards.values()})
+
+    def emulator_decode():
+        alpha = np.clip(bus.decode_servo_degrees(config), 0.0, config.pwm.travel_deg)
+        return np.stack([servo_degrees_to_joint(alpha[leg.index], leg) for leg in config.legs])
+
+    decoded = []
+    for trial in range(30):
+        for k, address in enumerate(addresses):
+            bus.write_byte_data(address, MODE1, SLEEP | AI)
+            bus.write_byte_data(address, PRE_SCALE, int(rng.integers(100, 140)))
+            bus.write_byte_data(address, MODE1, SLEEP | AI if trial % 5 == k else AI)
+            bus.write_byte_data(address, MODE1, RESTART | AI if trial % 5 != k else SLEEP | AI)
+            for channel in range(16):
+                on, high = int(rng.integers(0, 4096)), int(rng.integers(80, 560))  # ≈ 0.4–2.7 ms
+                values = [on & 0xFF, on >> 8, (on + high) & 0xFF, (on + high) >> 8 & 0x0F]
+                kind = rng.random()
+                if kind < 0.1:
+                    values[1] |= FULL_BIT
+                elif kind < 0.2:
+                    values[3] |= FULL_BIT
+                elif kind < 0.3:
+                    values = rng.integers(0, 256, 4).tolist()
+                for i, value in enumerate(values):
+                    bus.write_byte_data(address, LED0_ON_L + 4 * channel + i, int(value))
+        decoded.append(bus.decode_targets())
+        np.testing.assert_array_equal(decoded[-1], emulator_decode())
+    bus.remove_device(addresses[0])
+    np.testing.assert_array_equal(bus.decode_targets(), emulator_decode())
+    assert np.isnan(bus.decode_targets()).sum() >= 9
+    decoded = np.array(decoded)
+    assert np.isnan(decoded).any() and np.isfinite(decoded).sum() > 200
+    assert len(np.unique(decoded[np.isfinite(decoded)])) > 200
+
+
+@pytest.mark.parametrize("terrain", ["step:25", "rough:15"])
+def test_contacts_and_slip_are_those_of_the_physics_step_by_step(config, terrain):
+    """The feet's contacts and slip, booked once a control tick from the model's sensors, are what a scan of
+    MuJoCo's contact list and the velocity of each foot sphere's lowest point give at every physics step (on a
+    ground of two geoms, and on a height field)."""
+    sim = Simulation(config, terrain=Terrain.parse(terrain))
+    robot = Robot(config, sim.bus)
+    stand_up(sim, robot, settle=0.0)
+    mj, m, d = sim._mj, sim.model, sim.data
+    ground = {i for i in range(m.ngeom) if m.geom(i).name.startswith("ground")}
+    feet = [m.geom(f"{leg.name}_foot").id for leg in config.legs]
+    tibias = [m.body(f"{leg.name}_tibia").id for leg in config.legs]
+    sites = [m.site(f"{leg.name}_foot").id for leg in config.legs]
+    r = config.sim.foot_radius * 1e-3
+    slip = sim.record.slip[-1].copy()
+    seen = np.zeros((2, 6), dtype=bool)
+    for _ in range(100):
+        robot.step(Command(80.0))
+        for _ in range(round(robot.dt / sim.timestep)):
+            mj.mj_forward(m, d)  # what the step will start from
+            pairs = {frozenset(g) for g in d.contact.geom[:d.ncon].tolist()}
+            touching = np.array([any(frozenset((f, g)) in pairs for g in ground) for f in feet])
+            w, v = d.cvel[tibias, :3], d.cvel[tibias, 3:]
+            arm = d.site_xpos[sites] - d.subtree_com[m.body("torso").id] - (0.0, 0.0, r)
+            speed = np.hypot(v[:, 0] + w[:, 1] * arm[:, 2] - w[:, 2] * arm[:, 1],
+                             v[:, 1] + w[:, 2] * arm[:, 0] - w[:, 0] * arm[:, 2])
+            slip += np.where(touching, speed, 0.0) * sim.timestep * 1e3
+            sim.advance(sim.timestep)
+            np.testing.assert_array_equal(sim.contacts, touching)
+            seen[0] |= touching
+            seen[1] |= ~touching
+    assert seen.all()  # every foot touched and left the ground
+    np.testing.assert_allclose(sim.record.slip[-1], slip, rtol=1e-9)
+    assert slip.min() > 1.0
 
 
 def test_a_channel_at_full_off_is_a_limp_servo(config):

@@ -45,11 +45,13 @@ from hexapod.config import JOINT_NAMES, RobotConfig
 from hexapod.control.state import RobotState
 from hexapod.drivers.mpu6050 import MPU6050_ADDRESS
 from hexapod.emulators import Battery, FakeBus, FakeMPU6050, VoltageProfile, attach_power_sensor
+from hexapod.emulators.pca9685 import FakePCA9685
 from hexapod.gait import Command, Odometry, Twist
 from hexapod.model import shapes
 from hexapod.model.numeric import wrap_angle
-from hexapod.model.servo_mapping import joint_to_servo_degrees, servo_degrees_to_joint
+from hexapod.model.servo_mapping import joint_to_servo_degrees, pulse_us_to_servo_degrees, servo_degrees_to_joint
 from hexapod.model.shapes import FOOT_MASS_SHARE, LINK_RADII
+from hexapod.pca9685 import CHANNELS, COUNTS_PER_PERIOD, FULL_BIT
 from hexapod.robot import pose_joint_angles
 
 __all__ = [
@@ -209,7 +211,10 @@ def build_mjcf(config: RobotConfig, *, as_built: RobotConfig | None = None, terr
     NAME_foot at the tibia's tip (the kinematic foot point, the sphere's
     centre). Joint ranges are the servos' travel in `as_built`'s calibration.
     Sensors: "imu_gyro" and "imu_accel" at the site "imu" (the body centre,
-    body axes), and a touch sensor NAME_touch on a site just enclosing each foot.
+    body axes), a touch sensor NAME_touch on a site just enclosing each foot, and
+    for the simulation's own book-keeping NAME_ground (contacts of the foot geom
+    with any ground geom), NAME_foot_velocity and NAME_foot_spin (the foot
+    sphere's linear and angular velocity, world axes, m/s and rad/s).
     """
     terrain = terrain or Terrain()
     as_built = as_built or config
@@ -292,9 +297,21 @@ def build_mjcf(config: RobotConfig, *, as_built: RobotConfig | None = None, terr
                 f'forcerange="{_f(-torques[j], torques[j])}"/>')
     sensors = ['    <gyro name="imu_gyro" site="imu"/>', '    <accelerometer name="imu_accel" site="imu"/>',
                *(f'    <touch name="{leg.name}_touch" site="{leg.name}_touch"/>' for leg in config.legs)]
+    # What the per-step contact and slip book-keeping reads, in bulk once per control Δt (in this order: slices):
+    # a foot geom touching a ground geom, the foot sphere's centre velocity and its angular velocity (world axes).
+    names = [leg.name for leg in config.legs]
+    sensors += [f'    <contact name="{n}_ground" geom1="{n}_foot" body2="world" data="found"/>' for n in names]
+    sensors += [f'    <framelinvel name="{n}_foot_velocity" objtype="site" objname="{n}_foot"/>' for n in names]
+    sensors += [f'    <frameangvel name="{n}_foot_spin" objtype="site" objname="{n}_foot"/>' for n in names]
     lines += ["    </body>", "  </worldbody>", "  <actuator>", *actuators, "  </actuator>",
               "  <sensor>", *sensors, "  </sensor>", "</mujoco>"]
     return "\n".join(lines) + "\n"
+
+
+_ALL_FULL_OFF = bytes([0, 0, 0, FULL_BIT] * CHANNELS)
+"""The LEDn registers of a board that drives no output."""
+_FULL_WORD_BIT = FULL_BIT << 8
+"""Full ON (in LEDn_ON) and full OFF (in LEDn_OFF), as a bit of the 16-bit register pair."""
 
 
 class SimBus(FakeBus):
@@ -314,15 +331,41 @@ class SimBus(FakeBus):
         self.simulation = simulation
         self.as_built = as_built
         self.latches = 0
+        # The boards, and per servo (leg-major, leg·3 + joint) its board's index and the row of its channel in
+        # the boards' latched LEDn registers laid end to end (4 bytes a channel, 16 channels a board).
+        self._addresses = list(dict.fromkeys(as_built.boards[leg.board].address for leg in as_built.legs))
+        board = [self._addresses.index(as_built.boards[leg.board].address) for leg in as_built.legs for _ in leg.joints]
+        self._board_of = np.array(board)
+        self._rows = np.array([CHANNELS * b + joint.channel
+                               for b, joint in zip(board, (j for leg in as_built.legs for j in leg.joints), strict=True)])
+        self._offset = np.array([[j.offset for j in leg.joints] for leg in as_built.legs], dtype=float)
+        self._direction = np.array([[j.direction for j in leg.joints] for leg in as_built.legs], dtype=float)
 
     def outputs_latched(self, addresses: set[int]) -> None:
         self.latches += 1
         self.simulation.targets_changed()
 
     def decode_targets(self) -> NDArray:
-        """(6, 3) joint targets (rad) the servos' pulses stand for, NaN where a servo gets no pulse."""
-        alpha = np.clip(self.decode_servo_degrees(self.as_built), 0.0, self.as_built.pwm.travel_deg)
-        return np.stack([servo_degrees_to_joint(alpha[leg.index], leg) for leg in self.as_built.legs])
+        """(6, 3) joint targets (rad) the servos' pulses stand for, NaN where a servo gets no pulse.
+
+        The same numbers as `decode_joint_angles` of the servo angles clamped to the travel, read from the
+        latched registers of all channels at once.
+        """
+        latched, frequency = [], []
+        for address in self._addresses:
+            chip = self.devices.get(address)
+            driving = isinstance(chip, FakePCA9685) and chip.output_enabled
+            latched.append(bytes(chip.latched) if driving else _ALL_FULL_OFF)
+            frequency.append(chip.frequency if driving else math.nan)
+        # Per servo its LEDn_ON and LEDn_OFF words (little-endian: 12 count bits, bit 12 = full ON / full OFF);
+        # 16-bit arithmetic wraps modulo a multiple of the 4096 counts.
+        on, off = np.frombuffer(b"".join(latched), dtype="<u2").reshape(-1, 2)[self._rows].T
+        counts = np.where(on & _FULL_WORD_BIT, COUNTS_PER_PERIOD, (off - on) & (COUNTS_PER_PERIOD - 1))
+        pulse = counts * 1e6 / (np.array(frequency)[self._board_of] * COUNTS_PER_PERIOD)
+        pulse[(off & _FULL_WORD_BIT) != 0] = np.nan
+        pwm = self.as_built.pwm
+        alpha = np.clip(pulse_us_to_servo_degrees(pulse.reshape(-1, 3), pwm), 0.0, pwm.travel_deg)
+        return np.radians((alpha - self._offset) * self._direction)
 
 
 @dataclass
@@ -385,12 +428,10 @@ class SimRecord:
 @dataclass
 class _Rows:
     t: list = field(default_factory=list)
-    body: list = field(default_factory=list)
     rpy: list = field(default_factory=list)
     feet: list = field(default_factory=list)
     contact: list = field(default_factory=list)
     slip: list = field(default_factory=list)
-    q: list = field(default_factory=list)
     target: list = field(default_factory=list)
     torque: list = field(default_factory=list)
     battery: list = field(default_factory=list)
@@ -404,7 +445,7 @@ class _Rows:
     pose_command: list = field(default_factory=list)
 
 
-def _rpy(quat: NDArray) -> tuple[float, float, float]:
+def _rpy(quat: Sequence[float]) -> tuple[float, float, float]:
     """(roll, pitch, heading) of a body quaternion (w, x, y, z); see SimRecord for the conventions."""
     w, x, y, z = quat
     right = (1 - 2 * (y * y + z * z), 2 * (x * y + w * z), 2 * (x * z - w * y))
@@ -436,6 +477,18 @@ def fit_circle(xy: NDArray) -> tuple[float, float, float, float]:
     r = math.sqrt(r2)
     residual = np.hypot(u[:, 0] - cx, u[:, 1] - cy) - r
     return float(cx + mean[0]), float(cy + mean[1]), r, float(np.sqrt(np.mean(residual**2)))
+
+
+def _sensor_slice(model: Any, names: Sequence[str]) -> slice:
+    """The slice of sensordata that holds these sensors' values, one after another (ValueError if they are not)."""
+    start = int(model.sensor(names[0]).adr[0])
+    stop = start
+    for name in names:
+        sensor = model.sensor(name)
+        if int(sensor.adr[0]) != stop:
+            raise ValueError(f"sensor {name!r} does not follow {names[0]!r}… in the model's sensordata")
+        stop += int(sensor.dim[0])
+    return slice(start, stop)
 
 
 _ACTIVE_STATES = (RobotState.STANDING, RobotState.WALKING, RobotState.STOPPING)
@@ -487,20 +540,18 @@ class Simulation:
         names = [leg.name for leg in config.legs]
         self._qadr = np.array([[m.joint(f"{n}_{j}").qposadr[0] for j in JOINT_NAMES] for n in names])
         self._act = np.array([[m.actuator(f"{n}_{j}").id for j in JOINT_NAMES] for n in names])
+        self._act_flat = self._act.ravel()
         self._foot_geoms = np.array([m.geom(f"{n}_foot").id for n in names])
         self._foot_sites = np.array([m.site(f"{n}_foot").id for n in names])
-        self._tibias = np.array([m.body(f"{n}_tibia").id for n in names])
-        self._torso = m.body("torso").id
-        self._ground = np.zeros(m.ngeom, dtype=bool)
-        self._ground[[i for i in range(m.ngeom) if (m.geom(i).name or "").startswith("ground")]] = True
-        gyro, accel = m.sensor("imu_gyro").adr[0], m.sensor("imu_accel").adr[0]
-        self._imu = np.r_[gyro:gyro + 3, accel:accel + 3]  # gyro (rad/s), then accelerometer (m/s²)
+        self._imu = _sensor_slice(m, ["imu_gyro", "imu_accel"])  # gyro (rad/s), then accelerometer (m/s²)
         self._imu_sum = np.zeros(6)
         self._imu_steps = 0
-        self._touch = np.array([m.sensor(f"{n}_touch").adr[0] for n in names])
+        self._touch = _sensor_slice(m, [f"{n}_touch" for n in names])
+        self._found = _sensor_slice(m, [f"{n}_ground" for n in names])
+        self._foot_velocity = _sensor_slice(m, [f"{n}_foot_velocity" for n in names])
+        self._foot_spin = _sensor_slice(m, [f"{n}_foot_spin" for n in names])
+        self._steps_data = np.zeros((max(1, round(config.timing.dt / self.timestep)), m.nsensordata))
         self._pins: list[tuple[int, Any]] = []
-        self._foot_of_geom = np.full(m.ngeom, -1)
-        self._foot_of_geom[self._foot_geoms] = np.arange(6)
         self._gain = m.actuator_gainprm[:, 0].copy()
         self._bias = m.actuator_biasprm[:, :3].copy()
         self._foot_radius = config.sim.foot_radius * MM
@@ -579,12 +630,11 @@ class Simulation:
     def _decode(self) -> None:
         self._dirty = False
         targets = self.bus.decode_targets()
-        limp = ~np.isfinite(targets)
-        if np.any(limp != self._limp):
+        limp = np.isnan(targets)
+        if not np.array_equal(limp, self._limp):
             self._apply_limp(limp)
-        self._targets = targets
-        act = self._act[~limp]
-        self.data.ctrl[act] = targets[~limp]
+        self._targets = targets  # a new array each time: the record keeps it as it is
+        self.data.ctrl[self._act_flat] = np.where(limp, 0.0, targets).ravel()
 
     def _apply_limp(self, limp: NDArray) -> None:
         """A limp servo has no position gain and no active damping (the gearbox's passive damping stays)."""
@@ -613,44 +663,43 @@ class Simulation:
         if self._wall_first is None:
             self._wall_first = wall0
         self._until = max(self._until, self.clock()) + seconds
-        mj, m, d = self._mj, self.model, self.data
-        ts = self.timestep
-        while (self._steps + 0.5) * ts <= self._until:
-            if self._dirty:
-                self._decode()
-            mj.mj_step(m, d)
-            self._steps += 1
-            self._imu_sum += d.sensordata[self._imu]
-            self._imu_steps += 1
-            self._accumulate_slip()
-            if self._steps % self._sample_every == 0:
+        end = self._steps
+        while (end + 0.5) * self.timestep <= self._until:
+            end += 1
+        if self._dirty and end > self._steps:
+            self._decode()  # the boards change only between two calls (the controller's tick)
+        mj_step, m, d = self._mj.mj_step, self.model, self.data
+        every = self._sample_every
+        while self._steps < end:
+            k = min(end - self._steps, every - self._steps % every)  # up to the next sample
+            rows = self._steps_data[:k]
+            for i in range(k):
+                mj_step(m, d)
+                rows[i] = d.sensordata
+            self._steps += k
+            self._absorb(rows)
+            if self._steps % every == 0:
                 self._sample()
         self._wall_last = time.perf_counter()
         self._wall += self._wall_last - wall0
 
-    def _accumulate_slip(self) -> None:
-        # After mj_step the contacts and velocities are those of the state the step started from.
-        d = self.data
-        n = d.ncon
-        if not n:
-            self._contact = np.zeros(6, dtype=bool)
-            return
-        pairs = d.contact.geom[:n]
-        ground = self._ground[pairs]
-        on_ground = ground[:, 0] ^ ground[:, 1]
-        other = np.where(ground[:, 0], pairs[:, 1], pairs[:, 0])[on_ground]
-        feet = self._foot_of_geom[other]
-        contact = np.zeros(6, dtype=bool)
-        contact[feet[feet >= 0]] = True
-        self._contact = contact
-        # Velocity of the sphere's lowest point (≈ the contact point): rolling is not slip.
-        cvel = d.cvel[self._tibias]
-        arm = d.site_xpos[self._foot_sites] - d.subtree_com[self._torso]
-        arm[:, 2] -= self._foot_radius
-        w, lin = cvel[:, :3], cvel[:, 3:]
-        vx = lin[:, 0] + w[:, 1] * arm[:, 2] - w[:, 2] * arm[:, 1]
-        vy = lin[:, 1] + w[:, 2] * arm[:, 0] - w[:, 0] * arm[:, 2]
-        self._slip += np.where(contact, np.hypot(vx, vy), 0.0) * (self.timestep / MM)
+    def _absorb(self, rows: NDArray) -> None:
+        """Book-keep physics steps from their sensor rows (k, nsensordata): the IMU sums, the feet's contact, slip.
+
+        After mj_step the sensors are those of the state the step started from. Sums run step by step, in order
+        (the same figures as adding one step at a time).
+        """
+        self._imu_sum = np.vstack((self._imu_sum, rows[:, self._imu])).sum(axis=0)
+        self._imu_steps += len(rows)
+        contact = rows[:, self._found] > 0.5  # (k, 6): a foot geom touches a ground geom
+        self._contact = contact[-1]
+        # Velocity of the sphere's lowest point (≈ the contact point), its centre's + ω × (0, 0, −r): rolling
+        # is not slip.
+        v, w, r = rows[:, self._foot_velocity], rows[:, self._foot_spin], self._foot_radius
+        vx = v[:, 0::3] - r * w[:, 1::3]
+        vy = v[:, 1::3] + r * w[:, 0::3]
+        slip = np.where(contact, np.hypot(vx, vy), 0.0) * (self.timestep / MM)
+        self._slip = np.vstack((self._slip, slip)).sum(axis=0)
 
     def _feed_sensors(self) -> None:
         """Hand the model's sensor readings to the emulated chips and pins (every control Δt).
@@ -688,9 +737,11 @@ class Simulation:
 
     def _sample(self) -> None:
         mj, m, d = self._mj, self.model, self.data
-        mj.mj_kinematics(m, d)
+        if self._stream is None:
+            mj.mj_kinematics(m, d)  # the feet where the step left them (the streaming summary needs no feet)
         self._feed_sensors()
-        roll, pitch, heading = _rpy(d.qpos[3:7])
+        qpos = d.qpos.copy()
+        roll, pitch, heading = _rpy(qpos[3:7].tolist())
         if math.isfinite(self._heading):
             heading = wrap_angle(heading, self._heading)
         self._heading = heading
@@ -700,20 +751,19 @@ class Simulation:
         battery = self.battery.reading()[0]
         robot = self._robot
         if self._stream is not None:
-            self._stream.add(self._summary_sample(roll, pitch, heading, battery, robot))
+            self._stream.add(self._summary_sample(qpos, roll, pitch, heading, battery, robot))
             return
+        # _contact, _slip and _targets are new arrays each time they change: kept as they are.
         rows = self._rows
         rows.t.append(self.clock())
-        rows.body.append(d.qpos[:3] / MM)
         rows.rpy.append((roll, pitch, heading))
         rows.feet.append(d.site_xpos[self._foot_sites] / MM)
-        rows.contact.append(self._contact.copy())
-        rows.slip.append(self._slip.copy())
-        rows.q.append(d.qpos[self._qadr])
-        rows.target.append(self._targets.copy())
+        rows.contact.append(self._contact)
+        rows.slip.append(self._slip)
+        rows.target.append(self._targets)
         rows.torque.append(torque)
         rows.battery.append(battery)
-        rows.qpos.append(d.qpos.copy())
+        rows.qpos.append(qpos)
         if robot is not None:
             rows.state.append(robot.state)
             rows.commanded.append(tuple(robot.limited.command.twist))
@@ -731,10 +781,11 @@ class Simulation:
             rows.pose.append(np.full(6, np.nan))
             rows.pose_command.append(np.full(6, np.nan))
 
-    def _summary_sample(self, roll: float, pitch: float, heading: float, battery: float, robot: Any) -> _Sample:
+    def _summary_sample(self, qpos: NDArray, roll: float, pitch: float, heading: float, battery: float,
+                        robot: Any) -> _Sample:
         """This sample as the streaming summary takes it (the quantities `summarize` reads of a record row)."""
-        x, y, z = (self.data.qpos[:3] / MM).tolist()
-        err = self.data.qpos[self._qadr] - self._targets
+        x, y, z = (qpos[:3] / MM).tolist()
+        err = qpos[self._qadr] - self._targets
         err = err[np.isfinite(err)]
         contact = self._contact
         if robot is None:
@@ -810,10 +861,11 @@ class Simulation:
             raise RuntimeError("this Simulation keeps no per-sample record (record=False): use summary() and "
                                "summary_text()")
         r = self._rows
+        qpos = np.array(r.qpos)
         return SimRecord(
-            t=np.array(r.t), body=np.array(r.body), rpy=np.array(r.rpy), feet=np.array(r.feet),
-            contact=np.array(r.contact, dtype=bool), slip=np.array(r.slip), q=np.array(r.q),
-            target=np.array(r.target), torque=np.array(r.torque), battery=np.array(r.battery), qpos=np.array(r.qpos),
+            t=np.array(r.t), body=qpos[:, :3] / MM, rpy=np.array(r.rpy), feet=np.array(r.feet),
+            contact=np.array(r.contact, dtype=bool), slip=np.array(r.slip), q=qpos[:, self._qadr],
+            target=np.array(r.target), torque=np.array(r.torque), battery=np.array(r.battery), qpos=qpos,
             state=np.array(r.state, dtype=object), commanded=np.array(r.commanded, dtype=float),
             executed=np.array(r.executed, dtype=float), swing=np.array(r.swing, dtype=bool),
             planned=np.array(r.planned, dtype=float), pose=np.array(r.pose, dtype=float).reshape(-1, 6),

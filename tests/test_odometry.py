@@ -1,7 +1,9 @@
-"""Odometry: the executed twist integrated exactly along its arcs, in the REP 103 odom frame."""
+"""Odometry: the executed twist integrated exactly along its arcs, in the REP 103 odom frame; with an [imu], the
+heading from the gyro."""
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -9,8 +11,11 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
+from hexapod.control.attitude import ImuStatus
+from hexapod.control.odometry import Odometer, vertical_rate
+from hexapod.emulators import FakeMPU6050
 from hexapod.emulators.pca9685 import FakeBus
-from hexapod.gait import Command, Odometry
+from hexapod.gait import Command, Odometry, Twist
 from hexapod.robot import Robot
 
 
@@ -93,3 +98,77 @@ def test_the_robot_reports_the_executed_twist_integrated(config):
     robot.start()
     assert robot.odometry == Odometry()
     assert np.isfinite(held).all()
+
+
+# -- the heading from the gyro ([imu]) -------------------------------------------------------------------
+
+def test_the_vertical_rate_of_a_tilted_body_is_its_turn_about_the_earths_vertical():
+    """A body pitched (or rolled) by 30° turning at ω about the vertical: its gyro z reads ω·cos 30°, the rest is
+    on the other axes; the vertical rate is ω."""
+    omega, tilt = 0.5, math.radians(30.0)
+    c, s = math.cos(tilt / 2), math.sin(tilt / 2)
+    pitched = (c, s, 0.0, 0.0)  # about the body's x (right) axis
+    rolled = (c, 0.0, s, 0.0)  # about its y (forward) axis
+    in_pitched = (0.0, omega * math.sin(tilt), omega * math.cos(tilt))  # Rᵀ·(0, 0, ω)
+    in_rolled = (-omega * math.sin(tilt), 0.0, omega * math.cos(tilt))
+    assert vertical_rate(pitched, in_pitched) == pytest.approx(omega, abs=1e-12)
+    assert vertical_rate(rolled, in_rolled) == pytest.approx(omega, abs=1e-12)
+    assert vertical_rate((1.0, 0.0, 0.0, 0.0), (0.1, -0.2, omega)) == omega  # level: the gyro's z
+
+
+def test_the_odometer_turns_with_the_gyro_and_not_with_the_body_pose():
+    """The gyro read at tick k measured tick k − 1: the stance frame's turn plus the body pose's yaw change. The
+    odometer keeps the first (the body yawing over its feet does not turn the stance frame); a turn of the gyro
+    while the gait is not stepping is ignored (the feet are planted), and so is a rate after a gap."""
+    dt, ticks = 0.02, 100
+    yaw = [0.01 * min(k, 50) for k in range(ticks)]  # the body pose yaws over the first 50 ticks, then holds
+    turn = [0.0 if k < 50 else 0.2 for k in range(ticks)]  # the stance frame turns (slips) from tick 50 on
+    odometer = Odometer()
+    for k in range(ticks):
+        rate = turn[k - 1] + (yaw[k - 1] - yaw[k - 2]) / dt if k >= 2 else 0.0
+        pose = odometer.step(k, Twist(50.0, 0.0), dt, walking=True, pose_yaw=yaw[k], yaw_rate=rate)
+        assert pose.heading == pytest.approx(sum(turn[:k]) * dt, abs=1e-12)  # through tick k − 1, then the twist's
+    assert odometer.gyro_ticks == ticks - 1 and pose.y > 0  # a left turn, the twist said straight on
+    for k in range(ticks, ticks + 50):  # standing: the gyro goes on turning, the odometry does not
+        held = odometer.step(k, Twist(0.0, 0.0), dt, walking=False, pose_yaw=yaw[-1], yaw_rate=0.2)
+    assert held.heading == pytest.approx(pose.heading + 0.2 * dt, abs=1e-12)  # only the last walking tick's
+    assert odometer.gyro_ticks == ticks
+    gap = odometer.step(ticks + 60, Twist(0.0, 0.3), dt, walking=True, yaw_rate=5.0)  # not the last tick's rate
+    assert gap.heading == pytest.approx(held.heading + 0.3 * dt, abs=1e-12)
+
+
+def _imu_robot(config, **chip):
+    cfg = config.replace(imu=dataclasses.replace(config.imu, enabled=True))
+    bus = FakeBus(addresses=[b.address for b in cfg.boards.values()])
+    imu = bus.attach(FakeMPU6050(**chip))
+    robot = Robot(cfg, bus)
+    robot.start()
+    while robot.state != "standing":
+        robot.step()
+    return robot, imu
+
+
+def test_with_the_imu_the_robot_takes_its_heading_from_the_gyro(config):
+    """Through the register-level MPU6050 (bias and noise, the real driver, the bias calibration, the AHRS):
+    walking straight on while the chip turns at 10 °/s, the odometry turns at 10 °/s; when the chip freezes
+    (the IMU fails), it goes on with the executed twist."""
+    robot, chip = _imu_robot(config, gyro_bias_dps=(0.5, -1.0, 0.2), noise_seed=7)
+    assert robot.imu.gyro_bias_dps == pytest.approx([0.5, -1.0, 0.2], abs=0.03)
+    chip.set_motion((0.0, 0.0, 1.0), (0.0, 0.0, 10.0))  # the feet slip: the body turns, the gait goes straight
+    for _ in range(150):
+        report = robot.step(Command(80.0))
+        assert report.twist.yaw_rate == 0.0
+    turned = math.radians(10.0) * robot.odometer.gyro_ticks * robot.dt
+    assert robot.odometer.gyro_ticks == 149
+    assert report.odometry.heading == pytest.approx(turned, abs=math.radians(0.1))  # dead reckoning: 0
+    assert report.odometry.y > 0.2 * report.odometry.x > 0  # the arc of 80 mm/s at 10 °/s bends left
+    chip.freeze()
+    for _ in range(30):
+        report = robot.step(Command(80.0))
+    assert report.imu is ImuStatus.FAILED
+    failed, turned = report.odometry, 0.0
+    for _ in range(20):
+        report = robot.step(Command(80.0, 400.0))
+        turned += report.twist.yaw_rate * robot.dt
+    assert turned > 0.02  # the walk turns left now: by the executed twist's turn exactly, the failed chip says 10 °/s
+    assert report.odometry.heading - failed.heading == pytest.approx(turned, abs=1e-12)

@@ -17,7 +17,7 @@ import pytest
 
 pytest.importorskip("mujoco")
 
-from hexapod.gait import Command
+from hexapod.gait import Command, Odometry
 from hexapod.kinematics import leg_forward, leg_to_body
 from hexapod.model.servo_mapping import joint_to_servo_degrees, servo_degrees_to_joint
 from hexapod.robot import Robot
@@ -65,14 +65,16 @@ def walks(config):
     """walks(mode, scenario) -> (sim, robot, summary), each simulated once."""
     done = {}
 
-    def get(mode: str, name: str):
-        if (mode, name) not in done:
+    def get(mode: str, name: str, *, imu: bool = False):
+        if (mode, name, imu) not in done:
             command, seconds = SCENARIOS[name]
             cfg = config
             if name == "flat":
                 cfg = config.replace(gait=dataclasses.replace(config.gait, step_height=0.0))
-            done[mode, name] = _walk(cfg, command, seconds, mode=mode)
-        return done[mode, name]
+            if imu:  # the simulated MPU6050 (bias, noise) read by the controller
+                cfg = cfg.replace(imu=dataclasses.replace(cfg.imu, enabled=True))
+            done[mode, name, imu] = _walk(cfg, command, seconds, mode=mode)
+        return done[mode, name, imu]
 
     return get
 
@@ -336,31 +338,39 @@ def _ground_truth_odometry(record) -> tuple[float, float, float, float]:
     return ahead, left, record.rpy[i1, 2] - h0, path
 
 
+@pytest.mark.parametrize("imu", [False, True], ids=["dead-reckoning", "gyro"])
 @pytest.mark.parametrize("name", ["straight", "left", "right", "spin"])
-def test_odometry_position_follows_the_simulated_body_within_5_percent(walks, name):
-    """Dead reckoning of the executed twist against MuJoCo's body: ≤ 5 % of the distance walked."""
-    sim, robot, _ = walks("jacobian", name)
+def test_odometry_position_follows_the_simulated_body_within_5_percent(walks, name, imu):
+    """Against MuJoCo's body: ≤ 5 % of the distance walked, by dead reckoning and with the heading from the gyro."""
+    sim, robot, _ = walks("jacobian", name, imu=imu)
     ahead, left, _, distance = _ground_truth_odometry(sim.record)
     odo = robot.odometry
+    assert (robot.odometer.gyro_ticks > 0) is imu
     assert math.hypot(odo.x - ahead, odo.y - left) <= 0.05 * max(distance, 100.0), (odo, (ahead, left), distance)
 
 
-_HEADING_SLIP = ("the simulated robot does not turn as commanded (measured: R −500 turns 7 % short, a spin 2 % short, "
-                 "R +500 1.6 % long — foot slip with the point-symmetric middle legs); dead reckoning of the executed "
-                 "twist cannot see slip")
-
-
-@pytest.mark.parametrize("name", [
-    "straight",
-    pytest.param("left", marks=pytest.mark.xfail(reason=_HEADING_SLIP, strict=False)),
-    pytest.param("right", marks=pytest.mark.xfail(reason=_HEADING_SLIP, strict=False)),
-    pytest.param("spin", marks=pytest.mark.xfail(reason=_HEADING_SLIP, strict=False)),
-])
-def test_odometry_heading_follows_the_simulated_body_within_5_degrees_per_turn(walks, name):
-    sim, robot, _ = walks("jacobian", name)
+@pytest.mark.parametrize("name", ["straight", "left", "right", "spin"])
+def test_odometry_heading_from_the_gyro_follows_the_simulated_body_within_5_degrees_per_turn(walks, name):
+    """With the [imu] the heading is the simulated MPU6050's (zero-rate offset, noise, the 2 s bias calibration):
+    the feet's slip on turns is seen (dead reckoning: −5.8, −29.9 and +7.1 °/360° on R +500, R −500 and the spin;
+    benchmarks/odometry.py walks)."""
+    sim, robot, _ = walks("jacobian", name, imu=True)
     _, _, turned, _ = _ground_truth_odometry(sim.record)
     # Per 360° turned; a straight walk gets the allowance of a quarter turn (1.25°).
     assert abs(robot.odometry.heading - turned) <= math.radians(5.0) * max(abs(turned) / (2 * math.pi), 0.25)
+
+
+def test_without_an_imu_the_odometry_is_the_executed_twist_exactly_and_misses_the_slip_on_a_right_turn(walks):
+    """No [imu]: the odometry is the recorded executed twist integrated along its arcs, bit for bit; on R −500 the
+    simulated robot turns short of it by more than the 5 °/360° the gyro's heading keeps to."""
+    sim, robot, _ = walks("jacobian", "right")
+    dead_reckoning = Odometry()
+    for twist in sim.record.executed:
+        if np.isfinite(twist).all():
+            dead_reckoning = dead_reckoning.advance(twist, robot.dt)
+    assert robot.odometry == dead_reckoning and robot.odometer.gyro_ticks == 0
+    _, _, turned, _ = _ground_truth_odometry(sim.record)
+    assert abs(robot.odometry.heading - turned) > math.radians(5.0) * abs(turned) / (2 * math.pi)
 
 
 # -- health checks in robot time ------------------------------------------------------------------------

@@ -270,10 +270,12 @@ def _arc_coefficients(forward: float, yaw: float, t: float) -> tuple[float, floa
 
 
 class Odometry(NamedTuple):
-    """The body's pose in the odom frame by dead reckoning: ROS REP 103, x forward and y left of the start pose.
+    """The body's (the stance frame's) pose in the odom frame: ROS REP 103, x forward and y left of the start pose.
 
     x, y: mm; heading: rad, counter-clockwise from the start heading and not
-    wrapped (full turns add up, so a plot of it never jumps).
+    wrapped (full turns add up, so a plot of it never jumps). `advance` is one
+    tick's exact arc; `hexapod.control.odometry.Odometer` chains them, with ω
+    the executed twist's (dead reckoning) or the gyro's.
     """
 
     x: float = 0.0

@@ -38,6 +38,7 @@ from hexapod.config import JOINT_NAMES, RobotConfig
 from hexapod.control.attitude import Attitude, ImuReading, ImuStatus, Tilt
 from hexapod.control.ground import FootState, GroundFinder
 from hexapod.control.levelling import Levelling
+from hexapod.control.odometry import Odometer, vertical_rate
 from hexapod.control.pose import PoseLimiter
 from hexapod.control.power import BatteryStatus, PowerLevel, PowerMonitor, cap_command
 from hexapod.control.state import Action, Request, RobotState
@@ -73,9 +74,14 @@ class TickReport(NamedTuple):
 
     twist: the twist this tick executed (forward mm/s, yaw rate rad/s): `executed`
     ramped by the acceleration limits; zero outside standing / walking / stopping.
-    odometry: that twist integrated along its arcs since `start()` —
-    (x mm, y mm, heading rad) in the odom frame, REP 103 (x forward, y left of
-    the start pose, heading counter-clockwise), see `hexapod.gait.Odometry`.
+    odometry: the stance frame's pose at the end of this tick since `start()`
+    — (x mm, y mm, heading rad) in the odom frame, REP 103 (x forward, y left
+    of the start pose, heading counter-clockwise, not wrapped). Without an
+    [imu] (or while it calibrates, or after it failed) it is the executed
+    twist dead-reckoned along its arcs; with the IMU ready, the heading is the
+    bias-corrected gyro's rate about the vertical integrated in robot time,
+    and the executed forward speed is integrated along it (the feet's slip
+    on turns is seen). `hexapod.control.odometry` says why and how.
     gait: the gait walked (its name); stance_count: the feet down as planned;
     stability_margin: mm from the body centre's projection to the nearest edge
     of the support polygon of those feet, negative outside (NaN when off); both
@@ -221,7 +227,8 @@ class Robot:
         self._standing_margin = stability_margin(self._start_feet.tolist())  # mm, all six feet at their start
         self.faults = 0
         self.ticks = 0
-        self._odometry = Odometry()
+        self.odometer = Odometer()
+        """The odometry: dead reckoning of the executed twist, its turn from the gyro when the IMU is ready."""
         self._tick_twist = Twist(0.0, 0.0)
         self.power = PowerMonitor(config.power, self.dt, bus, bus_number=config.i2c_bus, retries=config.i2c.retries)
         self._limp = False  # sitting with the servos released after a critical battery
@@ -289,8 +296,8 @@ class Robot:
 
     @property
     def odometry(self) -> Odometry:
-        """Dead reckoning of the executed twist since `start()` (odom frame, REP 103; mm, mm, rad)."""
-        return self._odometry
+        """The stance frame's pose since `start()` (odom frame, REP 103; mm, mm, rad): `hexapod.control.odometry`."""
+        return self.odometer.pose
 
     @property
     def limited(self) -> Limited:
@@ -332,7 +339,7 @@ class Robot:
             q0, held = self._start_pose()
         q0 = np.array(q0, dtype=float)
         self.integrator.q = q0
-        self._odometry = Odometry()
+        self.odometer.reset()
         self.fault = None
         self.servos.begin(q0, now=self.time)  # the pulses are preloaded before the boards wake: no other pose
         if self.imu is not None:
@@ -677,7 +684,11 @@ class Robot:
                 *self._last.reasons, f"battery low: speed capped at {100 * fraction:.0f}%"))
         step = self.planner.step()
         self._tick_twist = step.twist
-        self._odometry = self._odometry.advance(step.twist, self.dt)
+        reading = None if self.attitude is None else self.attitude.reading
+        self.odometer.step(self.ticks, step.twist, self.dt, walking=self.planner.active,
+                           pose_yaw=self.pose_limiter.pose.yaw,
+                           yaw_rate=None if reading is None else vertical_rate(reading.orientation,
+                                                                               reading.angular_velocity))
         if self.ground is not None:  # the feet where the ground lets them go, still in the neutral frame
             step = self.ground.step(step, contacts, self.contacts.raw)
             if self.ground.stop_reason is not None:
@@ -815,7 +826,7 @@ class Robot:
                 stance, margin = len(down), stability_margin(down.tolist(), (pose.x, pose.y))
         attitude = self.attitude
         return TickReport(self._state, command, self._last.command, self._last.scale, self.planner.phase,
-                          self.integrator.q.copy(), feet, counts, self._tick_twist, self._odometry,
+                          self.integrator.q.copy(), feet, counts, self._tick_twist, self.odometer.pose,
                           self.planner.gait.name, stance, margin, pose, self.pose_limiter.last.scale,
                           self.power.battery, self.power.pi_flags,
                           contacts=None if self._contact_state is None else self._contact_state.copy(),

@@ -1,0 +1,107 @@
+"""The odometry the robot reports: the executed twist along its arcs, turned by the gyro when an [imu] is ready.
+
+`Odometer.step` runs on every tick the gait planner runs and returns the pose
+of the `stance` frame (the body at its neutral pose over the feet) in the
+`odom` frame, ROS REP 103: x forward and y left of the start pose (mm),
+heading counter-clockwise (rad, not wrapped), at the end of this tick.
+
+Two sources for the turn, one for the distance:
+
+- **Without an IMU** (or while it calibrates, or after it failed) the pose
+  is the executed twist (v, ω) dead-reckoned exactly along its arc each tick
+  (`Odometry.advance`): what the gait commanded the feet to do. It cannot
+  see the feet slip, and on turns they do (in the simulation R = −500 mm
+  turns 7.7 % short of the command).
+- **With the IMU ready** the heading is the gyro's: the bias-corrected rate
+  about the earth's vertical (`vertical_rate`: body-axis rates projected on
+  the up direction of the AHRS attitude, so a tilted body's turn is counted
+  as a turn and its roll and pitch are not), integrated in robot time (Δt per
+  tick), minus the change of the body pose's yaw (the gyro turns with the
+  body, the stance frame does not turn when only the body yaws over the
+  feet). The executed forward speed is integrated along the same exact arc,
+  with that measured ω. Slip on a turn is seen; slip along the path is not.
+
+Why the gyro and not the AHRS yaw: the filter's yaw is the same integral
+(its accelerometer feedback is perpendicular to gravity, so it leaves yaw
+alone), but wrapped to ±180°, restarted at every gyro calibration, and
+passed through the library's start-up and rejection logic; integrating the
+vertical rate here keeps the heading continuous, in robot time, per tick.
+
+Timing: a sample read at tick k measured the motion of tick k − 1 (the
+servos move after the write; the simulation averages the physics over that
+tick). So the measured part of the pose runs one tick behind and is made up
+to the end of this tick with this tick's executed twist, the same
+prediction dead reckoning makes; without an IMU the result is bit for bit
+today's dead reckoning. The gyro is used only on ticks that follow a
+walking tick: standing, the feet are planted and the stance frame cannot
+turn, so the gyro's remaining bias (a residual of about 0.005 °/s after the
+2 s calibration) would only add drift.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+from hexapod.gait import Odometry, Twist
+
+__all__ = ["Odometer", "vertical_rate"]
+
+
+def vertical_rate(orientation: Sequence[float], angular_velocity: Sequence[float]) -> float:
+    """rad/s about the earth's vertical (+ = counter-clockwise from above) from body-axis rates (rad/s).
+
+    orientation: (w, x, y, z), the unit quaternion taking body axes to the
+    earth's (z up), as `ImuReading.orientation`; the earth's up in body axes
+    is its rotation matrix's last row, and the vertical rate is ω·up.
+    """
+    w, x, y, z = (float(v) for v in orientation)
+    up = (2.0 * (x * z - w * y), 2.0 * (y * z + w * x), 1.0 - 2.0 * (x * x + y * y))
+    return sum(u * float(r) for u, r in zip(up, angular_velocity, strict=True))
+
+
+class Odometer:
+    """The stance frame's pose in `odom` (module docstring): dead reckoning, or the heading from the gyro.
+
+    `step` once per tick the gait planner runs, with the tick's number: a
+    gyro rate is applied to the previous tick only if that tick was stepped
+    and walking.
+    """
+
+    def __init__(self) -> None:
+        self.reset()
+
+    def reset(self) -> None:
+        """Back to the start pose (0, 0, 0): `Robot.start`."""
+        self.pose = Odometry()
+        """The latest pose, at the end of the last tick stepped."""
+        self.gyro_ticks = 0
+        """Ticks whose turn came from the gyro since the reset."""
+        self._measured = Odometry()  # the pose through the end of the previous tick stepped
+        self._last: tuple[int, Twist, bool, float] | None = None  # (tick, twist, walking, body yaw) of that tick
+        self._yaw_before = 0.0  # the body pose's yaw (rad) before that tick
+
+    def step(self, tick: int, twist: Twist, dt: float, *, walking: bool, pose_yaw: float = 0.0,
+             yaw_rate: float | None = None) -> Odometry:
+        """The pose at the end of tick `tick`, which executes `twist` (mm/s, rad/s) for `dt` s.
+
+        walking: the gait is stepping this tick (the planner is active);
+        pose_yaw: the body pose's executed yaw this tick (rad); yaw_rate: the
+        vertical rate (rad/s, `vertical_rate`) read at the start of this tick,
+        the turn of the previous tick — None without a ready IMU.
+        """
+        last = self._last
+        if last is None:
+            self._yaw_before = pose_yaw
+        else:
+            last_tick, last_twist, last_walking, last_yaw = last
+            if yaw_rate is not None and last_walking and last_tick == tick - 1 and math.isfinite(yaw_rate):
+                turn = yaw_rate - (last_yaw - self._yaw_before) / dt  # the stance frame's, not the body's
+                self._measured = self._measured.advance((last_twist[0], turn), dt)
+                self.gyro_ticks += 1
+            else:  # the last tick as it was predicted: the executed twist (self.pose, computed from it)
+                self._measured = self.pose
+            self._yaw_before = last_yaw
+        self._last = (tick, twist, walking, pose_yaw)
+        self.pose = self._measured.advance(twist, dt)
+        return self.pose

@@ -172,3 +172,23 @@ def test_with_the_imu_the_robot_takes_its_heading_from_the_gyro(config):
         turned += report.twist.yaw_rate * robot.dt
     assert turned > 0.02  # the walk turns left now: by the executed twist's turn exactly, the failed chip says 10 °/s
     assert report.odometry.heading - failed.heading == pytest.approx(turned, abs=1e-12)
+
+
+def test_standing_measures_the_gyros_drifted_bias_and_walking_subtracts_it(config):
+    """After the calibration the chip's zero-rate offset drifts by 0.2 °/s (it warms up): standing 12 s measures
+    it (the feet are planted, so the vertical rate is the bias), and a straight walk does not turn by it (0.6° in
+    3 s without); a standing robot turned by hand (20 °/s) does not count as bias."""
+    robot, chip = _imu_robot(config, noise_seed=11)
+    chip.gyro_bias_dps = chip.gyro_bias_dps + np.array([0.0, 0.0, 0.2])
+    chip.set_motion((0.0, 0.0, 1.0), (0.0, 0.0, 20.0))  # turned by hand for 2 s
+    for _ in range(100):
+        report = robot.step()
+    assert robot.odometer.bias_samples == 0 and report.odometry == (0.0, 0.0, 0.0)
+    chip.set_motion((0.0, 0.0, 1.0), (0.0, 0.0, 0.0))
+    for _ in range(600):
+        robot.step()
+    assert math.degrees(robot.odometer.vertical_bias) == pytest.approx(0.2, abs=0.02)
+    for _ in range(150):
+        report = robot.step(Command(80.0))
+    assert robot.odometer.gyro_ticks == 149
+    assert abs(math.degrees(report.odometry.heading)) < 0.1

@@ -32,10 +32,13 @@ servos move after the write; the simulation averages the physics over that
 tick). So the measured part of the pose runs one tick behind and is made up
 to the end of this tick with this tick's executed twist, the same
 prediction dead reckoning makes; without an IMU the result is bit for bit
-today's dead reckoning. The gyro is used only on ticks that follow a
-walking tick: standing, the feet are planted and the stance frame cannot
-turn, so the gyro's remaining bias (a residual of about 0.005 °/s after the
-2 s calibration) would only add drift.
+today's dead reckoning. The gyro turns the pose only on ticks that follow
+a walking tick: standing, the feet are planted and the stance frame cannot
+turn, so the gyro's rate there is what is left of its bias after the 2 s
+calibration (in the simulation 0.017 °/s, the body settling while it was
+measured; on a real chip also the offset's drift as it warms up). Standing
+ticks measure that residual (a zero-velocity update, from BIAS_SETTLE_S
+after a walk on, a mean over BIAS_WINDOW_S), and the walking ticks subtract it.
 """
 
 from __future__ import annotations
@@ -60,26 +63,43 @@ def vertical_rate(orientation: Sequence[float], angular_velocity: Sequence[float
     return sum(u * float(r) for u, r in zip(up, angular_velocity, strict=True))
 
 
+BIAS_SETTLE_S = 0.5
+"""s standing after a walk before the vertical rate counts as the gyro's residual bias (the body's sway settles)."""
+BIAS_WINDOW_S = 10.0
+"""s: the residual bias is the mean over the first this-many seconds standing, then a running mean of that span."""
+BIAS_LIMIT = math.radians(1.0)
+"""rad/s: a standing sample beyond this is the robot being turned (carried, pushed), not the bias: not used."""
+
+
 class Odometer:
     """The stance frame's pose in `odom` (module docstring): dead reckoning, or the heading from the gyro.
 
     `step` once per tick the gait planner runs, with the tick's number: a
     gyro rate is applied to the previous tick only if that tick was stepped
-    and walking.
+    and walking. Standing ticks (after BIAS_SETTLE_S) measure what is left
+    of the gyro's bias about the vertical (`vertical_bias`, a zero-velocity
+    update: the planted feet do not turn), which the walking ticks then
+    subtract — the chip's zero-rate offset drifts with its temperature
+    after the calibration at start-up.
     """
 
     def __init__(self) -> None:
         self.reset()
 
     def reset(self) -> None:
-        """Back to the start pose (0, 0, 0): `Robot.start`."""
+        """Back to the start pose (0, 0, 0) and no residual bias: `Robot.start` (the gyro is calibrated anew)."""
         self.pose = Odometry()
         """The latest pose, at the end of the last tick stepped."""
         self.gyro_ticks = 0
         """Ticks whose turn came from the gyro since the reset."""
+        self.vertical_bias = 0.0
+        """rad/s: the gyro's residual bias about the vertical, measured standing."""
+        self.bias_samples = 0
+        """Standing samples in `vertical_bias`."""
         self._measured = Odometry()  # the pose through the end of the previous tick stepped
         self._last: tuple[int, Twist, bool, float] | None = None  # (tick, twist, walking, body yaw) of that tick
         self._yaw_before = 0.0  # the body pose's yaw (rad) before that tick
+        self._standing = 0.0  # s stood since the last walking tick
 
     def step(self, tick: int, twist: Twist, dt: float, *, walking: bool, pose_yaw: float = 0.0,
              yaw_rate: float | None = None) -> Odometry:
@@ -90,18 +110,25 @@ class Odometer:
         vertical rate (rad/s, `vertical_rate`) read at the start of this tick,
         the turn of the previous tick — None without a ready IMU.
         """
-        last = self._last
+        last, measured = self._last, self.pose  # the last tick as it was predicted: by the executed twist
         if last is None:
             self._yaw_before = pose_yaw
         else:
             last_tick, last_twist, last_walking, last_yaw = last
-            if yaw_rate is not None and last_walking and last_tick == tick - 1 and math.isfinite(yaw_rate):
+            next_tick = last_tick == tick - 1
+            if yaw_rate is not None and next_tick and math.isfinite(yaw_rate):
                 turn = yaw_rate - (last_yaw - self._yaw_before) / dt  # the stance frame's, not the body's
-                self._measured = self._measured.advance((last_twist[0], turn), dt)
-                self.gyro_ticks += 1
-            else:  # the last tick as it was predicted: the executed twist (self.pose, computed from it)
-                self._measured = self.pose
+                if last_walking:
+                    measured = self._measured.advance((last_twist[0], turn - self.vertical_bias), dt)
+                    self.gyro_ticks += 1
+                elif self._standing >= BIAS_SETTLE_S and abs(turn - self.vertical_bias) <= BIAS_LIMIT:
+                    self.bias_samples += 1
+                    span = min(self.bias_samples, max(1, round(BIAS_WINDOW_S / dt)))
+                    self.vertical_bias += (turn - self.vertical_bias) / span
             self._yaw_before = last_yaw
+            # s stood (stepped ticks in a row) since the last walking tick, by the end of the last tick
+            self._standing = self._standing + dt if next_tick and not last_walking else 0.0
+        self._measured = measured
         self._last = (tick, twist, walking, pose_yaw)
         self.pose = self._measured.advance(twist, dt)
         return self.pose

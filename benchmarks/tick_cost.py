@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 from typing import Any
 
 from common import ARC, default_config, percentiles, stand_up
@@ -87,10 +88,48 @@ def measure_case(integration: str, responsiveness: str, ticks: int, command: Com
     return result
 
 
-def measure_sensing(ticks: int, command: Command = ARC) -> dict[str, Any]:
-    """The arc walked with the foot switches (gpiozero MockFactory pins), the MPU6050 (the emulator, with its noise)
-    and the levelling on: each switch is pressed while its planned foot is down (at most 1 mm above nominal), set
-    between the ticks; the tick itself reads the pins and the IMU, runs the AHRS, the ground finder and the PI."""
+class EmulatorClock:
+    """The time a tick spends inside the emulators' own code, to subtract from the tick's.
+
+    `wrap(obj, name)` replaces the bound method `name` on that instance (a FakeBus's i2c_rdwr, a MockPin's
+    _get_state, …) by one that adds the time (time.perf_counter_ns) between entering and leaving the real
+    method to `ns`. Only the emulator's call is inside the bracket: the wrapper's own call overhead stays in
+    the tick's time, so the subtraction never flatters the controller by more than one clock read per call.
+    """
+
+    def __init__(self) -> None:
+        self.ns = 0
+        self.calls = 0
+
+    def wrap(self, obj: Any, name: str) -> None:
+        inner = getattr(obj, name)
+        clock = time.perf_counter_ns
+
+        def timed(*args: Any, **kwargs: Any) -> Any:
+            t0 = clock()
+            try:
+                return inner(*args, **kwargs)
+            finally:
+                self.ns += clock() - t0
+                self.calls += 1
+
+        setattr(obj, name, timed)
+
+    def take(self) -> int:
+        """ns spent in the emulators since the last take."""
+        ns, self.ns = self.ns, 0
+        return ns
+
+
+BUS_METHODS = ("i2c_rdwr", "read_i2c_block_data", "read_byte_data", "write_byte_data", "write_i2c_block_data")
+"""The FakeBus entry points a tick can call (the servo blocks, the IMU burst, the boards' health reads)."""
+
+
+def sensing_robot(command: Command = ARC) -> tuple[Robot, Callable[[], None], EmulatorClock]:
+    """A robot with the foot switches (gpiozero MockFactory pins), the MPU6050 (the emulator, with its noise) and
+    the levelling on, stood up and walking `command` for two periods; (robot, press, clock). `press()` (call it
+    between ticks) presses each switch while its foot is down (at most 1 mm above nominal, under the body pose); `clock` times
+    the emulators' own code in the ticks (the FakeBus with its FakePCA9685s and FakeMPU6050, the pins' reads)."""
     from gpiozero.pins.mock import MockFactory
 
     config = with_sensors(default_config())
@@ -101,8 +140,8 @@ def measure_sensing(ticks: int, command: Command = ARC) -> dict[str, Any]:
     leg_pins = [pins.pin(leg.contact_pin) for leg in config.legs]
     nominal = config.start_positions[:, 2] + 1.0
 
-    def press() -> None:
-        down = robot.foot_positions[:, 2] <= nominal
+    def press() -> None:  # the feet in the level frame the pose is taken over, so a posed body presses them too
+        down = robot.pose.feet_in_neutral(robot.foot_positions)[:, 2] <= nominal
         for pin, pressed in zip(leg_pins, down.tolist(), strict=True):
             pin.drive_low() if pressed else pin.drive_high()
 
@@ -112,16 +151,34 @@ def measure_sensing(ticks: int, command: Command = ARC) -> dict[str, Any]:
     for _ in range(2 * round(config.timing.gait_period / config.timing.dt)):
         robot.step(command)
         press()
+    clock = EmulatorClock()
+    for name in BUS_METHODS:
+        clock.wrap(bus, name)
+    for pin in leg_pins:
+        clock.wrap(pin, "_get_state")
+    return robot, press, clock
+
+
+def measure_sensing(ticks: int, command: Command = ARC) -> dict[str, Any]:
+    """`command` walked with the foot switches, the MPU6050 and the levelling on (see `sensing_robot`); the tick
+    itself reads the pins and the IMU, runs the AHRS, the ground finder and the PI. "cpu_us" is the whole
+    tick's thread CPU time, "net_cpu_us" the same less the time spent in the emulators (tick by tick), and
+    "emulator_us" that time alone."""
+    robot, press, emulators = sensing_robot(command)
     wall = [0] * ticks
     cpu = [0] * ticks
+    emulated = [0] * ticks
     clock, cpu_clock = time.perf_counter_ns, time.thread_time_ns
     for i in range(ticks):
+        emulators.take()
         c0, t0 = cpu_clock(), clock()
         robot.step(command)
         t1, c1 = clock(), cpu_clock()
-        wall[i], cpu[i] = t1 - t0, c1 - c0
+        wall[i], cpu[i], emulated[i] = t1 - t0, c1 - c0, emulators.take()
         press()
+    net = [c - e for c, e in zip(cpu, emulated, strict=True)]
     return {"ticks": ticks, "wall_us": percentiles(wall, 1e-3), "cpu_us": percentiles(cpu, 1e-3),
+            "net_cpu_us": percentiles(net, 1e-3), "emulator_us": percentiles(emulated, 1e-3),
             "command": command.describe() + " with the switches, the IMU and the levelling", "state": robot.state,
             "faults": robot.faults, "imu": robot.attitude.status,
             "ground_faults": len(robot.ground.faults), "misses": int(robot.ground.misses.sum())}
@@ -160,7 +217,8 @@ def cold_ticks(ticks: int, gaps_ms: tuple[float, ...] = GAPS_MS) -> dict[str, An
 def run(ticks: int, cold: int = 500) -> dict[str, Any]:
     """All cases, plus standing still; keys '<integration>/<responsiveness>', 'standing', 'posed' (the arc with the
     body lowered and nose up), 'pose moving' (the arc while the pose moves between POSES), 'sensing' (the arc with
-    the switches, the IMU and the levelling on); 'cold'."""
+    the switches, the IMU and the levelling on), 'full' (the same with the body posed as in 'posed': the issue's
+    tick, #20); 'cold'."""
     out: dict[str, Any] = {}
     for integration, responsiveness in CASES:
         out[f"{integration}/{responsiveness}"] = measure_case(integration, responsiveness, ticks)
@@ -170,5 +228,6 @@ def run(ticks: int, cold: int = 500) -> dict[str, Any]:
     moving["command"] += f" ⇄ {POSES[1].describe()}"
     out["pose moving"] = moving
     out["sensing"] = measure_sensing(ticks)
+    out["full"] = measure_sensing(ticks, ARC.with_pose(POSES[0]))
     out["cold"] = cold_ticks(cold)
     return out

@@ -21,6 +21,7 @@ from __future__ import annotations
 import errno
 import logging
 import numbers
+import struct
 import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, replace
@@ -131,6 +132,9 @@ RETRY_ERRNOS = frozenset({errno.EREMOTEIO, errno.EIO, errno.ETIMEDOUT, errno.ENX
 _I2C_FUNC_I2C = 0x00000001  # smbus2.I2cFunc.I2C: the adapter can do plain I2C (I2C_RDWR)
 _SMBUS_BLOCK_MAX = 32  # smbus2's write/read_i2c_block_data limit (data bytes)
 _UNKNOWN = object()  # a channel whose register contents are not known
+_FULL_OFF_WORD = FULL_BIT << 8  # OFF_L, OFF_H as one little-endian word: full OFF
+_BLOCKS = tuple(struct.Struct("<B" + "HH" * n) for n in range(CHANNELS + 1))
+"""Per channel count n: the register byte, then n × (ON word 0, OFF word), little endian as the chip takes them."""
 
 
 @runtime_checkable
@@ -446,10 +450,11 @@ class PCA9685:
         return self._call(f"reading register 0x{register:02X}", self.bus.read_byte_data, self.address, register)
 
     def _block_message(self, first: int, values: Sequence[int | None]) -> i2c_msg:
-        payload = bytearray((led_register(first),))
+        """One auto-increment block from channel `first`: `channel_bytes` of each value, packed in one call."""
+        words: list[int] = []
         for counts in values:
-            payload += channel_bytes(counts)
-        return i2c_msg.write(self.address, payload)
+            words += (0, _FULL_OFF_WORD if counts is None else counts)
+        return i2c_msg.write(self.address, _BLOCKS[len(values)].pack(led_register(first), *words))
 
     def transfer(self, messages: Sequence[i2c_msg], what: str = "writing the channels") -> None:
         """Send block messages for this board (one i2c_rdwr, or ≤ 32-byte SMBus blocks on an SMBus-only bus)."""
@@ -608,14 +613,27 @@ class PCA9685:
         self._merge(counts)
         return self._pending_message()
 
+    def stage_checked(self, channels: Sequence[int], values: Sequence[int]) -> i2c_msg | None:
+        """`stage` for counts the caller has already checked (ints 0…4095 on channels 0…15), in channel, value
+        pairs: the servo array's per-tick path."""
+        commanded = self._commanded
+        for channel, value in zip(channels, values, strict=True):
+            commanded[channel] = value
+        return self._pending_message()
+
     def _pending_message(self) -> i2c_msg | None:
         commanded, sent = self._commanded, self._sent
-        changed = [ch for ch in range(CHANNELS) if commanded[ch] != sent[ch]]  # _UNKNOWN equals nothing
-        if not changed:
+        if commanded == sent:  # (_UNKNOWN is only ever in `sent`, and equals nothing)
             self._staged = None
             return None
+        first = 0
+        while commanded[first] == sent[first]:
+            first += 1
+        last = CHANNELS - 1
+        while commanded[last] == sent[last]:
+            last -= 1
         self._staged = list(commanded)
-        return self._block_message(changed[0], commanded[changed[0]:changed[-1] + 1])
+        return self._block_message(first, commanded[first:last + 1])
 
     def confirm(self) -> None:
         """The staged block reached the chip: it now holds those counts."""

@@ -78,28 +78,38 @@ class ContactSwitches:
             self._devices.append(device)
         n = len(self.names)
         self.present = np.array([d is not None for d in self._devices])
+        self._pins = [d.pin if d is not None else None for d in self._devices]  # read directly, once a tick
+        self._contact = [False] * n
+        self._raw = [False] * n
+        self._run = [0] * n  # readings in a row that disagree with `contact`
         self.contact = np.zeros(n, dtype=bool)
-        self.raw = np.zeros(n, dtype=bool)
-        self._run = np.zeros(n, dtype=int)  # readings in a row that disagree with `contact`
+        """(6,) bool: the debounced state after the latest `update`."""
+
+    @property
+    def raw(self) -> NDArray:
+        """(6,) bool: the readings of the latest `update` (False for legs without a switch)."""
+        return np.array(self._raw)
 
     def read_raw(self) -> NDArray:
         """(6,) bool: each switch pressed right now (False for legs without one)."""
-        out = np.zeros(len(self._devices), dtype=bool)
-        for i, device in enumerate(self._devices):
-            if device is not None:
-                out[i] = device.pin.state == self.pressed_level
-        return out
+        return np.array(self._read())
+
+    def _read(self) -> list[bool]:
+        level = self.pressed_level
+        return [pin is not None and pin.state == level for pin in self._pins]
 
     def update(self) -> NDArray:
         """Read every switch once (one control tick) and return the debounced (6,) contact state."""
-        raw = self.read_raw()
-        self.raw = raw
-        disagree = raw != self.contact
-        self._run = np.where(disagree, self._run + 1, 0)
-        needed = np.where(self.contact, self.liftoff_ticks, self.touchdown_ticks)
-        flip = disagree & (self._run >= needed)
-        self.contact = np.where(flip, raw, self.contact)
-        self._run[flip] = 0
+        self._raw = raw = self._read()
+        contact, run = self._contact, self._run
+        for i, pressed in enumerate(raw):
+            if pressed == contact[i]:
+                run[i] = 0
+            elif run[i] + 1 >= (self.liftoff_ticks if contact[i] else self.touchdown_ticks):
+                contact[i], run[i] = pressed, 0
+            else:
+                run[i] += 1
+        self.contact = np.array(contact)
         return self.contact
 
     def describe(self) -> list[str]:
@@ -117,3 +127,4 @@ class ContactSwitches:
             if device is not None:
                 device.close()
         self._devices = [None] * len(self._devices)
+        self._pins = [None] * len(self._devices)

@@ -130,12 +130,18 @@ class ServoArray:
         self._frequency = np.array([[self.boards[leg.board].actual_frequency] * 3 for leg in legs])
         self._slots = {name: [(leg.index, j, joint.channel) for leg in legs if leg.board == name
                               for j, joint in enumerate(leg.joints)] for name in self.boards}
-        # The same constants as plain floats, row by row, for write()'s per-tick path (see _write_floats).
-        self._servo_rows = [list(zip(*(a[i].tolist() for a in (self._centre, self._offset, self._direction, self._lo,
-                                                                 self._hi, self._frequency)), strict=True))
-                            for i in range(shape[0])]
+        # The same constants as plain floats, servo by servo in q.ravel() order, for write()'s per-tick path (see
+        # _write_floats), and each board with its channels and the flat servo index feeding each.
+        self._servo_flat = list(zip(*(a.ravel().tolist() for a in (self._centre, self._offset, self._direction,
+                                                                   self._lo, self._hi, self._frequency)), strict=True))
+        pwm = config.pwm
+        self._pulse_line = (pwm.min_pulse_us, (pwm.max_pulse_us - pwm.min_pulse_us) / pwm.travel_deg,
+                            COUNTS_PER_PERIOD / 1e6)
+        self._board_slots = [(board, tuple(channel for _, _, channel in self._slots[name]),
+                              tuple(3 * i + j for i, j, _ in self._slots[name])) for name, board in self.boards.items()]
         self._counts = np.full(shape, -1, dtype=np.int64)
-        self._alpha = np.full(shape, np.nan)
+        self._alpha_array = np.full(shape, np.nan)
+        self._alpha_flat: list[float] | None = None  # the tick's servo angles, not yet made an array
         self._clamped = np.zeros(shape, dtype=bool)
         self._any_clamped = False  # = self._clamped.any(), kept with it for the tick's float path
         self._clamp_counts = np.zeros(shape, dtype=np.int64)
@@ -152,6 +158,19 @@ class ServoArray:
         self._failing: dict[str, int] = {}
         self._noted: set[str] = set()
         self._summary = (math.nan, 0)
+
+    @property
+    def _alpha(self) -> NDArray:
+        """(6, 3) servo angles α (deg) last commanded (NaN where off); built from the tick's floats when asked."""
+        if self._alpha_flat is not None:
+            self._alpha_array = np.array(self._alpha_flat).reshape(self._offset.shape)
+            self._alpha_flat = None
+        return self._alpha_array
+
+    @_alpha.setter
+    def _alpha(self, value: NDArray) -> None:
+        self._alpha_array = value
+        self._alpha_flat = None
 
     @classmethod
     def from_config(cls, config: RobotConfig, bus: SMBusLike | None = None, **kwargs: Any) -> ServoArray:
@@ -338,39 +357,43 @@ class ServoArray:
         return self._write_alpha(self.servo_degrees_for(q))
 
     def _write_floats(self, q: ArrayLike) -> NDArray[np.int64] | None:
-        """write() for the control tick: the mapping of the 18 servos in plain floats (numpy's per-call
-        overhead dominates on (6, 3) arrays). Same formulas as servo_degrees_for, _limit and
-        pulse_us_to_counts (tests/test_twins.py compares them); None, before any state changed, for
-        anything but a plain in-range write (the numpy path then does the clamp bookkeeping)."""
+        """write() for the control tick: the 18 servos' mapping in one flat loop of plain floats (numpy's per-call
+        overhead dominates on (6, 3) arrays), staged on the boards from precomputed channel tables. Same formulas
+        as servo_degrees_for, _limit and pulse_us_to_counts (tests/test_twins.py compares them); None, before
+        any state changed, for anything but a plain in-range write (the numpy path then does the clamp
+        bookkeeping)."""
         if not self._begun or self._any_clamped:  # servos leaving their clamp: _limit logs it
             return None
-        array = np.asarray(q, dtype=float)
-        if array.shape != self._offset.shape:
-            return None
-        pwm = self.config.pwm
-        p0, per_degree = pwm.min_pulse_us, (pwm.max_pulse_us - pwm.min_pulse_us) / pwm.travel_deg
-        k = COUNTS_PER_PERIOD / 1e6
-        degrees, isfinite = math.degrees, math.isfinite
-        alpha_rows, count_rows = [], []
-        for q_row, servos in zip(array.tolist(), self._servo_rows, strict=True):
-            alpha_row, count_row = [], []
-            for value, (centre, offset, direction, lo, hi, frequency) in zip(q_row, servos, strict=True):
-                if not isfinite(value):
-                    self._check(array, "joint angle")  # raises ValueError naming the leg and joint
-                alpha = offset + direction * wrap_angle(degrees(value), centre, 360.0)
-                if not lo <= alpha <= hi:
-                    return None  # clamped: _limit counts and logs it
-                counts = round((p0 + alpha * per_degree) * frequency * k)
-                if not 0 <= counts < COUNTS_PER_PERIOD:
-                    return None
-                alpha_row.append(alpha)
-                count_row.append(counts)
-            alpha_rows.append(alpha_row)
-            count_rows.append(count_row)
-        self._alpha = np.array(alpha_rows)
-        self._counts = np.array(count_rows, dtype=np.int64)
-        self._stage_table(count_rows)
-        return self._counts.copy()
+        if type(q) is np.ndarray and q.shape == self._offset.shape:
+            values = q.ravel().tolist()
+        else:
+            array = np.asarray(q, dtype=float)
+            if array.shape != self._offset.shape:
+                return None
+            values = array.ravel().tolist()
+        p0, per_degree, k = self._pulse_line
+        degrees = math.degrees
+        alphas, table = [], []
+        for value, (centre, offset, direction, lo, hi, frequency) in zip(values, self._servo_flat, strict=True):
+            # wrap_angle(degrees(value), centre, 360.0), written out
+            alpha = offset + direction * (centre + (degrees(value) - centre + 180.0) % 360.0 - 180.0)
+            if not lo <= alpha <= hi:  # clamped (_limit counts and logs it), or NaN/inf
+                if not math.isfinite(value):
+                    self._check(q, "joint angle")  # raises ValueError naming the leg and joint
+                return None
+            counts = round((p0 + alpha * per_degree) * frequency * k)
+            if not 0 <= counts < COUNTS_PER_PERIOD:
+                return None
+            alphas.append(alpha)
+            table.append(counts)
+        self._alpha_flat = alphas
+        self._counts = counts_array = np.array(table, dtype=np.int64).reshape(self._offset.shape)
+        staged = []
+        for board, channels, indices in self._board_slots:
+            if (msg := board.stage_checked(channels, [table[i] for i in indices])) is not None:
+                staged.append((board, msg))
+        self._send(staged)
+        return counts_array.copy()
 
     def write_degrees(self, alpha: ArrayLike) -> NDArray[np.int64]:
         """Drive the servos to servo angles α (deg, (6, 3)), clamped to each servo's range; returns the counts."""
@@ -534,9 +557,8 @@ class ServoArray:
         if not self._begun:
             return True
         now = self._clock() if now is None else now
-        suspect = any(board.suspect for board in self.boards.values())
         fine = True
-        if suspect or now - self._last_health >= self.health_interval:
+        if now - self._last_health >= self.health_interval or any([b.suspect for b in self.boards.values()]):
             self._last_health = now
             self.health_checks += 1
             for board in self.boards.values():
@@ -563,6 +585,25 @@ class ServoArray:
 
     def _account(self, now: float) -> None:
         """Note this tick's successes; HardwareError for a board without one for lost_after s (robot time)."""
+        if not self._failed and not self._noted:  # the usual tick: nothing failed, nothing to report
+            for name in self._ok:
+                self._failing[name] = 0
+                self._last_ok[name] = now
+        else:
+            self._account_boards(now)
+        since, count = self._summary
+        if math.isnan(since):
+            self._summary = (now, self.failed_transfers)
+        elif now - since >= self.SUMMARY_EVERY:
+            if self.failed_transfers > count:
+                log.warning("%d transfers failed even after their retries in the last %.0f s (each was re-sent on "
+                            "the next tick)", self.failed_transfers - count, now - since)
+            self._summary = (now, self.failed_transfers)
+        self._ok.clear()
+        self._failed.clear()
+
+    def _account_boards(self, now: float) -> None:
+        """`_account` board by board: some transfer failed, or a board's trouble was logged."""
         for name, board in self.boards.items():
             silent = now - self._last_ok[name]
             if name in self._ok:
@@ -583,16 +624,6 @@ class ServoArray:
                     log.warning("%s: no transfer has succeeded for %.2f s (the last: %s); retrying every tick, "
                                 "giving up after [i2c] lost_after = %g s", board.label, silent,
                                 str(exc).splitlines()[0], self.lost_after)
-        since, count = self._summary
-        if math.isnan(since):
-            self._summary = (now, self.failed_transfers)
-        elif now - since >= self.SUMMARY_EVERY:
-            if self.failed_transfers > count:
-                log.warning("%d transfers failed even after their retries in the last %.0f s (each was re-sent on "
-                            "the next tick)", self.failed_transfers - count, now - since)
-            self._summary = (now, self.failed_transfers)
-        self._ok.clear()
-        self._failed.clear()
 
     def _require_begun(self) -> None:
         if not self._begun:

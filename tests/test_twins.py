@@ -24,7 +24,7 @@ from hexapod.gait import (
     GaitStep,
     JointIntegrator,
     Twist,
-    _arc_coefficients,
+    arc_coefficients,
     arc_displacement,
     swing_height,
     unwrap_coxa,
@@ -129,7 +129,7 @@ def test_jacobian_solve_rows_raise_what_the_inverse_jacobian_raises_naming_the_l
 @SLOW
 @given(twists, st.floats(0.0, 2.0), st.lists(st.tuples(*[st.floats(-300.0, 300.0)] * 3), min_size=1, max_size=6))
 def test_arc_coefficients_are_arc_displacement(twist, t, points):
-    c, s, ex, ey = _arc_coefficients(*twist, t)
+    c, s, ex, ey = arc_coefficients(*twist, t)
     moved = [(c * x - s * y + ex, s * x + c * y + ey, z) for x, y, z in points]
     np.testing.assert_allclose(moved, arc_displacement(np.array(points), twist, t), rtol=0, atol=1e-9)
 

@@ -10,7 +10,8 @@ The pieces, each usable alone:
 - `Command` — what the operator wants: body-centre speed and arc radius, or a
   spin in place; `Twist` is the same as (forward speed, yaw rate).
 - `foot_velocities` — the protraction (swing) velocity field u (docs/model.md, "Commands and the velocity field").
-- `arc_displacement` — the exact motion of points under a constant twist.
+- `arc_displacement` — the exact motion of points under a constant twist (`arc_coefficients`: the same for
+  one Δt as four floats, for the per-tick loops).
 - `Odometry` — the body's pose by dead reckoning of the executed twist (REP 103 odom frame).
 - `GAITS` — the gait table (tripod, tetrapod, ripple, wave; a robot
   description adds its own under ``[gaits.NAME]``, see `RobotConfig.gaits`).
@@ -67,6 +68,7 @@ __all__ = [
     "Odometry",
     "TripodSchedule",
     "Twist",
+    "arc_coefficients",
     "arc_displacement",
     "foot_velocities",
     "limit_command",
@@ -254,7 +256,7 @@ def swing_height(t_swing: ArrayLike, half_period: float, step_height: float) -> 
     return np.where(inside, step_height * np.sin(np.pi * np.clip(t_swing, 0.0, half_period) / half_period), 0.0)
 
 
-def _arc_coefficients(forward: float, yaw: float, t: float) -> tuple[float, float, float, float]:
+def arc_coefficients(forward: float, yaw: float, t: float) -> tuple[float, float, float, float]:
     """(c, s, ex, ey) with which `arc_displacement` moves a point by (x, y) → (c·x − s·y + ex, s·x + c·y + ey).
 
     The same formulas in plain floats, for the per-tick planner (numpy's
@@ -283,7 +285,7 @@ class Odometry(NamedTuple):
     def advance(self, twist: Twist | Sequence[float], t: float) -> Odometry:
         """The pose after holding `twist` (forward mm/s, yaw rate rad/s) for t s: exactly along its arc."""
         forward, yaw = float(twist[0]), float(twist[1])
-        _, _, ex, ey = _arc_coefficients(forward, yaw, t)
+        _, _, ex, ey = arc_coefficients(forward, yaw, t)
         ahead, left = ey, -ex  # the body frame's (x right, y forward) displacement, seen as REP 103's (x, y)
         c, s = math.cos(self.heading), math.sin(self.heading)
         return Odometry(self.x + c * ahead - s * left, self.y + s * ahead + c * left, self.heading + yaw * t)
@@ -413,7 +415,7 @@ def stride_envelope(start: ArrayLike, twist: Twist | Sequence[float], step_heigh
     """
     start = np.asarray(start, dtype=float)
     forward, yaw = float(twist[0]), float(twist[1])
-    k = np.array([_arc_coefficients(sign * forward, sign * yaw, t)
+    k = np.array([arc_coefficients(sign * forward, sign * yaw, t)
                   for sign, t in ((1.0, 0.5 * ahead), (1.0, ahead), (-1.0, 0.5 * behind), (-1.0, behind))])
     c, s, ex, ey = (k[:, i, None] for i in range(4))
     x, y = start[:, 0], start[:, 1]
@@ -827,7 +829,7 @@ class GaitPlanner:
         # arcs at −v_i; each swing foot follows its arc from lift-off, bent by the smoothstep blend onto the
         # touchdown point, lifted by h·sin(π·t_s/(T/2)).
         positions = previous.tolist()
-        c, s, ex, ey = _arc_coefficients(-forward, -yaw, self.dt)
+        c, s, ex, ey = arc_coefficients(-forward, -yaw, self.dt)
         for i in range(6):
             if i not in swinging:
                 x, y, z = positions[i]
@@ -840,14 +842,14 @@ class GaitPlanner:
         # speed while the twist ramps); the blend bends it onto the touchdown point, correcting where it would
         # land if the twist held for the rest of the swing.
         step_limit = self.max_foot_speed * self.dt
-        cd, sd, exd, eyd = _arc_coefficients(forward, yaw, self.dt * ratio)
+        cd, sd, exd, eyd = arc_coefficients(forward, yaw, self.dt * ratio)
         lifts, homes = self._liftoff.tolist(), self.start.tolist()
         touchdowns: dict[float, tuple[float, float, float, float]] = {}
         for i in swinging:
             t_s = (progress[i] + 1) * self.dt
             blend = smoothstep(t_s / half)
             height = self.step_height * math.sin(math.pi * min(max(t_s, 0.0), half) / half) if 0.0 <= t_s <= half else 0.0
-            cr, sr, exr, eyr = _arc_coefficients(forward, yaw, (half - t_s) * ratio)
+            cr, sr, exr, eyr = arc_coefficients(forward, yaw, (half - t_s) * ratio)
             nx, ny = self._nominal[i]
             nx, ny = cd * nx - sd * ny + exd, sd * nx + cd * ny + eyd
             self._nominal[i] = [nx, ny]
@@ -856,7 +858,7 @@ class GaitPlanner:
             ahead = self.schedule.touchdown_fraction[i]
             if ahead:  # touchdown this much stance time ahead of home
                 if ahead not in touchdowns:
-                    touchdowns[ahead] = _arc_coefficients(forward, yaw, half * ahead)
+                    touchdowns[ahead] = arc_coefficients(forward, yaw, half * ahead)
                 ch, sh, exh, eyh = touchdowns[ahead]
                 hx, hy = ch * hx - sh * hy + exh, sh * hx + ch * hy + eyh
             x = nx + blend * (hx - (cr * nx - sr * ny + exr))
@@ -1080,7 +1082,7 @@ class JointIntegrator:
             delta = [(x - px, y - py, z - pz) for (x, y, z), (px, py, pz) in zip(positions, previous, strict=True)]
         else:
             dt = self.dt
-            ahead, back = _arc_coefficients(forward, yaw, dt), _arc_coefficients(-forward, -yaw, dt)
+            ahead, back = arc_coefficients(forward, yaw, dt), arc_coefficients(-forward, -yaw, dt)
             delta = []
             for (x, y, z), (px, py, pz), (fx, fy, _), swing in zip(positions, previous, self._feet_rows(q_rows),
                                                                    step.swing.tolist(), strict=True):

@@ -679,7 +679,7 @@ class Robot:
         self._tick_twist = step.twist
         self._odometry = self._odometry.advance(step.twist, self.dt)
         if self.ground is not None:  # the feet where the ground lets them go, still in the neutral frame
-            step = self.ground.step(step, contacts, self.contacts.raw)
+            step = self.ground.step(step, contacts, self.contacts.readings)
             if self.ground.stop_reason is not None:
                 log.error("%s: stopping the walk (it goes on after a stop command)", self.ground.stop_reason)
                 self.ground.clear_stop()
@@ -751,8 +751,7 @@ class Robot:
                 self._safe_stop(f"the body tilted to roll {math.degrees(tilt.roll):+.0f}°, pitch "
                                 f"{math.degrees(tilt.pitch):+.0f}° (beyond imu.stop_tilt_deg = "
                                 f"{self.config.imu.stop_tilt_deg:g}°)")
-            accel = self.attitude.accel_g
-            self._free_fall = self._free_fall + 1 if float(np.linalg.norm(accel)) < FALL_G else 0
+            self._free_fall = self._free_fall + 1 if math.hypot(*self.attitude.accel) < FALL_G else 0
             if self._free_fall >= FALL_TICKS:
                 self._safe_stop(f"free fall ({FALL_TICKS} ticks below {FALL_G:g} g)")
         return contacts, tilt

@@ -124,8 +124,8 @@ class Attitude:
         self.failure: str | None = None
         self.tilt: Tilt | None = None
         """The latest estimate (None while calibrating or after a failure)."""
-        self.accel_g: NDArray | None = None
-        """The latest acceleration (g, body axes): the specific force, (0, 0, 1) standing level and still."""
+        self.accel: tuple[float, float, float] | None = None
+        """The latest acceleration (g, body axes) as floats; `accel_g` as an array."""
         self.reading: ImuReading | None = None
         """This tick's sample and attitude (None while calibrating or after a failure)."""
         self._fusion = imufusion
@@ -167,33 +167,39 @@ class Attitude:
         if not self.ok:
             return None
         try:
-            sample = self.imu.read()
+            accel, gyro, temperature = self.imu.read_floats()
         except HardwareError as exc:
             return self._fail(f"stopped answering ({exc})")
-        raw = (*sample.accel_g.tolist(), *sample.gyro_dps.tolist(), sample.temperature_c)
-        if not sample.finite:
+        raw = (*accel, *gyro, temperature)
+        if not all(map(math.isfinite, raw)):
             return self._fail(f"returned a non-finite value {raw}")
         self._repeats = self._repeats + 1 if raw == self._last_raw else 0
         self._last_raw = raw
         if self._repeats >= FROZEN_TICKS - 1:
             return self._fail(f"returned the same data {FROZEN_TICKS} ticks in a row (frozen)")
-        self.accel_g = sample.accel_g
+        self.accel = accel
         self.reading = None
         if self.status is ImuStatus.CALIBRATING:
-            self._calibrate(sample.gyro_dps, sample.accel_g)
+            self._calibrate(np.array(gyro), np.array(accel))
             return None
-        self._ahrs.update_no_magnetometer(sample.gyro_dps, sample.accel_g)
-        m = self._fusion.quaternion_to_matrix(self._ahrs.get_quaternion())
+        self._ahrs.update_no_magnetometer(gyro, accel)
+        quaternion = self._ahrs.get_quaternion()
+        m = self._fusion.quaternion_to_matrix(quaternion).tolist()
         # m takes body axes to the earth's; its last row is the earth's up in body axes: (−cos p·sin r, sin p, cos p·cos r).
-        roll = math.atan2(-float(m[2, 0]), float(m[2, 2]))
-        pitch = math.asin(max(-1.0, min(1.0, float(m[2, 1]))))
+        roll = math.atan2(-m[2][0], m[2][2])
+        pitch = math.asin(max(-1.0, min(1.0, m[2][1])))
         if not (math.isfinite(roll) and math.isfinite(pitch)):
             return self._fail("the attitude filter produced a non-finite angle")
         self.tilt = Tilt(roll, pitch)
-        w, x, y, z = (float(v) for v in self._ahrs.get_quaternion())
-        self.reading = ImuReading((w, x, y, z), tuple(np.radians(sample.gyro_dps).tolist()),
-                                  tuple((sample.accel_g * GRAVITY).tolist()))
+        radians = math.radians
+        self.reading = ImuReading(tuple(quaternion.tolist()), (radians(gyro[0]), radians(gyro[1]), radians(gyro[2])),
+                                  (accel[0] * GRAVITY, accel[1] * GRAVITY, accel[2] * GRAVITY))
         return self.tilt
+
+    @property
+    def accel_g(self) -> NDArray | None:
+        """The latest acceleration (g, body axes): the specific force, (0, 0, 1) standing level and still."""
+        return None if self.accel is None else np.array(self.accel)
 
     def _calibrate(self, rate: NDArray, accel: NDArray) -> None:
         self._samples.append((rate, accel))

@@ -45,7 +45,7 @@ from enum import StrEnum
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from hexapod.gait import GaitStep, Twist, arc_displacement
+from hexapod.gait import GaitStep, Twist, arc_coefficients
 from hexapod.model.numeric import smoothstep
 
 __all__ = ["MISSES_TO_STOP", "SEARCH_FROM", "STUCK_AT", "FootState", "GroundFinder", "plane_tilt"]
@@ -87,10 +87,10 @@ def plane_tilt(b: float, c: float) -> tuple[float, float]:
     return -math.atan(b), math.atan(c)
 
 
-def _tilt_rotation(roll: float, pitch: float) -> NDArray:
-    """Rx(pitch)·Ry(roll): the body pose's rotation without yaw (hexapod.model.body_pose)."""
+def _tilt_rotation(roll: float, pitch: float) -> tuple[tuple[float, float, float], ...]:
+    """Rx(pitch)·Ry(roll), row by row: the body pose's rotation without yaw (hexapod.model.body_pose)."""
     cr, sr, cp, sp = math.cos(roll), math.sin(roll), math.cos(pitch), math.sin(pitch)
-    return np.array([[cr, 0.0, sr], [sp * sr, cp, -sp * cr], [-cp * sr, sp, cp * cr]])
+    return (cr, 0.0, sr), (sp * sr, cp, -sp * cr), (-cp * sr, sp, cp * cr)
 
 
 class GroundFinder:
@@ -100,6 +100,9 @@ class GroundFinder:
     names for messages; swing_ticks: ticks per swing; dt: s; step_height,
     step_depth: mm; height_rate: mm/s. present: (6,) bool, the legs with a
     switch (the others walk blind).
+
+    The tick works on plain float lists, leg by leg (numpy's per-call overhead
+    dominates on six feet); the arrays are built where they leave it.
     """
 
     def __init__(self, start: ArrayLike, names: Sequence[str], *, swing_ticks: int, dt: float, step_height: float,
@@ -112,9 +115,10 @@ class GroundFinder:
         self.step_depth = float(step_depth)
         self.height_rate = float(height_rate)
         n = len(self.start)
-        self.blind = ~np.asarray(present, dtype=bool) if present is not None else np.zeros(n, dtype=bool)
-        self._start_xy = [(float(x), float(y)) for x, y in self.start[:, :2]]
-        self.misses = np.zeros(n, dtype=int)
+        self._blind = (~np.asarray(present, dtype=bool)).tolist() if present is not None else [False] * n
+        self._start_rows = self.start.tolist()
+        self._start_xy = [(x, y) for x, y, _ in self._start_rows]
+        self._misses = [0] * n
         self.faults: list[str] = []
         """Messages of the faults found so far (a stuck switch), one per leg."""
         self.stop_reason: str | None = None
@@ -124,31 +128,45 @@ class GroundFinder:
     def reset(self) -> None:
         """Every foot on the ground at its planned position, nothing followed (after a staged move)."""
         n = len(self.start)
-        self.offset = np.zeros((n, 3))
-        """(6, 3) mm where each foot is relative to where the planner has it."""
-        self.state = [FootState.BLIND if b else FootState.STANCE for b in self.blind]
+        self._offset = [[0.0, 0.0, 0.0] for _ in range(n)]
+        self.state = [FootState.BLIND if b else FootState.STANCE for b in self._blind]
         self.plane = (0.0, 0.0, 0.0)
         """(height mm, roll rad, pitch rad) of the plane through the feet on the ground, relative to the body's
         nominal, as last fitted: what the body is moving towards."""
-        self._progress = np.full(n, -1)  # ticks into the current swing, −1 in planned stance
-        self._landed = np.zeros(n, dtype=bool)
-        self._pressed_since_liftoff = np.zeros(n, dtype=bool)
-        self._liftoff = np.zeros((n, 3))
-        self._on_ground = np.ones(n, dtype=bool)
-        self._settle = np.zeros(n)  # mm a foot on a step up still goes on along its swing
-        self._lift_planned = self.start.copy()  # where the plan lifted each foot off
-        self._lag = np.zeros((n, 2))  # mm the swing is behind its plan, over the ground, after touching something
+        self._progress = [-1] * n  # ticks into the current swing, −1 in planned stance
+        self._landed = [False] * n
+        self._pressed_since_liftoff = [False] * n
+        self._liftoff = [[0.0, 0.0, 0.0] for _ in range(n)]
+        self._on_ground = [True] * n
+        self._settle = [0.0] * n  # mm a foot on a step up still goes on along its swing
+        self._lift_planned = [list(row) for row in self._start_rows]  # where the plan lifted each foot off
+        self._lag = [[0.0, 0.0] for _ in range(n)]  # mm the swing is behind its plan, over the ground, after touching
 
     def clear_stop(self) -> None:
         self.stop_reason = None
 
     @property
+    def offset(self) -> NDArray:
+        """(6, 3) mm where each foot is relative to where the planner has it."""
+        return np.array(self._offset)
+
+    @property
+    def blind(self) -> NDArray:
+        """(6,) bool: the legs walking blind (no switch, or a faulty one)."""
+        return np.array(self._blind)
+
+    @property
+    def misses(self) -> NDArray:
+        """(6,) int: each leg's swings in a row that found no ground."""
+        return np.array(self._misses)
+
+    @property
     def on_ground(self) -> NDArray:
         """(6,) bool: the feet the finder has on the ground (in stance, or touched down during the swing)."""
-        return self._on_ground.copy()
+        return np.array(self._on_ground)
 
     # -- the tick --------------------------------------------------------------------------------------
-    def step(self, step: GaitStep, contacts: NDArray, touching: NDArray | None = None) -> GaitStep:
+    def step(self, step: GaitStep, contacts: Sequence[bool], touching: Sequence[bool] | None = None) -> GaitStep:
         """The planned tick with each foot where the ground lets it go.
 
         contacts: (6,) bool, the debounced switches read now (touchdown, lift-off,
@@ -157,115 +175,140 @@ class GroundFinder:
         (0, 0) whenever a foot leaves its plan, so the Jacobian integration takes
         the chords of the adapted feet as they are.
         """
-        touching = contacts if touching is None else touching
-        planned, before = step.positions, step.previous
-        actual_before = before + self.offset
-        out = planned.copy()
-        twist = Twist(*step.twist)
-        for i in range(len(planned)):
-            if step.swing[i]:
-                out[i] = self._swing(i, step, actual_before[i], bool(contacts[i]), bool(touching[i]), twist)
+        contacts = contacts.tolist() if isinstance(contacts, np.ndarray) else list(contacts)
+        touching = contacts if touching is None else (
+            touching.tolist() if isinstance(touching, np.ndarray) else list(touching))
+        planned, before = step.positions.tolist(), step.previous.tolist()
+        actual_before = [[b0 + o0, b1 + o1, b2 + o2] for (b0, b1, b2), (o0, o1, o2) in zip(before, self._offset,
+                                                                                          strict=True)]
+        forward, yaw = float(step.twist[0]), float(step.twist[1])
+        theta = -yaw * self.dt
+        rotation = (math.cos(theta), math.sin(theta))
+        # Where a foot standing on the ground goes this tick: the stance feet's arc (arc_displacement of the
+        # negated twist, in its (c, s, ex, ey) form).
+        stance_arc = arc_coefficients(-forward, -yaw, self.dt)
+        out = []
+        for i, lifted in enumerate(step.swing.tolist()):
+            if lifted:
+                out.append(self._swing(i, planned[i], before[i], actual_before[i], contacts[i], touching[i],
+                                       stance_arc))
             else:
-                out[i] = self._stance(i, step, actual_before[i], twist)
+                out.append(self._stance(i, planned[i], before[i], actual_before[i], rotation))
         out = self._follow_ground(out, planned)
-        self.offset = out - planned
-        if not np.any(self.offset):
+        self._offset = offset = [[a0 - p0, a1 - p1, a2 - p2] for (a0, a1, a2), (p0, p1, p2) in zip(out, planned,
+                                                                                                  strict=True)]
+        if not any(v != 0.0 for row in offset for v in row):  # NaN counts as a change, as np.any does
             return step
-        return step._replace(positions=out, previous=actual_before, twist=Twist(0.0, 0.0))
+        return step._replace(positions=np.array(out), previous=np.array(actual_before), twist=Twist(0.0, 0.0))
 
-    def _stance(self, i: int, step: GaitStep, actual: NDArray, twist: Twist) -> NDArray:
+    def _stance(self, i: int, planned: list[float], previous: list[float], actual: list[float],
+                rotation: tuple[float, float]) -> list[float]:
         if self._progress[i] >= 0:  # the swing ended this tick
             self._end_swing(i)
         # The offset rides along with the stance feet: rotated by the tick's yaw, as the planner moves them.
-        theta = -twist[1] * self.dt
-        c, s = math.cos(theta), math.sin(theta)
-        dx, dy, dz = actual - step.previous[i]
-        return step.positions[i] + (c * dx - s * dy, s * dx + c * dy, dz)
+        c, s = rotation
+        dx, dy, dz = actual[0] - previous[0], actual[1] - previous[1], actual[2] - previous[2]
+        return [planned[0] + (c * dx - s * dy), planned[1] + (s * dx + c * dy), planned[2] + dz]
 
     def _end_swing(self, i: int) -> None:
         self._progress[i] = -1
-        if self.blind[i] or self._landed[i]:
+        if self._blind[i] or self._landed[i]:
             self._on_ground[i] = True
             return
-        self.misses[i] += 1
+        self._misses[i] += 1
         self.state[i] = FootState.NO_GROUND
         log.warning("%s found no ground %.0f mm below its nominal touchdown height (%d in a row)",
-                    self.names[i], self.step_depth, self.misses[i])
-        if self.misses[i] >= MISSES_TO_STOP and self.stop_reason is None:
-            self.stop_reason = f"{self.names[i]} found no ground {self.misses[i]} swings in a row"
+                    self.names[i], self.step_depth, self._misses[i])
+        if self._misses[i] >= MISSES_TO_STOP and self.stop_reason is None:
+            self.stop_reason = f"{self.names[i]} found no ground {self._misses[i]} swings in a row"
 
-    def _swing(self, i: int, step: GaitStep, actual: NDArray, pressed: bool, touching: bool,
-               twist: Twist) -> NDArray:
+    def _swing(self, i: int, planned: list[float], previous: list[float], actual: list[float], pressed: bool,
+               touching: bool, stance_arc: tuple[float, float, float, float]) -> list[float]:
         n = self.swing_ticks
         if self._progress[i] < 0:  # lift-off
             self._progress[i] = 0
             self._landed[i] = False
-            self._liftoff[i] = actual - step.previous[i]
-            self._lift_planned[i] = step.previous[i]
-            self._lag[i] = 0.0
-            self._pressed_since_liftoff[i] = pressed
+            self._liftoff[i] = [actual[0] - previous[0], actual[1] - previous[1], actual[2] - previous[2]]
+            self._lift_planned[i] = list(previous)
+            self._lag[i] = [0.0, 0.0]
+            self._pressed_since_liftoff[i] = bool(pressed)
             self._on_ground[i] = False
-            if not self.blind[i]:
+            if not self._blind[i]:
                 self.state[i] = FootState.SWING
-        k = int(self._progress[i])
+        k = self._progress[i]
         self._progress[i] = k + 1
         if self._landed[i]:  # touched down early: a stance foot until the plan's swing ends
-            return self._touched_down(i, step, actual, twist)
+            return self._touched_down(i, planned, previous, actual, stance_arc)
         done = k / n  # how far into the swing the foot was when the switch was read
-        if not self.blind[i]:
-            self._pressed_since_liftoff[i] &= pressed
+        if not self._blind[i]:
+            self._pressed_since_liftoff[i] = self._pressed_since_liftoff[i] and bool(pressed)
+            height = actual[2] - self._start_rows[i][2]
             if self._pressed_since_liftoff[i] and done >= STUCK_AT:
                 self._fault(i)
-            elif pressed and done >= SEARCH_FROM and actual[2] - self.start[i, 2] <= self.step_height + 1e-9:
+            elif pressed and done >= SEARCH_FROM and height <= self.step_height + 1e-9:
                 self._landed[i] = True
                 self._on_ground[i] = True
-                self.misses[i] = 0
+                self._misses[i] = 0
                 self.state[i] = FootState.STANCE
-                self._settle[i] = SETTLE if actual[2] - self.start[i, 2] > STEP_UP else 0.0
-                return self._touched_down(i, step, actual, twist)
+                self._settle[i] = SETTLE if height > STEP_UP else 0.0
+                return self._touched_down(i, planned, previous, actual, stance_arc)
         s = (k + 1) / n
         blend = smoothstep(s)
-        target = step.positions[i] + self._liftoff[i] * (1.0 - blend)
-        if self.blind[i]:
+        lx, ly, lz = self._liftoff[i]
+        target = [planned[0] + lx * (1.0 - blend), planned[1] + ly * (1.0 - blend), planned[2] + lz * (1.0 - blend)]
+        if self._blind[i]:
             return target
         if WARP:
             # Clear what the foot may meet: up and down faster than the plan's h·sin(πs), the height held in
             # between, and the way forward mostly covered up there (smoothstep progress instead of even).
             target[2] += self.step_height * (min(1.0, math.sin(math.pi * s) / math.sin(math.pi * RISE))
                                              - math.sin(math.pi * s))
-            target[:2] += (step.positions[i, :2] - self._lift_planned[i, :2]) * (blend / s - 1.0)
+            px, py, _ = self._lift_planned[i]
+            stretch = blend / s - 1.0
+            target[0] += (planned[0] - px) * stretch
+            target[1] += (planned[1] - py) * stretch
+        lag = self._lag[i]
         if s > SEARCH_FROM:
             target[2] -= self.step_depth * ((s - SEARCH_FROM) / (1.0 - SEARCH_FROM)) ** DEPTH_POWER
             self.state[i] = FootState.SEARCHING
         elif touching:
             # Touching something on the way up (a riser behind or in front): rise first, go on when free —
             # the foot stays put over the ground meanwhile instead of pushing into it.
-            here = arc_displacement(actual, (-twist[0], -twist[1]), self.dt)
-            self._lag[i] = target[:2] - here[:2]
-            target[:2] = here[:2]
+            c, sn, ex, ey = stance_arc
+            hx, hy = c * actual[0] - sn * actual[1] + ex, sn * actual[0] + c * actual[1] + ey
+            self._lag[i] = [target[0] - hx, target[1] - hy]
+            target[0], target[1] = hx, hy
             return target
-        if self._lag[i].any():  # caught up by the end of the swing
+        if lag[0] != 0.0 or lag[1] != 0.0:  # caught up by the end of the swing
             ahead = 1.0 - smoothstep(k / n)
-            self._lag[i] *= (1.0 - blend) / ahead if ahead > 0.0 else 0.0
-            target[:2] -= self._lag[i]
+            shrink = (1.0 - blend) / ahead if ahead > 0.0 else 0.0
+            lag[0] *= shrink
+            lag[1] *= shrink
+            target[0] -= lag[0]
+            target[1] -= lag[1]
         return target
 
-    def _touched_down(self, i: int, step: GaitStep, actual: NDArray, twist: Twist) -> NDArray:
+    def _touched_down(self, i: int, planned: list[float], previous: list[float], actual: list[float],
+                      stance_arc: tuple[float, float, float, float]) -> list[float]:
         """A foot on the ground during its planned swing: it stays put on the ground (moves as a stance foot) —
         after a touchdown on a step up, first `SETTLE` mm on along its swing, so it does not rest on the edge."""
-        stance = arc_displacement(actual, (-twist[0], -twist[1]), self.dt)
+        c, s, ex, ey = stance_arc
+        x, y, z = actual
+        stance = [c * x - s * y + ex, s * x + c * y + ey, z]
         if self._settle[i] <= 0.0:
             return stance
-        ahead = actual[:2] + (step.positions[i, :2] - step.previous[i, :2]) - stance[:2]  # over the ground
-        length = math.hypot(*ahead)
+        ax = x + (planned[0] - previous[0]) - stance[0]  # over the ground
+        ay = y + (planned[1] - previous[1]) - stance[1]
+        length = math.hypot(ax, ay)
         move = min(length, self._settle[i])
         self._settle[i] -= move
         if length > 0.0:
-            stance[:2] += ahead * (move / length)
+            stance[0] += ax * (move / length)
+            stance[1] += ay * (move / length)
         return stance
 
     def _fault(self, i: int) -> None:
-        self.blind[i] = True
+        self._blind[i] = True
         self.state[i] = FootState.BLIND
         message = (f"{self.names[i]}: contact switch still pressed {STUCK_AT:.0%} into the swing (stuck or shorted?): "
                    "that leg walks blind from now on")
@@ -273,9 +316,9 @@ class GroundFinder:
         log.error("%s", message)
 
     # -- the body follows the ground -------------------------------------------------------------------
-    def _follow_ground(self, feet: NDArray, planned: NDArray) -> NDArray:
+    def _follow_ground(self, feet: list[list[float]], planned: list[list[float]]) -> list[list[float]]:
         """The feet after the body moved one tick towards the plane through the feet on the ground."""
-        fit = self._fit_plane(feet[:, 2] - planned[:, 2])
+        fit = self._fit_plane([f[2] - p[2] for f, p in zip(feet, planned, strict=True)])
         if fit is None:
             return feet
         a, b, c = fit
@@ -286,14 +329,16 @@ class GroundFinder:
             a, b, c = (v * limit / fastest for v in (a, b, c))
         if a == 0.0 and b == 0.0 and c == 0.0:
             return feet
-        # The body moves up by a and tilts with the plane over feet that stay put: p → Rᵀ(p − t).
-        return (feet - (0.0, 0.0, a)) @ _tilt_rotation(*plane_tilt(b, c))
+        # The body moves up by a and tilts with the plane over feet that stay put: p → Rᵀ(p − t), row-vector form.
+        (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = _tilt_rotation(*plane_tilt(b, c))
+        return [[x * r00 + y * r10 + (z - a) * r20, x * r01 + y * r11 + (z - a) * r21, x * r02 + y * r12 + (z - a) * r22]
+                for x, y, z in feet]
 
-    def _fit_plane(self, heights: NDArray) -> tuple[float, float, float] | None:
+    def _fit_plane(self, heights: list[float]) -> tuple[float, float, float] | None:
         """Least squares z = a + b·x + c·y through the feet on the ground (x, y at their starts); None without
-        three of them off one line. The 3×3 normal equations in plain floats (numpy's overhead dominates here)."""
+        three of them off one line. The 3×3 normal equations by Cramer's rule."""
         n = sx = sy = sxx = sxy = syy = sz = sxz = syz = 0.0
-        for (x, y), z, down in zip(self._start_xy, heights.tolist(), self._on_ground.tolist(), strict=True):
+        for (x, y), z, down in zip(self._start_xy, heights, self._on_ground, strict=True):
             if down:
                 n += 1.0
                 sx, sy, sxx, sxy, syy = sx + x, sy + y, sxx + x * x, sxy + x * y, syy + y * y

@@ -44,7 +44,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from hexapod.config import LegConfig, PoseConfig, RobotConfig
 from hexapod.gait import GaitPlanner, Twist, stride_envelope, stride_times
-from hexapod.kinematics import body_to_leg, in_workspace, leg_inverse
+from hexapod.kinematics import body_to_leg, in_workspace, leg_inverse, leg_inverse_rows
 from hexapod.model.body_pose import NEUTRAL_POSE, POSE_AXES, BodyPose
 from hexapod.model.numeric import TAU, wrap_angle
 from hexapod.model.servo_mapping import servo_degrees_to_joint
@@ -99,6 +99,14 @@ class PoseLimiter:
             origins = np.asarray(planner.origins, dtype=float)
             self._underside = (np.column_stack((origins[:, :2], np.full(len(origins), float(sit_z)))),
                                np.asarray(planner.start, dtype=float)[:, 2])
+        # The same in plain floats, for `feasible` on one tick's six feet: the mounts, and each joint's window.
+        self._origin_rows = [(*o, 0.0)[:3] for o in np.asarray(planner.origins, dtype=float).tolist()]
+        self._window_rows = None
+        if self._windows is not None:
+            lo, hi = self._windows
+            self._window_rows = [list(zip(*rows, strict=True)) for rows in zip(
+                lo.tolist(), ((lo + hi) / 2).tolist(), hi.tolist(), strict=True)]
+        self._underside_memo: tuple[BodyPose, float, bool] | None = None
 
     @classmethod
     def from_config(cls, config: RobotConfig, planner: GaitPlanner | None = None) -> PoseLimiter:
@@ -135,10 +143,10 @@ class PoseLimiter:
         `margin` above the floor (see the module docstring).
         """
         margin = self.limits.workspace_margin if margin is None else margin
-        if self._underside is not None and not pose.is_neutral:
-            corners, floor = self._underside
-            if np.any(pose.feet_in_neutral(corners)[:, 2] < floor + margin):
-                return False
+        if self._underside is not None and not pose.is_neutral and not self._underside_clear(pose, margin):
+            return False
+        if isinstance(points, np.ndarray) and points.shape == (len(self._origin_rows), 3):
+            return self._feasible_rows(pose, points.tolist(), margin)
         legs = body_to_leg(pose.feet_in_body(points), self.planner.origins)
         if not np.all(in_workspace(legs, self.planner.geometry, margin)):
             return False
@@ -147,6 +155,36 @@ class PoseLimiter:
             q = wrap_angle(leg_inverse(legs, self.planner.geometry), (lo + hi) / 2, TAU)
             if not np.all((q >= lo) & (q <= hi)):
                 return False
+        return True
+
+    def _underside_clear(self, pose: BodyPose, margin: float) -> bool:
+        """The body's underside `margin` mm above the floor under `pose` (remembered for the last pose asked)."""
+        memo = self._underside_memo
+        if memo is not None and memo[0] == pose and memo[1] == margin:
+            return memo[2]
+        corners, floor = self._underside
+        clear = not np.any(pose.feet_in_neutral(corners)[:, 2] < floor + margin)
+        self._underside_memo = (pose, margin, clear)
+        return clear
+
+    def _feasible_rows(self, pose: BodyPose, rows: list, margin: float) -> bool:
+        """`feasible` for one (6, 3) set of points in plain floats: `in_workspace` and the servo windows, leg by leg."""
+        g = self.planner.geometry
+        inner, outer, out_from_axis = abs(g.femur - g.tibia) + margin, g.femur + g.tibia - margin, g.coxa / 2 + margin
+        legs = []
+        for (x, y, z), (ox, oy, oz) in zip(pose.rows_in_body(rows), self._origin_rows, strict=True):
+            x, y, z = x - ox, y - oy, z - oz
+            horizontal = math.hypot(x, y)
+            distance = math.hypot(horizontal - g.coxa, z)
+            if not (inner <= distance <= outer and horizontal > out_from_axis):  # NaN fails too
+                return False
+            legs.append((x, y, z))
+        if self._window_rows is None:
+            return True
+        for q_row, window in zip(leg_inverse_rows(legs, g), self._window_rows, strict=True):
+            for q, (lo, centre, hi) in zip(q_row, window, strict=True):
+                if not lo <= wrap_angle(q, centre, TAU) <= hi:
+                    return False
         return True
 
     def fit(self, pose: BodyPose, points: ArrayLike, margin: float | None = None) -> float:

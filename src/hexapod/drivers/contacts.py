@@ -80,7 +80,8 @@ class ContactSwitches:
         self.present = np.array([d is not None for d in self._devices])
         self._pins = [d.pin if d is not None else None for d in self._devices]  # read directly, once a tick
         self._contact = [False] * n
-        self._raw = [False] * n
+        self.readings = [False] * n
+        """The latest `update`'s raw readings, legs 1–6 (False for legs without a switch)."""
         self._run = [0] * n  # readings in a row that disagree with `contact`
         self.contact = np.zeros(n, dtype=bool)
         """(6,) bool: the debounced state after the latest `update`."""
@@ -88,7 +89,7 @@ class ContactSwitches:
     @property
     def raw(self) -> NDArray:
         """(6,) bool: the readings of the latest `update` (False for legs without a switch)."""
-        return np.array(self._raw)
+        return np.array(self.readings)
 
     def read_raw(self) -> NDArray:
         """(6,) bool: each switch pressed right now (False for legs without one)."""
@@ -100,7 +101,7 @@ class ContactSwitches:
 
     def update(self) -> NDArray:
         """Read every switch once (one control tick) and return the debounced (6,) contact state."""
-        self._raw = raw = self._read()
+        self.readings = raw = self._read()
         contact, run = self._contact, self._run
         for i, pressed in enumerate(raw):
             if pressed == contact[i]:

@@ -17,6 +17,7 @@ samples taken while the robot stands still.
 from __future__ import annotations
 
 import math
+import struct
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -58,6 +59,7 @@ WHO_AM_I = 0x75
 
 WHO_AM_I_VALUE = 0x68
 BURST_LENGTH = 14
+_BURST = struct.Struct(">7h")  # accel x y z, temperature, gyro x y z: big-endian int16
 
 # PWR_MGMT_1 bits.
 DEVICE_RESET = 0x80
@@ -138,19 +140,58 @@ class MPU6050:
 
     def read_raw(self) -> tuple[NDArray, NDArray, float]:
         """One 14-byte burst from ACCEL_XOUT_H: chip-axis accel (g), gyro (°/s, bias kept), temperature (°C)."""
+        words = np.array(self._burst(), dtype=float)
+        return words[0:3] / ACCEL_LSB_PER_G, words[4:7] / GYRO_LSB_PER_DPS, words[3] / 340.0 + 36.53
+
+    def _burst(self) -> tuple[int, ...]:
+        """The seven signed words of one 14-byte burst from ACCEL_XOUT_H (accel x y z, temperature, gyro x y z)."""
         try:
             data = bytes(self.bus.read_i2c_block_data(self.address, ACCEL_XOUT_H, BURST_LENGTH))
         except OSError as exc:
             raise self._error("read failed", exc) from None
         if len(data) != BURST_LENGTH:
             raise self._error(f"returned {len(data)} bytes, expected {BURST_LENGTH}")
-        words = np.frombuffer(data, dtype=">i2").astype(float)
-        return words[0:3] / ACCEL_LSB_PER_G, words[4:7] / GYRO_LSB_PER_DPS, words[3] / 340.0 + 36.53
+        return _BURST.unpack(data)
 
     def read(self) -> ImuSample:
         """One burst in body axes, the gyro bias removed."""
-        accel, gyro, temperature = self.read_raw()
-        return ImuSample(self.to_body @ accel, self.to_body @ gyro - self.gyro_bias_dps, temperature)
+        accel, gyro, temperature = self.read_floats()
+        return ImuSample(np.array(accel), np.array(gyro), temperature)
+
+    def read_floats(self) -> tuple[tuple[float, float, float], tuple[float, float, float], float]:
+        """`read` as plain floats (the control tick's): accel (g) and gyro (°/s, bias removed) in body axes, °C.
+
+        Unpacked with one struct call; the axes, a signed permutation (`parse_axes`), are applied by index.
+        """
+        words = self._burst()
+        (i, si), (j, sj), (k, sk) = self._axes
+        bx, by, bz = self._bias
+        return ((si * (words[i] / ACCEL_LSB_PER_G), sj * (words[j] / ACCEL_LSB_PER_G),
+                 sk * (words[k] / ACCEL_LSB_PER_G)),
+                (si * (words[4 + i] / GYRO_LSB_PER_DPS) - bx, sj * (words[4 + j] / GYRO_LSB_PER_DPS) - by,
+                 sk * (words[4 + k] / GYRO_LSB_PER_DPS) - bz),
+                words[3] / 340.0 + 36.53)
+
+    @property
+    def to_body(self) -> NDArray:
+        """The 3×3 matrix M with body = M · chip (`parse_axes`)."""
+        return self._to_body
+
+    @to_body.setter
+    def to_body(self, matrix: NDArray) -> None:
+        self._to_body = np.asarray(matrix, dtype=float)
+        # Row by row: the chip axis each body axis reads, and its sign.
+        self._axes = tuple((int(np.argmax(np.abs(row))), float(row[np.argmax(np.abs(row))]))
+                           for row in self._to_body)
+
+    @property
+    def gyro_bias_dps(self) -> NDArray:
+        """(3,) °/s the gyro reads when still, body axes: taken off every reading (`calibrate_gyro`)."""
+        return np.array(self._bias)
+
+    @gyro_bias_dps.setter
+    def gyro_bias_dps(self, bias: NDArray) -> None:
+        self._bias = tuple(np.asarray(bias, dtype=float).reshape(3).tolist())
 
     def calibrate_gyro(self, samples: Sequence[NDArray]) -> NDArray:
         """Fold the mean of `read().gyro_dps` samples taken while standing still into the bias (°/s, body axes).

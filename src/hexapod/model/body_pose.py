@@ -20,7 +20,9 @@ of the body in the world (its own rotation order).
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -88,11 +90,13 @@ class BodyPose:
         """Component-wise sum: a pose offset (e.g. a levelling correction) added to a commanded pose."""
         if not isinstance(other, BodyPose):
             return NotImplemented
-        return BodyPose.from_array(self.as_array() + other.as_array())
+        return BodyPose(self.x + other.x, self.y + other.y, self.z + other.z, self.roll + other.roll,
+                        self.pitch + other.pitch, self.yaw + other.yaw)
 
     def scaled(self, factor: float) -> BodyPose:
         """Every component times `factor` (the pose `factor` of the way from neutral)."""
-        return BodyPose.from_array(self.as_array() * float(factor))
+        f = float(factor)
+        return BodyPose(self.x * f, self.y * f, self.z * f, self.roll * f, self.pitch * f, self.yaw * f)
 
     # -- properties ----------------------------------------------------------------------------------
     @property
@@ -101,13 +105,21 @@ class BodyPose:
 
     @property
     def translation(self) -> NDArray:
-        """(3,) t = (x, y, z) in mm."""
-        return np.array([self.x, self.y, self.z])
+        """(3,) t = (x, y, z) in mm (read-only)."""
+        return self._frame[1]
+
+    @cached_property
+    def _frame(self) -> tuple[NDArray, NDArray, tuple[tuple[float, ...], ...], tuple[float, float, float]]:
+        """R and t as read-only arrays and as float rows, worked out once per pose (the tick reuses its pose)."""
+        rotation = pose_rotation(self.roll, self.pitch, self.yaw)
+        translation = np.array([self.x, self.y, self.z])
+        rotation.flags.writeable = translation.flags.writeable = False
+        return rotation, translation, tuple(map(tuple, rotation.tolist())), (self.x, self.y, self.z)
 
     @property
     def rotation(self) -> NDArray:
-        """(3, 3) R = Rz(yaw)·Rx(pitch)·Ry(roll): body axes in the neutral frame."""
-        return pose_rotation(self.roll, self.pitch, self.yaw)
+        """(3, 3) R = Rz(yaw)·Rx(pitch)·Ry(roll): body axes in the neutral frame (read-only)."""
+        return self._frame[0]
 
     # -- the maths -----------------------------------------------------------------------------------
     def feet_in_body(self, points: ArrayLike) -> NDArray:
@@ -116,6 +128,16 @@ class BodyPose:
         if self.is_neutral:
             return points.copy()
         return (points - self.translation) @ self.rotation  # row-vector form of Rᵀ(p − t)
+
+    def rows_in_body(self, rows: Sequence[Sequence[float]]) -> list[tuple[float, float, float]]:
+        """`feet_in_body` for rows of (x, y, z) mm in plain floats (for the tick's six feet): Rᵀ(p − t)."""
+        (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = self._frame[2]
+        tx, ty, tz = self._frame[3]
+        out = []
+        for x, y, z in rows:
+            x, y, z = x - tx, y - ty, z - tz
+            out.append((x * r00 + y * r10 + z * r20, x * r01 + y * r11 + z * r21, x * r02 + y * r12 + z * r22))
+        return out
 
     def feet_in_neutral(self, points: ArrayLike) -> NDArray:
         """Body-frame points s (mm, (..., 3)) in the neutral frame: R·s + t, the inverse of `feet_in_body`."""

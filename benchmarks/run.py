@@ -9,12 +9,15 @@ against one without), footprint (start-up time and memory),
 loop (the real-time loop at Δt: idle, loaded at the same priority, loaded at
 hexapod.service's nice −5, loaded with a 0.1 ms EEVDF slice, loaded in
 SCHED_FIFO; 10⁴ ticks = 200 s each at 20 ms, 17 minutes in all, unless
---quick or --loop-ticks), sim (simulated s per wall-clock s), foxglove (the
+--quick or --loop-ticks), sim (simulated s per wall-clock s, against the
+baseline commit in the same run), foxglove (the
 daemon's tick with and without a connected Foxglove client, 3 minutes), web (the
 daemon's loop with the phone page's server, a page, and a 1 000 messages/s flood of
-mostly malformed messages, 4 minutes). Benchmarks are
-not tests: nothing here fails on a slow machine; the table says which
-targets of issue 7 were met.
+mostly malformed messages, 4 minutes), growth (the tick per gait and per enabled
+sensor), startup (`hexapod run` to its first tick, against the baseline, and
+its heavy imports), record (`--record` bytes per minute, JSON lines and MCAP).
+Benchmarks are not tests: nothing here fails on a slow machine; the table
+says which targets of issues 7 and 20 were met.
 """
 
 from __future__ import annotations
@@ -46,6 +49,14 @@ FULL = {"tick_ticks": 20_000, "cold_ticks": 500, "i2c_ticks": 3_000, "power_tick
 QUICK = {"tick_ticks": 1_000, "cold_ticks": 50, "i2c_ticks": 300, "power_ticks": 500, "loop_ticks": 100,
          "sim_seconds": 3.0, "foxglove_seconds": 2.0, "web_seconds": 2.0}
 
+# Issue 20's sections: how the tick grows per gait and sensor, start-up, recording sizes; the simulation's turns.
+SECTIONS += ("growth", "startup", "record")
+FULL |= {"growth_ticks": 5_000, "startup_starts": 9, "record_seconds": 60.0, "sim_rounds": 12}
+QUICK |= {"growth_ticks": 200, "startup_starts": 2, "record_seconds": 5.0, "sim_rounds": 3}
+BASELINE = "5d72c10"
+"""The commit the simulation's speed and the start-up are measured against, in the same run (main before #20's
+simulation and start-up work)."""
+
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -60,6 +71,12 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--power-ticks", type=int, help="ticks timed with and without the battery sensor")
     p.add_argument("--loop-ticks", type=int, help="ticks of the real-time loop, idle and loaded each")
     p.add_argument("--sim-seconds", type=float, help="simulated seconds of walking")
+    p.add_argument("--sim-rounds", type=int, help="turns the simulated seconds are split into, per variant")
+    p.add_argument("--growth-ticks", type=int, help="ticks timed per gait and per sensor case")
+    p.add_argument("--startup-starts", type=int, help="starts of `hexapod run` timed per variant")
+    p.add_argument("--record-seconds", type=float, help="seconds of robot time recorded per format")
+    p.add_argument("--baseline", help=f"commit to time the simulation and the start-up against (default {BASELINE}; "
+                                      "none with --quick), or 'none'")
     p.add_argument("--foxglove-seconds", type=float,
                    help="seconds of walking per variant (baseline, server, client), split over the rounds")
     p.add_argument("--web-seconds", type=float,
@@ -75,6 +92,10 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
                 p.error(f"--{key.replace('_', '-')} must be positive")
             sizes[key] = value
     args.sizes = sizes
+    if args.baseline is None:
+        args.baseline = None if args.quick else BASELINE
+    elif args.baseline.lower() == "none":
+        args.baseline = None
     sections = [s.strip() for s in args.only.split(",") if s.strip()]
     unknown = sorted(set(sections) - set(SECTIONS))
     if unknown:
@@ -123,7 +144,20 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         elif section == "sim":
             import sim_speed
 
-            results["sim"] = sim_speed.run(args.sizes["sim_seconds"])
+            results["sim"] = sim_speed.run(args.sizes["sim_seconds"], rounds=args.sizes["sim_rounds"],
+                                           baseline=args.baseline)
+        elif section == "growth":
+            import growth
+
+            results["growth"] = growth.run(args.sizes["growth_ticks"])
+        elif section == "startup":
+            import startup
+
+            results["startup"] = startup.run(args.sizes["startup_starts"], baseline=args.baseline)
+        elif section == "record":
+            import record_size
+
+            results["record"] = record_size.run(args.sizes["record_seconds"])
         elif section == "foxglove":
             import foxglove_load
 
@@ -169,7 +203,11 @@ def targets(r: dict[str, Any]) -> list[dict[str, Any]]:
                 round(max(s["period_error_max_ms"], 1.0), 3), "ms", abs(s["drift_ms"]) <= max(s["period_error_max_ms"], 1.0))
     if "sim" in r and r["sim"].get("available"):
         f = r["sim"]["real_time_factor"]
-        add("simulation ≥ 10× real time", f, 10.0, "×", f >= 10.0)
+        add("simulation ≥ 40× real time, controller included (#20)", f, 40.0, "×", f >= 40.0)
+    if "startup" in r:
+        heavy = r["startup"]["fake"]["heavy_imports"]
+        add("hexapod run --bus fake imports none of mujoco, matplotlib, aiohttp, foxglove, zenoh, pygame", len(heavy), 0,
+            "libraries", not heavy)
     if "foxglove" in r and r["foxglove"].get("available"):
         g = r["foxglove"]["client_tick_median_growth"] * 100
         add("tick median with a Foxglove client within 5 % of without", g, 5.0, "%", g <= 5.0)
@@ -254,11 +292,21 @@ def table(r: dict[str, Any]) -> str:
     if "sim" in r:
         s = r["sim"]
         if s.get("available"):
-            rows.append(("simulation speed (controller included)",
-                         f"{_fmt(s['real_time_factor'])}× real time ({_fmt(s['simulated_s'])} s simulated in "
-                         f"{_fmt(s['wall_s'], 2)} s; physics alone {_fmt(s['physics_real_time_factor'])}×)"))
+            rows.append((f"simulation speed, controller included (median of {s['rounds']} turns of "
+                         f"{_fmt(s['seconds_each'], 0)} s)",
+                         f"{_fmt(s['real_time_factor'])}× real time (turns {_fmt(min(s['real_time_factor_turns']))}–"
+                         f"{_fmt(max(s['real_time_factor_turns']))}×; physics alone "
+                         f"{_fmt(s['physics_real_time_factor'])}×); record=False (`hexapod run --sim`) "
+                         f"{_fmt(s['streaming']['real_time_factor'])}×"))
+            b = s.get("baseline")
+            if b is not None:
+                rows.append((f"simulation speed of {s['baseline_commit']}, the same turns alternating",
+                             f"{_fmt(b['real_time_factor'])}× (physics alone {_fmt(b['physics_real_time_factor'])}×): "
+                             f"this tree {_fmt(s['speedup'], 2)}× as fast" if "real_time_factor" in b
+                             else b.get("reason", "not available")))
         else:
             rows.append(("simulation speed", s.get("reason", "sim not available")))
+    rows += _issue20_rows(r)
     if "foxglove" in r:
         f = r["foxglove"]
         if f.get("available"):
@@ -294,6 +342,40 @@ def table(r: dict[str, Any]) -> str:
             lines.append(f"| {t['target']} | {_fmt(float(t['measured']), 2)} {t['unit']} (limit {t['limit']}) | "
                          f"{'yes' if t['met'] else 'NO'} |")
     return "\n".join(lines)
+
+
+def _issue20_rows(r: dict[str, Any]) -> list[tuple[str, str]]:
+    """The table's rows of the growth, startup and record sections."""
+    rows: list[tuple[str, str]] = []
+    if "growth" in r:
+        g = r["growth"]
+        for kind, cases in (("gait", g["gaits"]), ("sensor", g["sensors"])):
+            for name, c in cases.items():
+                label = f"{name} gait (walking {c['executed']})" if kind == "gait" else f"tripod with {name}"
+                rows.append((f"tick cost, {label} (net CPU µs)",
+                             f"median {_fmt(c['net_cpu_us']['median'])}, p99 {_fmt(c['net_cpu_us']['p99'])}; "
+                             f"{c['growth_us']:+.1f} µs against the plain tripod" if c["growth_us"] else
+                             "the reference"))
+    if "startup" in r:
+        st = r["startup"]
+        for variant in st["variants"]:
+            v = st[variant]
+            heavy = ", ".join(v["heavy_imports"]) or "none of the heavy libraries"
+            text = f"{_fmt(v['median_s'] * 1e3, 0)} ms (median of {st['starts']}); imports {heavy}"
+            b = st.get("baseline", {}).get(variant)
+            if b is not None:
+                text += f"; {st['baseline']['commit']}: {_fmt(b['median_s'] * 1e3, 0)} ms"
+            rows.append((f"start-up of `hexapod run --bus {variant}` to its first tick", text))
+    rec = r.get("record", {})
+    if rec.get("available"):
+        j, m = rec["jsonl"], rec["mcap"]
+        rows.append((f"recording walking (`--record`, {_fmt(j['robot_s'], 0)} s of robot time)",
+                     f"JSON lines {_fmt(j['bytes_per_minute'] / 1e6, 2)} MB/min; MCAP "
+                     f"{_fmt(m['bytes_per_minute'] / 1e6, 2)} MB/min ({m['messages']} messages, "
+                     f"{len(m['messages_per_channel'])} channels)"))
+    elif rec:
+        rows.append(("recording size", rec.get("reason", "not available")))
+    return rows
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -20,6 +20,8 @@ def results(tmp_path_factory) -> dict:
     out = tmp_path_factory.mktemp("bench") / "results.json"
     run = subprocess.run(
         [sys.executable, str(ROOT / "benchmarks" / "run.py"), "--quick", "--tick-ticks", "200", "--cold-ticks", "5",
+         "--growth-ticks", "50", "--startup-starts", "1", "--record-seconds", "2", "--sim-rounds", "2",
+         "--baseline", "5d72c10",
          "--i2c-ticks", "120", "--power-ticks", "100", "--loop-ticks", "10", "--loop-variants", "idle,loaded",
          "--sim-seconds", "0.5", "--foxglove-seconds", "2", "--web-seconds", "2",
          "--out", str(out)],
@@ -79,7 +81,9 @@ def test_loop_and_sim_sections(results):
     assert results["loop"]["loaded"]["competing_processes"] >= 1
     sim = results["sim"]
     if sim["available"]:
-        assert sim["simulated_s"] > 0 and sim["real_time_factor"] > 0
+        assert sim["simulated_s"] > 0 and sim["real_time_factor"] > 0 and len(sim["real_time_factor_turns"]) == 2
+        assert sim["state"] == "walking" and sim["streaming"]["state"] == "walking" and not sim["fell"]
+        assert sim["baseline"]["state"] == "walking" and sim["speedup"] > 0  # the baseline commit ran alongside
     else:
         assert "sim not available" in sim["reason"]
     names = {t["target"] for t in results["targets"]}
@@ -108,6 +112,35 @@ def test_web_section(results):
     assert flood["sent"] > 500 and flood["dropped"] > 0.5 * flood["sent"]  # connected, flooding, and dropped
     assert w["runs"]["page"][0]["client"]["statuses"] > 5  # the page read its 10 Hz status
     assert any("flood" in t["target"] for t in results["targets"])
+
+
+def test_growth_per_gait_and_sensor(results):
+    g = results["growth"]
+    assert set(g["gaits"]) == {"tripod", "tetrapod", "ripple", "wave"}
+    assert set(g["sensors"]) == {"contacts", "imu", "imu+levelling", "power", "all"}
+    for case in (*g["gaits"].values(), *g["sensors"].values()):
+        assert case["ticks"] == 50 and case["state"] == "walking" and case["faults"] == 0
+        assert 0 < case["net_cpu_us"]["median"] <= case["net_cpu_us"]["p99"]
+    assert g["gaits"]["tripod"]["growth_us"] == 0.0
+
+
+def test_startup_reaches_the_first_tick_without_heavy_imports(results):
+    st = results["startup"]
+    assert st["fake"]["median_s"] > 0 and st["fake"]["heavy_imports"] == []
+    if "sim" in st["variants"]:
+        assert st["sim"]["median_s"] > 0 and st["sim"]["heavy_imports"] == ["mujoco"]
+    assert st["baseline"]["commit"] == "5d72c10" and st["baseline"]["fake"]["median_s"] > 0
+    assert any("imports none" in t["target"] and t["met"] for t in results["targets"])
+
+
+def test_recording_sizes(results):
+    rec = results["record"]
+    if not rec["available"]:
+        assert "sim not available" in rec["reason"]
+        return
+    assert rec["jsonl"]["lines"] == round(rec["jsonl"]["robot_s"] / 0.02) > 100  # one line per tick
+    assert rec["mcap"]["messages_per_channel"]["/hexapod/state"] == rec["jsonl"]["lines"]
+    assert rec["jsonl"]["bytes_per_minute"] > 0 and rec["mcap"]["bytes_per_minute"] > 0
 
 
 def test_footprint(results):

@@ -16,9 +16,6 @@ from pathlib import Path
 from typing import IO, Any
 
 from hexapod.bridges import Bridge, parse_endpoint
-from hexapod.bridges.foxglove import FOXGLOVE_PORT, FoxgloveBridge
-from hexapod.bridges.ros import RosBridge
-from hexapod.bridges.web import WebBridge
 from hexapod.config import RobotConfig
 from hexapod.emulators import Battery, FakeBus, FakeMPU6050, VoltageProfile, attach_power_sensor
 from hexapod.gamepad import Gamepad
@@ -181,13 +178,20 @@ def open_bridges(config: RobotConfig, *, foxglove: str | None = None, record: Pa
     ROS 2 router (`tcp/HOST:PORT`); web: `[HOST:]PORT` of the phone page.
     Raises BridgeError on an option it cannot use (a bad address).
     """
+    # Each bridge's module is imported only when it is asked for (start-up time of `hexapod run`, #20).
     bridges: list[Bridge] = []
     mcap = record if record is not None and record.suffix == ".mcap" else None
     if foxglove is not None or mcap is not None:
+        from hexapod.bridges.foxglove import FOXGLOVE_PORT, FoxgloveBridge
+
         endpoint = parse_endpoint(foxglove, default_port=FOXGLOVE_PORT, option="--foxglove") if foxglove else None
         bridges.append(FoxgloveBridge(config, endpoint, record=mcap))
     if ros is not None:
+        from hexapod.bridges.ros import RosBridge
+
         bridges.append(RosBridge(config, ros))
     if web is not None:
+        from hexapod.bridges.web import WebBridge
+
         bridges.append(WebBridge(config, web))
     return bridges

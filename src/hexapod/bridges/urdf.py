@@ -21,7 +21,6 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from pathlib import Path
-from xml.sax.saxutils import quoteattr
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -151,7 +150,7 @@ def _link_along_x(name: str, length: float, radius: float, mass: float, material
     ixx = mass * radius * radius / 2
     iyy = mass * (3 * radius * radius + length * length) / 12
     along_x = (0.0, math.pi / 2, 0.0)  # a URDF cylinder's axis is z
-    return [f"  <link name={quoteattr(name)}>",
+    return [f'  <link name="{name}">',
             *_inertial(mass, (length / 2, 0.0, 0.0), ixx, iyy, iyy),
             *_shape(f'<cylinder radius="{_v(radius)}" length="{_v(length)}"/>', (length / 2, 0.0, 0.0), along_x, material),
             "  </link>"]

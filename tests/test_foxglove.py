@@ -137,6 +137,7 @@ def test_a_twist_of_0_08_m_s_walks_the_simulated_robot_forward_and_odometry_agre
     assert during and {d["driver"] for d in during[5:]} == {"foxglove"}
     end = during[-1]
     assert end["odometry"]["x"] > 100.0  # mm in 3 s
+    assert end["odometry"]["heading_source"] == "twist"  # no [imu]: dead reckoning
     assert end["gait"] == "tripod" and end["stability_margin"] > 0.0
     truth = end["ground_truth"]
     assert math.hypot(end["odometry"]["x"] - truth["x"], end["odometry"]["y"] - truth["y"]) <= 0.05 * truth["x"]
@@ -324,6 +325,20 @@ def test_the_recording_carries_the_battery_and_the_pi_supply_at_the_sample_rate(
     pi = power[-1][1]["pi"]
     assert pi["value"] == THROTTLED and pi["hex"] == "0x50005" and pi["under_voltage"] and pi["throttled"]
     assert pi["under_voltage_occurred"] and pi["throttled_occurred"] and "UNDER-VOLTAGE" in pi["text"]
+
+
+def test_the_recorded_odometry_turns_with_the_gyro_once_the_imu_is_ready(recording):
+    """[imu] on: /hexapod/state names the heading's source (dead reckoning while the gyro bias is measured), and at
+    the end of the walk the odometry agrees with the simulated body (the heading from the gyro)."""
+    path, _ = recording
+    states = [s for _, s in _messages(path, "/hexapod/state") if s["imu"] is not None]
+    sources = {(s["imu"]["status"], s["odometry"]["heading_source"]) for s in states}
+    assert sources == {("calibrating", "twist"), ("ready", "gyro")}
+    end = [s for s in states if s["state"] == "walking"][-1]
+    odo, truth = end["odometry"], end["ground_truth"]
+    assert odo["x"] > 40.0  # a short walk (the bias is measured first): 5 % of 100 mm at least, as in test_sim
+    assert math.hypot(odo["x"] - truth["x"], odo["y"] - truth["y"]) <= 0.05 * max(truth["x"], 100.0), (odo, truth)
+    assert abs(odo["heading"] - truth["heading"]) < math.radians(1.25), (odo, truth)
 
 
 def test_the_recording_carries_the_executed_body_pose_in_rep_103(recording):

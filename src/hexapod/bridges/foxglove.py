@@ -84,6 +84,7 @@ from hexapod.bridges.frames import (
 )
 from hexapod.bridges.urdf import URDF_PACKAGE_URL, build_urdf, joint_names, joint_positions, kinematic_tree, link_transforms
 from hexapod.config import RobotConfig
+from hexapod.control.odometry import heading_source
 from hexapod.control.power import BatteryStatus
 from hexapod.control.telemetry import Sample, Subscription, TelemetryHub
 from hexapod.drivers.pi_supply import ThrottledFlags
@@ -237,8 +238,10 @@ _STATE_SCHEMA = {
         "gait": {"type": "string"}, "stance_count": {"type": "integer"},
         "stability_margin": {"type": ["number", "null"], "description": "mm to the support polygon's edge"},
         "period_error_ms": {"type": "number"}, "overruns": {"type": "integer"},
-        "odometry": {"type": "object", "properties": {"x": {"type": "number"}, "y": {"type": "number"},
-                                                      "heading": {"type": "number"}}},
+        "odometry": {"type": "object", "description": "stance in odom: x, y mm (REP 103), heading rad (CCW)",
+                     "properties": {"x": {"type": "number"}, "y": {"type": "number"}, "heading": {"type": "number"},
+                                    "heading_source": {"type": "string", "enum": ["gyro", "twist"], "description":
+                                                       "gyro: the IMU is ready; twist: dead reckoning"}}},
         "pose": {"type": "object", "description": "the executed body pose, REP 103: x forward, y left, z up (m); "
                                                   "roll (+ right side down), pitch (+ nose down), yaw (+ CCW) (rad)",
                  "properties": {axis: {"type": "number"} for axis in ("x", "y", "z", "roll", "pitch", "yaw")}},
@@ -495,7 +498,8 @@ class FoxgloveBridge:
             "scale": float(report.scale), "gait": str(report.gait), "stance_count": stance,
             "stability_margin": _finite(report.stability_margin),
             "period_error_ms": float(extra.get("period_error", 0.0)) * 1e3, "overruns": int(extra.get("overruns", 0)),
-            "odometry": {"x": odo.x, "y": odo.y, "heading": odo.heading},
+            "odometry": {"x": odo.x, "y": odo.y, "heading": odo.heading,
+                         "heading_source": str(heading_source(report.imu))},
             "command": report.command.describe(), "limited": report.executed.describe(),
             "pose": _pose_rep103(report.pose), "pose_scale": float(report.pose_scale),
             "battery": None if report.battery is None else report.battery.level.value,

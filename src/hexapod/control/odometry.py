@@ -45,10 +45,26 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from enum import StrEnum
 
+from hexapod.control.attitude import ImuStatus
 from hexapod.gait import Odometry, Twist
 
-__all__ = ["Odometer", "vertical_rate"]
+__all__ = ["HeadingSource", "Odometer", "heading_source", "vertical_rate"]
+
+
+class HeadingSource(StrEnum):
+    """What turns the odometry."""
+
+    GYRO = "gyro"
+    """The IMU is ready: the gyro's rate about the vertical."""
+    TWIST = "twist"
+    """No IMU, calibrating or failed: the executed twist's yaw rate (dead reckoning)."""
+
+
+def heading_source(imu: ImuStatus | None) -> HeadingSource:
+    """The odometry's heading source for a tick whose IMU status is `imu` (`TickReport.imu`, None without one)."""
+    return HeadingSource.GYRO if imu is ImuStatus.READY else HeadingSource.TWIST
 
 
 def vertical_rate(orientation: Sequence[float], angular_velocity: Sequence[float]) -> float:

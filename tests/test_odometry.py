@@ -192,3 +192,24 @@ def test_standing_measures_the_gyros_drifted_bias_and_walking_subtracts_it(confi
         report = robot.step(Command(80.0))
     assert robot.odometer.gyro_ticks == 149
     assert abs(math.degrees(report.odometry.heading)) < 0.1
+
+
+def test_a_tilted_robot_counts_its_turn_about_the_vertical_not_about_its_own_z(config):
+    """On a 20° slope (nose up, from power-on: the calibration and the AHRS start from that tilt) the robot turns
+    at 10 °/s about the vertical: its gyro z reads only 10·cos 20° = 9.4 °/s, the rest is on y. The odometry turns
+    at 10 °/s (by the body's z alone it would fall 6 % short)."""
+    up = np.array([0.0, math.sin(math.radians(20.0)), math.cos(math.radians(20.0))])  # the earth's up in body axes
+    bus = FakeBus(addresses=[b.address for b in config.boards.values()])
+    chip = bus.attach(FakeMPU6050(noise_seed=5))
+    chip.set_motion(up, (0.0, 0.0, 0.0))
+    robot = Robot(config.replace(imu=dataclasses.replace(config.imu, enabled=True)), bus)
+    robot.start()
+    while robot.state != "standing":
+        robot.step()
+    assert math.degrees(robot.step().tilt.pitch) == pytest.approx(20.0, abs=0.5)
+    chip.set_motion(up, 10.0 * up)
+    for _ in range(150):
+        report = robot.step(Command(80.0))
+    turned = math.radians(10.0) * robot.odometer.gyro_ticks * robot.dt
+    assert report.odometry.heading == pytest.approx(turned, abs=math.radians(0.2))
+    assert report.odometry.heading > turned * math.cos(math.radians(20.0)) + math.radians(1.0)

@@ -215,23 +215,26 @@ def test_an_executed_pose_out_of_the_workspace_is_cut_back_at_once(config):
 
 
 def test_a_shifted_raised_and_tilted_body_still_walks_more_slowly_where_the_workspace_demands(config):
+    # Strides centred on the start positions fit the posed workspace up to 120 mm/s: a robot allowed 200 mm/s
+    # (its feet 400 mm/s) takes strides long enough for the pose to matter.
+    config = config.replace(gait=dataclasses.replace(config.gait, max_speed=200.0, max_foot_speed=400.0))
     robot, _ = standing(config)
     p = config.pose
     posed = BodyPose(x=-p.max_shift, z=p.max_height, roll=-p.max_tilt, pitch=-p.max_tilt)
     for _ in range(100):
         robot.step(Command.stop(pose=posed))
     for _ in range(250):
-        report = robot.step(Command(120.0, pose=posed))  # walking: the pose limits halve
+        report = robot.step(Command(200.0, pose=posed))  # walking: the pose limits halve
         legs = body_to_leg(report.feet, config.origins)
         assert np.all(in_workspace(legs, config.geometry, 0.0))
     assert report.state is RobotState.WALKING
     assert report.pose == pytest.approx(posed.scaled(p.walking_fraction))
-    assert 0.5 < report.scale < 0.95 and robot.twist.forward == pytest.approx(120.0 * report.scale)  # slower
+    assert 0.5 < report.scale < 0.95 and robot.twist.forward == pytest.approx(200.0 * report.scale)  # slower
     assert report.twist.forward == robot.twist.forward and report.odometry.x > 300.0  # the odometry sees the walk
     assert any("with the body at x -20 mm, z +20 mm" in why for why in robot.limited.reasons)
     neutral, _ = standing(config)
     for _ in range(250):
-        neutral.step(Command(120.0))
+        neutral.step(Command(200.0))
     assert neutral.limited.scale == 1.0  # the same walk without the pose is not limited
     assert robot.faults == 0
 

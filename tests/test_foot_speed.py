@@ -76,5 +76,7 @@ def test_the_spread_reset_keeps_the_feet_on_the_plan(config):
 
 def test_the_thesis_drift_figure_is_still_measured_without_the_reset(config):
     table = format_drift_table(config, Command(80.0, 500.0))
-    jacobian = next(line for line in table.splitlines() if line.startswith("jacobian"))
-    assert jacobian.split()[1:] == ["1.653", "17.282"]
+    thesis = [line.split()[-3:] for line in table.splitlines() if line.startswith("the thesis' tripod")]
+    assert thesis == [["jacobian", "1.653", "17.282"], ["exact", "0.000", "0.000"]]
+    walked = [line.split()[-3:] for line in table.splitlines() if line.startswith("tripod (strides at the centre)")]
+    assert [mode for mode, *_ in walked] == ["jacobian", "exact"] and float(walked[0][2]) > 5.0

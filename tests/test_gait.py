@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from hexapod.gait import (
+    THESIS_TRIPOD,
     Command,
     GaitPlanner,
     JointIntegrator,
@@ -112,6 +113,7 @@ def _jacobian_drift(config, dt, periods=1, reset=False):
 
 
 def test_jacobian_mode_ends_a_period_within_3_mm_and_exactly_on_start_after_reset(config):
+    config = config.with_gait(THESIS_TRIPOD)  # every foot home at the period's end
     run, before = _jacobian_drift(config, 0.02)
     assert 0.5 < before < 3.0  # the faithful method leaves about 1.7 mm
     np.testing.assert_allclose(run["planned"][-1], config.start_positions, atol=1e-9)

@@ -18,7 +18,7 @@ import pytest
 
 from hexapod.config import ConfigError, load_config
 from hexapod.emulators import FakeBus
-from hexapod.gait import GAITS, Command, Gait, GaitPlanner, GaitSchedule, JointIntegrator, TripodSchedule
+from hexapod.gait import GAITS, THESIS_TRIPOD, Command, Gait, GaitPlanner, GaitSchedule, JointIntegrator, TripodSchedule
 from hexapod.model.gaits import Anchor, min_stance
 from hexapod.model.support import stability_margin, support_polygon
 from hexapod.robot import Robot, RobotState
@@ -55,8 +55,9 @@ def test_the_table_is_the_issues_and_read_only():
         gait = GAITS[name]
         assert gait.duty == pytest.approx(float(duty), abs=1e-15)
         np.testing.assert_allclose(gait.phase, [float(p) for p in phase], atol=1e-15)
-    assert GAITS["tripod"].anchor is Anchor.START  # the thesis' strides
-    assert {GAITS[n].anchor for n in ("tetrapod", "ripple", "wave")} == {Anchor.CENTRE}
+    assert {g.anchor for g in GAITS.values()} == {Anchor.CENTRE}  # every stride centred on the start positions
+    assert THESIS_TRIPOD.anchor is Anchor.START and "thesis" not in GAITS  # the thesis' strides, kept for its figures
+    assert (THESIS_TRIPOD.duty, THESIS_TRIPOD.phase) == (GAITS["tripod"].duty, GAITS["tripod"].phase)
     with pytest.raises(TypeError):
         GAITS["mine"] = GAITS["wave"]  # type: ignore[index]
 
@@ -143,8 +144,10 @@ def test_schedule_stance_fraction_and_count_match_the_table(config, name):
 
 def test_tripod_schedule_is_the_thesis(config):
     schedule = TripodSchedule(30)
-    assert schedule == GaitSchedule(GAITS["tripod"], 30)
+    assert schedule == GaitSchedule(THESIS_TRIPOD, 30)
     assert schedule.liftoff == (0, 30, 0, 30, 0, 30) and schedule.touchdown_fraction == (1.0, 0.0) * 3
+    walked = GaitSchedule(GAITS["tripod"], 30)  # the same swings, every touchdown half a stance ahead of home
+    assert walked.liftoff == schedule.liftoff and walked.touchdown_fraction == (0.5,) * 6
     np.testing.assert_array_equal(schedule.swing_mask(0), [True, False, True, False, True, False])
 
 
@@ -226,8 +229,9 @@ def _independent_margin(points: np.ndarray) -> float:
     return best
 
 
-def _expected_min_margin(config, name: str, stride: float, samples: int = 3600) -> float:
-    """The smallest margin over a cycle of walking straight with `stride` mm, from the gait table alone."""
+def _expected_min_margin(config, name: str, stride: float, samples: int = 3600, *, centred: bool = True) -> float:
+    """The smallest margin over a cycle of walking straight with `stride` mm, from the gait table alone
+    (centred: every stride centred on the start positions; else the thesis' tripod's strides)."""
     duty, phase = (float(TABLE[name][0]), [float(p) for p in TABLE[name][1]])
     home = config.start_positions[:, :2]
     swing = 1.0 - duty
@@ -242,17 +246,16 @@ def _expected_min_margin(config, name: str, stride: float, samples: int = 3600) 
             done = (since_lift - swing) / duty  # of the stance, 0 at touchdown
             # Touchdown half a stride ahead of home; in the thesis' tripod legs lifting at 0 stride ahead of
             # home, the others behind it.
-            centred = GAITS[name].anchor is Anchor.CENTRE
             ahead = 0.5 if centred else 1.0 if p == 0 else 0.0
             feet.append(home[i] + (0.0, stride * (ahead - done)))
         worst = min(worst, _independent_margin(np.array(feet)))
     return worst
 
 
-# mm, derived here for the default robot walking straight with a 60 mm stride. The issue expects about 47, 59,
-# 67 and 80: those are for strides centred on the start positions; the thesis' tripod strides ahead of (legs
-# 1, 3, 5) and behind (2, 4, 6) them, and its centred variant would give 46.8.
-MARGINS = {"tripod": 20.3, "tetrapod": 59.2, "ripple": 67.1, "wave": 79.5}
+# mm, derived here for the default robot walking straight with a 60 mm stride, every stride centred on the start
+# positions (the issue expects about 47, 59, 67 and 80). The thesis' tripod, whose legs 1, 3, 5 stride ahead of them
+# and 2, 4, 6 behind, keeps only 20.3 mm (`test_the_thesis_tripods_margin_is_smaller`).
+MARGINS = {"tripod": 46.8, "tetrapod": 59.2, "ripple": 67.1, "wave": 79.5}
 
 
 @pytest.mark.parametrize("name", list(GAITS))
@@ -275,6 +278,19 @@ def test_stability_margin_of_a_60_mm_stride(config, name):
     assert margins.min() == pytest.approx(expected, abs=2.5)
     counts = {r.stance_count for r in reports}
     assert min(counts) == min_stance(GAITS[name].duty, GAITS[name].phase)[0]
+
+
+def test_the_thesis_tripods_margin_is_smaller(config):
+    expected = _expected_min_margin(config, "tripod", 60.0, centred=False)
+    assert expected == pytest.approx(20.3, abs=0.05)
+    robot = Robot(config.with_gait(THESIS_TRIPOD), FakeBus(record=False))
+    robot.start()
+    while robot.state is not RobotState.STANDING:
+        robot.step()
+    command = Command(60.0 / 0.6)  # 60 mm in one stance of 0.6 s
+    reports = [robot.step(command) for _ in range(3 * 60)][-60:]
+    assert {r.gait for r in reports} == {"thesis"}
+    assert min(r.stability_margin for r in reports) == pytest.approx(expected, abs=2.5)
 
 
 def test_margin_is_signed_and_the_report_carries_it(config):

@@ -15,15 +15,14 @@ import pytest
 
 pytest.importorskip("mujoco")
 
-from hexapod.config import parse_config, read_toml
-from hexapod.gait import GAITS, Command
+from hexapod.gait import GAITS, THESIS_TRIPOD, Command
 from hexapod.robot import Robot
 from hexapod.sim import Simulation, stand_up, step_lockstep
 
 pytestmark = pytest.mark.slow
 
 SECONDS = 10.0
-SPEED = {"tripod": 80.0, "tetrapod": 60.0, "ripple": 60.0, "wave": 25.0, "tripod_centred": 80.0}
+SPEED = {"tripod": 80.0, "tetrapod": 60.0, "ripple": 60.0, "wave": 25.0, "thesis": 80.0}
 FEWEST_DOWN = {"tripod": 3, "tetrapod": 4, "ripple": 4, "wave": 5}
 RADIUS = 500.0
 
@@ -31,21 +30,13 @@ RADIUS = 500.0
 
 
 @pytest.fixture(scope="module")
-def centred_config(config):
-    """The default robot with the thesis' tripod schedule, its strides centred on the start positions."""
-    _, data = read_toml(config.path, "the robot description")
-    data["gaits"] = {"tripod_centred": {"duty": 0.5, "phase": [0.0, 0.5, 0.0, 0.5, 0.0, 0.5]}}
-    return parse_config(data, config.path)
-
-
-@pytest.fixture(scope="module")
-def walks(config, centred_config):
+def walks(config):
     """walks(gait, radius) -> (sim, robot, summary after the first cycle, t0, t_end), each simulated once."""
     done = {}
 
     def get(gait: str, radius: float):
         if (gait, radius) not in done:
-            cfg = centred_config if gait == "tripod_centred" else config
+            cfg = config.with_gait(THESIS_TRIPOD) if gait == THESIS_TRIPOD.name else config
             sim = Simulation(cfg)
             robot = Robot(cfg, sim.bus)
             stand_up(sim, robot)
@@ -109,19 +100,22 @@ def _turn_rates(walks, gait):
     return [walks(gait, r)[2]["yaw_rate"] for r in (RADIUS, -RADIUS)]
 
 
-@pytest.mark.parametrize("gait", ["tetrapod", "ripple", "wave", "tripod_centred"])
+@pytest.mark.parametrize("gait", list(GAITS))
 def test_left_and_right_arcs_agree(walks, gait):
     left, right = _turn_rates(walks, gait)
     assert abs(left + right) <= 0.05 * 0.5 * (left - right), (left, right)
+    s_left, s_right = walks(gait, RADIUS)[2], walks(gait, -RADIUS)[2]
+    assert abs(s_left["radius"] + s_right["radius"]) <= 0.05 * 0.5 * (s_left["radius"] - s_right["radius"])
 
 
 def test_the_thesis_tripods_strides_make_left_and_right_differ(walks):
-    """The thesis' tripod strides ahead of its start positions with legs 1, 3, 5 and behind them with 2, 4, 6:
-    mirrored, the two tripods swap roles, so a left arc is not the mirror image of a right one. The same schedule
-    with strides centred on the start positions turns both ways alike."""
-    left, right = _turn_rates(walks, "tripod")
+    """Why the walking tripod's strides are centred: the thesis' tripod strides ahead of its start positions with
+    legs 1, 3, 5 and behind them with 2, 4, 6; mirrored, the two tripods swap roles, so a left arc is not the
+    mirror image of a right one. The same schedule with strides centred on the start positions (the tripod of
+    `GAITS`) turns both ways alike."""
+    left, right = _turn_rates(walks, THESIS_TRIPOD.name)
     assert abs(left + right) > 0.07 * 0.5 * (left - right), (left, right)
-    left_c, right_c = _turn_rates(walks, "tripod_centred")
+    left_c, right_c = _turn_rates(walks, "tripod")
     assert abs(left_c + right_c) < 0.3 * abs(left + right)
 
 

@@ -19,6 +19,7 @@ from hexapod.drivers.servo import ServoArray
 from hexapod.emulators.pca9685 import FakeBus
 from hexapod.gait import (
     GROUP_A,
+    THESIS_TRIPOD,
     Command,
     GaitPlanner,
     GaitStep,
@@ -169,7 +170,7 @@ def thesis_feet(start, twist: Twist, tick: int, ticks_per_phase: int, dt: float,
 ))
 def test_the_planner_tick_follows_the_thesis_closed_form(config, command):
     """A constant command latched per period: the float planner's feet are the numpy arcs and lift, tick by tick."""
-    planner = GaitPlanner.from_config(config, responsiveness="period")
+    planner = GaitPlanner.from_config(config.with_gait(THESIS_TRIPOD), responsiveness="period")
     limited = planner.set_command(command).command
     twist = limited.twist
     n = planner.schedule.ticks_per_phase

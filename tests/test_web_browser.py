@@ -24,7 +24,7 @@ from pathlib import Path
 
 import pytest
 
-from hexapod.config import default_config_path
+from hexapod.config import default_config_path, load_config
 
 from .conftest import edit_config
 
@@ -44,6 +44,8 @@ expect = sync_api.expect
 CHROMIUM_ARGS = ["--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run", "--disable-background-networking",
                  "--disable-component-update", "--disable-sync", "--disable-background-timer-throttling",
                  "--disable-renderer-backgrounding", "--disable-backgrounding-occluded-windows"]
+DT = load_config(default_config_path()).timing.dt
+"""s, a tick of the packaged robot: the record has a row per tick."""
 PHONE = {"viewport": {"width": 390, "height": 844}, "device_scale_factor": 2, "has_touch": True, "is_mobile": True}
 
 
@@ -206,15 +208,16 @@ def test_the_joystick_held_up_for_2_s_walks_forward_and_a_release_stops(robot, p
     left = float(page.get_by_test_id("odometry").get_attribute("data-left"))
     assert abs(left) < 0.05 * walked
     page.mouse.up()
-    released = time.monotonic()
-    # The robot's part: the stop command at the next tick, then the walk-out of the steps to a full stance.
+    # The robot's part: the stop command at the next tick, then the steps home to a full stance.
     expect(page.get_by_test_id("state")).to_have_text(re.compile("stopping|standing"), timeout=1_000)
     expect(page.get_by_test_id("state")).to_have_text("standing", timeout=3_000)
-    to_standing = time.monotonic() - released
-    assert to_standing <= 2.2  # ≤ the rest of a gait period + one more (1.8 s), and the status' 0.1 s
     rows = wait_rows(robot, lambda rows: rows[-1]["state"] == "standing", 2)  # the record is written in blocks
     walking = [i for i, r in enumerate(rows) if r["command"] != "stop"]
     assert all(r["command"] == "stop" for r in rows[walking[-1] + 1:])
+    # Standing within 1 s of robot time (a record row per tick) of the release: the body ramps down at
+    # max_acceleration, then the feet step home at up to 3 schedule ticks per Δt.
+    standing = next(i for i in range(walking[-1] + 1, len(rows)) if rows[i]["state"] == "standing")
+    assert (standing - walking[-1]) * DT <= 1.0, standing - walking[-1]
     assert page.errors == []
 
 

@@ -1,8 +1,9 @@
 """A 900-tick walk on the PCA9685 emulator: the joints and every byte written, for the golden trace.
 
-`record()` steps a default robot through stand-up, straight walking, arcs both
-ways, a spin, a stop mid-step, backwards walking and sitting down, in both
-integration modes; `python -m tests.walk_trace` rewrites tests/data/walk_trace.npz
+`record()` steps the default robot, walking the thesis' tripod exactly
+(`THESIS_TRIPOD`), through stand-up, straight walking, arcs both ways, a spin,
+a stop mid-step, backwards walking and sitting down, in both integration modes;
+`python -m tests.walk_trace` rewrites tests/data/walk_trace.npz
 (only when the behaviour is meant to change, and say so in the commit).
 Health-check reads (MODE1) are left out of the byte record: they are timed by
 the health interval, not by the walk.
@@ -17,7 +18,7 @@ import numpy as np
 
 from hexapod.config import default_config_path, load_config
 from hexapod.emulators.pca9685 import FakeBus
-from hexapod.gait import Command
+from hexapod.gait import THESIS_TRIPOD, Command
 from hexapod.robot import Robot
 
 TRACE = Path(__file__).parent / "data" / "walk_trace.npz"
@@ -39,7 +40,7 @@ SIT_AT = 840
 
 def record(integration: str) -> dict[str, np.ndarray]:
     """q (TICKS, 6, 3) rad after each tick, and the written messages: address, register, data bytes, tick."""
-    config = load_config(default_config_path())
+    config = load_config(default_config_path()).with_gait(THESIS_TRIPOD)
     bus = FakeBus()
     robot = Robot(config, bus, integration=integration)
     robot.start()

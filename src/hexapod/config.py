@@ -447,6 +447,11 @@ class RobotConfig:
     def replace(self, **changes) -> RobotConfig:
         return dataclasses.replace(self, **changes)
 
+    def with_gait(self, gait: Gait) -> RobotConfig:
+        """This robot walking `gait` by default, added to its gait table (e.g. `THESIS_TRIPOD`, the thesis exactly)."""
+        gaits = types.MappingProxyType({**self.gaits, gait.name: gait})
+        return dataclasses.replace(self, gaits=gaits, gait=dataclasses.replace(self.gait, gait=gait.name))
+
 
 def default_config_path() -> Path:
     """The packaged default robot description."""

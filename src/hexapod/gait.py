@@ -13,7 +13,8 @@ The pieces, each usable alone:
 - `arc_displacement` — the exact motion of points under a constant twist.
 - `Odometry` — the body's pose by dead reckoning of the executed twist (REP 103 odom frame).
 - `GAITS` — the gait table (tripod, tetrapod, ripple, wave; a robot
-  description adds its own under ``[gaits.NAME]``, see `RobotConfig.gaits`).
+  description adds its own under ``[gaits.NAME]``, see `RobotConfig.gaits`);
+  `THESIS_TRIPOD`, the thesis' tripod exactly (its strides not centred).
 - `GaitSchedule` — which legs swing at which tick, for any gait
   (`TripodSchedule(n)` is the thesis' tripod).
 - `limit_command` — scales a command down so no foot is too fast and no stride
@@ -49,7 +50,7 @@ from hexapod.kinematics import (
     leg_to_body,
 )
 from hexapod.model.body_pose import NEUTRAL_POSE, BodyPose
-from hexapod.model.gaits import BUILTIN_GAITS, Anchor, Gait, cycle_ticks
+from hexapod.model.gaits import BUILTIN_GAITS, THESIS_TRIPOD, Anchor, Gait, cycle_ticks
 from hexapod.model.numeric import smoothstep, wrap_angle
 
 __all__ = [
@@ -57,6 +58,7 @@ __all__ = [
     "GROUP_A",
     "GROUP_B",
     "STRAIGHT_RADIUS",
+    "THESIS_TRIPOD",
     "Command",
     "Gait",
     "GaitPlanner",
@@ -374,7 +376,7 @@ class GaitSchedule:
 
 def TripodSchedule(ticks_per_phase: int) -> GaitSchedule:
     """The thesis' tripod: group A (legs 1, 3, 5) swings in ticks 0 … n − 1, group B (2, 4, 6) in n … 2n − 1."""
-    return GaitSchedule(GAITS["tripod"], ticks_per_phase)
+    return GaitSchedule(THESIS_TRIPOD, ticks_per_phase)
 
 
 class Limited(NamedTuple):
@@ -613,6 +615,7 @@ class GaitPlanner:
     _held: list = field(init=False)
     _first_steps: tuple[NDArray, NDArray] | None = field(init=False, default=None)
     _first_until: int = field(init=False, default=0)
+    _warp: int = field(init=False, default=0)
 
     def __post_init__(self) -> None:
         self.start = np.array(self.start, dtype=float)
@@ -777,8 +780,56 @@ class GaitPlanner:
         self._first_until = (max(first) + 1) % self.schedule.ticks_per_period
         self.set_command(self._command)
 
+    SETTLE_WARP = 3
+    """At most this many schedule ticks per Δt for the steps home once a stop has brought the body to rest."""
+
     def step(self) -> GaitStep:
-        """Advance the plan by one Δt and return the tick's planned feet."""
+        """Advance the plan by one Δt and return the tick's planned feet.
+
+        Once a stop has brought the body to rest (target and executed twist zero), the steps that bring the
+        feet home no longer keep the walking rhythm: the schedule runs up to `SETTLE_WARP` ticks per Δt (as many
+        as keep the fastest homing foot within max_foot_speed), and a stretch of the cycle in which no foot
+        has a step left to take passes in one Δt (docs/model.md, "Gaits": stopping).
+        """
+        step = self._advance()
+        warp = self._settle_warp()
+        if warp <= 1:
+            return step
+        previous, swing, period_end = step.previous, step.swing.copy(), step.period_end
+        # Nothing moves at rest while no foot swings: that part of the cycle (feet already home, held) is skipped,
+        # up to one cycle in a Δt.
+        idle = self.schedule.ticks_per_period
+        done = 1
+        while self.active and (done < warp or (idle > 0 and not swing.any())):
+            step = self._advance()
+            swing |= step.swing
+            period_end = period_end or step.period_end
+            if done >= warp:
+                idle -= 1
+            done += 1
+        return GaitStep(step.positions, previous, swing, step.tick, period_end, step.twist)
+
+    def _settle_warp(self) -> int:
+        """Schedule ticks per Δt: 1 while walking; at rest after a stop, as many as the steps home allow."""
+        # The thesis' tripod (START) keeps its rhythm: every foot is home only at a period end.
+        resting = (self.active and self.responsiveness == "tick" and self.gait.anchor == Anchor.CENTRE
+                   and self.target.command.is_stop
+                   and self.twist == (0.0, 0.0) and self._pending is None and self._first_steps is None)
+        if not resting:
+            self._warp = 0
+            return 1
+        if not self._warp or not any(self._in_swing()):
+            # A homing swing at rest follows the smoothstep from lift-off to home: its peak horizontal speed is
+            # 1.5·d/(T/2) at the walking rhythm, so W times the rhythm stays within max_foot_speed while
+            # 1.5·d·W/(T/2) ≤ max_foot_speed, d the farthest foot from home. W is chosen anew between swings
+            # only: a swing keeps the pace it lifted off with.
+            d = float(np.max(np.hypot(*(self.positions - self.start)[:, :2].T)))
+            fits = self.max_foot_speed * self.half_period / (1.5 * d) if d > 0.0 else math.inf
+            self._warp = int(max(1, min(self.SETTLE_WARP, math.floor(fits))))
+        return self._warp
+
+    def _advance(self) -> GaitStep:
+        """One tick of the schedule: the plan's feet after it."""
         previous = self.positions.copy()
         switched = False
         if not self.active:

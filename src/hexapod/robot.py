@@ -385,12 +385,18 @@ class Robot:
 
     def _steps_home(self, feet: NDArray) -> list[NDArray]:
         """The foot positions (6, 3) mm to pass through from `feet` to the start x, y: lifted feet lowered onto
-        the lowest one's level, then each tripod lifted by [gait] step_height, carried home and put down.
-        UnreachableError when a leg cannot follow."""
+        the lowest one's level (one already near its start x, y put down there), then each tripod lifted by
+        [gait] step_height, carried home and put down. UnreachableError when a leg cannot follow."""
         start = self.config.start_positions
         ground = float(feet[:, 2].min())
         stages = []
         here = feet.copy()
+        # A foot in the air near its start x, y is carried there first, instead of sliding the last millimetres.
+        near = [i for i in range(len(here)) if here[i, 2] > ground + 0.5
+                and 0.0 < math.hypot(*(here[i, :2] - start[i, :2])) <= HOME_TOLERANCE]
+        if near:
+            here[near, :2] = start[near, :2]
+            stages.append(here.copy())
         here[:, 2] = ground
         if np.max(np.abs(here - feet)) > 0.5:
             stages.append(here)

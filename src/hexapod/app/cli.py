@@ -54,18 +54,22 @@ def cmd_plan(args) -> int:
 
 
 def format_drift_table(config: RobotConfig, command: Command) -> str:
-    """How far each integration mode's feet stray from the planned trajectory, without the period reset."""
-    from hexapod.gait import simulate_gait
+    """How far each integration mode's feet stray from the planned trajectory, without the period reset:
+    for the thesis' tripod (its figure) and for the gait the robot walks."""
+    from hexapod.gait import THESIS_TRIPOD, simulate_gait
 
     lines = [f"Integration drift without the reset, {command.describe()}, T = {config.timing.gait_period:g} s, "
              f"Δt = {config.timing.dt * 1e3:g} ms (max over all feet and ticks, mm):",
-             f"{'mode':<10}{'1 period':>12}{'10 periods':>12}"]
-    for mode in ("jacobian", "exact"):
-        row = []
-        for periods in (1, 10):
-            run = simulate_gait(config, command, periods=periods, mode=mode, reset_each_period=False)
-            row.append(float(np.max(np.linalg.norm(run["actual"] - run["planned"], axis=-1))))
-        lines.append(f"{mode:<10}{row[0]:12.3f}{row[1]:12.3f}")
+             f"{'gait':<34}{'mode':<10}{'1 period':>12}{'10 periods':>12}"]
+    walked = config.gaits[config.gait.gait]
+    for label, cfg in (("the thesis' tripod", config.with_gait(THESIS_TRIPOD)),
+                       (f"{walked.name} (strides at the {walked.anchor.value})", config)):
+        for mode in ("jacobian", "exact"):
+            row = []
+            for periods in (1, 10):
+                run = simulate_gait(cfg, command, periods=periods, mode=mode, reset_each_period=False)
+                row.append(float(np.max(np.linalg.norm(run["actual"] - run["planned"], axis=-1))))
+            lines.append(f"{label:<34}{mode:<10}{row[0]:12.3f}{row[1]:12.3f}")
     return "\n".join(lines)
 
 

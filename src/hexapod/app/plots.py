@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from hexapod.config import LEG_NAMES, RobotConfig
-from hexapod.gait import Command, foot_velocities, simulate_gait
+from hexapod.gait import THESIS_TRIPOD, Command, foot_velocities, simulate_gait
 
 __all__ = ["plot_joint_angles", "plot_velocity_field", "write_thesis_figures"]
 
@@ -69,7 +69,7 @@ def plot_joint_angles(config: RobotConfig, path_angles: Path, path_foot: Path, *
     """Figs 5.4 and 5.5: one leg's q1, q2, q3 over `seconds` and its foot path in the body frame."""
     plt = _pyplot()
     periods = seconds / config.timing.gait_period
-    run = simulate_gait(config, Command(speed, radius), periods=periods, responsiveness="period")
+    run = simulate_gait(config.with_gait(THESIS_TRIPOD), Command(speed, radius), periods=periods, responsiveness="period")
     t, q, feet = run["t"], run["q"][:, leg], run["actual"][:, leg]
     fig, ax = plt.subplots(figsize=(7, 4))
     for j, name in enumerate(("q1 coxa", "q2 femur", "q3 tibia")):

@@ -19,7 +19,7 @@ from dataclasses import dataclass
 from enum import StrEnum
 from types import MappingProxyType
 
-__all__ = ["BUILTIN_GAITS", "MIN_STANCE", "Anchor", "Gait", "cycle_ticks", "min_stance", "tick_stance_counts"]
+__all__ = ["BUILTIN_GAITS", "MIN_STANCE", "THESIS_TRIPOD", "Anchor", "Gait", "cycle_ticks", "min_stance", "tick_stance_counts"]
 
 MIN_STANCE = 3
 """Feet that must be down at every instant of a gait (a support triangle at the least)."""
@@ -115,9 +115,19 @@ def _table(*gaits: Gait) -> Mapping[str, Gait]:
     return MappingProxyType({g.name: g for g in gaits})
 
 
+THESIS_TRIPOD = Gait("thesis", 1 / 2, (0.0, 1 / 2, 0.0, 1 / 2, 0.0, 1 / 2), Anchor.START)
+"""The thesis' tripod exactly (docs/model.md, "The tripod gait"): legs 1, 3, 5 stride ahead of their start
+positions, 2, 4, 6 behind them, every foot home at each period end.
+
+Not in the walking table: its strides make left and right arcs differ (a mirrored left arc swaps the roles
+of the two tripods) and its support margin is 20 mm where the centred tripod's is 47 mm (a 60 mm stride).
+`hexapod plan --drift` and the golden trace use it; a description walks it with `RobotConfig.with_gait`
+or ``[gaits.thesis] duty = 0.5, phase = [0, 0.5, 0, 0.5, 0, 0.5], anchor = "start"``."""
+
 BUILTIN_GAITS: Mapping[str, Gait] = _table(
-    # The thesis' tripod (docs/model.md, "The tripod gait"): legs 1, 3, 5 swing in the first half, 2, 4, 6 in the second.
-    Gait("tripod", 1 / 2, (0.0, 1 / 2, 0.0, 1 / 2, 0.0, 1 / 2), Anchor.START),
+    # The thesis' schedule (legs 1, 3, 5 swing in the first half, 2, 4, 6 in the second), its strides centred on
+    # the start positions as in Phoenix and Syropod (docs/model.md, "Gaits": why).
+    Gait("tripod", 1 / 2, (0.0, 1 / 2, 0.0, 1 / 2, 0.0, 1 / 2)),
     # Syropod / Phoenix: pairs of diagonal legs, two swinging at a time in three steps.
     Gait("tetrapod", 2 / 3, (0.0, 2 / 3, 1 / 3, 1 / 3, 2 / 3, 0.0)),
     # A wave on each side, the sides half a swing apart: two legs in the air, overlapping.

@@ -35,9 +35,11 @@ def test_plan_reports_limiting_and_drift():
     result = hexapod("plan", "--speed", "80", "--radius", "100", "--drift")
     assert result.returncode == 0, result.stderr
     assert "limits scale this command" in result.stdout
-    jac = next(line for line in result.stdout.splitlines() if line.startswith("jacobian"))
-    one, ten = map(float, jac.split()[1:])
-    assert 0.0 < one < ten
+    rows = [line.split()[-3:] for line in result.stdout.splitlines()
+            if line.startswith(("the thesis' tripod", "tripod (strides at the centre)"))]
+    assert [mode for mode, *_ in rows] == ["jacobian", "exact"] * 2  # the thesis' tripod, then the one walked
+    for mode, one, ten in rows:
+        assert (0.0 < float(one) < float(ten)) if mode == "jacobian" else float(ten) < 1e-3
 
 
 def test_plan_with_a_bad_config_exits_2_naming_the_key(tmp_path, config_text):

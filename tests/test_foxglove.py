@@ -204,6 +204,8 @@ def test_twist_units_and_signs(text, expected):
     (b'{"angular": {"z": true}}', "angular.z must be a finite number"),
     (b'{"linear": 3}', "linear must be an object"),
     (b'{"linear": {"x": 1e306}}', "out of range"),
+    (b'{"linear": {"x": 6.0}}', "out of range"),  # the same bounds as ROS /cmd_vel (inputs.remote)
+    (b'{"angular": {"z": -25}}', "out of range"),
     (b"\xff\xfe", "not JSON"),
 ])
 def test_malformed_twists_are_refused_by_name(text, error):

@@ -1,7 +1,9 @@
 """The walk's joints and I2C bytes are those recorded before the architecture work (tests/data/walk_trace.npz).
 
 Refactoring the model, the states or the servo path must not change what the
-robot does: joints within 1e-12 rad, every written byte identical.
+robot does: joints within 1e-12 rad, every written byte identical — for the thesis'
+tripod (tests/data/walk_trace.npz) and for the default, centred one
+(walk_trace_tripod.npz).
 """
 
 from __future__ import annotations
@@ -9,18 +11,25 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from tests.walk_trace import TICKS, TRACE, record
+from tests.walk_trace import TICKS, TRACE, TRACES, record
+
+
+def _load(path):
+    with np.load(path) as data:
+        return {key: data[key] for key in data.files}
 
 
 @pytest.fixture(scope="module")
 def golden():
-    with np.load(TRACE) as data:
-        return {key: data[key] for key in data.files}
+    return _load(TRACE)
 
 
+@pytest.mark.parametrize("gait", list(TRACES))
 @pytest.mark.parametrize("mode", ["jacobian", "exact"])
-def test_walk_matches_the_golden_trace(golden, mode):
-    now = record(mode)
+def test_walk_matches_the_golden_trace(gait, mode):
+    """The thesis' tripod as before the architecture work; the default tripod as when its strides were centred."""
+    golden = _load(TRACES[gait])
+    now = record(mode, gait)
     q_then = golden[f"{mode}_q"]
     assert q_then.shape == now["q"].shape == (TICKS, 6, 3)
     assert np.max(np.abs(now["q"] - q_then)) <= 1e-12
@@ -36,3 +45,10 @@ def test_the_trace_is_a_walk(golden):
     assert set(golden["jacobian_address"].tolist()) == {0x40, 0x41}
     assert golden["jacobian_data"].size > 40_000
     assert not np.allclose(golden["jacobian_q"], golden["exact_q"])
+
+
+def test_the_default_tripod_is_not_the_thesis_walk(golden):
+    """Same schedule, other strides: the two traces part at the first step and stand up alike."""
+    tripod = _load(TRACES["tripod"])
+    assert np.array_equal(tripod["jacobian_q"][:100], golden["jacobian_q"][:100])  # standing up, standing
+    assert np.max(np.abs(tripod["jacobian_q"] - golden["jacobian_q"])) > 0.05

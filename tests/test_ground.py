@@ -9,7 +9,7 @@ import math
 import numpy as np
 import pytest
 
-from hexapod.control.ground import STUCK_AT, FootState, GroundFinder
+from hexapod.control.ground import REACH, STUCK_AT, FootState, GroundFinder
 from hexapod.gait import Command, GaitPlanner
 
 WALK = Command(80.0)
@@ -146,3 +146,30 @@ def test_the_body_follows_the_plane_of_the_stance_feet_no_foothold_faster_than_h
     assert abs(gf.plane[0]) < 0.5 and abs(gf.plane[1]) < math.radians(0.3)
     assert out.twist == (0.0, 0.0)
     del step
+
+
+def test_a_stance_foot_whose_switch_opens_is_lowered_until_it_closes_again_at_most_reach(config):
+    """Standing on six feet, the ground under leg 5 drops (the body lifted off it by a neighbour that landed
+    low, or soft ground): that foot goes down at height_rate, out of the plane fit, until it presses again —
+    under a 4 mm drop after 4 mm; under a 30 mm one it goes down REACH mm and no further. The others stay."""
+    rate = 20.0 * config.timing.dt  # height_rate mm/s × Δt
+    for drop in (4.0, 30.0):
+        world = World(config, flat, command=Command.stop())
+        walk(world, 5)  # standing: the planner idles, every foot on the ground
+        assert world.pressed().all()
+        world.ground = lambda leg, y, drop=drop: -drop if leg == 4 else 0.0
+        heights = []
+        while not world.pressed()[4] and len(heights) < 100:
+            _, step = world.tick()
+            heights.append(step.positions[4, 2] - world.nominal[4])
+            assert not world.finder.on_ground[4] or heights[-1] <= -REACH + 1e-9  # out of the plane fit meanwhile
+            others = np.delete(step.positions[:, 2] - world.nominal, 4)
+            assert np.abs(others).max() < 1e-9
+        assert world.finder.state[4] is FootState.STANCE
+        assert np.diff([0.0, *heights]).min() >= -rate - 1e-9
+        if drop < REACH:
+            assert heights[-1] == pytest.approx(-drop, abs=1e-9) and len(heights) == round(drop / rate)
+            world.tick()
+            assert world.finder.on_ground[4]  # pressed again: back in the plane fit
+        else:
+            assert min(heights) == pytest.approx(-REACH) and heights[-1] == pytest.approx(-REACH)

@@ -23,12 +23,12 @@ pytest.importorskip("rosbags")
 sdk = pytest.importorskip("zenoh_ros2_sdk")
 from rosbags.typesys import Stores, get_typestore  # noqa: E402
 
-from hexapod.bridges.ros import RosBridge, dds_type_name, joint_names, twist_to_command  # noqa: E402
+from hexapod.bridges.ros import RosBridge, dds_type_name, joint_names  # noqa: E402
 from hexapod.config import load_config  # noqa: E402
 from hexapod.control.telemetry import TelemetryHub  # noqa: E402
 from hexapod.emulators import FakeBus  # noqa: E402
 from hexapod.gait import Command  # noqa: E402
-from hexapod.inputs.remote import RemoteTeleop  # noqa: E402
+from hexapod.inputs.remote import RemoteTeleop, command_from_twist  # noqa: E402
 from hexapod.robot import Robot  # noqa: E402
 
 CONFIG = load_config()
@@ -181,12 +181,14 @@ def test_a_twist_from_the_sdk_becomes_a_command_and_garbage_is_dropped(bridge, r
 
 
 def test_twist_units_and_refusals():
-    assert twist_to_command(0.08, 0.0) == Command(80.0)
-    assert twist_to_command(0.0, -0.5) == Command.spin(-0.5)
-    assert twist_to_command(0.1, 0.2).radius == pytest.approx(500.0)
-    for bad in ((math.inf, 0.0), (0.0, math.nan), (6.0, 0.0), (0.0, 25.0)):
-        with pytest.raises(ValueError):
-            twist_to_command(*bad)
+    """The one twist rule of every teleop channel (Foxglove's JSON twists go through it too: test_foxglove)."""
+    assert command_from_twist(0.08, 0.0) == Command(80.0)
+    assert command_from_twist(0.0, -0.5) == Command.spin(-0.5)
+    assert command_from_twist(0.1, 0.2).radius == pytest.approx(500.0)
+    for bad, error in (((math.inf, 0.0), "non-finite"), ((0.0, math.nan), "non-finite"), ((6.0, 0.0), "out of range"),
+                       ((0.0, 25.0), "out of range")):
+        with pytest.raises(ValueError, match=error):
+            command_from_twist(*bad)
 
 
 def test_close_leaves_the_graph(router):

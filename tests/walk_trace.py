@@ -3,7 +3,7 @@
 `record()` steps the default robot, walking the thesis' tripod exactly
 (`THESIS_TRIPOD`), through stand-up, straight walking, arcs both ways, a spin,
 a stop mid-step, backwards walking and sitting down, in both integration modes;
-`python -m tests.walk_trace` rewrites tests/data/walk_trace.npz
+`python -m tests.walk_trace [GAIT…]` rewrites tests/data/walk_trace*.npz
 (only when the behaviour is meant to change, and say so in the commit).
 Health-check reads (MODE1) are left out of the byte record: they are timed by
 the health interval, not by the walk.
@@ -22,6 +22,10 @@ from hexapod.gait import THESIS_TRIPOD, Command
 from hexapod.robot import Robot
 
 TRACE = Path(__file__).parent / "data" / "walk_trace.npz"
+"""The thesis' tripod (`THESIS_TRIPOD`), recorded before the architecture work."""
+TRACES = {THESIS_TRIPOD.name: TRACE, "tripod": Path(__file__).parent / "data" / "walk_trace_tripod.npz"}
+"""Per gait walked: the thesis' tripod's trace, and the default tripod's (strides centred, quick stops), recorded
+when its strides were centred."""
 TICKS = 900
 
 SCHEDULE = (  # (first tick, command); requests at SIT_AT
@@ -38,9 +42,14 @@ SCHEDULE = (  # (first tick, command); requests at SIT_AT
 SIT_AT = 840
 
 
-def record(integration: str) -> dict[str, np.ndarray]:
-    """q (TICKS, 6, 3) rad after each tick, and the written messages: address, register, data bytes, tick."""
-    config = load_config(default_config_path()).with_gait(THESIS_TRIPOD)
+def record(integration: str, gait: str = THESIS_TRIPOD.name) -> dict[str, np.ndarray]:
+    """q (TICKS, 6, 3) rad after each tick, and the written messages: address, register, data bytes, tick.
+
+    gait: "thesis" (the thesis' tripod exactly) or "tripod" (the packaged robot's default).
+    """
+    config = load_config(default_config_path())
+    if gait == THESIS_TRIPOD.name:
+        config = config.with_gait(THESIS_TRIPOD)
     bus = FakeBus()
     robot = Robot(config, bus, integration=integration)
     robot.start()
@@ -65,14 +74,17 @@ def record(integration: str) -> dict[str, np.ndarray]:
     }
 
 
-def main() -> None:
-    arrays = {}
-    for mode in ("jacobian", "exact"):
-        for key, value in record(mode).items():
-            arrays[f"{mode}_{key}"] = value
-    np.savez_compressed(TRACE, **arrays)
-    print(f"wrote {TRACE} ({TRACE.stat().st_size} bytes)")
+def main(gaits: list[str]) -> None:
+    for gait in gaits:
+        arrays = {}
+        for mode in ("jacobian", "exact"):
+            for key, value in record(mode, gait).items():
+                arrays[f"{mode}_{key}"] = value
+        np.savez_compressed(TRACES[gait], **arrays)
+        print(f"wrote {TRACES[gait]} ({TRACES[gait].stat().st_size} bytes)")
 
 
 if __name__ == "__main__":
-    main()
+    import sys
+
+    main(sys.argv[1:] or list(TRACES))

@@ -527,6 +527,8 @@ class GaitStep(NamedTuple):
     tick: index of the tick in its cycle (0 … N−1).
     period_end: whether this tick completed a gait cycle (or ended the walk, or a gait switch began).
     twist: the (rate-limited) twist the tick executed; (0, 0) once moved into a posed body frame (`in_body`).
+    ticks: how many ticks of the schedule this Δt covered: 1 while walking, more for the steps home at rest
+        (`GaitPlanner.settle_pace`).
     """
 
     positions: NDArray
@@ -535,6 +537,7 @@ class GaitStep(NamedTuple):
     tick: int
     period_end: bool
     twist: Twist
+    ticks: int = 1
 
     def in_body(self, previous_pose: BodyPose, pose: BodyPose) -> GaitStep:
         """This tick's planned feet moved from the neutral frame into the posed body frame.
@@ -615,7 +618,10 @@ class GaitPlanner:
     _held: list = field(init=False)
     _first_steps: tuple[NDArray, NDArray] | None = field(init=False, default=None)
     _first_until: int = field(init=False, default=0)
-    _warp: int = field(init=False, default=0)
+    _pace: int = field(init=False, default=0)
+    settle_pace: int = field(init=False, default=3)
+    """At most this many schedule ticks per Δt for the steps home once a stop has brought the body to rest
+    (1 keeps the walking rhythm)."""
 
     def __post_init__(self) -> None:
         self.start = np.array(self.start, dtype=float)
@@ -780,53 +786,50 @@ class GaitPlanner:
         self._first_until = (max(first) + 1) % self.schedule.ticks_per_period
         self.set_command(self._command)
 
-    SETTLE_WARP = 3
-    """At most this many schedule ticks per Δt for the steps home once a stop has brought the body to rest."""
-
     def step(self) -> GaitStep:
         """Advance the plan by one Δt and return the tick's planned feet.
 
         Once a stop has brought the body to rest (target and executed twist zero), the steps that bring the
-        feet home no longer keep the walking rhythm: the schedule runs up to `SETTLE_WARP` ticks per Δt (as many
+        feet home no longer keep the walking rhythm: the schedule runs up to `settle_pace` ticks per Δt (as many
         as keep the fastest homing foot within max_foot_speed), and a stretch of the cycle in which no foot
         has a step left to take passes in one Δt (docs/model.md, "Gaits": stopping).
         """
         step = self._advance()
-        warp = self._settle_warp()
-        if warp <= 1:
+        pace = self._settle_pace()
+        if pace <= 1:
             return step
         previous, swing, period_end = step.previous, step.swing.copy(), step.period_end
         # Nothing moves at rest while no foot swings: that part of the cycle (feet already home, held) is skipped,
         # up to one cycle in a Δt.
         idle = self.schedule.ticks_per_period
         done = 1
-        while self.active and (done < warp or (idle > 0 and not swing.any())):
+        while self.active and (done < pace or (idle > 0 and not swing.any())):
             step = self._advance()
             swing |= step.swing
             period_end = period_end or step.period_end
-            if done >= warp:
+            if done >= pace:
                 idle -= 1
             done += 1
-        return GaitStep(step.positions, previous, swing, step.tick, period_end, step.twist)
+        return GaitStep(step.positions, previous, swing, step.tick, period_end, step.twist, done)
 
-    def _settle_warp(self) -> int:
+    def _settle_pace(self) -> int:
         """Schedule ticks per Δt: 1 while walking; at rest after a stop, as many as the steps home allow."""
         # The thesis' tripod (START) keeps its rhythm: every foot is home only at a period end.
         resting = (self.active and self.responsiveness == "tick" and self.gait.anchor == Anchor.CENTRE
                    and self.target.command.is_stop
                    and self.twist == (0.0, 0.0) and self._pending is None and self._first_steps is None)
         if not resting:
-            self._warp = 0
+            self._pace = 0
             return 1
-        if not self._warp or not any(self._in_swing()):
+        if not self._pace or not any(self._in_swing()):
             # A homing swing at rest follows the smoothstep from lift-off to home: its peak horizontal speed is
             # 1.5·d/(T/2) at the walking rhythm, so W times the rhythm stays within max_foot_speed while
             # 1.5·d·W/(T/2) ≤ max_foot_speed, d the farthest foot from home. W is chosen anew between swings
             # only: a swing keeps the pace it lifted off with.
             d = float(np.max(np.hypot(*(self.positions - self.start)[:, :2].T)))
             fits = self.max_foot_speed * self.half_period / (1.5 * d) if d > 0.0 else math.inf
-            self._warp = int(max(1, min(self.SETTLE_WARP, math.floor(fits))))
-        return self._warp
+            self._pace = int(max(1, min(self.settle_pace, math.floor(fits))))
+        return self._pace
 
     def _advance(self) -> GaitStep:
         """One tick of the schedule: the plan's feet after it."""

@@ -239,6 +239,9 @@ class Robot:
                                        dt=self.dt, step_height=config.gait.step_height,
                                        step_depth=config.contacts.step_depth, height_rate=config.contacts.height_rate,
                                        present=self.contacts.present)
+            # Each searching foot goes down by the swing's own ticks: at three schedule ticks per Δt it would
+            # overshoot the ground the debounce is still confirming, so with switches the steps home keep the rhythm.
+            self.planner.settle_pace = 1
         self.imu = MPU6050(bus, config.imu.address, axes=config.imu.axes,
                            bus_number=config.i2c_bus) if config.imu.enabled else None
         self.attitude: Attitude | None = None

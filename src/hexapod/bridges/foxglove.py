@@ -88,7 +88,7 @@ from hexapod.control.power import BatteryStatus
 from hexapod.control.telemetry import Sample, Subscription, TelemetryHub
 from hexapod.drivers.pi_supply import ThrottledFlags
 from hexapod.gait import Command, Twist
-from hexapod.inputs.remote import RemoteTeleop
+from hexapod.inputs.remote import RemoteTeleop, command_from_twist
 
 __all__ = ["CMD_VEL", "FOXGLOVE_PORT", "LAYOUT_FILE", "OPTIONAL_TOPICS", "POWER_PERIOD", "TOPICS", "FoxgloveBridge",
            "imu_message", "layout_path", "power_message", "twist_to_command"]
@@ -135,10 +135,7 @@ def twist_to_command(data: bytes) -> Command:
         if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
             raise ValueError(f"{part}.{axis} must be a finite number, got {value!r}")
         values.append(float(value))
-    forward = values[0] / MM  # m/s → mm/s
-    if not math.isfinite(forward):
-        raise ValueError(f"linear.x = {values[0]!r} m/s is out of range")
-    return Command.from_twist(Twist(forward, values[1]))
+    return command_from_twist(*values)
 
 
 def _no_constant(name: str) -> float:

@@ -52,8 +52,7 @@ from hexapod.bridges import BridgeError
 from hexapod.bridges.frames import imu_to_base
 from hexapod.config import JOINT_NAMES, RobotConfig
 from hexapod.control.telemetry import TelemetryHub
-from hexapod.gait import Command, Twist
-from hexapod.inputs.remote import RemoteTeleop
+from hexapod.inputs.remote import RemoteTeleop, command_from_twist
 
 __all__ = ["DEFAULT_ENDPOINT", "DISTRIBUTIONS", "RosBridge", "RosTopic", "joint_names"]
 
@@ -68,8 +67,6 @@ GID_LENGTH = 16
 DEFAULT_QOS = "::,10:,:,:,,"
 """rmw_zenoh's QoS token for the default profile: reliable, volatile, keep last 10 (defaults left empty)."""
 
-MAX_LINEAR = 5.0  # m/s: a /cmd_vel beyond this is malformed, not fast
-MAX_ANGULAR = 20.0  # rad/s
 
 
 def joint_names(config: RobotConfig) -> list[str]:
@@ -219,7 +216,7 @@ class RosBridge:
         client = attachment[17:17 + GID_LENGTH] if len(attachment) >= 17 + GID_LENGTH else attachment
         try:
             twist = self._types.deserialize_cdr(sample.payload.to_bytes(), "geometry_msgs/msg/Twist")
-            command = twist_to_command(twist.linear.x, twist.angular.z)
+            command = command_from_twist(twist.linear.x, twist.angular.z)
         except Exception as exc:  # any malformed payload: CDR, NaN, out of range
             if client not in self._malformed_from:
                 self._malformed_from.add(client)
@@ -314,17 +311,3 @@ class RosBridge:
                        power_supply_status=2, power_supply_health=health, power_supply_technology=3,  # discharging, LiPo
                        present=battery.fault is None, cell_voltage=np.full(battery.cells, nan, dtype=np.float32),
                        cell_temperature=np.zeros(0, dtype=np.float32), location="", serial_number="")
-
-
-def twist_to_command(linear_x: float, angular_z: float) -> Command:
-    """A ROS Twist (linear.x m/s forward, angular.z rad/s counter-clockwise) → a `Command` (mm/s, rad/s).
-
-    ValueError for non-finite or absurd values (beyond ±5 m/s, ±20 rad/s): a
-    malformed message, dropped before it can reach the gait.
-    """
-    v, w = float(linear_x), float(angular_z)
-    if not (math.isfinite(v) and math.isfinite(w)):
-        raise ValueError(f"non-finite twist (linear.x {v!r}, angular.z {w!r})")
-    if abs(v) > MAX_LINEAR or abs(w) > MAX_ANGULAR:
-        raise ValueError(f"twist beyond ±{MAX_LINEAR} m/s / ±{MAX_ANGULAR} rad/s (linear.x {v}, angular.z {w})")
-    return Command.from_twist(Twist(v * 1000.0, w))

@@ -48,7 +48,7 @@ from numpy.typing import ArrayLike, NDArray
 from hexapod.gait import GaitStep, Twist, arc_displacement
 from hexapod.model.numeric import smoothstep
 
-__all__ = ["MISSES_TO_STOP", "SEARCH_FROM", "STUCK_AT", "FootState", "GroundFinder", "plane_tilt"]
+__all__ = ["MISSES_TO_STOP", "REACH", "SEARCH_FROM", "STUCK_AT", "FootState", "GroundFinder", "plane_tilt"]
 
 log = logging.getLogger(__name__)
 
@@ -65,6 +65,9 @@ STEP_UP = 10.0
 """mm above nominal: a touchdown this high is on a step up (or its edge)."""
 SETTLE = 10.0
 """mm a foot that touched down on a step up goes on along its swing, over the ground: off the step's edge, onto it."""
+REACH = 10.0
+"""mm a stance foot whose switch opened (a neighbour landed low and lifted the body off it) is lowered at most,
+at height_rate, until its switch closes again."""
 
 
 class FootState(StrEnum):
@@ -138,6 +141,7 @@ class GroundFinder:
         self._settle = np.zeros(n)  # mm a foot on a step up still goes on along its swing
         self._lift_planned = self.start.copy()  # where the plan lifted each foot off
         self._lag = np.zeros((n, 2))  # mm the swing is behind its plan, over the ground, after touching something
+        self._reached = np.zeros(n)  # mm a stance foot was lowered to close its switch again (`REACH`)
 
     def clear_stop(self) -> None:
         self.stop_reason = None
@@ -162,24 +166,38 @@ class GroundFinder:
         actual_before = before + self.offset
         out = planned.copy()
         twist = Twist(*step.twist)
+        # The body rests on the ground: at least three feet with a switch are down and pressed.
+        resting = sum(1 for i in range(len(planned)) if contacts[i] and not step.swing[i] and not self.blind[i]) >= 3
         for i in range(len(planned)):
             if step.swing[i]:
                 out[i] = self._swing(i, step, actual_before[i], bool(contacts[i]), bool(touching[i]), twist)
             else:
-                out[i] = self._stance(i, step, actual_before[i], twist)
+                out[i] = self._stance(i, step, actual_before[i], twist, bool(contacts[i]), resting)
         out = self._follow_ground(out, planned)
         self.offset = out - planned
         if not np.any(self.offset):
             return step
         return step._replace(positions=out, previous=actual_before, twist=Twist(0.0, 0.0))
 
-    def _stance(self, i: int, step: GaitStep, actual: NDArray, twist: Twist) -> NDArray:
+    def _stance(self, i: int, step: GaitStep, actual: NDArray, twist: Twist, pressed: bool, resting: bool) -> NDArray:
         if self._progress[i] >= 0:  # the swing ended this tick
             self._end_swing(i)
+            self._reached[i] = 0.0
         # The offset rides along with the stance feet: rotated by the tick's yaw, as the planner moves them.
         theta = -twist[1] * self.dt
         c, s = math.cos(theta), math.sin(theta)
         dx, dy, dz = actual - step.previous[i]
+        if self.blind[i] or self.state[i] is not FootState.STANCE:
+            pass
+        elif pressed:
+            self._on_ground[i] = True
+        elif resting and self._reached[i] < REACH:
+            # Down, but its switch open while the body rests on the others (a neighbour landed low and lifted
+            # the body off it, or the ground gave way): lowered until it presses again, out of the plane fit.
+            lower = min(self.height_rate * self.dt, REACH - self._reached[i])
+            self._reached[i] += lower
+            self._on_ground[i] = False
+            dz -= lower
         return step.positions[i] + (c * dx - s * dy, s * dx + c * dy, dz)
 
     def _end_swing(self, i: int) -> None:
@@ -208,7 +226,8 @@ class GroundFinder:
             if not self.blind[i]:
                 self.state[i] = FootState.SWING
         k = int(self._progress[i])
-        self._progress[i] = k + 1
+        ticks = step.ticks  # of the schedule in this Δt: more than 1 for the steps home at rest
+        self._progress[i] = k + ticks
         if self._landed[i]:  # touched down early: a stance foot until the plan's swing ends
             return self._touched_down(i, step, actual, twist)
         done = k / n  # how far into the swing the foot was when the switch was read
@@ -223,7 +242,7 @@ class GroundFinder:
                 self.state[i] = FootState.STANCE
                 self._settle[i] = SETTLE if actual[2] - self.start[i, 2] > STEP_UP else 0.0
                 return self._touched_down(i, step, actual, twist)
-        s = (k + 1) / n
+        s = min(k + ticks, n) / n
         blend = smoothstep(s)
         target = step.positions[i] + self._liftoff[i] * (1.0 - blend)
         if self.blind[i]:

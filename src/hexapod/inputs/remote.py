@@ -33,12 +33,33 @@ from collections.abc import Callable, Sequence
 from typing import Any
 
 from hexapod.control.state import Request
-from hexapod.gait import Command
+from hexapod.gait import Command, Twist
 from hexapod.inputs.base import InputSource
 
-__all__ = ["PriorityInput", "RemoteTeleop", "is_neutral"]
+__all__ = ["MAX_TWIST_ANGULAR", "MAX_TWIST_LINEAR", "PriorityInput", "RemoteTeleop", "command_from_twist", "is_neutral"]
 
 Clock = Callable[[], float]
+
+MAX_TWIST_LINEAR = 5.0
+"""m/s: a teleop twist (Foxglove, ROS /cmd_vel) faster than this is malformed, not fast."""
+MAX_TWIST_ANGULAR = 20.0
+"""rad/s: likewise for its yaw rate."""
+
+
+def command_from_twist(linear_x: float, angular_z: float) -> Command:
+    """A teleop twist (linear.x m/s forward, angular.z rad/s counter-clockwise) → a `Command` (mm/s, rad/s).
+
+    The one rule of every twist channel (Foxglove's Teleop panel, ROS /cmd_vel). ValueError names the
+    value for a non-finite or absurd twist (beyond ±`MAX_TWIST_LINEAR` m/s, ±`MAX_TWIST_ANGULAR` rad/s):
+    a malformed message, dropped before it can reach the gait. What passes is limited like any command.
+    """
+    v, w = float(linear_x), float(angular_z)
+    if not (math.isfinite(v) and math.isfinite(w)):
+        raise ValueError(f"non-finite twist (linear.x {v!r} m/s, angular.z {w!r} rad/s)")
+    if abs(v) > MAX_TWIST_LINEAR or abs(w) > MAX_TWIST_ANGULAR:
+        raise ValueError(f"twist out of range: linear.x {v:g} m/s, angular.z {w:g} rad/s (beyond "
+                         f"±{MAX_TWIST_LINEAR:g} m/s / ±{MAX_TWIST_ANGULAR:g} rad/s)")
+    return Command.from_twist(Twist(v * 1000.0, w))
 
 
 def is_neutral(command: Command) -> bool:

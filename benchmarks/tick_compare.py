@@ -2,6 +2,7 @@
 
     .venv/bin/python benchmarks/tick_compare.py 6373297 --chunks 40 --ticks 250
     .venv/bin/python benchmarks/tick_compare.py 6373297 --against 8bf8d2a   # two commits
+    .venv/bin/python benchmarks/tick_compare.py 6373297 --cases full,jacobian/tick   # the issue's tick (#20)
 
 Exports the baseline with `git archive` to a temporary directory and starts
 one child process per tree and case, each with a robot walking as
@@ -10,6 +11,12 @@ children then take turns: each times `--ticks` ticks (the thread's CPU time
 per tick), `--chunks` times over, baseline and this tree alternating chunk
 by chunk, so both see the same machine load. Prints, per case, the median and
 p99 over all timed ticks (µs) and the ratio of the medians.
+
+The case "full" is the issue's tick (#20): `tick_cost.sensing_robot` walking the
+arc posed (`POSES[0]`) with the contact switches, the MPU6050 and the levelling
+against their emulators, each tick's time in the emulators subtracted. A tree
+without it (the baseline 6373297) times its plain jacobian/tick walk instead,
+which is what the issue's target is measured against; the line says so.
 """
 
 from __future__ import annotations
@@ -39,22 +46,31 @@ except ImportError:  # before the layers
 from hexapod.robot import Robot
 
 case = {case!r}
-integration, responsiveness = ("jacobian", "tick") if case == "standing" else case.split("/")
-command = None if case == "standing" else ARC
-config = default_config()
-robot = Robot(config, FakeBus(record=False), integration=integration, responsiveness=responsiveness)
-stand_up(robot)
-for _ in range(2 * round(config.timing.gait_period / config.timing.dt)):
-    robot.step(command)
+press, emulators = (lambda: None), None
+if case == "full" and hasattr(tick_cost, "sensing_robot"):
+    command = ARC.with_pose(tick_cost.POSES[0])
+    robot, press, emulators = tick_cost.sensing_robot(command)
+else:  # a tree without the full case (the baseline) times the plain walking tick in its place
+    case = "jacobian/tick" if case == "full" else case
+    integration, responsiveness = ("jacobian", "tick") if case == "standing" else case.split("/")
+    command = None if case == "standing" else ARC
+    config = default_config()
+    robot = Robot(config, FakeBus(record=False), integration=integration, responsiveness=responsiveness)
+    stand_up(robot)
+    for _ in range(2 * round(config.timing.gait_period / config.timing.dt)):
+        robot.step(command)
 step, cpu = robot.step, time.thread_time_ns
-print("ready", flush=True)
+print("ready", case, flush=True)
 for line in sys.stdin:
     n = int(line)
     times = [0] * n
     for i in range(n):
+        if emulators is not None:
+            emulators.take()
         c0 = cpu()
         step(command)
-        times[i] = cpu() - c0
+        times[i] = cpu() - c0 - (emulators.take() if emulators is not None else 0)
+        press()
     print(json.dumps([robot.state, times]), flush=True)
 """
 
@@ -67,7 +83,8 @@ class Child:
         env = {"PYTHONPATH": str(tree / "src"), "PATH": "/usr/bin:/bin"}
         self.proc = subprocess.Popen([sys.executable, "-c", code], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
                                      text=True, env=env, cwd=tree)
-        assert self.proc.stdout.readline().strip() == "ready"
+        ready, _, self.case = self.proc.stdout.readline().strip().partition(" ")
+        assert ready == "ready"
         self.times: list[int] = []
         self.state = ""
 
@@ -114,7 +131,8 @@ def main(argv: list[str] | None = None) -> int:
             for child in pair:
                 child.close()
             (bm, bp), (tm, tp) = (np.percentile(np.array(c.times) / 1e3, [50, 99]) for c in pair)
-            print(f"{case:<18}{bm:>14.1f}{bp:>9.1f}{tm:>12.1f}{tp:>9.1f}{tm / bm:>8.3f}  "
+            label = case if pair[0].case == pair[1].case else f"{pair[1].case} vs {pair[0].case}"
+            print(f"{label:<18}{bm:>14.1f}{bp:>9.1f}{tm:>12.1f}{tp:>9.1f}{tm / bm:>8.3f}  "
                   f"{pair[0].state} / {pair[1].state}")
     return 0
 

@@ -33,6 +33,29 @@ CLIENT = ROOT / "tests" / "foxglove_client"
 VARIANTS = ("baseline", "server", "client")
 
 
+FOXGLOVE_ADDRESS = re.compile(r"Foxglove: ws://127\.0\.0\.1:(\d+)")
+"""The line `hexapod run --foxglove 127.0.0.1:0` logs with the port it got."""
+
+
+def start_client(port: int, seconds: float) -> subprocess.Popen:
+    """The official Foxglove client (tests/foxglove_client, npm) on ws://127.0.0.1:`port`, subscribed to every
+    channel, for `seconds` s at most (it ends when the server closes the connection)."""
+    return subprocess.Popen(["node", str(CLIENT / "client.mjs"), f"ws://127.0.0.1:{port}",
+                             json.dumps({"duration": seconds + 30, "quiet": True})], stdout=subprocess.PIPE, text=True)
+
+
+def client_counts(client: subprocess.Popen) -> dict[str, int]:
+    """Messages per channel the client received, from the summary it prints as it exits."""
+    try:
+        text = client.communicate(timeout=15)[0]
+    except subprocess.TimeoutExpired:
+        client.kill()
+        text = client.communicate()[0]
+    lines = [json.loads(line) for line in text.splitlines() if line.startswith("{")]
+    summary = [e for e in lines if e["event"] == "summary"]
+    return summary[0]["counts"] if summary else {}
+
+
 def _one(variant: str, seconds: float, script: Path) -> dict[str, Any]:
     proc = start_daemon(script, seconds, *(() if variant == "baseline" else ("--foxglove", "127.0.0.1:0")))
     client: subprocess.Popen | None = None
@@ -43,7 +66,7 @@ def _one(variant: str, seconds: float, script: Path) -> dict[str, Any]:
     def read_err() -> None:
         for line in proc.stderr:
             err.append(line)
-            m = re.search(r"Foxglove: ws://127\.0\.0\.1:(\d+)", line)
+            m = FOXGLOVE_ADDRESS.search(line)
             if m:
                 found.append(int(m.group(1)))
                 port.set()
@@ -54,18 +77,10 @@ def _one(variant: str, seconds: float, script: Path) -> dict[str, Any]:
         if not port.wait(60):
             proc.kill()
             raise RuntimeError("no Foxglove server came up: " + "".join(err))
-        client = subprocess.Popen(["node", str(CLIENT / "client.mjs"), f"ws://127.0.0.1:{found[0]}",
-                                   json.dumps({"duration": seconds + 30, "quiet": True})], stdout=subprocess.PIPE, text=True)
+        client = start_client(found[0], seconds)
     out, _ = proc.communicate(timeout=seconds + 120)
-    if client is not None:  # it prints its summary and exits when the server closes the connection
-        try:
-            text = client.communicate(timeout=15)[0]
-        except subprocess.TimeoutExpired:
-            client.kill()
-            text = client.communicate()[0]
-        lines = [json.loads(line) for line in text.splitlines() if line.startswith("{")]
-        summary = [e for e in lines if e["event"] == "summary"]
-        received = summary[0]["counts"] if summary else {}
+    if client is not None:
+        received = client_counts(client)
     result: dict[str, Any] | None = daemon_loop(out)
     if proc.returncode != 0 or result is None:
         raise RuntimeError(f"hexapod run ({variant}) failed ({proc.returncode}): {out[-500:]} {''.join(err)[-500:]}")

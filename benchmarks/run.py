@@ -32,7 +32,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import common
 
-SECTIONS = ("tick", "i2c", "power", "footprint", "loop", "sim", "foxglove", "web")
+SECTIONS = ("tick", "i2c", "power", "footprint", "loop", "sim", "foxglove", "web", "bridges")
 LOOP_LABELS = {
     "idle": "idle",
     "loaded": "loaded, nice 0",
@@ -42,9 +42,9 @@ LOOP_LABELS = {
 }
 
 FULL = {"tick_ticks": 20_000, "cold_ticks": 500, "i2c_ticks": 3_000, "power_ticks": 10_000, "loop_ticks": 10_000,
-        "sim_seconds": 60.0, "foxglove_seconds": 60.0, "web_seconds": 60.0}
+        "sim_seconds": 60.0, "foxglove_seconds": 60.0, "web_seconds": 60.0, "bridges_seconds": 60.0}
 QUICK = {"tick_ticks": 1_000, "cold_ticks": 50, "i2c_ticks": 300, "power_ticks": 500, "loop_ticks": 100,
-         "sim_seconds": 3.0, "foxglove_seconds": 2.0, "web_seconds": 2.0}
+         "sim_seconds": 3.0, "foxglove_seconds": 2.0, "web_seconds": 2.0, "bridges_seconds": 4.0}
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
@@ -64,6 +64,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
                    help="seconds of walking per variant (baseline, server, client), split over the rounds")
     p.add_argument("--web-seconds", type=float,
                    help="seconds of walking per variant (baseline, server, page, flood), split over the rounds")
+    p.add_argument("--bridges-seconds", type=float,
+                   help="seconds of walking per variant (baseline, all bridges with clients), split over the rounds")
     p.add_argument("--loop-variants", default=",".join(LOOP_LABELS),
                    help=f"loop variants to run (default all: {','.join(LOOP_LABELS)})")
     args = p.parse_args(argv)
@@ -132,6 +134,10 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
             import web_load
 
             results["web"] = web_load.run(args.sizes["web_seconds"], rounds=1 if args.quick else 3)
+        elif section == "bridges":
+            import bridges_load
+
+            results["bridges"] = bridges_load.run(args.sizes["bridges_seconds"], rounds=1 if args.quick else 3)
         print(f"[{section}] {time.perf_counter() - s0:.1f} s", file=sys.stderr, flush=True)
     results["elapsed_s"] = time.perf_counter() - t0
     results["targets"] = targets(results)
@@ -179,6 +185,10 @@ def targets(r: dict[str, Any]) -> list[dict[str, Any]]:
         add("loop period error p99 ≤ 1 ms under a 1 000 msg/s flood of the phone page", p99, 1.0, "ms", p99 <= 1.0)
         g = (w["flood"]["tick_median_ms"] / w["baseline"]["tick_median_ms"] - 1.0) * 100
         add("tick median under the flood within 5 % of no bridge", g, 5.0, "%", g <= 5.0)
+    if "bridges" in r and r["bridges"].get("available"):
+        g = r["bridges"]["tick_median_growth"] * 100
+        add("tick median with Foxglove, the phone page and ROS on, each with a client, within 5 % of none", g, 5.0,
+            "%", g <= 5.0)
     return out
 
 
@@ -285,6 +295,15 @@ def table(r: dict[str, Any]) -> str:
                              f"p99 {_fmt(v['period_error_p99_ms'], 3)} ms"))
         else:
             rows.append(("phone page load", w.get("reason", "not available")))
+    if "bridges" in r:
+        b = r["bridges"]
+        if b.get("available"):
+            for variant, label in (("baseline", "no bridge"), ("all", "Foxglove, phone page and ROS, each with a client")):
+                v = b[variant]
+                rows.append((f"daemon loop walking, {label} ({b['rounds']} × {_fmt(b['seconds_each'], 0)} s)",
+                             f"tick median {_fmt(v['tick_median_ms'], 3)}, p99 {_fmt(v['tick_p99_ms'], 3)} ms"))
+        else:
+            rows.append(("bridges load", b.get("reason", "not available")))
     width = max(len(a) for a, _ in rows) if rows else 10
     lines = [f"| {'measurement'.ljust(width)} | result |", f"|{'-' * (width + 2)}|--------|"]
     lines += [f"| {a.ljust(width)} | {b} |" for a, b in rows]

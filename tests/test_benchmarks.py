@@ -21,7 +21,7 @@ def results(tmp_path_factory) -> dict:
     run = subprocess.run(
         [sys.executable, str(ROOT / "benchmarks" / "run.py"), "--quick", "--tick-ticks", "200", "--cold-ticks", "5",
          "--i2c-ticks", "120", "--power-ticks", "100", "--loop-ticks", "10", "--loop-variants", "idle,loaded",
-         "--sim-seconds", "0.5", "--foxglove-seconds", "2", "--web-seconds", "2",
+         "--sim-seconds", "0.5", "--foxglove-seconds", "2", "--web-seconds", "2", "--bridges-seconds", "3",
          "--out", str(out)],
         capture_output=True, text=True, timeout=240, cwd=ROOT)
     assert run.returncode == 0, run.stderr
@@ -46,8 +46,12 @@ def test_tick_cost_has_both_integration_modes(results):
     assert results["tick"]["standing"]["state"] == "standing"
     assert "pose z -20 mm, pitch +5.0°" in results["tick"]["posed"]["command"]
     assert "⇄ x +10 mm" in results["tick"]["pose moving"]["command"]
-    sensing = results["tick"]["sensing"]
-    assert sensing["state"] == "walking" and sensing["imu"] == "ready" and sensing["misses"] == 0
+    for case in ("sensing", "full"):
+        sensing = results["tick"][case]
+        assert sensing["state"] == "walking" and sensing["imu"] == "ready" and sensing["misses"] == 0
+        # The emulators' own time was measured in every tick and taken off: the net is below the whole.
+        assert sensing["emulator_us"]["median"] > 0 and sensing["net_cpu_us"]["median"] < sensing["cpu_us"]["median"]
+    assert "pose z -20 mm, pitch +5.0°" in results["tick"]["full"]["command"]
     assert set(results["tick"]["cold"]) == {"1 ms", "5 ms", "20 ms"}
     assert all(g["ticks"] == 5 for g in results["tick"]["cold"].values())
 
@@ -108,6 +112,19 @@ def test_web_section(results):
     assert flood["sent"] > 500 and flood["dropped"] > 0.5 * flood["sent"]  # connected, flooding, and dropped
     assert w["runs"]["page"][0]["client"]["statuses"] > 5  # the page read its 10 Hz status
     assert any("flood" in t["target"] for t in results["targets"])
+
+
+def test_bridges_section(results):
+    b = results["bridges"]
+    if not b["available"]:
+        assert "not installed" in b["reason"]
+        return
+    for variant in ("baseline", "all"):
+        assert b[variant]["tick_median_ms"] > 0 and len(b["runs"][variant]) == b["rounds"] == 1
+    run = b["runs"]["all"][0]
+    # Every bridge had its client: Foxglove's received /tf, the page its status, the router the ROS topics.
+    assert run["foxglove_messages"].get("/tf", 0) > 0 and run["page"]["statuses"] > 5 and run["ros_samples"] > 50
+    assert any("ROS on" in t["target"] for t in results["targets"])
 
 
 def test_footprint(results):

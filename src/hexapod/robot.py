@@ -127,6 +127,7 @@ class TickReport(NamedTuple):
 
 
 _STILL = Twist(0.0, 0.0)
+_STOP = Command.stop()
 
 HOME_TOLERANCE = 5.0
 """mm: a foot this close to its start x, y moves straight to the standing (or sitting) pose, not in a step.
@@ -253,6 +254,8 @@ class Robot:
         self._free_fall = 0
         self._contact_state: NDArray | None = None
         self._ground_halt = False  # the feet found no ground: walking waits for a stop command
+        self._offset_memo: tuple[BodyPose, BodyPose, BodyPose] | None = None
+        self._level_offset = NEUTRAL_POSE
 
     # -- read-only state -------------------------------------------------------------------------------
     @property
@@ -636,7 +639,7 @@ class Robot:
         `command` is what the operator wants now (None = stop); it acts while
         standing or walking and is ignored in the other states.
         """
-        command = command if command is not None else Command.stop()
+        command = command if command is not None else _STOP
         if command.gait is not None and command.gait not in self.planner.gaits:
             log.error("unknown gait %r ignored; known: %s", command.gait, ", ".join(self.planner.gaits))
             command = dataclasses.replace(command, gait=None)
@@ -673,7 +676,7 @@ class Robot:
                 self._ground_halt = False
             else:  # the walk stopped for want of ground resumes only after the operator let go
                 command = dataclasses.replace(command, speed=0.0, radius=math.inf, turn_rate=None)
-        wanted = Command.stop() if self._pending is not None else command
+        wanted = _STOP if self._pending is not None else command
         fraction = self.power.speed_fraction
         if fraction < 1.0:  # a low battery caps the speed
             wanted, cap = cap_command(wanted, self.config.gait.max_speed, self.config.gait.max_spin, fraction)
@@ -742,8 +745,11 @@ class Robot:
         """The levelling's correction for this tick, as the body pose's offset (off in the staged moves)."""
         active = self._motion is None and self._state in _LEVELLING_STATES and not self._levelling_first()
         correction = self.levelling.step(tilt, Tilt(command.pose.roll, command.pose.pitch), active=active)
-        self.pose_offset = NEUTRAL_POSE if correction == (0.0, 0.0) else BodyPose(roll=correction.roll,
-                                                                                  pitch=correction.pitch)
+        if correction != (self.pose_offset.roll, self.pose_offset.pitch) or not (
+                self.pose_offset is NEUTRAL_POSE or self.pose_offset is self._level_offset):
+            self.pose_offset = NEUTRAL_POSE if correction == (0.0, 0.0) else BodyPose(roll=correction.roll,
+                                                                                      pitch=correction.pitch)
+            self._level_offset = self.pose_offset  # kept while the correction holds (e.g. at its limit)
 
     @property
     def _calibrating(self) -> bool:
@@ -784,11 +790,18 @@ class Robot:
         if self._levelling_first():
             target = NEUTRAL_POSE
         else:
-            target = command.pose if self.pose_offset.is_neutral else command.pose + self.pose_offset
+            target = command.pose if self.pose_offset.is_neutral else self._offset_pose(command.pose)
         walking = self.planner.active or not wanted.is_stop
         limited = self.pose_limiter.step(target, walking=walking, twist=self.planner.twist,
                                          positions=self.planner.positions)
         return before, limited.pose
+
+    def _offset_pose(self, pose: BodyPose) -> BodyPose:
+        """`pose` + `pose_offset`, the sum remembered while neither changes (a held pose, a settled correction)."""
+        memo = self._offset_memo
+        if memo is None or memo[0] != pose or memo[1] is not self.pose_offset:
+            memo = self._offset_memo = (pose, self.pose_offset, pose + self.pose_offset)
+        return memo[2]
 
     def _levelling_first(self) -> bool:
         """A staged move is pending: the body pose goes back to neutral before it starts."""

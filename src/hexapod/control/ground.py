@@ -82,6 +82,9 @@ class FootState(StrEnum):
     """Its switch is faulty (stuck) or absent: the leg walks as planned, without searching."""
 
 
+_SIN_RISE = math.sin(math.pi * RISE)
+
+
 def plane_tilt(b: float, c: float) -> tuple[float, float]:
     """(roll, pitch) rad of the plane z = a + b·x + c·y, as the body pose counts them (+ roll = right side down)."""
     return -math.atan(b), math.atan(c)
@@ -195,10 +198,10 @@ class GroundFinder:
             else:
                 out.append(self._stance(i, planned[i], before[i], actual_before[i], rotation))
         out = self._follow_ground(out, planned)
-        self._offset = offset = [[a0 - p0, a1 - p1, a2 - p2] for (a0, a1, a2), (p0, p1, p2) in zip(out, planned,
-                                                                                                  strict=True)]
-        if not any(v != 0.0 for row in offset for v in row):  # NaN counts as a change, as np.any does
+        if out == planned:  # every foot as planned (a NaN never compares equal: it counts as a change)
+            self._offset = [[0.0, 0.0, 0.0] for _ in out]
             return step
+        self._offset = [[a0 - p0, a1 - p1, a2 - p2] for (a0, a1, a2), (p0, p1, p2) in zip(out, planned, strict=True)]
         return step._replace(positions=np.array(out), previous=np.array(actual_before), twist=Twist(0.0, 0.0))
 
     def _stance(self, i: int, planned: list[float], previous: list[float], actual: list[float],
@@ -261,8 +264,8 @@ class GroundFinder:
         if WARP:
             # Clear what the foot may meet: up and down faster than the plan's h·sin(πs), the height held in
             # between, and the way forward mostly covered up there (smoothstep progress instead of even).
-            target[2] += self.step_height * (min(1.0, math.sin(math.pi * s) / math.sin(math.pi * RISE))
-                                             - math.sin(math.pi * s))
+            lift = math.sin(math.pi * s)
+            target[2] += self.step_height * (min(1.0, lift / _SIN_RISE) - lift)
             px, py, _ = self._lift_planned[i]
             stretch = blend / s - 1.0
             target[0] += (planned[0] - px) * stretch

@@ -42,6 +42,8 @@ __all__ = ["ServoArray", "known_joint_angles"]
 
 log = logging.getLogger(__name__)
 
+_DEGREES_PER_RADIAN = 180.0 / math.pi  # the factor math.degrees multiplies by
+
 
 # -- the 18 servos -------------------------------------------------------------------------------
 
@@ -372,11 +374,11 @@ class ServoArray:
                 return None
             values = array.ravel().tolist()
         p0, per_degree, k = self._pulse_line
-        degrees = math.degrees
         alphas, table = [], []
+        add_alpha, add_counts = alphas.append, table.append
         for value, (centre, offset, direction, lo, hi, frequency) in zip(values, self._servo_flat, strict=True):
-            # wrap_angle(degrees(value), centre, 360.0), written out
-            alpha = offset + direction * (centre + (degrees(value) - centre + 180.0) % 360.0 - 180.0)
+            # wrap_angle(math.degrees(value), centre, 360.0), written out (math.degrees is value · (180/π))
+            alpha = offset + direction * (centre + (value * _DEGREES_PER_RADIAN - centre + 180.0) % 360.0 - 180.0)
             if not lo <= alpha <= hi:  # clamped (_limit counts and logs it), or NaN/inf
                 if not math.isfinite(value):
                     self._check(q, "joint angle")  # raises ValueError naming the leg and joint
@@ -384,8 +386,8 @@ class ServoArray:
             counts = round((p0 + alpha * per_degree) * frequency * k)
             if not 0 <= counts < COUNTS_PER_PERIOD:
                 return None
-            alphas.append(alpha)
-            table.append(counts)
+            add_alpha(alpha)
+            add_counts(counts)
         self._alpha_flat = alphas
         self._counts = counts_array = np.array(table, dtype=np.int64).reshape(self._offset.shape)
         staged = []

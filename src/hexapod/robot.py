@@ -127,6 +127,7 @@ class TickReport(NamedTuple):
 
 
 _STILL = Twist(0.0, 0.0)
+_STOP = Command.stop()
 
 HOME_TOLERANCE = 5.0
 """mm: a foot this close to its start x, y moves straight to the standing (or sitting) pose, not in a step.
@@ -246,6 +247,9 @@ class Robot:
                                        dt=self.dt, step_height=config.gait.step_height,
                                        step_depth=config.contacts.step_depth, height_rate=config.contacts.height_rate,
                                        present=self.contacts.present)
+            # Each searching foot goes down by the swing's own ticks: at three schedule ticks per Δt it would
+            # overshoot the ground the debounce is still confirming, so with switches the steps home keep the rhythm.
+            self.planner.settle_pace = 1
         self.imu = MPU6050(bus, config.imu.address, axes=config.imu.axes,
                            bus_number=config.i2c_bus) if config.imu.enabled else None
         self.attitude: Attitude | None = None
@@ -253,6 +257,8 @@ class Robot:
         self._free_fall = 0
         self._contact_state: NDArray | None = None
         self._ground_halt = False  # the feet found no ground: walking waits for a stop command
+        self._offset_memo: tuple[BodyPose, BodyPose, BodyPose] | None = None
+        self._level_offset = NEUTRAL_POSE
 
     # -- read-only state -------------------------------------------------------------------------------
     @property
@@ -392,12 +398,18 @@ class Robot:
 
     def _steps_home(self, feet: NDArray) -> list[NDArray]:
         """The foot positions (6, 3) mm to pass through from `feet` to the start x, y: lifted feet lowered onto
-        the lowest one's level, then each tripod lifted by [gait] step_height, carried home and put down.
-        UnreachableError when a leg cannot follow."""
+        the lowest one's level (one already near its start x, y put down there), then each tripod lifted by
+        [gait] step_height, carried home and put down. UnreachableError when a leg cannot follow."""
         start = self.config.start_positions
         ground = float(feet[:, 2].min())
         stages = []
         here = feet.copy()
+        # A foot in the air near its start x, y is carried there first, instead of sliding the last millimetres.
+        near = [i for i in range(len(here)) if here[i, 2] > ground + 0.5
+                and 0.0 < math.hypot(*(here[i, :2] - start[i, :2])) <= HOME_TOLERANCE]
+        if near:
+            here[near, :2] = start[near, :2]
+            stages.append(here.copy())
         here[:, 2] = ground
         if np.max(np.abs(here - feet)) > 0.5:
             stages.append(here)
@@ -636,7 +648,7 @@ class Robot:
         `command` is what the operator wants now (None = stop); it acts while
         standing or walking and is ignored in the other states.
         """
-        command = command if command is not None else Command.stop()
+        command = command if command is not None else _STOP
         if command.gait is not None and command.gait not in self.planner.gaits:
             log.error("unknown gait %r ignored; known: %s", command.gait, ", ".join(self.planner.gaits))
             command = dataclasses.replace(command, gait=None)
@@ -673,7 +685,7 @@ class Robot:
                 self._ground_halt = False
             else:  # the walk stopped for want of ground resumes only after the operator let go
                 command = dataclasses.replace(command, speed=0.0, radius=math.inf, turn_rate=None)
-        wanted = Command.stop() if self._pending is not None else command
+        wanted = _STOP if self._pending is not None else command
         fraction = self.power.speed_fraction
         if fraction < 1.0:  # a low battery caps the speed
             wanted, cap = cap_command(wanted, self.config.gait.max_speed, self.config.gait.max_spin, fraction)
@@ -742,8 +754,11 @@ class Robot:
         """The levelling's correction for this tick, as the body pose's offset (off in the staged moves)."""
         active = self._motion is None and self._state in _LEVELLING_STATES and not self._levelling_first()
         correction = self.levelling.step(tilt, Tilt(command.pose.roll, command.pose.pitch), active=active)
-        self.pose_offset = NEUTRAL_POSE if correction == (0.0, 0.0) else BodyPose(roll=correction.roll,
-                                                                                  pitch=correction.pitch)
+        if correction != (self.pose_offset.roll, self.pose_offset.pitch) or not (
+                self.pose_offset is NEUTRAL_POSE or self.pose_offset is self._level_offset):
+            self.pose_offset = NEUTRAL_POSE if correction == (0.0, 0.0) else BodyPose(roll=correction.roll,
+                                                                                      pitch=correction.pitch)
+            self._level_offset = self.pose_offset  # kept while the correction holds (e.g. at its limit)
 
     @property
     def _calibrating(self) -> bool:
@@ -784,11 +799,18 @@ class Robot:
         if self._levelling_first():
             target = NEUTRAL_POSE
         else:
-            target = command.pose if self.pose_offset.is_neutral else command.pose + self.pose_offset
+            target = command.pose if self.pose_offset.is_neutral else self._offset_pose(command.pose)
         walking = self.planner.active or not wanted.is_stop
         limited = self.pose_limiter.step(target, walking=walking, twist=self.planner.twist,
                                          positions=self.planner.positions)
         return before, limited.pose
+
+    def _offset_pose(self, pose: BodyPose) -> BodyPose:
+        """`pose` + `pose_offset`, the sum remembered while neither changes (a held pose, a settled correction)."""
+        memo = self._offset_memo
+        if memo is None or memo[0] != pose or memo[1] is not self.pose_offset:
+            memo = self._offset_memo = (pose, self.pose_offset, pose + self.pose_offset)
+        return memo[2]
 
     def _levelling_first(self) -> bool:
         """A staged move is pending: the body pose goes back to neutral before it starts."""

@@ -4,9 +4,9 @@
     python benchmarks/odometry.py drift [--seconds 60]               # the gyro's heading drift standing still
 
 walks: per scenario (80 mm/s, the spin 6 s) and source (dead reckoning = no [imu]; gyro = [imu] on), the position
-error in % of the path walked and the heading error in ° per 360° turned (° for the straight walk), measured from
-the last tick before walking to the end, as tests/test_sim.py does; --stand S stands S s more before the walk
-(the odometer measures the gyro's residual bias standing).
+error in % of the path walked (a spin: of the feet's, mean radius × angle turned) and the heading error in ° per
+360° turned (° for the straight walk), measured from the last tick before walking to the end, as tests/test_sim.py
+does; --stand S stands S s more before the walk (the odometer measures the gyro's residual bias standing).
 drift: the simulated MPU6050 (bias 0.4, −0.6, 0.3 °/s, 0.05 °/s rms noise) after the 2 s calibration, standing: the
 residual bias (°/s, the true one minus the measured), the odometer's estimate of it after 10.5 s standing, and over
 the following run the vertical rate integrated (°) as calibrated and less that estimate: what a walk of that length
@@ -57,6 +57,8 @@ def walks(seconds: float, stand: float) -> None:
             step_lockstep(sim, robot, None, stand)
             step_lockstep(sim, robot, command, seconds * share)
             ahead, left, turned, path = truth(sim.record)
+            if command.speed == 0.0:  # a spin: the body walks nowhere, its feet their arcs (as tests/test_sim.py)
+                path = float(np.mean(np.hypot(*sim.config.start_positions[:, :2].T))) * abs(turned)
             odo = robot.odometry
             position = 100 * math.hypot(odo.x - ahead, odo.y - left) / max(path, 100.0)
             error = math.degrees(odo.heading - turned)

@@ -435,8 +435,8 @@ def test_odometry_position_follows_the_simulated_body_within_5_percent(walks, na
 @pytest.mark.parametrize("name", ["straight", "left", "right", "spin"])
 def test_odometry_heading_from_the_gyro_follows_the_simulated_body_within_5_degrees_per_turn(walks, name):
     """With the [imu] the heading is the simulated MPU6050's (zero-rate offset, noise, the 2 s bias calibration):
-    the feet's slip on turns is seen (dead reckoning: −5.8, −29.9 and +7.1 °/360° on R +500, R −500 and the spin;
-    benchmarks/odometry.py walks)."""
+    the feet's slip on turns is seen (gyro: +0.2, +1.3, +1.0 °/360°; dead reckoning: +5.7, −11.3 and +6.6 °/360°
+    on R +500, R −500 and the spin; benchmarks/odometry.py walks)."""
     sim, robot, _ = walks("jacobian", name, imu=True)
     _, _, turned, _ = _ground_truth_odometry(sim.record)
     # Per 360° turned; a straight walk gets the allowance of a quarter turn (1.25°).

@@ -11,6 +11,7 @@ from hexapod.control.telemetry import TelemetryHub
 from hexapod.gait import Command
 from hexapod.inputs import NullInput
 from hexapod.inputs.remote import PriorityInput, RemoteTeleop
+from hexapod.model.body_pose import BodyPose
 
 
 class Clock:
@@ -96,6 +97,22 @@ def test_the_local_input_wins_when_not_neutral_and_the_latest_live_remote_otherw
     assert inputs.poll() == Command(30.0) and inputs.driver == "foxglove"
     clock.t = 1.0
     assert inputs.poll() == Command.stop()
+
+
+def test_a_pose_held_on_the_gamepad_stays_while_a_remote_drives():
+    clock = Clock()
+    local = Local()
+    web = RemoteTeleop("web", clock=clock)
+    inputs = PriorityInput(local, [web])
+    web.submit("w", Command(50.0, 400.0, gait="wave", pose=BodyPose(z=-10.0)))
+    local.command = Command.stop(pose=BodyPose(z=25.0, pitch=0.1))  # no motion, a raised and tilted body
+    assert inputs.poll() == Command(50.0, 400.0, gait="wave", pose=BodyPose(z=25.0, pitch=0.1))
+    assert inputs.driver == "web"
+    local.command = Command.stop()  # let go: the remote's own pose again
+    assert inputs.poll() == Command(50.0, 400.0, gait="wave", pose=BodyPose(z=-10.0))
+    local.connected = False  # a lost gamepad's last pose is not held
+    local.command = Command.stop(pose=BodyPose(z=25.0))
+    assert inputs.poll().pose == BodyPose(z=-10.0)
 
 
 def test_a_lost_gamepad_lets_a_remote_drive_and_events_merge_in_order():

@@ -188,6 +188,9 @@ class PriorityInput:
     The local source (gamepad, keyboard, script, none) drives whenever it is
     connected and its command is not neutral. Otherwise the live remote
     channel with the latest command drives; with none live, `Command.stop()`.
+    A connected local source that asks for no motion but holds a body pose
+    (a trigger held for height, a stick for tilt) keeps that pose: the remote
+    operator then drives the motion (and gait) under it.
     `connected` is the local source's (a lost gamepad still stops the robot
     unless a remote operator is driving).
     """
@@ -213,7 +216,10 @@ class PriorityInput:
             return command
         remote = max(live, key=lambda r: r.last_command_time)
         self.driver = remote.name
-        return remote.poll()
+        wanted = remote.poll()
+        if self.local.connected and not command.pose.is_neutral:
+            return wanted.with_pose(command.pose)
+        return wanted
 
     def pop_events(self) -> list[Request]:
         events = list(self.local.pop_events())

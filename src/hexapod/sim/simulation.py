@@ -784,10 +784,10 @@ class Simulation:
     def _summary_sample(self, qpos: NDArray, roll: float, pitch: float, heading: float, battery: float,
                         robot: Any) -> _Sample:
         """This sample as the streaming summary takes it (the quantities `summarize` reads of a record row)."""
-        x, y, z = (qpos[:3] / MM).tolist()
-        err = qpos[self._qadr] - self._targets
-        err = err[np.isfinite(err)]
-        contact = self._contact
+        px, py, pz = qpos[:3].tolist()
+        err = (qpos[self._qadr] - self._targets).ravel()
+        err = err[err == err]  # the servos with a target (NaN = limp)
+        contact = self._contact.tolist()
         if robot is None:
             state, commanded, executed, walking, agree, posed = "", (math.nan, math.nan), (math.nan, math.nan), \
                 False, 0, (0.0, 0.0)
@@ -795,10 +795,11 @@ class Simulation:
             state = robot.state
             commanded, executed = tuple(robot.limited.command.twist), tuple(robot.twist)
             walking = state in (RobotState.WALKING, RobotState.STOPPING)
-            agree = int(np.sum(contact == ~np.asarray(robot.swing, dtype=bool))) if walking else 0
-            posed = tuple(np.nan_to_num(robot.pose.as_array()[3:5]).tolist())
-        return _Sample(self.clock(), x, y, z, roll, pitch, heading, int(contact.sum()), float(self._slip.sum()),
-                       float(np.sum(err * err)), int(err.size), battery, state, float(commanded[0]),
+            agree = sum(c != s for c, s in zip(contact, robot.swing.tolist(), strict=True)) if walking else 0
+            pose = robot.pose
+            posed = tuple(a if math.isfinite(a) else 0.0 for a in (pose.roll, pose.pitch))
+        return _Sample(self.clock(), px / MM, py / MM, pz / MM, roll, pitch, heading, sum(contact),
+                       float(self._slip.sum()), float(err @ err), len(err), battery, state, float(commanded[0]),
                        float(commanded[1]), float(executed[0]), float(executed[1]), walking, agree, *posed)
 
     # -- read-outs --------------------------------------------------------------------------------------

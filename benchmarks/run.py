@@ -373,8 +373,8 @@ def _issue20_rows(r: dict[str, Any]) -> list[tuple[str, str]]:
                 label = f"{name} gait (walking {c['executed']})" if kind == "gait" else f"tripod with {name}"
                 rows.append((f"tick cost, {label} (net CPU µs)",
                              f"median {_fmt(c['net_cpu_us']['median'])}, p99 {_fmt(c['net_cpu_us']['p99'])}; "
-                             f"{c['growth_us']:+.1f} µs against the plain tripod" if c["growth_us"] else
-                             "the reference"))
+                             + (f"{c['growth_us']:+.1f} µs against the plain tripod" if c["growth_us"] else
+                                "the reference")))
     if "startup" in r:
         st = r["startup"]
         for variant in st["variants"]:

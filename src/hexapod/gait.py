@@ -48,6 +48,7 @@ from hexapod.kinematics import (
     leg_jacobian_inverse,
     leg_jacobian_solve_rows,
     leg_to_body,
+    leg_trig_rows,
 )
 from hexapod.model.body_pose import NEUTRAL_POSE, BodyPose
 from hexapod.model.gaits import BUILTIN_GAITS, Anchor, Gait, cycle_ticks
@@ -617,6 +618,7 @@ class GaitPlanner:
     _held: list = field(init=False)
     _first_steps: tuple[NDArray, NDArray] | None = field(init=False, default=None)
     _first_until: int = field(init=False, default=0)
+    _home_memo: tuple[NDArray, list] | None = field(init=False, default=None, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         self.start = np.array(self.start, dtype=float)
@@ -765,6 +767,12 @@ class GaitPlanner:
         scale = self.max_foot_speed / fastest
         return Twist(forward * scale, yaw * scale)
 
+    def _home_rows(self) -> list[list[float]]:
+        """`start` as float rows, converted again only when `start` is another array."""
+        if self._home_memo is None or self._home_memo[0] is not self.start:
+            self._home_memo = (self.start, self.start.tolist())
+        return self._home_memo[1]
+
     def _at_home(self) -> bool:
         return bool(np.max(np.abs(self.positions - self.start)) < 1e-6)
 
@@ -845,13 +853,18 @@ class GaitPlanner:
         # land if the twist held for the rest of the swing.
         step_limit = self.max_foot_speed * self.dt
         cd, sd, exd, eyd = arc_coefficients(forward, yaw, self.dt * ratio)
-        lifts, homes = self._liftoff.tolist(), self.start.tolist()
+        lifts, homes = self._liftoff.tolist(), self._home_rows()
         touchdowns: dict[float, tuple[float, float, float, float]] = {}
+        along: dict[int, tuple] = {}  # per swing progress: the blend, the lift and the arc still ahead (legs share it)
         for i in swinging:
-            t_s = (progress[i] + 1) * self.dt
-            blend = smoothstep(t_s / half)
-            height = self.step_height * math.sin(math.pi * min(max(t_s, 0.0), half) / half) if 0.0 <= t_s <= half else 0.0
-            cr, sr, exr, eyr = arc_coefficients(forward, yaw, (half - t_s) * ratio)
+            if (shared := along.get(progress[i])) is None:
+                t_s = (progress[i] + 1) * self.dt
+                shared = along[progress[i]] = (
+                    smoothstep(t_s / half),
+                    self.step_height * math.sin(math.pi * min(max(t_s, 0.0), half) / half) if 0.0 <= t_s <= half
+                    else 0.0,
+                    arc_coefficients(forward, yaw, (half - t_s) * ratio))
+            blend, height, (cr, sr, exr, eyr) = shared
             nx, ny = self._nominal[i]
             nx, ny = cd * nx - sd * ny + exd, sd * nx + cd * ny + eyd
             self._nominal[i] = [nx, ny]
@@ -941,7 +954,7 @@ class JointIntegrator:
         self.max_foot_speed = max_foot_speed
         self.q = np.zeros((6, 3))
         self._origin_rows = [(*o, 0.0)[:3] for o in self.origins.tolist()]
-        self._fk_memo: tuple[list, list] = ([], [])
+        self._fk_memo: tuple[list, list, list] = ([], [], [])
         self._pending: list[tuple[float, float, float]] | None = None
         """mm, body frame: the part of the reset (and of held-back steps) still to apply, per foot."""
         self._settled: tuple[NDArray, list] | None = None
@@ -977,12 +990,19 @@ class JointIntegrator:
     def _feet_rows(self, q_rows: list) -> list[tuple[float, float, float]]:
         """Body-frame feet for joint rows, remembered for the last rows asked: the tick's report and the
         next tick's Jacobian step both need the feet of the same joints."""
-        if q_rows == self._fk_memo[0]:  # by value: NaN never matches, an edited q is seen
-            return self._fk_memo[1]
+        return self._kinematics(q_rows)[0]
+
+    def _kinematics(self, q_rows: list) -> tuple[list[tuple[float, float, float]], list[tuple[float, ...]]]:
+        """(body-frame feet, `leg_trig_rows`) of joint rows, remembered for the last rows asked: the tick's report
+        wants the feet of the joints whose sines and cosines the next tick's Jacobian step needs."""
+        memo = self._fk_memo
+        if q_rows == memo[0]:  # by value: NaN never matches, an edited q is seen
+            return memo[1], memo[2]
+        trig = leg_trig_rows(q_rows)
         feet = [(x + o[0], y + o[1], z + o[2]) for (x, y, z), o in zip(
-            leg_forward_rows(q_rows, self.geometry), self._origin_rows, strict=True)]
-        self._fk_memo = (q_rows, feet)
-        return feet
+            leg_forward_rows(q_rows, self.geometry, trig=trig), self._origin_rows, strict=True)]
+        self._fk_memo = (q_rows, feet, trig)
+        return feet, trig
 
     def step(self, step: GaitStep) -> NDArray:
         """Joint angles after one planner tick.
@@ -993,9 +1013,10 @@ class JointIntegrator:
             self.q = self.inverse(step.positions)
             return self.q
         six = self.q.shape == step.positions.shape == (len(self.origins), 3)
-        q = self._jacobian_step_floats(step) if six else self._jacobian_step_arrays(step)
+        rows = (step.positions.tolist(), step.previous.tolist()) if six else None
+        q = self._jacobian_step_floats(step, *rows) if six else self._jacobian_step_arrays(step)
         if self.max_foot_speed is not None and six:
-            self.q = self._within_foot_speed(q, step)
+            self.q = self._within_foot_speed(q, step, *rows)
         elif step.period_end and self.reset_each_period:
             self.q = self.inverse(step.positions)
         else:
@@ -1006,7 +1027,7 @@ class JointIntegrator:
     """Planned steps this far below max_foot_speed skip the forward-kinematics check (the linearisation error,
     measured: ≤ 0.3 %; the field evaluated at a foot a few mm off its plan: ≤ 1 %)."""
 
-    def _within_foot_speed(self, q: NDArray, step: GaitStep) -> NDArray:
+    def _within_foot_speed(self, q: NDArray, step: GaitStep, positions: list, previous: list) -> NDArray:
         """The Jacobian step `q` and the period-end reset, neither moving a foot faster than max_foot_speed.
 
         Each foot aims at where the step puts it plus what is pending (at a period
@@ -1022,15 +1043,15 @@ class JointIntegrator:
         if not reset and self._pending is None:
             # Then only the linearisation could make a foot too fast: the Jacobian step moves each foot by the
             # planned displacement within a few per cent, so a plan with FAST_HEADROOM to spare needs no check.
-            planned = max(math.hypot(x - px, y - py) for (x, y, _), (px, py, _) in zip(
-                step.positions.tolist(), step.previous.tolist(), strict=True))
+            planned = max([math.hypot(x - px, y - py) for (x, y, _), (px, py, _) in zip(positions, previous,
+                                                                                        strict=True)])
             if planned <= self.max_foot_speed * self.dt * (1.0 - self.FAST_HEADROOM):
                 self._settled = (q, None)
                 return q
         old = settled[1] if ours and settled[1] is not None else self._feet_rows(self.q.tolist())
         new = self._feet_rows(q.tolist())
         if reset:
-            targets = step.positions.tolist()
+            targets = positions
         elif self._pending is not None:
             targets = [(x + px, y + py, z + pz) for (x, y, z), (px, py, pz) in zip(new, self._pending, strict=True)]
         else:
@@ -1075,10 +1096,13 @@ class JointIntegrator:
         jinv = leg_jacobian_inverse(self.q, self.geometry, names=self.leg_names)
         return self.q + np.einsum("nij,nj->ni", jinv, delta)
 
-    def _jacobian_step_floats(self, step: GaitStep) -> NDArray:
-        """`_jacobian_step_arrays` for the six legs of a tick, in plain floats."""
+    def _jacobian_step_floats(self, step: GaitStep, positions: list | None = None,
+                              previous: list | None = None) -> NDArray:
+        """`_jacobian_step_arrays` for the six legs of a tick, in plain floats (`positions`, `previous`: the step's
+        feet as rows, when the caller has them)."""
         q_rows = self.q.tolist()
-        positions, previous = step.positions.tolist(), step.previous.tolist()
+        if positions is None or previous is None:
+            positions, previous = step.positions.tolist(), step.previous.tolist()
         forward, yaw = float(step.twist[0]), float(step.twist[1])
         if forward == 0.0 and yaw == 0.0:
             delta = [(x - px, y - py, z - pz) for (x, y, z), (px, py, pz) in zip(positions, previous, strict=True)]
@@ -1093,9 +1117,10 @@ class JointIntegrator:
                 delta.append(((x - px) - ((c * px - s * py + ex) - px) + sign * (-yaw * fy) * dt,
                               (y - py) - ((s * px + c * py + ey) - py) + sign * (forward + yaw * fx) * dt,
                               (z - pz) - (pz - pz) + sign * 0.0 * dt))
-        if not any(v != 0.0 for row in delta for v in row):  # NaN counts as a change, as np.any does
+        if all([dx == 0.0 and dy == 0.0 and dz == 0.0 for dx, dy, dz in delta]):  # NaN counts as a change
             return self.q
-        dq = leg_jacobian_solve_rows(q_rows, delta, self.geometry, names=self.leg_names)
+        dq = leg_jacobian_solve_rows(q_rows, delta, self.geometry, names=self.leg_names,
+                                     trig=self._kinematics(q_rows)[1])
         return np.array([(q1 + d1, q2 + d2, q3 + d3) for (q1, q2, q3), (d1, d2, d3) in zip(q_rows, dq, strict=True)])
 
 

@@ -35,6 +35,7 @@ __all__ = [
     "leg_jacobian_inverse",
     "leg_jacobian_solve_rows",
     "leg_to_body",
+    "leg_trig_rows",
     "mount_transform",
     "planar_pose",
     "transform_points",
@@ -291,15 +292,21 @@ def in_workspace(s: ArrayLike, geometry: LegGeometry, margin: float = 0.0) -> ND
 # its numpy twin.
 
 
-def leg_forward_rows(q_rows, geometry: LegGeometry) -> list[tuple[float, float, float]]:
-    """Feet (mm, leg frames) for rows of joint angles (rad): `leg_forward` in floats."""
-    l1, l2, l3 = geometry.coxa, geometry.femur, geometry.tibia
+def leg_trig_rows(q_rows) -> list[tuple[float, float, float, float, float, float, float]]:
+    """(cos q1, sin q1, cos q2, sin q2, cos(q2 + q3), sin(q2 + q3), sin q3) per row of joint angles (rad): what
+    `leg_forward_rows` and `leg_jacobian_solve_rows` both work out, so that one tick's joints need them once."""
     cos, sin = math.cos, math.sin
+    return [(cos(q1), sin(q1), cos(q2), sin(q2), cos(q2 + q3), sin(q2 + q3), sin(q3)) for q1, q2, q3 in q_rows]
+
+
+def leg_forward_rows(q_rows, geometry: LegGeometry, *, trig=None) -> list[tuple[float, float, float]]:
+    """Feet (mm, leg frames) for rows of joint angles (rad): `leg_forward` in floats (`trig`: their
+    `leg_trig_rows`, when known)."""
+    l1, l2, l3 = geometry.coxa, geometry.femur, geometry.tibia
     out = []
-    for q1, q2, q3 in q_rows:
-        q23 = q2 + q3
-        r = l1 + l2 * cos(q2) + l3 * cos(q23)
-        out.append((cos(q1) * r, sin(q1) * r, -(l2 * sin(q2) + l3 * sin(q23))))
+    for c1, s1, c2, s2, c23, s23, _ in (leg_trig_rows(q_rows) if trig is None else trig):
+        r = l1 + l2 * c2 + l3 * c23
+        out.append((c1 * r, s1 * r, -(l2 * s2 + l3 * s23)))
     return out
 
 
@@ -327,22 +334,20 @@ def leg_inverse_rows(s_rows, geometry: LegGeometry, *,
 
 
 def leg_jacobian_solve_rows(q_rows, ds_rows, geometry: LegGeometry, *, tolerance: float = SINGULARITY_TOLERANCE,
-                            names: Sequence[str] | None = None) -> list[tuple[float, float, float]]:
-    """Δq = J⁻¹(q)·Δs (rad) for rows of joint angles (rad) and foot increments (mm), in floats.
+                            names: Sequence[str] | None = None, trig=None) -> list[tuple[float, float, float]]:
+    """Δq = J⁻¹(q)·Δs (rad) for rows of joint angles (rad) and foot increments (mm), in floats (`trig`: the
+    joints' `leg_trig_rows`, when known).
 
     Raises SingularPoseError naming the leg within `tolerance` of a singularity
     (as `leg_jacobian_inverse` defines it).
     """
     l1, l2, l3 = geometry.coxa, geometry.femur, geometry.tibia
-    cos, sin = math.cos, math.sin
     out = []
-    for (q1, q2, q3), (dx, dy, dz) in zip(q_rows, ds_rows, strict=True):
-        c1, s1, c2, s2 = cos(q1), sin(q1), cos(q2), sin(q2)
-        q23 = q2 + q3
-        c23, s23, s3 = cos(q23), sin(q23), sin(q3)
+    for q, (c1, s1, c2, s2, c23, s23, s3), (dx, dy, dz) in zip(
+            q_rows, leg_trig_rows(q_rows) if trig is None else trig, ds_rows, strict=True):
         r = l1 + l2 * c2 + l3 * c23
         if not (abs(s3) >= tolerance and abs(r) >= tolerance):
-            raise _singular(_label((len(out),), names, "leg"), (q1, q2, q3), s3, r, tolerance)
+            raise _singular(_label((len(out),), names, "leg"), tuple(q), s3, r, tolerance)
         b = l2 * c2 + l3 * c23
         a = l2 * s2 + l3 * s23
         d2 = l2 * s3

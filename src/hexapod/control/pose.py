@@ -181,9 +181,10 @@ class PoseLimiter:
             legs.append((x, y, z))
         if self._window_rows is None:
             return True
+        pi = math.pi
         for q_row, window in zip(leg_inverse_rows(legs, g), self._window_rows, strict=True):
             for q, (lo, centre, hi) in zip(q_row, window, strict=True):
-                if not lo <= wrap_angle(q, centre, TAU) <= hi:
+                if not lo <= centre + (q - centre + pi) % TAU - pi <= hi:  # wrap_angle(q, centre, TAU), written out
                     return False
         return True
 

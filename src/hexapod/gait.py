@@ -31,6 +31,7 @@ import dataclasses
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
+from functools import cached_property
 from typing import NamedTuple
 
 import numpy as np
@@ -171,9 +172,11 @@ class Command:
             return cls.spin(yaw, pose=pose)
         return cls(speed=forward, radius=forward / yaw, pose=pose)
 
-    @property
+    @cached_property
     def twist(self) -> Twist:
-        """(forward speed mm/s, yaw rate rad/s): ω = v / R (docs/model.md, "Commands and the velocity field")."""
+        """(forward speed mm/s, yaw rate rad/s): ω = v / R (docs/model.md, "Commands and the velocity field").
+
+        Worked out once per command (a command is immutable; the tick asks its twist several times)."""
         if self.turn_rate is not None:
             return Twist(0.0, self.turn_rate)
         if math.isinf(self.radius) or abs(self.radius) >= STRAIGHT_RADIUS or self.speed == 0.0:
@@ -181,7 +184,7 @@ class Command:
             return Twist(self.speed, yaw if math.isfinite(yaw) else 0.0)
         return Twist(self.speed, self.speed / self.radius)
 
-    @property
+    @cached_property
     def is_stop(self) -> bool:
         forward, yaw = self.twist
         return forward == 0.0 and yaw == 0.0

@@ -18,6 +18,7 @@ times in s unless a name says µs.
 
 from __future__ import annotations
 
+import ctypes
 import errno
 import logging
 import numbers
@@ -134,6 +135,8 @@ _SMBUS_BLOCK_MAX = 32  # smbus2's write/read_i2c_block_data limit (data bytes)
 _UNKNOWN = object()  # a channel whose register contents are not known
 _FULL_OFF_WORD = FULL_BIT << 8  # OFF_L, OFF_H as one little-endian word: full OFF
 _BLOCKS = tuple(struct.Struct("<B" + "HH" * n) for n in range(CHANNELS + 1))
+_BUFFERS = {block.size: ctypes.c_char * block.size for block in _BLOCKS}
+"""The ctypes buffer type of each block's length."""
 """Per channel count n: the register byte, then n × (ON word 0, OFF word), little endian as the chip takes them."""
 
 
@@ -451,10 +454,11 @@ class PCA9685:
 
     def _block_message(self, first: int, values: Sequence[int | None]) -> i2c_msg:
         """One auto-increment block from channel `first`: `channel_bytes` of each value, packed in one call."""
-        words: list[int] = []
-        for counts in values:
-            words += (0, _FULL_OFF_WORD if counts is None else counts)
-        return i2c_msg.write(self.address, _BLOCKS[len(values)].pack(led_register(first), *words))
+        words = [0] * (2 * len(values))  # each channel's ON word is 0
+        words[1::2] = [_FULL_OFF_WORD if v is None else v for v in values] if None in values else values
+        payload = _BLOCKS[len(values)].pack(led_register(first), *words)
+        # i2c_msg.write(address, payload), without its copies: the payload in a ctypes buffer of its own length.
+        return i2c_msg(self.address, 0, len(payload), _BUFFERS[len(payload)].from_buffer_copy(payload))
 
     def transfer(self, messages: Sequence[i2c_msg], what: str = "writing the channels") -> None:
         """Send block messages for this board (one i2c_rdwr, or ≤ 32-byte SMBus blocks on an SMBus-only bus)."""

@@ -48,7 +48,7 @@ from numpy.typing import ArrayLike, NDArray
 from hexapod.gait import GaitStep, Twist, arc_coefficients
 from hexapod.model.numeric import smoothstep
 
-__all__ = ["MISSES_TO_STOP", "SEARCH_FROM", "STUCK_AT", "FootState", "GroundFinder", "plane_tilt"]
+__all__ = ["MISSES_TO_STOP", "REACH", "SEARCH_FROM", "STUCK_AT", "FootState", "GroundFinder", "plane_tilt"]
 
 log = logging.getLogger(__name__)
 
@@ -65,6 +65,9 @@ STEP_UP = 10.0
 """mm above nominal: a touchdown this high is on a step up (or its edge)."""
 SETTLE = 10.0
 """mm a foot that touched down on a step up goes on along its swing, over the ground: off the step's edge, onto it."""
+REACH = 10.0
+"""mm a stance foot whose switch opened (a neighbour landed low and lifted the body off it) is lowered at most,
+at height_rate, until its switch closes again."""
 
 
 class FootState(StrEnum):
@@ -144,6 +147,7 @@ class GroundFinder:
         self._settle = [0.0] * n  # mm a foot on a step up still goes on along its swing
         self._lift_planned = [list(row) for row in self._start_rows]  # where the plan lifted each foot off
         self._lag = [[0.0, 0.0] for _ in range(n)]  # mm the swing is behind its plan, over the ground, after touching
+        self._reached = [0.0] * n  # mm a stance foot was lowered to close its switch again (`REACH`)
 
     def clear_stop(self) -> None:
         self.stop_reason = None
@@ -190,13 +194,17 @@ class GroundFinder:
         # Where a foot standing on the ground goes this tick: the stance feet's arc (arc_displacement of the
         # negated twist, in its (c, s, ex, ey) form).
         stance_arc = arc_coefficients(-forward, -yaw, self.dt)
+        swing = step.swing.tolist()
+        # The body rests on the ground: at least three stance feet with a working switch are pressed.
+        resting = sum(1 for i, lifted in enumerate(swing) if contacts[i] and not lifted and not self._blind[i]) >= 3
+        ticks = step.ticks  # of the schedule in this Δt: more than 1 for the steps home at rest
         out = []
-        for i, lifted in enumerate(step.swing.tolist()):
+        for i, lifted in enumerate(swing):
             if lifted:
                 out.append(self._swing(i, planned[i], before[i], actual_before[i], contacts[i], touching[i],
-                                       stance_arc))
+                                       stance_arc, ticks))
             else:
-                out.append(self._stance(i, planned[i], before[i], actual_before[i], rotation))
+                out.append(self._stance(i, planned[i], before[i], actual_before[i], rotation, contacts[i], resting))
         out = self._follow_ground(out, planned)
         if out == planned:  # every foot as planned (a NaN never compares equal: it counts as a change)
             self._offset = [[0.0, 0.0, 0.0] for _ in out]
@@ -205,12 +213,24 @@ class GroundFinder:
         return step._replace(positions=np.array(out), previous=np.array(actual_before), twist=Twist(0.0, 0.0))
 
     def _stance(self, i: int, planned: list[float], previous: list[float], actual: list[float],
-                rotation: tuple[float, float]) -> list[float]:
+                rotation: tuple[float, float], pressed: bool, resting: bool) -> list[float]:
         if self._progress[i] >= 0:  # the swing ended this tick
             self._end_swing(i)
+            self._reached[i] = 0.0
         # The offset rides along with the stance feet: rotated by the tick's yaw, as the planner moves them.
         c, s = rotation
         dx, dy, dz = actual[0] - previous[0], actual[1] - previous[1], actual[2] - previous[2]
+        if self._blind[i] or self.state[i] is not FootState.STANCE:
+            pass
+        elif pressed:
+            self._on_ground[i] = True
+        elif resting and self._reached[i] < REACH:
+            # Down, but its switch open while the body rests on the others (a neighbour landed low and lifted
+            # the body off it, or the ground gave way): lowered until it presses again, out of the plane fit.
+            lower = min(self.height_rate * self.dt, REACH - self._reached[i])
+            self._reached[i] += lower
+            self._on_ground[i] = False
+            dz -= lower
         return [planned[0] + (c * dx - s * dy), planned[1] + (s * dx + c * dy), planned[2] + dz]
 
     def _end_swing(self, i: int) -> None:
@@ -226,7 +246,7 @@ class GroundFinder:
             self.stop_reason = f"{self.names[i]} found no ground {self._misses[i]} swings in a row"
 
     def _swing(self, i: int, planned: list[float], previous: list[float], actual: list[float], pressed: bool,
-               touching: bool, stance_arc: tuple[float, float, float, float]) -> list[float]:
+               touching: bool, stance_arc: tuple[float, float, float, float], ticks: int = 1) -> list[float]:
         n = self.swing_ticks
         if self._progress[i] < 0:  # lift-off
             self._progress[i] = 0
@@ -239,7 +259,7 @@ class GroundFinder:
             if not self._blind[i]:
                 self.state[i] = FootState.SWING
         k = self._progress[i]
-        self._progress[i] = k + 1
+        self._progress[i] = k + ticks
         if self._landed[i]:  # touched down early: a stance foot until the plan's swing ends
             return self._touched_down(i, planned, previous, actual, stance_arc)
         done = k / n  # how far into the swing the foot was when the switch was read
@@ -255,7 +275,7 @@ class GroundFinder:
                 self.state[i] = FootState.STANCE
                 self._settle[i] = SETTLE if height > STEP_UP else 0.0
                 return self._touched_down(i, planned, previous, actual, stance_arc)
-        s = (k + 1) / n
+        s = min(k + ticks, n) / n
         blend = smoothstep(s)
         lx, ly, lz = self._liftoff[i]
         target = [planned[0] + lx * (1.0 - blend), planned[1] + ly * (1.0 - blend), planned[2] + lz * (1.0 - blend)]

@@ -11,7 +11,7 @@ Two sources for the turn, one for the distance:
   is the executed twist (v, ω) dead-reckoned exactly along its arc each tick
   (`Odometry.advance`): what the gait commanded the feet to do. It cannot
   see the feet slip, and on turns they do (in the simulation R = −500 mm
-  turns 7.7 % short of the command).
+  turns 3 % short of the executed twist: −11 ° per 360°, README "Odometry").
 - **With the IMU ready** the heading is the gyro's: the bias-corrected rate
   about the earth's vertical (`vertical_rate`: body-axis rates projected on
   the up direction of the AHRS attitude, so a tilted body's turn is counted
@@ -32,7 +32,7 @@ servos move after the write; the simulation averages the physics over that
 tick). So the measured part of the pose runs one tick behind and is made up
 to the end of this tick with this tick's executed twist, the same
 prediction dead reckoning makes; without an IMU the result is bit for bit
-today's dead reckoning. The gyro turns the pose only on ticks that follow
+the chain of `Odometry.advance` over the executed twists. The gyro turns the pose only on ticks that follow
 a walking tick: standing, the feet are planted and the stance frame cannot
 turn, so the gyro's rate there is what is left of its bias after the 2 s
 calibration (in the simulation 0.017 °/s, the body settling while it was

@@ -51,14 +51,15 @@ class Daemon:
         self.err: list[str] = []
         self._port = threading.Event()
         self.port: int | None = None
+        self.token: str | None = None
         threading.Thread(target=self._read_err, daemon=True).start()
 
     def _read_err(self) -> None:
         for line in self.proc.stderr:
             self.err.append(line)
-            found = re.search(r"Foxglove: ws://127\.0\.0\.1:(\d+)", line)
+            found = re.search(r"Foxglove: ws://[0-9.]+:(\d+)(?:/\?token=([A-Za-z0-9_.~-]+))?", line)
             if found:
-                self.port = int(found.group(1))
+                self.port, self.token = int(found.group(1)), found.group(2)
                 self._port.set()
 
     def wait_port(self, timeout: float = 60.0) -> int:
@@ -73,8 +74,8 @@ class Daemon:
         return out
 
 
-def _client(port: int, plan: dict) -> list[dict]:
-    done = subprocess.run(["node", str(CLIENT / "client.mjs"), f"ws://127.0.0.1:{port}", json.dumps(plan)],
+def _client(port: int, plan: dict, query: str = "") -> list[dict]:
+    done = subprocess.run(["node", str(CLIENT / "client.mjs"), f"ws://127.0.0.1:{port}/{query}", json.dumps(plan)],
                           capture_output=True, text=True, timeout=plan["duration"] + 30)
     events = [json.loads(line) for line in done.stdout.splitlines() if line.startswith("{")]
     assert done.returncode == 0, (done.returncode, done.stderr, events[-3:])
@@ -172,6 +173,47 @@ def test_teleop_off_serves_the_view_but_takes_no_commands(tmp_path, config_text)
     states = [e["data"] for e in _of(events, "msg", "/hexapod/state")]
     assert states and all(s["state"] != "walking" and s["odometry"]["x"] == 0.0 for s in states)
     assert any("teleop off" in line for line in daemon.err)
+
+
+def test_beyond_localhost_the_server_needs_its_token(tmp_path, config_text):
+    """--foxglove 0.0.0.0:PORT: the SDK's server sits behind the token gate (bridges/gate.py). The official client
+    with ?token=… sees the channels, /tf at 50 Hz and the URDF, and drives; without the token, or with another
+    one, the upgrade gets HTTP 401 and the robot does not move."""
+    _client_ready()
+    from websockets.exceptions import InvalidStatus
+    from websockets.sync.client import connect
+
+    path = tmp_path / "robot.toml"
+    path.write_text(edit_config(config_text, r'^token = ""( +# beyond localhost)', r'token = "gate-test-token-1"\1'),
+                    encoding="utf-8")
+    daemon = Daemon("--config", str(path), "--sim", "--realtime", "--input", "none", "--duration", "9",
+                    "--foxglove", "0.0.0.0:0")
+    port = daemon.wait_port()
+    assert daemon.token == "gate-test-token-1"
+    for query in ("", "?token=", "?token=gate-test-token-2"):
+        with pytest.raises(InvalidStatus) as refused:
+            connect(f"ws://127.0.0.1:{port}/{query}", subprotocols=["foxglove.sdk.v1"], open_timeout=10).close()
+        assert refused.value.response.status_code == 401
+    events = _client(port, {"duration": 6.0, "fetch": [URDF_PACKAGE_URL],
+                            "publish": {"wait_state": "standing", "linear_x": 0.08, "seconds": 2.0, "rate_hz": 10}},
+                     query=f"?token={daemon.token}")
+    daemon.finish()
+    assert "/tf" in {c["topic"] for e in _of(events, "advertise") for c in e["channels"]}
+    assert _of(events, "asset")[0]["ok"] and "<robot" in _of(events, "asset")[0]["text"]
+    tf = _of(events, "summary")[0]["tf_recv_ms"]
+    assert len(tf) / ((tf[-1] - tf[0]) / 1000.0) >= 30.0
+    states = [e["data"] for e in _of(events, "msg", "/hexapod/state")]
+    assert any(s["state"] == "walking" for s in states) and max(s["odometry"]["x"] for s in states) > 50.0
+    assert sum("refused: no valid token" in line for line in daemon.err) == 3
+
+
+def test_a_foxglove_token_that_cannot_go_into_a_url_names_the_key(tmp_path, config_text):
+    path = tmp_path / "robot.toml"
+    path.write_text(edit_config(config_text, r'^token = ""( +# beyond localhost)', r'token = "short"\1'),
+                    encoding="utf-8")
+    done = subprocess.run([sys.executable, "-m", "hexapod", "run", "--config", str(path), "--bus", "fake",
+                           "--duration", "0.1", "--input", "none"], capture_output=True, text=True, timeout=60)
+    assert done.returncode == 2 and "foxglove.token" in done.stderr
 
 
 def test_a_port_in_use_exits_2_with_the_address(tmp_path):

@@ -363,6 +363,8 @@ class FoxgloveConfig:
     """[foxglove]: the Foxglove live view (`hexapod run --foxglove`)."""
 
     teleop: bool = setting(True, "accept Twist on /cmd_vel from Foxglove's Teleop panel (false: watch only)")
+    token: str = setting("", "access token of a server reachable beyond localhost (ws://HOST:PORT/?token=…); "
+                             "empty: a new random one at every start")
 
 
 @dataclass(frozen=True)
@@ -1013,7 +1015,7 @@ _TOKEN_CHARS = frozenset("ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz01
 
 
 def _check_web(config: RobotConfig, rd: TomlReader) -> None:
-    token = config.web.token
-    if token and (len(token) < 12 or not set(token) <= _TOKEN_CHARS):
-        raise rd.error("web.token", "must be at least 12 characters of A–Z, a–z, 0–9, '-', '.', '_' or '~' "
-                       "(it goes into a URL), or empty for a new random token at every start")
+    for key, token in (("web.token", config.web.token), ("foxglove.token", config.foxglove.token)):
+        if token and (len(token) < 12 or not set(token) <= _TOKEN_CHARS):
+            raise rd.error(key, "must be at least 12 characters of A–Z, a–z, 0–9, '-', '.', '_' or '~' "
+                           "(it goes into a URL), or empty for a new random token at every start")

@@ -52,7 +52,9 @@ without the server.
 Security: the Foxglove WebSocket protocol has no authentication. Anyone who
 reaches the port can watch and, with teleop on, drive the robot; so the
 server listens on 127.0.0.1 unless a host is named (reach it from a laptop
-through ``ssh -L 8765:localhost:8765 pi@robot``, or name the robot's address).
+through ``ssh -L 8765:localhost:8765 pi@robot``). A named address beyond
+localhost gets the server behind a `TokenGate` (``ws://HOST:PORT/?token=…``,
+HTTP 401 without it; ``[foxglove] token`` or a new one at every start).
 """
 
 from __future__ import annotations
@@ -60,6 +62,7 @@ from __future__ import annotations
 import json
 import logging
 import math
+import secrets
 import threading
 import time
 from collections import deque
@@ -69,7 +72,7 @@ from typing import Any
 
 import numpy as np
 
-from hexapod.bridges import BridgeError, Endpoint, is_loopback
+from hexapod.bridges import LOCALHOST, BridgeError, Endpoint, is_loopback
 from hexapod.bridges.frames import (
     BASE_FRAME,
     MM,
@@ -82,6 +85,7 @@ from hexapod.bridges.frames import (
     odom_to_base,
     quaternion_rpy,
 )
+from hexapod.bridges.gate import TokenGate
 from hexapod.bridges.urdf import URDF_PACKAGE_URL, build_urdf, joint_names, joint_positions, kinematic_tree, link_transforms
 from hexapod.config import RobotConfig
 from hexapod.control.odometry import heading_source
@@ -311,6 +315,9 @@ class FoxgloveBridge:
         self._fg: Any = None
         self._context: Any = None
         self._server: Any = None
+        self._gate: TokenGate | None = None
+        self.token: str | None = None
+        """The access token when the server is reachable beyond localhost ([foxglove] token, or a new one)."""
         self._mcap: Any = None
         self._channels: dict[str, Any] = {}
         self._thread: threading.Thread | None = None
@@ -327,7 +334,10 @@ class FoxgloveBridge:
 
     @property
     def port(self) -> int | None:
-        """The port the server listens on (the one picked when asked for 0), or None."""
+        """The port clients connect to (the one picked when asked for 0): the server's, or its token gate's
+        beyond localhost; None without a server."""
+        if self._gate is not None:
+            return self._gate.port
         return self._server.port if self._server is not None else None
 
     # -- life cycle -----------------------------------------------------------------------------------
@@ -356,20 +366,32 @@ class FoxgloveBridge:
     def _start_server(self, teleop: RemoteTeleop | None) -> None:
         fg = self._fg
         host, port = self.endpoint
+        gated = not is_loopback(host)  # beyond localhost: the SDK's server behind a token (bridges/gate.py)
         capabilities = [fg.Capability.ClientPublish] if teleop is not None else []
         try:
             self._server = fg.start_server(
-                name="hexapod", host=host, port=port, capabilities=capabilities, supported_encodings=["json"],
+                name="hexapod", host=LOCALHOST if gated else host, port=0 if gated else port,
+                capabilities=capabilities, supported_encodings=["json"],
                 server_listener=_Listener(teleop, self), asset_handler=self._asset, context=self._context)
         except Exception as exc:
             raise BridgeError(f"--foxglove {self.endpoint}: cannot listen there ({exc}); "
                               f"is another server on that port? Pick another with --foxglove {host}:PORT") from None
-        where = Endpoint(host, self._server.port)
-        log.info("Foxglove: ws://%s (Open connection → Foxglove WebSocket); layout: %s%s", where, layout_path(),
-                 "" if teleop is not None else "; teleop off")
-        if not is_loopback(host):
-            log.warning("Foxglove server on %s is reachable from the network and has no authentication: anyone "
-                        "who connects can watch%s the robot", where, " and drive" if teleop is not None else "")
+        mode = "" if teleop is not None else "; teleop off"
+        if not gated:
+            log.info("Foxglove: ws://%s (Open connection → Foxglove WebSocket); layout: %s%s",
+                     Endpoint(host, self._server.port), layout_path(), mode)
+            return
+        self.token = self.config.foxglove.token or secrets.token_urlsafe(12)
+        self._gate = TokenGate(Endpoint(host, port), self._server.port, self.token)
+        try:
+            self._gate.start()
+        except BridgeError:
+            self._server.stop()
+            self._server = None
+            raise
+        log.info("Foxglove: ws://%s/?token=%s (Open connection → Foxglove WebSocket, the whole address; reachable "
+                 "from the network, refused without the token); layout: %s%s", Endpoint(host, self._gate.port),
+                 self.token, layout_path(), mode)
 
     def close(self) -> None:
         self._stop.set()
@@ -379,6 +401,9 @@ class FoxgloveBridge:
             self._thread = None
         if self._subscription is not None:
             self._subscription.close()
+        if self._gate is not None:
+            self._gate.close()
+            self._gate = None
         if self._server is not None:
             self._server.stop()
             self._server = None

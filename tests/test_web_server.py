@@ -236,13 +236,13 @@ def test_the_token_from_the_robot_description_is_used_and_checked(config, write_
 
     from .conftest import edit_config
 
-    good = load_config(write_config(edit_config(config_text, r'^token = ""', 'token = "garden-robot-2024"')))
+    good = load_config(write_config(edit_config(config_text, r'^token = ""( +# empty)', r'token = "garden-robot-2024"\1')))
     assert WebBridge(good).token == "garden-robot-2024"
     assert WebBridge(config).token != WebBridge(config).token  # a new random one each time
     with pytest.raises(ConfigError, match=r"web\.token: must be at least 12"):
-        load_config(write_config(edit_config(config_text, r'^token = ""', 'token = "short"')))
+        load_config(write_config(edit_config(config_text, r'^token = ""( +# empty)', r'token = "short"\1')))
     with pytest.raises(ConfigError, match=r"web\.token"):
-        load_config(write_config(edit_config(config_text, r'^token = ""', 'token = "has spaces in it ok"')))
+        load_config(write_config(edit_config(config_text, r'^token = ""( +# empty)', r'token = "has spaces in it ok"\1')))
 
 
 def test_aiohttp_is_imported_only_when_the_page_is_served():

@@ -148,7 +148,7 @@ def test_joint_states_and_odometry_decode_in_the_sdk_with_the_robots_values(brid
         report = robot.step(Command(80.0, 500.0))
     hub.publish(report, 8.0)
     assert wait_for(lambda: got["joints"] and got["odom"])
-    assert ros.published - published >= 3  # joint states, odometry and tf for the tick
+    assert wait_for(lambda: ros.published - published >= 3)  # joint states, odometry and tf for the tick
     joints = got["joints"][-1]
     assert list(joints.name) == joint_names(CONFIG) and len(joints.name) == 18
     assert np.allclose(joints.position, report.q.reshape(-1), atol=1e-12)

@@ -205,7 +205,7 @@ def targets(r: dict[str, Any]) -> list[dict[str, Any]]:
             add(f"loop period error p99 ≤ 1 ms ({kind})", s["period_error_p99_ms"], 1.0, "ms",
                 s["period_error_p99_ms"] <= 1.0)
             # No cumulative drift: the last tick is no later than one tick's worst error, and the trend is flat.
-            add(f"loop cumulative drift ≈ 0 ({kind}: |drift| ≤ max(1 ms, max period error))", s["drift_ms"],
+            add(f"loop cumulative drift ≈ 0 ({kind}: abs(drift) ≤ max(1 ms, max period error))", s["drift_ms"],
                 round(max(s["period_error_max_ms"], 1.0), 3), "ms", abs(s["drift_ms"]) <= max(s["period_error_max_ms"], 1.0))
     if "sim" in r and r["sim"].get("available"):
         f = r["sim"]["real_time_factor"]

@@ -87,7 +87,10 @@ def test_loop_and_sim_sections(results):
     if sim["available"]:
         assert sim["simulated_s"] > 0 and sim["real_time_factor"] > 0 and len(sim["real_time_factor_turns"]) == 2
         assert sim["state"] == "walking" and sim["streaming"]["state"] == "walking" and not sim["fell"]
-        assert sim["baseline"]["state"] == "walking" and sim["speedup"] > 0  # the baseline commit ran alongside
+        if sim["baseline"].get("available", True):  # a checkout with its history: the baseline ran alongside
+            assert sim["baseline"]["state"] == "walking" and sim["speedup"] > 0
+        else:
+            assert "could not export 5d72c10" in sim["baseline"]["reason"]
     else:
         assert "sim not available" in sim["reason"]
     names = {t["target"] for t in results["targets"]}
@@ -146,7 +149,10 @@ def test_startup_reaches_the_first_tick_without_heavy_imports(results):
     assert st["fake"]["median_s"] > 0 and st["fake"]["heavy_imports"] == []
     if "sim" in st["variants"]:
         assert st["sim"]["median_s"] > 0 and st["sim"]["heavy_imports"] == ["mujoco"]
-    assert st["baseline"]["commit"] == "5d72c10" and st["baseline"]["fake"]["median_s"] > 0
+    if st["baseline"].get("available", True):
+        assert st["baseline"]["commit"] == "5d72c10" and st["baseline"]["fake"]["median_s"] > 0
+    else:
+        assert "could not export 5d72c10" in st["baseline"]["reason"]
     assert any("imports none" in t["target"] and t["met"] for t in results["targets"])
 
 

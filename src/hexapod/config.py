@@ -725,7 +725,7 @@ def parse_config(data: dict, file: str = "<robot description>") -> RobotConfig:
         levelling=section("levelling", LevellingConfig),
     )
     _check_relations(config, rd)
-    _check_web(config, rd)
+    _check_tokens(config, rd)
     return config
 
 
@@ -1014,7 +1014,8 @@ def _check_walkable(config: RobotConfig, rd: TomlReader) -> None:
 _TOKEN_CHARS = frozenset("ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789-._~")
 
 
-def _check_web(config: RobotConfig, rd: TomlReader) -> None:
+def _check_tokens(config: RobotConfig, rd: TomlReader) -> None:
+    """[web] token and [foxglove] token go into URLs: URL-safe characters, at least 12, or empty."""
     for key, token in (("web.token", config.web.token), ("foxglove.token", config.foxglove.token)):
         if token and (len(token) < 12 or not set(token) <= _TOKEN_CHARS):
             raise rd.error(key, "must be at least 12 characters of A–Z, a–z, 0–9, '-', '.', '_' or '~' "

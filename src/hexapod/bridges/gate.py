@@ -48,8 +48,6 @@ class TokenGate:
         self._ready = threading.Event()
         self._error: BaseException | None = None
         self.port: int | None = None
-        self.refused = 0
-        """Requests turned away for want of a valid token."""
 
     def start(self) -> None:
         try:
@@ -110,7 +108,6 @@ class TokenGate:
         from aiohttp import web
 
         if not self._allowed(request):
-            self.refused += 1
             log.info("foxglove: a connection from %s refused: no valid token", request.remote)
             return web.Response(status=401, text="401: token needed (the ?token=… that hexapod run printed)\n")
         client = web.WebSocketResponse(protocols=PROTOCOLS, max_msg_size=0, autoping=True)

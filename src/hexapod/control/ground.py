@@ -86,6 +86,14 @@ class FootState(StrEnum):
 
 
 _SIN_RISE = math.sin(math.pi * RISE)
+_STANCE, _SEARCHING = FootState.STANCE, FootState.SEARCHING  # (an enum member through its class is slow)
+_ZERO = (0.0, 0.0, 0.0)
+"""A foot's offset where it is as planned (`GroundFinder._offset` holds this very tuple then)."""
+_NO_LAG = (0.0, 0.0)
+_NO_TWIST = Twist(0.0, 0.0)
+
+Row = tuple[float, float, float] | list[float]
+"""A foot's (x, y, z), mm."""
 
 
 def plane_tilt(b: float, c: float) -> tuple[float, float]:
@@ -107,8 +115,11 @@ class GroundFinder:
     step_depth: mm; height_rate: mm/s. present: (6,) bool, the legs with a
     switch (the others walk blind).
 
-    The tick works on plain float lists, leg by leg (numpy's per-call overhead
-    dominates on six feet); the arrays are built where they leave it.
+    The tick works on plain float rows, leg by leg (numpy's per-call overhead
+    dominates on six feet); the arrays are built where they leave it. The
+    swing's shape (its blend, warp and search depth per tick of it) is worked
+    out once, and so are the plane fit's terms in x and y for each set of feet
+    on the ground.
     """
 
     def __init__(self, start: ArrayLike, names: Sequence[str], *, swing_ticks: int, dt: float, step_height: float,
@@ -122,8 +133,11 @@ class GroundFinder:
         self.height_rate = float(height_rate)
         n = len(self.start)
         self._blind = (~np.asarray(present, dtype=bool)).tolist() if present is not None else [False] * n
-        self._start_rows = self.start.tolist()
+        self._start_rows = [tuple(row) for row in self.start.tolist()]
         self._start_xy = [(x, y) for x, y, _ in self._start_rows]
+        self._shares = [self._share(k, 1) for k in range(self.swing_ticks)]  # the swing's shape, tick by tick
+        self._plane_terms: dict[tuple[bool, ...], tuple[float, ...] | None] = {}
+        self._twist, self._arc = _NO_TWIST, None  # this tick's twist and stance arc (`_stance_arc`)
         self._misses = [0] * n
         self.faults: list[str] = []
         """Messages of the faults found so far (a stuck switch), one per leg."""
@@ -134,7 +148,7 @@ class GroundFinder:
     def reset(self) -> None:
         """Every foot on the ground at its planned position, nothing followed (after a staged move)."""
         n = len(self.start)
-        self._offset = [[0.0, 0.0, 0.0] for _ in range(n)]
+        self._offset = [_ZERO] * n
         self.state = [FootState.BLIND if b else FootState.STANCE for b in self._blind]
         self.plane = (0.0, 0.0, 0.0)
         """(height mm, roll rad, pitch rad) of the plane through the feet on the ground, relative to the body's
@@ -142,11 +156,11 @@ class GroundFinder:
         self._progress = [-1] * n  # ticks into the current swing, −1 in planned stance
         self._landed = [False] * n
         self._pressed_since_liftoff = [False] * n
-        self._liftoff = [[0.0, 0.0, 0.0] for _ in range(n)]
+        self._liftoff = [_ZERO] * n
         self._on_ground = [True] * n
         self._settle = [0.0] * n  # mm a foot on a step up still goes on along its swing
-        self._lift_planned = [list(row) for row in self._start_rows]  # where the plan lifted each foot off
-        self._lag = [[0.0, 0.0] for _ in range(n)]  # mm the swing is behind its plan, over the ground, after touching
+        self._lift_planned = list(self._start_rows)  # where the plan lifted each foot off
+        self._lag = [_NO_LAG] * n  # mm the swing is behind its plan, over the ground, after touching
         self._reached = [0.0] * n  # mm a stance foot was lowered to close its switch again (`REACH`)
 
     def clear_stop(self) -> None:
@@ -182,56 +196,73 @@ class GroundFinder:
         (0, 0) whenever a foot leaves its plan, so the Jacobian integration takes
         the chords of the adapted feet as they are.
         """
-        contacts = contacts.tolist() if isinstance(contacts, np.ndarray) else list(contacts)
-        touching = contacts if touching is None else (
-            touching.tolist() if isinstance(touching, np.ndarray) else list(touching))
-        planned, before = step.positions.tolist(), step.previous.tolist()
-        actual_before = [[b0 + o0, b1 + o1, b2 + o2] for (b0, b1, b2), (o0, o1, o2) in zip(before, self._offset,
-                                                                                          strict=True)]
-        forward, yaw = float(step.twist[0]), float(step.twist[1])
-        theta = -yaw * self.dt
-        rotation = (math.cos(theta), math.sin(theta))
-        # Where a foot standing on the ground goes this tick: the stance feet's arc (arc_displacement of the
-        # negated twist, in its (c, s, ex, ey) form).
-        stance_arc = arc_coefficients(-forward, -yaw, self.dt)
-        swing = step.swing.tolist()
-        # The body rests on the ground: at least three stance feet with a working switch are pressed.
-        resting = sum(1 for i, lifted in enumerate(swing) if contacts[i] and not lifted and not self._blind[i]) >= 3
+        if isinstance(contacts, np.ndarray):
+            contacts = contacts.tolist()
+        if touching is None:
+            touching = contacts
+        elif isinstance(touching, np.ndarray):
+            touching = touching.tolist()
+        planned, before, swing = step.positions.tolist(), step.previous.tolist(), step.swing.tolist()
+        self._twist, self._arc = step.twist, None
+        theta = -float(self._twist[1]) * self.dt  # the stance feet's rotation this tick (see `_stance_arc`)
+        c, s = math.cos(theta), math.sin(theta)
         ticks = step.ticks  # of the schedule in this Δt: more than 1 for the steps home at rest
-        out = []
-        for i, lifted in enumerate(swing):
+        progress, on_ground = self._progress, self._on_ground
+        feet, actual_before = [], []
+        for i, (lifted, p, b, o) in enumerate(zip(swing, planned, before, self._offset, strict=True)):
+            actual = b if o is _ZERO else (b[0] + o[0], b[1] + o[1], b[2] + o[2])  # where the foot really was
+            actual_before.append(actual)
             if lifted:
-                out.append(self._swing(i, planned[i], before[i], actual_before[i], contacts[i], touching[i],
-                                       stance_arc, ticks))
+                feet.append(self._swing(i, p, b, actual, contacts[i], touching[i], ticks))
+                continue
+            pressed = contacts[i]
+            if progress[i] >= 0 or not pressed:  # the swing ended this tick, or its switch is open
+                lower = self._stance(i, pressed, contacts, swing)
             else:
-                out.append(self._stance(i, planned[i], before[i], actual_before[i], rotation, contacts[i], resting))
-        out = self._follow_ground(out, planned)
-        if out == planned:  # every foot as planned (a NaN never compares equal: it counts as a change)
-            self._offset = [[0.0, 0.0, 0.0] for _ in out]
+                lower = 0.0
+                if not on_ground[i] and not self._blind[i] and self.state[i] is _STANCE:
+                    on_ground[i] = True
+            if o is _ZERO and lower == 0.0:  # on the ground where planned
+                feet.append(p)
+                continue
+            # The offset rides along with the stance feet: rotated by the tick's yaw, as the planner moves them.
+            dx, dy, dz = actual[0] - b[0], actual[1] - b[1], actual[2] - b[2] - lower
+            feet.append((p[0] + (c * dx - s * dy), p[1] + (s * dx + c * dy), p[2] + dz))
+        self._offset, moved = self._follow_ground(feet, planned)
+        if not moved:  # every foot as planned (a NaN never compares equal: it counts as a change)
             return step
-        self._offset = [[a0 - p0, a1 - p1, a2 - p2] for (a0, a1, a2), (p0, p1, p2) in zip(out, planned, strict=True)]
-        return step._replace(positions=np.array(out), previous=np.array(actual_before), twist=Twist(0.0, 0.0))
+        return step._replace(positions=np.array(feet), previous=np.array(actual_before), twist=_NO_TWIST)
 
-    def _stance(self, i: int, planned: list[float], previous: list[float], actual: list[float],
-                rotation: tuple[float, float], pressed: bool, resting: bool) -> list[float]:
+    def _stance_arc(self) -> tuple[float, float, float, float]:
+        """Where a foot standing on the ground goes this tick: the stance feet's arc (arc_displacement of the
+        negated twist, in its (c, s, ex, ey) form); worked out on first use in the tick."""
+        if self._arc is None:
+            forward, yaw = self._twist
+            self._arc = arc_coefficients(-float(forward), -float(yaw), self.dt)
+        return self._arc
+
+    def _stance(self, i: int, pressed: bool, contacts: Sequence[bool], swing: Sequence[bool]) -> float:
+        """A stance foot's end of swing and open switch; mm it is lowered this tick."""
         if self._progress[i] >= 0:  # the swing ended this tick
             self._end_swing(i)
             self._reached[i] = 0.0
-        # The offset rides along with the stance feet: rotated by the tick's yaw, as the planner moves them.
-        c, s = rotation
-        dx, dy, dz = actual[0] - previous[0], actual[1] - previous[1], actual[2] - previous[2]
-        if self._blind[i] or self.state[i] is not FootState.STANCE:
-            pass
-        elif pressed:
+        if self._blind[i] or self.state[i] is not _STANCE:
+            return 0.0
+        if pressed:
             self._on_ground[i] = True
-        elif resting and self._reached[i] < REACH:
+            return 0.0
+        if self._reached[i] < REACH and self._resting(contacts, swing):
             # Down, but its switch open while the body rests on the others (a neighbour landed low and lifted
             # the body off it, or the ground gave way): lowered until it presses again, out of the plane fit.
             lower = min(self.height_rate * self.dt, REACH - self._reached[i])
             self._reached[i] += lower
             self._on_ground[i] = False
-            dz -= lower
-        return [planned[0] + (c * dx - s * dy), planned[1] + (s * dx + c * dy), planned[2] + dz]
+            return lower
+        return 0.0
+
+    def _resting(self, contacts: Sequence[bool], swing: Sequence[bool]) -> bool:
+        """The body rests on the ground: at least three stance feet with a working switch are pressed."""
+        return sum(1 for i, lifted in enumerate(swing) if contacts[i] and not lifted and not self._blind[i]) >= 3
 
     def _end_swing(self, i: int) -> None:
         self._progress[i] = -1
@@ -245,90 +276,101 @@ class GroundFinder:
         if self._misses[i] >= MISSES_TO_STOP and self.stop_reason is None:
             self.stop_reason = f"{self.names[i]} found no ground {self._misses[i]} swings in a row"
 
-    def _swing(self, i: int, planned: list[float], previous: list[float], actual: list[float], pressed: bool,
-               touching: bool, stance_arc: tuple[float, float, float, float], ticks: int = 1) -> list[float]:
-        n = self.swing_ticks
-        if self._progress[i] < 0:  # lift-off
-            self._progress[i] = 0
-            self._landed[i] = False
-            self._liftoff[i] = [actual[0] - previous[0], actual[1] - previous[1], actual[2] - previous[2]]
-            self._lift_planned[i] = list(previous)
-            self._lag[i] = [0.0, 0.0]
-            self._pressed_since_liftoff[i] = bool(pressed)
-            self._on_ground[i] = False
-            if not self._blind[i]:
-                self.state[i] = FootState.SWING
+    def _lift_off(self, i: int, previous: Row, actual: Row, pressed: bool) -> None:
+        self._progress[i] = 0
+        self._landed[i] = False
+        self._liftoff[i] = (actual[0] - previous[0], actual[1] - previous[1], actual[2] - previous[2])
+        self._lift_planned[i] = tuple(previous)
+        self._lag[i] = _NO_LAG
+        self._pressed_since_liftoff[i] = bool(pressed)
+        self._on_ground[i] = False
+        if not self._blind[i]:
+            self.state[i] = FootState.SWING
+
+    def _swing(self, i: int, planned: Row, previous: Row, actual: Row, pressed: bool, touching: bool,
+               ticks: int = 1) -> Row:
         k = self._progress[i]
+        if k < 0:
+            self._lift_off(i, previous, actual, pressed)
+            k = 0
         self._progress[i] = k + ticks
         if self._landed[i]:  # touched down early: a stance foot until the plan's swing ends
-            return self._touched_down(i, planned, previous, actual, stance_arc)
-        done = k / n  # how far into the swing the foot was when the switch was read
+            return self._touched_down(i, planned, previous, actual)
+        # How far into the swing the foot was when the switch was read, and the swing's shape at the tick's end.
+        done, s, rest, stretch, rise, depth, ahead = (
+            self._shares[k] if ticks == 1 and k < self.swing_ticks else self._share(k, ticks))
         if not self._blind[i]:
-            self._pressed_since_liftoff[i] = self._pressed_since_liftoff[i] and bool(pressed)
-            height = actual[2] - self._start_rows[i][2]
-            if self._pressed_since_liftoff[i] and done >= STUCK_AT:
+            held = self._pressed_since_liftoff[i]
+            if held and not pressed:
+                held = self._pressed_since_liftoff[i] = False
+            if held and done >= STUCK_AT:
                 self._fault(i)
-            elif pressed and done >= SEARCH_FROM and height <= self.step_height + 1e-9:
+            elif pressed and done >= SEARCH_FROM and actual[2] - self._start_rows[i][2] <= self.step_height + 1e-9:
                 self._landed[i] = True
                 self._on_ground[i] = True
                 self._misses[i] = 0
-                self.state[i] = FootState.STANCE
-                self._settle[i] = SETTLE if height > STEP_UP else 0.0
-                return self._touched_down(i, planned, previous, actual, stance_arc)
-        s = min(k + ticks, n) / n
-        blend = smoothstep(s)
+                self.state[i] = _STANCE
+                self._settle[i] = SETTLE if actual[2] - self._start_rows[i][2] > STEP_UP else 0.0
+                return self._touched_down(i, planned, previous, actual)
+        # The plan's swing, with what the foot was off its plan at lift-off blended out (rest: 1 − smoothstep).
+        px, py, pz = planned
         lx, ly, lz = self._liftoff[i]
-        target = [planned[0] + lx * (1.0 - blend), planned[1] + ly * (1.0 - blend), planned[2] + lz * (1.0 - blend)]
+        x, y, z = px + lx * rest, py + ly * rest, pz + lz * rest
         if self._blind[i]:
-            return target
-        if WARP:
-            # Clear what the foot may meet: up and down faster than the plan's h·sin(πs), the height held in
-            # between, and the way forward mostly covered up there (smoothstep progress instead of even).
-            lift = math.sin(math.pi * s)
-            target[2] += self.step_height * (min(1.0, lift / _SIN_RISE) - lift)
-            px, py, _ = self._lift_planned[i]
-            stretch = blend / s - 1.0
-            target[0] += (planned[0] - px) * stretch
-            target[1] += (planned[1] - py) * stretch
-        lag = self._lag[i]
+            return x, y, z
+        # Clear what the foot may meet: up and down faster than the plan's h·sin(πs), the height held in
+        # between, and the way forward mostly covered up there (smoothstep progress instead of even).
+        ox, oy, _ = self._lift_planned[i]
+        x += (px - ox) * stretch
+        y += (py - oy) * stretch
+        z += rise
         if s > SEARCH_FROM:
-            target[2] -= self.step_depth * ((s - SEARCH_FROM) / (1.0 - SEARCH_FROM)) ** DEPTH_POWER
-            self.state[i] = FootState.SEARCHING
+            z -= depth
+            self.state[i] = _SEARCHING
         elif touching:
             # Touching something on the way up (a riser behind or in front): rise first, go on when free —
             # the foot stays put over the ground meanwhile instead of pushing into it.
-            c, sn, ex, ey = stance_arc
+            c, sn, ex, ey = self._stance_arc()
             hx, hy = c * actual[0] - sn * actual[1] + ex, sn * actual[0] + c * actual[1] + ey
-            self._lag[i] = [target[0] - hx, target[1] - hy]
-            target[0], target[1] = hx, hy
-            return target
+            self._lag[i] = (x - hx, y - hy)
+            return hx, hy, z
+        lag = self._lag[i]
         if lag[0] != 0.0 or lag[1] != 0.0:  # caught up by the end of the swing
-            ahead = 1.0 - smoothstep(k / n)
-            shrink = (1.0 - blend) / ahead if ahead > 0.0 else 0.0
-            lag[0] *= shrink
-            lag[1] *= shrink
-            target[0] -= lag[0]
-            target[1] -= lag[1]
-        return target
+            shrink = rest / ahead if ahead > 0.0 else 0.0
+            lag = self._lag[i] = (lag[0] * shrink, lag[1] * shrink)
+            x -= lag[0]
+            y -= lag[1]
+        return x, y, z
 
-    def _touched_down(self, i: int, planned: list[float], previous: list[float], actual: list[float],
-                      stance_arc: tuple[float, float, float, float]) -> list[float]:
+    def _share(self, k: int, ticks: int) -> tuple[float, ...]:
+        """The swing's shape `ticks` ticks on from tick k of it: (k/n; s, the share done at the tick's end;
+        1 − smoothstep(s); the warp's stretch of the way forward and its rise, mm; the search's depth, mm;
+        1 − smoothstep(k/n))."""
+        n = self.swing_ticks
+        s = min(k + ticks, n) / n
+        blend = smoothstep(s)
+        lift = math.sin(math.pi * s)
+        rise, stretch = (self.step_height * (min(1.0, lift / _SIN_RISE) - lift), blend / s - 1.0) if WARP else (0.0, 0.0)
+        depth = self.step_depth * ((s - SEARCH_FROM) / (1.0 - SEARCH_FROM)) ** DEPTH_POWER if s > SEARCH_FROM else 0.0
+        return k / n, s, 1.0 - blend, stretch, rise, depth, 1.0 - smoothstep(k / n)
+
+    def _touched_down(self, i: int, planned: Row, previous: Row, actual: Row) -> Row:
         """A foot on the ground during its planned swing: it stays put on the ground (moves as a stance foot) —
         after a touchdown on a step up, first `SETTLE` mm on along its swing, so it does not rest on the edge."""
-        c, s, ex, ey = stance_arc
+        c, s, ex, ey = self._stance_arc()
         x, y, z = actual
-        stance = [c * x - s * y + ex, s * x + c * y + ey, z]
+        sx, sy = c * x - s * y + ex, s * x + c * y + ey
         if self._settle[i] <= 0.0:
-            return stance
-        ax = x + (planned[0] - previous[0]) - stance[0]  # over the ground
-        ay = y + (planned[1] - previous[1]) - stance[1]
+            return sx, sy, z
+        ax = x + (planned[0] - previous[0]) - sx  # over the ground
+        ay = y + (planned[1] - previous[1]) - sy
         length = math.hypot(ax, ay)
         move = min(length, self._settle[i])
         self._settle[i] -= move
         if length > 0.0:
-            stance[0] += ax * (move / length)
-            stance[1] += ay * (move / length)
-        return stance
+            sx += ax * (move / length)
+            sy += ay * (move / length)
+        return sx, sy, z
 
     def _fault(self, i: int) -> None:
         self._blind[i] = True
@@ -339,40 +381,80 @@ class GroundFinder:
         log.error("%s", message)
 
     # -- the body follows the ground -------------------------------------------------------------------
-    def _follow_ground(self, feet: list[list[float]], planned: list[list[float]]) -> list[list[float]]:
-        """The feet after the body moved one tick towards the plane through the feet on the ground."""
-        fit = self._fit_plane([f[2] - p[2] for f, p in zip(feet, planned, strict=True)])
+    def _follow_ground(self, feet: list[Row], planned: list[Row]) -> tuple[list[Row], bool]:
+        """The body moved one tick towards the plane through the feet on the ground: `feet` moved in place;
+        (each foot's offset from its plan, whether any foot is off it)."""
+        fit = self._fit_plane(feet, planned)
         if fit is None:
-            return feet
+            return _offsets(feet, planned)
         a, b, c = fit
         self.plane = (a, *plane_tilt(b, c))
-        fastest = max(abs(a + b * x + c * y) for x, y in self._start_xy)
+        if a == 0.0 and b == 0.0 and c == 0.0:
+            return _offsets(feet, planned)
+        fastest = max([abs(a + b * x + c * y) for x, y in self._start_xy])
         limit = self.height_rate * self.dt
         if fastest > limit:
-            a, b, c = (v * limit / fastest for v in (a, b, c))
-        if a == 0.0 and b == 0.0 and c == 0.0:
-            return feet
-        # The body moves up by a and tilts with the plane over feet that stay put: p → Rᵀ(p − t), row-vector form.
-        (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = _tilt_rotation(*plane_tilt(b, c))
-        return [[x * r00 + y * r10 + (z - a) * r20, x * r01 + y * r11 + (z - a) * r21, x * r02 + y * r12 + (z - a) * r22]
-                for x, y, z in feet]
+            a, b, c = a * limit / fastest, b * limit / fastest, c * limit / fastest
+        # The body moves up by a and tilts with the plane over feet that stay put: p → Rᵀ(p − t), row-vector form
+        # (Rᵀ's row 0 column 1 is 0).
+        (r00, _, r02), (r10, r11, r12), (r20, r21, r22) = _tilt_rotation(*plane_tilt(b, c))
+        feet[:] = [(x * r00 + y * r10 + (z - a) * r20, y * r11 + (z - a) * r21, x * r02 + y * r12 + (z - a) * r22)
+                   for x, y, z in feet]
+        return _offsets(feet, planned)
 
-    def _fit_plane(self, heights: list[float]) -> tuple[float, float, float] | None:
-        """Least squares z = a + b·x + c·y through the feet on the ground (x, y at their starts); None without
-        three of them off one line. The 3×3 normal equations by Cramer's rule."""
-        n = sx = sy = sxx = sxy = syy = sz = sxz = syz = 0.0
-        for (x, y), z, down in zip(self._start_xy, heights, self._on_ground, strict=True):
-            if down:
-                n += 1.0
-                sx, sy, sxx, sxy, syy = sx + x, sy + y, sxx + x * x, sxy + x * y, syy + y * y
+    def _fit_plane(self, feet: list[Row], planned: list[Row]) -> tuple[float, float, float] | None:
+        """Least squares z = a + b·x + c·y through the heights (relative to their plans) of the feet on the
+        ground (x, y at their starts); None without three of them off one line. The 3×3 normal equations by
+        Cramer's rule, their terms in x and y kept per set of feet on the ground."""
+        key = tuple(self._on_ground)
+        terms = self._plane_terms.get(key, False)
+        if terms is False:
+            terms = self._plane_terms[key] = _plane_terms(self._start_xy, key)
+        if terms is None:
+            return None
+        sz = sxz = syz = 0.0
+        for (x, y), f, p, down in zip(self._start_xy, feet, planned, key, strict=True):
+            if down and f is not p:  # (a foot as planned adds nothing: the sums are never −0)
+                z = f[2] - p[2]
                 sz, sxz, syz = sz + z, sxz + x * z, syz + y * z
-        if n < 3.0:
-            return None
+        if sz == 0.0 and sxz == 0.0 and syz == 0.0:
+            return 0.0, 0.0, 0.0
+        n, sx, sy, sxx, sxy, syy, det, ca, cb, cc = terms
         # Cramer's rule on [[n, sx, sy], [sx, sxx, sxy], [sy, sxy, syy]] · (a, b, c) = (sz, sxz, syz).
-        det = n * (sxx * syy - sxy * sxy) - sx * (sx * syy - sxy * sy) + sy * (sx * sxy - sxx * sy)
-        if abs(det) < 1e-6 * max(1.0, sxx * syy):
-            return None
-        a = (sz * (sxx * syy - sxy * sxy) - sx * (sxz * syy - sxy * syz) + sy * (sxz * sxy - sxx * syz)) / det
-        b = (n * (sxz * syy - syz * sxy) - sz * (sx * syy - sxy * sy) + sy * (sx * syz - sxz * sy)) / det
-        c = (n * (sxx * syz - sxy * sxz) - sx * (sx * syz - sxz * sy) + sz * (sx * sxy - sxx * sy)) / det
+        a = (sz * ca - sx * (sxz * syy - sxy * syz) + sy * (sxz * sxy - sxx * syz)) / det
+        b = (n * (sxz * syy - syz * sxy) - sz * cb + sy * (sx * syz - sxz * sy)) / det
+        c = (n * (sxx * syz - sxy * sxz) - sx * (sx * syz - sxz * sy) + sz * cc) / det
         return a, b, c
+
+
+def _offsets(feet: list[Row], planned: list[Row]) -> tuple[list[Row], bool]:
+    """(each foot's offset from its plan, mm, `_ZERO` where there is none; whether any foot is off its plan)."""
+    offsets = []
+    moved = False
+    for f, p in zip(feet, planned, strict=True):
+        if f is p:
+            offsets.append(_ZERO)
+            continue
+        d = (f[0] - p[0], f[1] - p[1], f[2] - p[2])
+        if d[0] or d[1] or d[2]:  # (a NaN is true)
+            offsets.append(d)
+            moved = True
+        else:
+            offsets.append(_ZERO)
+    return offsets, moved
+
+
+def _plane_terms(xy: list[tuple[float, float]], down: tuple[bool, ...]) -> tuple[float, ...] | None:
+    """The terms in x and y of the plane fit through the feet `down` at `xy` (mm): (n, Σx, Σy, Σx², Σxy, Σy², the
+    determinant, the cofactors of Σz in a, b, c); None without three feet off one line."""
+    n = sx = sy = sxx = sxy = syy = 0.0
+    for (x, y), on in zip(xy, down, strict=True):
+        if on:
+            n += 1.0
+            sx, sy, sxx, sxy, syy = sx + x, sy + y, sxx + x * x, sxy + x * y, syy + y * y
+    if n < 3.0:
+        return None
+    det = n * (sxx * syy - sxy * sxy) - sx * (sx * syy - sxy * sy) + sy * (sx * sxy - sxx * sy)
+    if abs(det) < 1e-6 * max(1.0, sxx * syy):
+        return None
+    return n, sx, sy, sxx, sxy, syy, det, sxx * syy - sxy * sxy, sx * syy - sxy * sy, sx * sxy - sxx * sy

@@ -83,8 +83,8 @@ class ContactSwitches:
         self.readings = [False] * n
         """The latest `update`'s raw readings, legs 1–6 (False for legs without a switch)."""
         self._run = [0] * n  # readings in a row that disagree with `contact`
-        self.contact = np.zeros(n, dtype=bool)
-        """(6,) bool: the debounced state after the latest `update`."""
+        self.contact = _frozen(self._contact)
+        """(6,) bool, read-only: the debounced state after the latest `update` (the same array while it holds)."""
 
     @property
     def raw(self) -> NDArray:
@@ -100,17 +100,22 @@ class ContactSwitches:
         return [pin is not None and pin.state == level for pin in self._pins]
 
     def update(self) -> NDArray:
-        """Read every switch once (one control tick) and return the debounced (6,) contact state."""
+        """Read every switch once (one control tick) and return the debounced (6,) contact state (read-only)."""
         self.readings = raw = self._read()
         contact, run = self._contact, self._run
+        if raw == contact and not any(run):  # every switch as it was: nothing to debounce
+            return self.contact
+        changed = False
         for i, pressed in enumerate(raw):
             if pressed == contact[i]:
                 run[i] = 0
             elif run[i] + 1 >= (self.liftoff_ticks if contact[i] else self.touchdown_ticks):
                 contact[i], run[i] = pressed, 0
+                changed = True
             else:
                 run[i] += 1
-        self.contact = np.array(contact)
+        if changed:
+            self.contact = _frozen(contact)
         return self.contact
 
     def describe(self) -> list[str]:
@@ -129,3 +134,10 @@ class ContactSwitches:
                 device.close()
         self._devices = [None] * len(self._devices)
         self._pins = [None] * len(self._devices)
+
+
+def _frozen(values: list[bool]) -> NDArray:
+    """A read-only (n,) bool array of `values` (handed out tick after tick while the switches hold)."""
+    array = np.array(values, dtype=bool)
+    array.flags.writeable = False
+    return array

@@ -14,6 +14,7 @@ from hexapod.gait import (
     THESIS_TRIPOD,
     Command,
     GaitPlanner,
+    GaitStep,
     JointIntegrator,
     TripodSchedule,
     Twist,
@@ -258,3 +259,17 @@ def test_starting_from_standing_keeps_every_foot_within_max_foot_speed(config, c
         if not planner.active:
             break
     np.testing.assert_allclose(planner.positions, config.start_positions, atol=1e-9)
+
+
+def test_a_gait_step_carries_its_feet_as_arrays_and_as_rows():
+    """The tick's parts hand the feet on as float rows; the (6, 3) arrays are the same values, built on demand."""
+    rows = [[float(i), 2.0 * i, -100.0] for i in range(6)]
+    step = GaitStep(position_rows=rows, previous=np.zeros((6, 3)), swing_list=[True, False] * 3, tick=2)
+    assert step.positions.shape == (6, 3) and step.positions.tolist() == rows
+    assert step.previous_rows == [[0.0, 0.0, 0.0]] * 6
+    assert step.swing.dtype == bool and step.swing.tolist() == [True, False] * 3
+    moved = step._replace(position_rows=[[0.0, 0.0, -90.0]] * 6, twist=Twist(1.0, 0.0))
+    assert moved.positions[:, 2].tolist() == [-90.0] * 6 and moved.twist == (1.0, 0.0)
+    assert moved.previous is step.previous and moved.tick == 2 and step.positions.tolist() == rows
+    with pytest.raises(TypeError, match="positions, previous and swing"):
+        GaitStep(previous=np.zeros((6, 3)), swing=np.zeros(6, bool))

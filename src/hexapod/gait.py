@@ -33,7 +33,7 @@ import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -526,8 +526,11 @@ def limit_command(
     return Limited(Command.from_twist(Twist(forward * scale, yaw * scale), pose=command.pose), scale, tuple(reasons))
 
 
-class GaitStep(NamedTuple):
-    """One planner tick.
+_NO_TWIST = Twist(0.0, 0.0)
+
+
+class GaitStep:
+    """One planner tick (an immutable value: treat what it hands out as read-only).
 
     positions: (6, 3) planned feet at the end of the tick, body frame, mm.
     previous: (6, 3) planned feet at its start.
@@ -537,15 +540,85 @@ class GaitStep(NamedTuple):
     twist: the (rate-limited) twist the tick executed; (0, 0) once moved into a posed body frame (`in_body`).
     ticks: how many ticks of the schedule this Δt covered: 1 while walking, more for the steps home at rest
         (`GaitPlanner.settle_pace`).
+
+    The feet and the swing mask travel between the tick's parts (planner, ground finder, pose, integrator) as
+    plain float rows — `position_rows`, `previous_rows` (six rows of x, y, z mm) and `swing_list` (six bools) —
+    because numpy's per-call cost dominates at six legs; each form is built from the other on first use.
+    Give either form to the constructor (the rows as keywords), or both when they hold the same values.
     """
 
-    positions: NDArray
-    previous: NDArray
-    swing: NDArray
-    tick: int
-    period_end: bool
-    twist: Twist
-    ticks: int = 1
+    __slots__ = ("_position_rows", "_positions", "_previous", "_previous_rows", "_swing", "_swing_list", "period_end",
+                 "tick", "ticks", "twist")
+
+    def __init__(self, positions: NDArray | None = None, previous: NDArray | None = None,
+                 swing: NDArray | None = None, tick: int = 0, period_end: bool = False,
+                 twist: Twist = _NO_TWIST, ticks: int = 1, *,
+                 position_rows: Sequence[Sequence[float]] | None = None,
+                 previous_rows: Sequence[Sequence[float]] | None = None,
+                 swing_list: Sequence[bool] | None = None) -> None:
+        missing = (positions is None and position_rows is None, previous is None and previous_rows is None,
+                   swing is None and swing_list is None)
+        if any(missing):
+            raise TypeError("GaitStep needs positions, previous and swing: each as an array or as rows")
+        self._positions, self._previous, self._swing = positions, previous, swing
+        self._position_rows, self._previous_rows, self._swing_list = position_rows, previous_rows, swing_list
+        self.tick, self.period_end, self.twist, self.ticks = tick, period_end, twist, ticks
+
+    @property
+    def positions(self) -> NDArray:
+        if self._positions is None:
+            self._positions = np.array(self._position_rows, dtype=float)
+        return self._positions
+
+    @property
+    def previous(self) -> NDArray:
+        if self._previous is None:
+            self._previous = np.array(self._previous_rows, dtype=float)
+        return self._previous
+
+    @property
+    def swing(self) -> NDArray:
+        if self._swing is None:
+            self._swing = np.array(self._swing_list, dtype=bool)
+        return self._swing
+
+    @property
+    def position_rows(self) -> Sequence[Sequence[float]]:
+        """`positions` as six (x, y, z) rows, mm."""
+        if self._position_rows is None:
+            self._position_rows = self._positions.tolist()
+        return self._position_rows
+
+    @property
+    def previous_rows(self) -> Sequence[Sequence[float]]:
+        """`previous` as six (x, y, z) rows, mm."""
+        if self._previous_rows is None:
+            self._previous_rows = self._previous.tolist()
+        return self._previous_rows
+
+    @property
+    def swing_list(self) -> Sequence[bool]:
+        """`swing` as six bools."""
+        if self._swing_list is None:
+            self._swing_list = self._swing.tolist()
+        return self._swing_list
+
+    def _replace(self, **changes: Any) -> GaitStep:
+        """A copy with some fields changed: positions / previous / swing as arrays or as `*_rows` / `swing_list`."""
+        fields: dict[str, Any] = {"tick": self.tick, "period_end": self.period_end, "twist": self.twist,
+                                  "ticks": self.ticks}
+        for array, rows in (("positions", "position_rows"), ("previous", "previous_rows"), ("swing", "swing_list")):
+            if array in changes or rows in changes:
+                fields[array], fields[rows] = changes.pop(array, None), changes.pop(rows, None)
+            else:
+                fields[array], fields[rows] = getattr(self, "_" + array), getattr(self, "_" + rows)
+        fields.update(changes)
+        return GaitStep(**fields)
+
+    def __repr__(self) -> str:
+        return (f"GaitStep(positions={self.position_rows!r}, previous={self.previous_rows!r}, "
+                f"swing={self.swing_list!r}, tick={self.tick}, period_end={self.period_end}, twist={self.twist}, "
+                f"ticks={self.ticks})")
 
     def in_body(self, previous_pose: BodyPose, pose: BodyPose) -> GaitStep:
         """This tick's planned feet moved from the neutral frame into the posed body frame.

@@ -30,7 +30,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
 from typing import Any, NamedTuple
@@ -529,6 +529,22 @@ def limit_command(
 _NO_TWIST = Twist(0.0, 0.0)
 
 
+class _TwoForms:
+    """A `GaitStep` field held as a numpy array and as plain rows: either form built from the other on first use."""
+
+    def __init__(self, slot: str, other: str, convert: Callable[[Any], Any]) -> None:
+        self.slot, self.other, self.convert = slot, other, convert
+
+    def __get__(self, step: GaitStep | None, owner: type | None = None) -> Any:
+        if step is None:
+            return self
+        value = getattr(step, self.slot)
+        if value is None:
+            value = self.convert(getattr(step, self.other))
+            setattr(step, self.slot, value)
+        return value
+
+
 class GaitStep:
     """One planner tick (an immutable value: treat what it hands out as read-only).
 
@@ -564,44 +580,15 @@ class GaitStep:
         self._position_rows, self._previous_rows, self._swing_list = position_rows, previous_rows, swing_list
         self.tick, self.period_end, self.twist, self.ticks = tick, period_end, twist, ticks
 
-    @property
-    def positions(self) -> NDArray:
-        if self._positions is None:
-            self._positions = np.array(self._position_rows, dtype=float)
-        return self._positions
-
-    @property
-    def previous(self) -> NDArray:
-        if self._previous is None:
-            self._previous = np.array(self._previous_rows, dtype=float)
-        return self._previous
-
-    @property
-    def swing(self) -> NDArray:
-        if self._swing is None:
-            self._swing = np.array(self._swing_list, dtype=bool)
-        return self._swing
-
-    @property
-    def position_rows(self) -> Sequence[Sequence[float]]:
-        """`positions` as six (x, y, z) rows, mm."""
-        if self._position_rows is None:
-            self._position_rows = self._positions.tolist()
-        return self._position_rows
-
-    @property
-    def previous_rows(self) -> Sequence[Sequence[float]]:
-        """`previous` as six (x, y, z) rows, mm."""
-        if self._previous_rows is None:
-            self._previous_rows = self._previous.tolist()
-        return self._previous_rows
-
-    @property
-    def swing_list(self) -> Sequence[bool]:
-        """`swing` as six bools."""
-        if self._swing_list is None:
-            self._swing_list = self._swing.tolist()
-        return self._swing_list
+    positions = _TwoForms("_positions", "_position_rows", lambda rows: np.array(rows, dtype=float))
+    previous = _TwoForms("_previous", "_previous_rows", lambda rows: np.array(rows, dtype=float))
+    swing = _TwoForms("_swing", "_swing_list", lambda values: np.array(values, dtype=bool))
+    position_rows = _TwoForms("_position_rows", "_positions", np.ndarray.tolist)
+    """`positions` as six (x, y, z) rows, mm."""
+    previous_rows = _TwoForms("_previous_rows", "_previous", np.ndarray.tolist)
+    """`previous` as six (x, y, z) rows, mm."""
+    swing_list = _TwoForms("_swing_list", "_swing", np.ndarray.tolist)
+    """`swing` as six bools."""
 
     def _replace(self, **changes: Any) -> GaitStep:
         """A copy with some fields changed: positions / previous / swing as arrays or as `*_rows` / `swing_list`."""

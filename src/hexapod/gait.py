@@ -30,7 +30,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
 from typing import Any, NamedTuple
@@ -529,22 +529,6 @@ def limit_command(
 _NO_TWIST = Twist(0.0, 0.0)
 
 
-class _TwoForms:
-    """A `GaitStep` field held as a numpy array and as plain rows: either form built from the other on first use."""
-
-    def __init__(self, slot: str, other: str, convert: Callable[[Any], Any]) -> None:
-        self.slot, self.other, self.convert = slot, other, convert
-
-    def __get__(self, step: GaitStep | None, owner: type | None = None) -> Any:
-        if step is None:
-            return self
-        value = getattr(step, self.slot)
-        if value is None:
-            value = self.convert(getattr(step, self.other))
-            setattr(step, self.slot, value)
-        return value
-
-
 class GaitStep:
     """One planner tick (an immutable value: treat what it hands out as read-only).
 
@@ -559,11 +543,11 @@ class GaitStep:
 
     The feet and the swing mask travel between the tick's parts (planner, ground finder, pose, integrator) as
     plain float rows — `position_rows`, `previous_rows` (six rows of x, y, z mm) and `swing_list` (six bools) —
-    because numpy's per-call cost dominates at six legs; each form is built from the other on first use.
-    Give either form to the constructor (the rows as keywords), or both when they hold the same values.
+    because numpy's per-call cost dominates at six legs; the arrays are built from them on first use. Give
+    the constructor the arrays or the rows (as keywords), or both when they hold the same values.
     """
 
-    __slots__ = ("_position_rows", "_positions", "_previous", "_previous_rows", "_swing", "_swing_list", "period_end",
+    __slots__ = ("_positions", "_previous", "_swing", "period_end", "position_rows", "previous_rows", "swing_list",
                  "tick", "ticks", "twist")
 
     def __init__(self, positions: NDArray | None = None, previous: NDArray | None = None,
@@ -572,23 +556,39 @@ class GaitStep:
                  position_rows: Sequence[Sequence[float]] | None = None,
                  previous_rows: Sequence[Sequence[float]] | None = None,
                  swing_list: Sequence[bool] | None = None) -> None:
-        missing = (positions is None and position_rows is None, previous is None and previous_rows is None,
-                   swing is None and swing_list is None)
-        if any(missing):
-            raise TypeError("GaitStep needs positions, previous and swing: each as an array or as rows")
+        try:
+            self.position_rows = positions.tolist() if position_rows is None else position_rows
+            self.previous_rows = previous.tolist() if previous_rows is None else previous_rows
+            self.swing_list = swing.tolist() if swing_list is None else swing_list
+        except AttributeError:
+            raise TypeError("GaitStep needs positions, previous and swing: each as an array or as rows") from None
         self._positions, self._previous, self._swing = positions, previous, swing
-        self._position_rows, self._previous_rows, self._swing_list = position_rows, previous_rows, swing_list
         self.tick, self.period_end, self.twist, self.ticks = tick, period_end, twist, ticks
 
-    positions = _TwoForms("_positions", "_position_rows", lambda rows: np.array(rows, dtype=float))
-    previous = _TwoForms("_previous", "_previous_rows", lambda rows: np.array(rows, dtype=float))
-    swing = _TwoForms("_swing", "_swing_list", lambda values: np.array(values, dtype=bool))
-    position_rows = _TwoForms("_position_rows", "_positions", np.ndarray.tolist)
-    """`positions` as six (x, y, z) rows, mm."""
-    previous_rows = _TwoForms("_previous_rows", "_previous", np.ndarray.tolist)
-    """`previous` as six (x, y, z) rows, mm."""
-    swing_list = _TwoForms("_swing_list", "_swing", np.ndarray.tolist)
-    """`swing` as six bools."""
+    @property
+    def positions(self) -> NDArray:
+        if self._positions is None:
+            self._positions = np.array(self.position_rows, dtype=float)
+        return self._positions
+
+    @property
+    def previous(self) -> NDArray:
+        if self._previous is None:
+            self._previous = np.array(self.previous_rows, dtype=float)
+        return self._previous
+
+    @property
+    def swing(self) -> NDArray:
+        if self._swing is None:
+            self._swing = np.array(self.swing_list, dtype=bool)
+        return self._swing
+
+    def moved(self, position_rows: Sequence[Sequence[float]], previous_rows: Sequence[Sequence[float]],
+              twist: Twist = _NO_TWIST) -> GaitStep:
+        """The same tick with the feet elsewhere (rows, mm) and this twist (default (0, 0): the feet left the
+        twist's field, see `in_body`)."""
+        return GaitStep(None, None, self._swing, self.tick, self.period_end, twist, self.ticks,
+                        position_rows=position_rows, previous_rows=previous_rows, swing_list=self.swing_list)
 
     def _replace(self, **changes: Any) -> GaitStep:
         """A copy with some fields changed: positions / previous / swing as arrays or as `*_rows` / `swing_list`."""
@@ -598,7 +598,7 @@ class GaitStep:
             if array in changes or rows in changes:
                 fields[array], fields[rows] = changes.pop(array, None), changes.pop(rows, None)
             else:
-                fields[array], fields[rows] = getattr(self, "_" + array), getattr(self, "_" + rows)
+                fields[array], fields[rows] = getattr(self, "_" + array), getattr(self, rows)
         fields.update(changes)
         return GaitStep(**fields)
 

@@ -90,7 +90,6 @@ _STANCE, _SEARCHING = FootState.STANCE, FootState.SEARCHING  # (an enum member t
 _ZERO = (0.0, 0.0, 0.0)
 """A foot's offset where it is as planned (`GroundFinder._offset` holds this very tuple then)."""
 _NO_LAG = (0.0, 0.0)
-_NO_TWIST = Twist(0.0, 0.0)
 
 Row = tuple[float, float, float] | list[float]
 """A foot's (x, y, z), mm."""
@@ -137,7 +136,7 @@ class GroundFinder:
         self._start_xy = [(x, y) for x, y, _ in self._start_rows]
         self._shares = [self._share(k, 1) for k in range(self.swing_ticks)]  # the swing's shape, tick by tick
         self._plane_terms: dict[tuple[bool, ...], tuple[float, ...] | None] = {}
-        self._twist, self._arc = _NO_TWIST, None  # this tick's twist and stance arc (`_stance_arc`)
+        self._twist, self._arc = Twist(0.0, 0.0), None  # this tick's twist and stance arc (`_stance_arc`)
         self._misses = [0] * n
         self.faults: list[str] = []
         """Messages of the faults found so far (a stuck switch), one per leg."""
@@ -202,36 +201,56 @@ class GroundFinder:
             touching = contacts
         elif isinstance(touching, np.ndarray):
             touching = touching.tolist()
-        planned, before, swing = step.positions.tolist(), step.previous.tolist(), step.swing.tolist()
+        planned, before, swing = step.position_rows, step.previous_rows, step.swing_list
         self._twist, self._arc = step.twist, None
         theta = -float(self._twist[1]) * self.dt  # the stance feet's rotation this tick (see `_stance_arc`)
         c, s = math.cos(theta), math.sin(theta)
         ticks = step.ticks  # of the schedule in this Δt: more than 1 for the steps home at rest
-        progress, on_ground = self._progress, self._on_ground
-        feet, actual_before = [], []
-        for i, (lifted, p, b, o) in enumerate(zip(swing, planned, before, self._offset, strict=True)):
-            actual = b if o is _ZERO else (b[0] + o[0], b[1] + o[1], b[2] + o[2])  # where the foot really was
+        progress, on_ground, offsets = self._progress, self._on_ground, self._offset
+        feet, actual_before, new_offsets = [], [], []
+        moved = False
+        for i, lifted in enumerate(swing):
+            p, b, o = planned[i], before[i], offsets[i]
+            if o is _ZERO:
+                actual = b
+            else:  # where the foot really was
+                b0, b1, b2 = b
+                actual = (a0, a1, a2) = (b0 + o[0], b1 + o[1], b2 + o[2])
             actual_before.append(actual)
             if lifted:
-                feet.append(self._swing(i, p, b, actual, contacts[i], touching[i], ticks))
-                continue
-            pressed = contacts[i]
-            if progress[i] >= 0 or not pressed:  # the swing ended this tick, or its switch is open
-                lower = self._stance(i, pressed, contacts, swing)
+                x, y, z = foot = self._swing(i, p, b, actual, contacts[i], touching[i], ticks)
+                p0, p1, p2 = p
             else:
-                lower = 0.0
-                if not on_ground[i] and not self._blind[i] and self.state[i] is _STANCE:
-                    on_ground[i] = True
-            if o is _ZERO and lower == 0.0:  # on the ground where planned
-                feet.append(p)
-                continue
-            # The offset rides along with the stance feet: rotated by the tick's yaw, as the planner moves them.
-            dx, dy, dz = actual[0] - b[0], actual[1] - b[1], actual[2] - b[2] - lower
-            feet.append((p[0] + (c * dx - s * dy), p[1] + (s * dx + c * dy), p[2] + dz))
-        self._offset, moved = self._follow_ground(feet, planned)
-        if not moved:  # every foot as planned (a NaN never compares equal: it counts as a change)
+                pressed = contacts[i]
+                if progress[i] >= 0 or not pressed:  # the swing ended this tick, or its switch is open
+                    lower = self._stance(i, pressed, contacts, swing)
+                else:
+                    lower = 0.0
+                    if not on_ground[i] and not self._blind[i] and self.state[i] is _STANCE:
+                        on_ground[i] = True
+                if o is _ZERO:
+                    if lower == 0.0:  # on the ground where planned
+                        feet.append(p)
+                        new_offsets.append(_ZERO)
+                        continue
+                    (a0, a1, a2) = (b0, b1, b2) = b
+                # The offset rides along with the stance feet: rotated by the tick's yaw, as the planner moves them.
+                dx, dy, dz = a0 - b0, a1 - b1, a2 - b2 - lower
+                p0, p1, p2 = p
+                foot = (x, y, z) = (p0 + (c * dx - s * dy), p1 + (s * dx + c * dy), p2 + dz)
+            feet.append(foot)
+            d0, d1, d2 = x - p0, y - p1, z - p2
+            if d0 or d1 or d2:  # (a NaN is true: it counts as a change)
+                new_offsets.append((d0, d1, d2))
+                moved = True
+            else:
+                new_offsets.append(_ZERO)
+        if self._follow_ground(feet, planned, new_offsets):
+            moved = True
+        self._offset = new_offsets
+        if not moved:  # every foot as planned
             return step
-        return step._replace(positions=np.array(feet), previous=np.array(actual_before), twist=_NO_TWIST)
+        return step.moved(feet, actual_before)
 
     def _stance_arc(self) -> tuple[float, float, float, float]:
         """Where a foot standing on the ground goes this tick: the stance feet's arc (arc_displacement of the
@@ -381,31 +400,40 @@ class GroundFinder:
         log.error("%s", message)
 
     # -- the body follows the ground -------------------------------------------------------------------
-    def _follow_ground(self, feet: list[Row], planned: list[Row]) -> tuple[list[Row], bool]:
-        """The body moved one tick towards the plane through the feet on the ground: `feet` moved in place;
-        (each foot's offset from its plan, whether any foot is off it)."""
-        fit = self._fit_plane(feet, planned)
+    def _follow_ground(self, feet: list[Row], planned: list[Row], offsets: list[Row]) -> bool:
+        """The body moved one tick towards the plane through the feet on the ground: `feet` and their `offsets`
+        from the plan moved in place; whether they moved."""
+        fit = self._fit_plane(offsets)
         if fit is None:
-            return _offsets(feet, planned)
+            return False
         a, b, c = fit
         self.plane = (a, *plane_tilt(b, c))
         if a == 0.0 and b == 0.0 and c == 0.0:
-            return _offsets(feet, planned)
-        fastest = max([abs(a + b * x + c * y) for x, y in self._start_xy])
+            return False
+        # No foothold's height changing faster than height_rate: the fastest of them (a NaN first stays, as in max()).
+        fastest = -1.0
+        for x, y in self._start_xy:
+            rate = abs(a + b * x + c * y)
+            if rate > fastest or fastest == -1.0:
+                fastest = rate
         limit = self.height_rate * self.dt
         if fastest > limit:
             a, b, c = a * limit / fastest, b * limit / fastest, c * limit / fastest
         # The body moves up by a and tilts with the plane over feet that stay put: p → Rᵀ(p − t), row-vector form
         # (Rᵀ's row 0 column 1 is 0).
         (r00, _, r02), (r10, r11, r12), (r20, r21, r22) = _tilt_rotation(*plane_tilt(b, c))
-        feet[:] = [(x * r00 + y * r10 + (z - a) * r20, y * r11 + (z - a) * r21, x * r02 + y * r12 + (z - a) * r22)
-                   for x, y, z in feet]
-        return _offsets(feet, planned)
+        for i, (x, y, z) in enumerate(feet):
+            z -= a
+            feet[i] = (fx, fy, fz) = (x * r00 + y * r10 + z * r20, y * r11 + z * r21, x * r02 + y * r12 + z * r22)
+            p0, p1, p2 = planned[i]
+            d0, d1, d2 = fx - p0, fy - p1, fz - p2
+            offsets[i] = (d0, d1, d2) if d0 or d1 or d2 else _ZERO
+        return True
 
-    def _fit_plane(self, feet: list[Row], planned: list[Row]) -> tuple[float, float, float] | None:
-        """Least squares z = a + b·x + c·y through the heights (relative to their plans) of the feet on the
-        ground (x, y at their starts); None without three of them off one line. The 3×3 normal equations by
-        Cramer's rule, their terms in x and y kept per set of feet on the ground."""
+    def _fit_plane(self, offsets: list[Row]) -> tuple[float, float, float] | None:
+        """Least squares z = a + b·x + c·y through the heights (offsets) of the feet on the ground (x, y at their
+        starts); None without three of them off one line. The 3×3 normal equations by Cramer's rule, their terms
+        in x and y kept per set of feet on the ground."""
         key = tuple(self._on_ground)
         terms = self._plane_terms.get(key, False)
         if terms is False:
@@ -413,13 +441,13 @@ class GroundFinder:
         if terms is None:
             return None
         sz = sxz = syz = 0.0
-        for (x, y), f, p, down in zip(self._start_xy, feet, planned, key, strict=True):
-            if down and f is not p:  # (a foot as planned adds nothing: the sums are never −0)
-                z = f[2] - p[2]
+        for i, x, y in terms[0]:
+            z = offsets[i][2]
+            if z != 0.0:  # (a zero adds nothing: the sums are never −0)
                 sz, sxz, syz = sz + z, sxz + x * z, syz + y * z
         if sz == 0.0 and sxz == 0.0 and syz == 0.0:
             return 0.0, 0.0, 0.0
-        n, sx, sy, sxx, sxy, syy, det, ca, cb, cc = terms
+        _, n, sx, sy, sxx, sxy, syy, det, ca, cb, cc = terms
         # Cramer's rule on [[n, sx, sy], [sx, sxx, sxy], [sy, sxy, syy]] · (a, b, c) = (sz, sxz, syz).
         a = (sz * ca - sx * (sxz * syy - sxy * syz) + sy * (sxz * sxy - sxx * syz)) / det
         b = (n * (sxz * syy - syz * sxy) - sz * cb + sy * (sx * syz - sxz * sy)) / det
@@ -427,26 +455,10 @@ class GroundFinder:
         return a, b, c
 
 
-def _offsets(feet: list[Row], planned: list[Row]) -> tuple[list[Row], bool]:
-    """(each foot's offset from its plan, mm, `_ZERO` where there is none; whether any foot is off its plan)."""
-    offsets = []
-    moved = False
-    for f, p in zip(feet, planned, strict=True):
-        if f is p:
-            offsets.append(_ZERO)
-            continue
-        d = (f[0] - p[0], f[1] - p[1], f[2] - p[2])
-        if d[0] or d[1] or d[2]:  # (a NaN is true)
-            offsets.append(d)
-            moved = True
-        else:
-            offsets.append(_ZERO)
-    return offsets, moved
-
-
-def _plane_terms(xy: list[tuple[float, float]], down: tuple[bool, ...]) -> tuple[float, ...] | None:
-    """The terms in x and y of the plane fit through the feet `down` at `xy` (mm): (n, Σx, Σy, Σx², Σxy, Σy², the
-    determinant, the cofactors of Σz in a, b, c); None without three feet off one line."""
+def _plane_terms(xy: list[tuple[float, float]], down: tuple[bool, ...]) -> tuple | None:
+    """The terms in x and y of the plane fit through the feet `down` at `xy` (mm): ((leg, x, y) of each foot down,
+    n, Σx, Σy, Σx², Σxy, Σy², the determinant, the cofactors of Σz in a, b, c); None without three feet off one
+    line."""
     n = sx = sy = sxx = sxy = syy = 0.0
     for (x, y), on in zip(xy, down, strict=True):
         if on:
@@ -457,4 +469,6 @@ def _plane_terms(xy: list[tuple[float, float]], down: tuple[bool, ...]) -> tuple
     det = n * (sxx * syy - sxy * sxy) - sx * (sx * syy - sxy * sy) + sy * (sx * sxy - sxx * sy)
     if abs(det) < 1e-6 * max(1.0, sxx * syy):
         return None
-    return n, sx, sy, sxx, sxy, syy, det, sxx * syy - sxy * sxy, sx * syy - sxy * sy, sx * sxy - sxx * sy
+    legs = tuple((i, x, y) for i, ((x, y), on) in enumerate(zip(xy, down, strict=True)) if on)
+    return (legs, n, sx, sy, sxx, sxy, syy, det, sxx * syy - sxy * sxy, sx * syy - sxy * sy,
+            sx * sxy - sxx * sy)

@@ -100,6 +100,23 @@ def test_tripod_schedule_three_feet_in_stance_and_swap_every_half_period(config)
     assert changes == [n, 2 * n, 3 * n]
 
 
+def test_the_plan_is_kept_in_float_rows_and_positions_is_their_read_only_array(config):
+    """The planner keeps its feet as six (x, y, z) float rows (the tick's parts hand them on without numpy);
+    `positions` is the same plan as a (6, 3) array that cannot be written to, and setting it moves the rows."""
+    planner = GaitPlanner.from_config(config)
+    planner.set_command(Command(80.0, 500.0))
+    for _ in range(45):
+        step = planner.step()
+        np.testing.assert_array_equal(planner.positions, step.positions)
+        assert [list(row) for row in planner.position_rows] == step.positions.tolist()
+    assert not np.allclose(planner.positions, config.start_positions)
+    with pytest.raises(ValueError, match="read-only"):
+        planner.positions[0, 0] = 0.0
+    planner.positions = config.start_positions
+    assert [list(row) for row in planner.position_rows] == config.start_positions.tolist()
+    np.testing.assert_array_equal(planner.positions, config.start_positions)
+
+
 def test_swing_height_profile():
     assert swing_height(0.0, 0.6, 30.0) == 0.0
     assert swing_height(0.3, 0.6, 30.0) == pytest.approx(30.0)

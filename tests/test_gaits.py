@@ -135,6 +135,12 @@ def test_schedule_stance_fraction_and_count_match_the_table(config, name):
     duty, phase = TABLE[name]
     stance_fraction = 1.0 - swing.mean(axis=0)
     assert np.all(np.abs(stance_fraction - float(duty)) <= 1.0 / n + 1e-12)
+    schedule = planner.schedule
+    for k in range(n):  # the planner's tables of the legs in swing and in stance, tick by tick
+        swinging = schedule.swing_mask(k)
+        assert schedule.swing_at[k] == tuple(swinging.tolist())
+        assert schedule.swing_legs_at[k] == tuple(np.flatnonzero(swinging).tolist())
+        assert schedule.stance_legs_at[k] == tuple(np.flatnonzero(~swinging).tolist())
     for k, s in zip(range(n, 3 * n), steps, strict=True):
         assert s.tick == k % n
         t = Fraction(2 * (k % n) + 1, 2 * n)  # the tick's middle, as a fraction of the cycle

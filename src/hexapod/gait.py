@@ -269,12 +269,13 @@ def arc_coefficients(forward: float, yaw: float, t: float) -> tuple[float, float
     per-call overhead dominates on three or six points).
     """
     theta = yaw * t
+    c, s = math.cos(theta), math.sin(theta)
     if abs(theta) < 1e-4:
         t2 = theta * theta
         sinc, cosc = 1.0 - t2 / 6.0, theta / 2.0 - theta * t2 / 24.0
     else:
-        sinc, cosc = math.sin(theta) / theta, (1.0 - math.cos(theta)) / theta
-    return math.cos(theta), math.sin(theta), -(forward * t * cosc), forward * t * sinc
+        sinc, cosc = s / theta, (1.0 - c) / theta
+    return c, s, -(forward * t * cosc), forward * t * sinc
 
 
 class Odometry(NamedTuple):
@@ -316,7 +317,9 @@ class GaitSchedule:
     touchdown_fraction: tuple[float, ...] = field(init=False)
     has_boundaries: bool = field(init=False)
     progress_at: tuple[tuple[int, ...], ...] = field(init=False, repr=False, compare=False)
-    swing_at: tuple[NDArray, ...] = field(init=False, repr=False, compare=False)
+    swing_at: tuple[tuple[bool, ...], ...] = field(init=False, repr=False, compare=False)
+    swing_legs_at: tuple[tuple[int, ...], ...] = field(init=False, repr=False, compare=False)
+    stance_legs_at: tuple[tuple[int, ...], ...] = field(init=False, repr=False, compare=False)
     lifting_at: tuple[tuple[int, ...], ...] = field(init=False, repr=False, compare=False)
     landing_at: tuple[tuple[int, ...], ...] = field(init=False, repr=False, compare=False)
 
@@ -338,11 +341,14 @@ class GaitSchedule:
         object.__setattr__(self, "touchdown_fraction", tuple(fractions))
         # Whether the cycle has any `boundary` tick (the ripple's overlapping swings have none).
         object.__setattr__(self, "has_boundaries", any(self.boundary(k) for k in range(cycle)))
-        # Per tick of the cycle, for the planner: each leg's progress, the swing mask, the legs lifting off and
-        # the legs starting their stance.
+        # Per tick of the cycle, for the planner: each leg's progress, whether it swings, the legs in swing and in
+        # stance, the legs lifting off and the legs starting their stance.
         table = tuple(tuple(self.progress(k)) for k in range(cycle))
         object.__setattr__(self, "progress_at", table)
-        object.__setattr__(self, "swing_at", tuple(np.array([p < n for p in row]) for row in table))
+        object.__setattr__(self, "swing_at", tuple(tuple(p < n for p in row) for row in table))
+        object.__setattr__(self, "swing_legs_at", tuple(tuple(i for i, p in enumerate(row) if p < n) for row in table))
+        object.__setattr__(self, "stance_legs_at", tuple(tuple(i for i, p in enumerate(row) if p >= n)
+                                                         for row in table))
         object.__setattr__(self, "lifting_at", tuple(tuple(i for i, p in enumerate(row) if p == 0) for row in table))
         object.__setattr__(self, "landing_at", tuple(tuple(i for i, p in enumerate(row) if p == n) for row in table))
 
@@ -562,6 +568,15 @@ class GaitStep(NamedTuple):
                              previous=previous_pose.feet_in_body(self.previous), twist=Twist(0.0, 0.0))
 
 
+_ALL_DOWN = (False,) * 6
+"""The swing mask of a tick with every foot on the ground."""
+
+
+def _at(point: Sequence[float], home: Sequence[float]) -> bool:
+    """Whether an (x, y, z) mm point is within 1 µm of `home` on every axis (a NaN is never there)."""
+    return abs(point[0] - home[0]) < 1e-6 and abs(point[1] - home[1]) < 1e-6 and abs(point[2] - home[2]) < 1e-6
+
+
 @dataclass
 class GaitPlanner:
     """Planned foot positions of a gait (the thesis' tripod by default), one Δt at a time.
@@ -612,13 +627,14 @@ class GaitPlanner:
     workspace_margin: float = 10.0
     gait: Gait = field(default_factory=lambda: GAITS["tripod"])
     gaits: Mapping[str, Gait] = field(default_factory=lambda: GAITS)
-    positions: NDArray = field(init=False)
     tick: int = field(init=False, default=0)
     twist: Twist = field(init=False, default=Twist(0.0, 0.0))
     target: Limited = field(init=False)
     active: bool = field(init=False, default=False)
-    _liftoff: NDArray = field(init=False)
-    _nominal: list = field(init=False)
+    _rows: list = field(init=False, repr=False)
+    _positions: NDArray | None = field(init=False, default=None, repr=False, compare=False)
+    _liftoff: list = field(init=False, repr=False)
+    _nominal: list = field(init=False, repr=False)
     _latched: Twist = field(init=False, default=Twist(0.0, 0.0))
     _limit_cache: tuple | None = field(init=False, default=None)
     _command: Command = field(init=False, default=Command())
@@ -661,9 +677,9 @@ class GaitPlanner:
 
     def reset(self) -> None:
         """All feet at their start positions, standing still, at the start of a cycle."""
-        self.positions = self.start.copy()
-        self._liftoff = self.start.copy()
-        self._nominal = self.start[:, :2].tolist()
+        self.positions = self.start
+        self._liftoff = list(self._rows)
+        self._nominal = [(x, y) for x, y, _ in self._rows]
         self.tick = 0
         self.twist = Twist(0.0, 0.0)
         self._latched = Twist(0.0, 0.0)
@@ -673,6 +689,24 @@ class GaitPlanner:
         if self._pending is not None:
             gait, self._pending = self._pending, None
             self._use_gait(gait)
+
+    @property
+    def positions(self) -> NDArray:
+        """(6, 3) mm: the planned feet now, neutral frame (read-only; the plan itself is kept in `position_rows`)."""
+        if self._positions is None:
+            self._positions = np.array(self._rows, dtype=float)
+            self._positions.flags.writeable = False
+        return self._positions
+
+    @positions.setter
+    def positions(self, feet: ArrayLike) -> None:
+        self._rows = [tuple(row) for row in np.array(feet, dtype=float).reshape(6, 3).tolist()]
+        self._positions = None
+
+    @property
+    def position_rows(self) -> list[tuple[float, float, float]]:
+        """`positions` as six (x, y, z) rows, mm (read-only)."""
+        return self._rows
 
     @property
     def phase(self) -> float:
@@ -711,28 +745,33 @@ class GaitPlanner:
         A `command.gait` not in `gaits` raises ValueError (nothing changes).
         `pose`: the body pose being executed over the planned feet (the pose
         limiter's output), for the workspace check of the stride; None = neutral.
+        The limits are worked out again only when the command, the pose, the
+        gait or a switch's state changed (a held stick and pose repeat).
         """
-        if command.gait is not None and command.gait != self.gait.name:
-            wanted = self.gaits.get(command.gait)
-            if wanted is None:
-                raise ValueError(f"unknown gait {command.gait!r}; known: {', '.join(self.gaits)}")
-            if not self.active:
-                self._pending = None
-                self._use_gait(wanted)
-            elif self._pending != wanted:
-                self._pending = wanted
-        elif command.gait is not None and self._pending is not None:
-            self._pending = None  # asked back for the gait it walks: no switch
+        if command.gait is not None:
+            if command.gait != self.gait.name:
+                wanted = self.gaits.get(command.gait)
+                if wanted is None:
+                    raise ValueError(f"unknown gait {command.gait!r}; known: {', '.join(self.gaits)}")
+                if not self.active:
+                    self._pending = None
+                    self._use_gait(wanted)
+                elif self._pending != wanted:
+                    self._pending = wanted
+            elif self._pending is not None:
+                self._pending = None  # asked back for the gait it walks: no switch
         self._command = command
-        key = (command, self.gait.name, self._pending, self._first_steps is not None, pose)
-        if self._limit_cache is not None and self._limit_cache[0] == key:
-            self.target = self._limit_cache[1]
-            return self.target
-        limited = self.limits(command, pose=pose)
-        if self._pending is not None:  # settling into the switch: within both gaits' limits
-            other = self.limits(command, self._pending, pose=pose)
-            if other.scale < limited.scale:
-                limited = other
+        key = (command, pose, self.gait, self._pending, self._first_steps is not None)
+        cached = self._limit_cache
+        if cached is not None and cached[0] == key:
+            limited = cached[1]
+        else:
+            limited = self.limits(command, pose=pose)
+            if self._pending is not None:  # settling into the switch: within both gaits' limits
+                other = self.limits(command, self._pending, pose=pose)
+                if other.scale < limited.scale:
+                    limited = other
+        # The key holds this call's objects: the next tick's equal ones are most often these very objects.
         self._limit_cache = (key, limited)
         self.target = limited
         return limited
@@ -747,38 +786,45 @@ class GaitPlanner:
         target = self.target.command.twist
         if self.responsiveness == "period":
             if self.tick == 0:
-                self._latched = Twist(*target)
+                self._latched = target
             return self._latched
         # Move along the straight line to the target in (v, ω) space, as fast as both rate limits allow:
         # from rest or to a stop the radius v/ω stays the commanded one all the way.
-        dv = target[0] - self.twist.forward
-        dw = target[1] - self.twist.yaw_rate
+        forward, yaw = self.twist
+        dv = target[0] - forward
+        dw = target[1] - yaw
+        if dv == 0.0 and dw == 0.0:
+            return target
         scale = 1.0
         if abs(dv) > 0.0:
             scale = min(scale, self.max_acceleration * self.dt / abs(dv))
         if abs(dw) > 0.0:
             scale = min(scale, self.max_yaw_acceleration * self.dt / abs(dw))
         if scale >= 1.0:
-            return Twist(*target)
-        return Twist(self.twist.forward + scale * dv, self.twist.yaw_rate + scale * dw)
+            return target
+        return Twist(forward + scale * dv, yaw + scale * dw)
 
-    def _within_foot_speed(self, twist: Twist, feet: NDArray, swing: NDArray) -> Twist:
+    def _within_foot_speed(self, twist: Twist, feet: Sequence[Sequence[float]], stance: Sequence[int]) -> Twist:
         """`twist` scaled down (radius kept) until no stance foot, where it stands, moves faster than max_foot_speed.
 
         `limit_command` bounds the speeds along the nominal strides; a foot that landed
         short (catching up on a changed command) may stand farther from the turning
-        centre, and the stance feet all move with the body's one twist.
+        centre, and the stance feet all move with the body's one twist. feet: six (x, y, z) rows, mm;
+        stance: the indices of the legs in stance.
         """
-        forward, yaw = float(twist[0]), float(twist[1])
+        forward, yaw = twist
         if forward == 0.0 and yaw == 0.0:
             return twist
-        fastest = max((math.hypot(yaw * y, forward + yaw * x) for (x, y, _), lifted in zip(
-            feet.tolist(), swing.tolist(), strict=True) if not lifted), default=0.0)
+        fastest = 0.0
+        for i in stance:
+            x, y, _ = feet[i]
+            speed = math.hypot(yaw * y, forward + yaw * x)
+            if not speed <= fastest:  # a NaN is kept
+                fastest = speed
         if fastest <= self.max_foot_speed * (1.0 + 1e-9):
             return twist
         scale = self.max_foot_speed / fastest
         return Twist(forward * scale, yaw * scale)
-
     def _home_rows(self) -> list[list[float]]:
         """`start` as float rows, converted again only when `start` is another array."""
         if self._home_memo is None or self._home_memo[0] is not self.start:
@@ -786,7 +832,7 @@ class GaitPlanner:
         return self._home_memo[1]
 
     def _at_home(self) -> bool:
-        return bool(np.max(np.abs(self.positions - self.start)) < 1e-6)
+        return all(_at(row, home) for row, home in zip(self._rows, self._home_rows(), strict=True))
 
     def _switch_gait(self) -> None:
         """All feet are down: the pending gait's cycle begins now."""
@@ -797,7 +843,7 @@ class GaitPlanner:
         self._held = [0 < p < n for p in progress]
         # Until its first swing of the new gait, each foot walks on from where it is.
         first = list(self.schedule.liftoff)
-        self._first_steps = (self.positions.copy(), np.array(first, dtype=float) * self.dt)
+        self._first_steps = (np.array(self._rows, dtype=float), np.array(first, dtype=float) * self.dt)
         self._first_until = (max(first) + 1) % self.schedule.ticks_per_period
         self.set_command(self._command)
 
@@ -809,29 +855,33 @@ class GaitPlanner:
         as keep the fastest homing foot within max_foot_speed), and a stretch of the cycle in which no foot
         has a step left to take passes in one Δt (docs/model.md, "Gaits": stopping).
         """
-        step = self._advance()
+        previous = self._rows
+        rows, swing, tick, period_end, twist = self._advance()
+        if not self.target.command.is_stop:  # walking: its rhythm
+            self._pace = 0
+            return GaitStep(np.array(rows, dtype=float), np.array(previous, dtype=float), np.array(swing, dtype=bool),
+                            tick, period_end, twist)
         pace = self._settle_pace()
-        if pace <= 1:
-            return step
-        previous, swing, period_end = step.previous, step.swing.copy(), step.period_end
-        # Nothing moves at rest while no foot swings: that part of the cycle (feet already home, held) is skipped,
-        # up to one cycle in a Δt.
-        idle = self.schedule.ticks_per_period
         done = 1
-        while self.active and (done < pace or (idle > 0 and not swing.any())):
-            step = self._advance()
-            swing |= step.swing
-            period_end = period_end or step.period_end
-            if done >= pace:
-                idle -= 1
-            done += 1
-        return GaitStep(step.positions, previous, swing, step.tick, period_end, step.twist, done)
+        if pace > 1:
+            # Nothing moves at rest while no foot swings: that part of the cycle (feet already home, held) is
+            # skipped, up to one cycle in a Δt.
+            idle = self.schedule.ticks_per_period
+            while self.active and (done < pace or (idle > 0 and True not in swing)):
+                rows, more, tick, ended, twist = self._advance()
+                swing = [a or b for a, b in zip(swing, more, strict=True)]
+                period_end = period_end or ended
+                if done >= pace:
+                    idle -= 1
+                done += 1
+        return GaitStep(np.array(rows, dtype=float), np.array(previous, dtype=float), np.array(swing, dtype=bool),
+                        tick, period_end, twist, done)
 
     def _settle_pace(self) -> int:
         """Schedule ticks per Δt: 1 while walking; at rest after a stop, as many as the steps home allow."""
         # The thesis' tripod (START) keeps its rhythm: every foot is home only at a period end.
-        resting = (self.active and self.responsiveness == "tick" and self.gait.anchor == Anchor.CENTRE
-                   and self.target.command.is_stop
+        resting = (self.active and self.target.command.is_stop and self.responsiveness == "tick"
+                   and self.gait.anchor == Anchor.CENTRE
                    and self.twist == (0.0, 0.0) and self._pending is None and self._first_steps is None)
         if not resting:
             self._pace = 0
@@ -846,13 +896,14 @@ class GaitPlanner:
             self._pace = int(max(1, min(self.settle_pace, math.floor(fits))))
         return self._pace
 
-    def _advance(self) -> GaitStep:
-        """One tick of the schedule: the plan's feet after it."""
-        previous = self.positions.copy()
+    def _advance(self) -> tuple[list, Sequence[bool], int, bool, Twist]:
+        """One tick of the schedule: (the plan's feet after it as rows, the swing legs, the tick, period end, the
+        executed twist). The feet before it are the rows it replaces (`_rows` is never changed in place)."""
+        previous = self._rows
         switched = False
         if not self.active:
             if self.target.command.is_stop:
-                return GaitStep(previous, previous, np.zeros(6, dtype=bool), self.tick, False, self.twist)
+                return previous, _ALL_DOWN, self.tick, False, self.twist
             self.active = True
             self.tick = 0
             n = self.schedule.swing_ticks
@@ -860,92 +911,93 @@ class GaitPlanner:
         elif self._pending is not None and not any(self._in_swing()):
             self._switch_gait()
             switched = True
-        n = self.schedule.swing_ticks
-        tick = self.tick
-        twist = self._executed_twist()
-        self.twist = twist
         schedule = self.schedule
+        tick = self.tick
         progress = schedule.progress_at[tick]
-        forward, yaw = float(twist[0]), float(twist[1])
         held = self._held
         lifting = schedule.lifting_at[tick]
+        twist = self.twist = self._executed_twist()
         if lifting:
             settling = self._pending is not None
             # A foot already home when a stop has come to rest has no step left to take. (The thesis' tripod steps
             # in place until its phase ends instead; a gait without an all-feet-down instant could never finish.)
-            resting = (forward == 0.0 and yaw == 0.0 and self.target.command.is_stop
+            resting = (twist[0] == 0.0 and twist[1] == 0.0 and self.target.command.is_stop
                        and (self.gait.anchor == Anchor.CENTRE or not schedule.has_boundaries))
+            homes = self._home_rows()
             for i in lifting:
                 # A new swing starts, except while settling into a gait switch or for a resting foot at home.
-                held[i] = settling or (resting and bool(np.all(np.abs(self.positions[i] - self.start[i]) < 1e-6)))
+                held[i] = settling or (resting and _at(previous[i], homes[i]))
         for i in schedule.landing_at[tick]:
             held[i] = False  # a stance begins: a leg held down through a swing takes part again
-        if any(held):
-            swing = np.array([p < n and not h for p, h in zip(progress, held, strict=True)])
+        if True in held:
+            n = schedule.swing_ticks
+            swing = tuple(p < n and not h for p, h in zip(progress, held, strict=True))
+            swing_legs = tuple(i for i in range(6) if swing[i])
+            stance_legs = tuple(i for i in range(6) if not swing[i])
         else:
-            swing = schedule.swing_at[tick].copy()
-        twist = self._within_foot_speed(twist, previous, swing)
-        self.twist = twist
-        forward, yaw = float(twist[0]), float(twist[1])
-        swinging = [i for i in range(6) if progress[i] < n and not held[i]]
-        for i in swinging:
-            if progress[i] == 0:
-                self._liftoff[i] = self.positions[i]
-                self._nominal[i] = self.positions[i, :2].tolist()
-        # Six feet in plain floats (numpy's per-call overhead dominates here): the stance feet follow their
-        # arcs at −v_i; each swing foot follows its arc from lift-off, bent by the smoothstep blend onto the
-        # touchdown point, lifted by h·sin(π·t_s/(T/2)).
-        positions = previous.tolist()
-        c, s, ex, ey = arc_coefficients(-forward, -yaw, self.dt)
-        for i in range(6):
-            if i not in swinging:
-                x, y, z = positions[i]
-                positions[i] = [c * x - s * y + ex, s * x + c * y + ey, z]
+            swing, swing_legs, stance_legs = schedule.swing_at[tick], schedule.swing_legs_at[tick], \
+                schedule.stance_legs_at[tick]
+        twist = self.twist = self._within_foot_speed(twist, previous, stance_legs)
+        forward, yaw = twist
+        dt = self.dt
 
-        half = self.half_period
-        ratio = self.schedule.swing_speed_ratio
-        # The nominal swing point advances along the field of the twist executed this tick, scaled to the
-        # swing's speed (not the whole arc re-planned with today's twist, which would add t_s·dv/dt to the foot
-        # speed while the twist ramps); the blend bends it onto the touchdown point, correcting where it would
-        # land if the twist held for the rest of the swing.
-        step_limit = self.max_foot_speed * self.dt
-        cd, sd, exd, eyd = arc_coefficients(forward, yaw, self.dt * ratio)
-        lifts, homes = self._liftoff.tolist(), self._home_rows()
-        touchdowns: dict[float, tuple[float, float, float, float]] = {}
-        along: dict[int, tuple] = {}  # per swing progress: the blend, the lift and the arc still ahead (legs share it)
-        for i in swinging:
-            if (shared := along.get(progress[i])) is None:
-                t_s = (progress[i] + 1) * self.dt
-                shared = along[progress[i]] = (
-                    smoothstep(t_s / half),
-                    self.step_height * math.sin(math.pi * min(max(t_s, 0.0), half) / half) if 0.0 <= t_s <= half
-                    else 0.0,
-                    arc_coefficients(forward, yaw, (half - t_s) * ratio))
-            blend, height, (cr, sr, exr, eyr) = shared
-            nx, ny = self._nominal[i]
-            nx, ny = cd * nx - sd * ny + exd, sd * nx + cd * ny + eyd
-            self._nominal[i] = [nx, ny]
-            lz = lifts[i][2]
-            hx, hy, hz = homes[i]
-            ahead = self.schedule.touchdown_fraction[i]
-            if ahead:  # touchdown this much stance time ahead of home
-                if ahead not in touchdowns:
-                    touchdowns[ahead] = arc_coefficients(forward, yaw, half * ahead)
-                ch, sh, exh, eyh = touchdowns[ahead]
-                hx, hy = ch * hx - sh * hy + exh, sh * hx + ch * hy + eyh
-            x = nx + blend * (hx - (cr * nx - sr * ny + exr))
-            y = ny + blend * (hy - (sr * nx + cr * ny + eyr))
-            # Catching up on a changed command (starting to walk: the twist ramps while the touchdown point
-            # moves out) never makes the foot faster than max_foot_speed; a foot that cannot catch up lands
-            # short, where it is, and its next swing corrects the rest.
-            px, py = positions[i][0], positions[i][1]
-            moved = math.hypot(x - px, y - py)
-            if moved > step_limit:
-                x, y = px + (x - px) * step_limit / moved, py + (y - py) * step_limit / moved
-            positions[i] = [x, y, lz + blend * (hz - lz) + height]
-        self.positions[:] = positions
+        # Six feet in plain floats (numpy's per-call overhead dominates here). The stance feet move on their arcs
+        # about the turning centre at −v_i.
+        positions = list(previous)
+        c, s, ex, ey = arc_coefficients(-forward, -yaw, dt)
+        for i in stance_legs:
+            x, y, z = previous[i]
+            positions[i] = (c * x - s * y + ex, s * x + c * y + ey, z)
+        if swing_legs:
+            # Each swing foot follows its arc from lift-off, bent by the smoothstep blend onto the touchdown point,
+            # lifted by h·sin(π·t_s/(T/2)). The nominal swing point advances along the field of the twist executed
+            # this tick, scaled to the swing's speed (not the whole arc re-planned with today's twist, which would
+            # add t_s·dv/dt to the foot speed while the twist ramps); the blend bends it onto the touchdown point,
+            # correcting where it would land if the twist held for the rest of the swing.
+            half = self.half_period
+            ratio = schedule.swing_speed_ratio
+            step_limit = self.max_foot_speed * dt
+            cd, sd, exd, eyd = arc_coefficients(forward, yaw, dt * ratio)
+            lifts, nominal, homes, fractions = self._liftoff, self._nominal, self._home_rows(), \
+                schedule.touchdown_fraction
+            along_at = touchdown_at = None  # legs at the same swing progress (touchdown fraction) share these
+            for i in swing_legs:
+                x, y, z = row = previous[i]
+                p = progress[i]
+                if p == 0:  # lift-off
+                    lifts[i] = row
+                    nominal[i] = (x, y)
+                if p != along_at:
+                    along_at = p
+                    t_s = (p + 1) * dt
+                    blend = smoothstep(t_s / half)
+                    height = (self.step_height * math.sin(math.pi * min(max(t_s, 0.0), half) / half)
+                              if 0.0 <= t_s <= half else 0.0)
+                    cr, sr, exr, eyr = arc_coefficients(forward, yaw, (half - t_s) * ratio)  # the arc still ahead
+                nx, ny = nominal[i]
+                nx, ny = cd * nx - sd * ny + exd, sd * nx + cd * ny + eyd
+                nominal[i] = (nx, ny)
+                hx, hy, hz = homes[i]
+                ahead = fractions[i]
+                if ahead:  # touchdown this much stance time ahead of home
+                    if ahead != touchdown_at:
+                        touchdown_at = ahead
+                        ch, sh, exh, eyh = arc_coefficients(forward, yaw, half * ahead)
+                    hx, hy = ch * hx - sh * hy + exh, sh * hx + ch * hy + eyh
+                tx = nx + blend * (hx - (cr * nx - sr * ny + exr))
+                ty = ny + blend * (hy - (sr * nx + cr * ny + eyr))
+                # Catching up on a changed command (starting to walk: the twist ramps while the touchdown point
+                # moves out) never makes the foot faster than max_foot_speed; a foot that cannot catch up lands
+                # short, where it is, and its next swing corrects the rest.
+                moved = math.hypot(tx - x, ty - y)
+                if moved > step_limit:
+                    tx, ty = x + (tx - x) * step_limit / moved, y + (ty - y) * step_limit / moved
+                lz = lifts[i][2]
+                positions[i] = (tx, ty, lz + blend * (hz - lz) + height)
+        self._rows = positions
+        self._positions = None
 
-        self.tick = (tick + 1) % self.schedule.ticks_per_period
+        self.tick = (tick + 1) % schedule.ticks_per_period
         period_end = self.tick == 0 or switched
         if self._first_steps is not None and self.tick == self._first_until:
             self._first_steps = None  # every leg has lifted off into the new gait: the gait's own limits again
@@ -954,12 +1006,12 @@ class GaitPlanner:
                 and (self.schedule.boundary(self.tick) or not self.schedule.has_boundaries)):
             self.active = False
             self.tick = 0
-            self.positions = self.start.copy()
+            self.positions = self.start
             period_end = True  # walking ends like a period: the thesis' reset applies
             if self._pending is not None:
                 gait, self._pending = self._pending, None
                 self._use_gait(gait)
-        return GaitStep(self.positions.copy(), previous, swing, tick, period_end, twist)
+        return self._rows, swing, tick, period_end, twist
 
     def _in_swing(self) -> list[bool]:
         """Per leg: lifted part-way through a swing at the start of the current tick."""

@@ -802,7 +802,7 @@ class Robot:
             target = command.pose if self.pose_offset.is_neutral else self._offset_pose(command.pose)
         walking = self.planner.active or not wanted.is_stop
         limited = self.pose_limiter.step(target, walking=walking, twist=self.planner.twist,
-                                         positions=self.planner.positions)
+                                         positions=self.planner.position_rows)
         return before, limited.pose
 
     def _offset_pose(self, pose: BodyPose) -> BodyPose:

@@ -48,7 +48,7 @@ from collections.abc import Sequence
 from enum import StrEnum
 
 from hexapod.control.attitude import ImuStatus
-from hexapod.gait import Odometry, Twist
+from hexapod.gait import Odometry, Twist, arc_coefficients
 
 __all__ = ["HeadingSource", "Odometer", "heading_source", "vertical_rate"]
 
@@ -112,10 +112,11 @@ class Odometer:
         """rad/s: the gyro's residual bias about the vertical, measured standing."""
         self.bias_samples = 0
         """Standing samples in `vertical_bias`."""
-        self._measured = Odometry()  # the pose through the end of the previous tick stepped
+        self._measured: tuple[float, float, float] = self.pose  # (x, y, heading) through the previous tick stepped
         self._last: tuple[int, Twist, bool, float] | None = None  # (tick, twist, walking, body yaw) of that tick
         self._yaw_before = 0.0  # the body pose's yaw (rad) before that tick
         self._standing = 0.0  # s stood since the last walking tick
+        self._heading_trig = (0.0, 1.0, 0.0)  # (heading, its cos, its sin): each heading is turned from twice
 
     def step(self, tick: int, twist: Twist, dt: float, *, walking: bool, pose_yaw: float = 0.0,
              yaw_rate: float | None = None) -> Odometry:
@@ -135,7 +136,7 @@ class Odometer:
             if yaw_rate is not None and next_tick and math.isfinite(yaw_rate):
                 turn = yaw_rate - (last_yaw - self._yaw_before) / dt  # the stance frame's, not the body's
                 if last_walking:
-                    measured = self._measured.advance((last_twist[0], turn - self.vertical_bias), dt)
+                    measured = self._advance(self._measured, last_twist[0], turn - self.vertical_bias, dt)
                     self.gyro_ticks += 1
                 elif self._standing >= BIAS_SETTLE_S and abs(turn - self.vertical_bias) <= BIAS_LIMIT:
                     self.bias_samples += 1
@@ -146,5 +147,18 @@ class Odometer:
             self._standing = self._standing + dt if next_tick and not last_walking else 0.0
         self._measured = measured
         self._last = (tick, twist, walking, pose_yaw)
-        self.pose = self._measured.advance(twist, dt)
+        self.pose = Odometry(*self._advance(measured, twist[0], twist[1], dt))
         return self.pose
+
+    def _advance(self, start: tuple[float, float, float], forward: float, yaw: float,
+                 t: float) -> tuple[float, float, float]:
+        """`Odometry.advance` in plain floats, (x, y, heading) from `start`: the same arithmetic, so the same bits;
+        the heading's cos and sin are kept for the next tick, which turns from the same heading."""
+        x, y, heading = start
+        _, _, ex, ey = arc_coefficients(forward, yaw, t)
+        ahead, left = ey, -ex  # the body frame's (x right, y forward) displacement, seen as REP 103's (x, y)
+        known, c, s = self._heading_trig
+        if heading != known:
+            c, s = math.cos(heading), math.sin(heading)
+            self._heading_trig = (heading, c, s)
+        return x + c * ahead - s * left, y + s * ahead + c * left, heading + yaw * t

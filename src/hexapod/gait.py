@@ -270,7 +270,7 @@ def arc_coefficients(forward: float, yaw: float, t: float) -> tuple[float, float
     """
     theta = yaw * t
     c, s = math.cos(theta), math.sin(theta)
-    if abs(theta) < 1e-4:
+    if -1e-4 < theta < 1e-4:
         t2 = theta * theta
         sinc, cosc = 1.0 - t2 / 6.0, theta / 2.0 - theta * t2 / 24.0
     else:
@@ -788,6 +788,8 @@ class GaitPlanner:
             if self.tick == 0:
                 self._latched = target
             return self._latched
+        if self.twist is target:  # walking at the target already
+            return target
         # Move along the straight line to the target in (v, ω) space, as fast as both rate limits allow:
         # from rest or to a stop the radius v/ω stays the commanded one all the way.
         forward, yaw = self.twist
@@ -971,8 +973,7 @@ class GaitPlanner:
                     along_at = p
                     t_s = (p + 1) * dt
                     blend = smoothstep(t_s / half)
-                    height = (self.step_height * math.sin(math.pi * min(max(t_s, 0.0), half) / half)
-                              if 0.0 <= t_s <= half else 0.0)
+                    height = self.step_height * math.sin(math.pi * t_s / half) if 0.0 <= t_s <= half else 0.0
                     cr, sr, exr, eyr = arc_coefficients(forward, yaw, (half - t_s) * ratio)  # the arc still ahead
                 nx, ny = nominal[i]
                 nx, ny = cd * nx - sd * ny + exd, sd * nx + cd * ny + eyd

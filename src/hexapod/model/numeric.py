@@ -21,7 +21,7 @@ Angle = TypeVar("Angle", float, np.ndarray)
 
 def smoothstep(x: float) -> float:
     """3x² − 2x³ for x clamped to [0, 1]: 0 → 0, 1 → 1, zero slope at both ends, peak slope 1.5 at x = ½."""
-    x = min(max(x, 0.0), 1.0)
+    x = 0.0 if x < 0.0 else 1.0 if x > 1.0 else x  # min(max(x, 0), 1) without two builtin calls (NaN stays NaN)
     return x * x * (3.0 - 2.0 * x)
 
 

@@ -316,6 +316,8 @@ class GaitSchedule:
     liftoff: tuple[int, ...] = field(init=False)
     touchdown_fraction: tuple[float, ...] = field(init=False)
     has_boundaries: bool = field(init=False)
+    swing_speed_ratio: float = field(init=False, repr=False, compare=False)
+    """Swing over stance speed of a foot relative to the body: stance / swing ticks ≈ β/(1 − β)."""
     progress_at: tuple[tuple[int, ...], ...] = field(init=False, repr=False, compare=False)
     swing_at: tuple[tuple[bool, ...], ...] = field(init=False, repr=False, compare=False)
     swing_legs_at: tuple[tuple[int, ...], ...] = field(init=False, repr=False, compare=False)
@@ -329,6 +331,7 @@ class GaitSchedule:
         cycle, liftoff = cycle_ticks(self.gait, self.swing_ticks)
         object.__setattr__(self, "ticks_per_period", cycle)
         object.__setattr__(self, "liftoff", liftoff)
+        object.__setattr__(self, "swing_speed_ratio", (cycle - self.swing_ticks) / self.swing_ticks)
         n, m = self.swing_ticks, cycle - self.swing_ticks
         fractions = []
         for lift in liftoff:
@@ -361,11 +364,6 @@ class GaitSchedule:
     def stance_ticks(self) -> int:
         """Ticks of one stance: N − n."""
         return self.ticks_per_period - self.swing_ticks
-
-    @property
-    def swing_speed_ratio(self) -> float:
-        """Swing over stance speed of a foot relative to the body: stance / swing ticks ≈ β/(1 − β)."""
-        return self.stance_ticks / self.swing_ticks
 
     def progress(self, tick: int) -> list[int]:
         """Per leg, the ticks since its last lift-off at tick `tick`; < swing_ticks means in swing."""
@@ -921,8 +919,8 @@ class GaitPlanner:
         rows, swing, tick, period_end, twist = self._advance()
         if not self.target.command.is_stop:  # walking: its rhythm
             self._pace = 0
-            return GaitStep(np.array(rows, dtype=float), np.array(previous, dtype=float), np.array(swing, dtype=bool),
-                            tick, period_end, twist)
+            return GaitStep(None, None, None, tick, period_end, twist,
+                            position_rows=rows, previous_rows=previous, swing_list=swing)
         pace = self._settle_pace()
         done = 1
         if pace > 1:
@@ -936,8 +934,8 @@ class GaitPlanner:
                 if done >= pace:
                     idle -= 1
                 done += 1
-        return GaitStep(np.array(rows, dtype=float), np.array(previous, dtype=float), np.array(swing, dtype=bool),
-                        tick, period_end, twist, done)
+        return GaitStep(None, None, None, tick, period_end, twist, done,
+                        position_rows=rows, previous_rows=previous, swing_list=swing)
 
     def _settle_pace(self) -> int:
         """Schedule ticks per Δt: 1 while walking; at rest after a stop, as many as the steps home allow."""
@@ -1006,7 +1004,15 @@ class GaitPlanner:
         # Six feet in plain floats (numpy's per-call overhead dominates here). The stance feet move on their arcs
         # about the turning centre at −v_i.
         positions = list(previous)
-        c, s, ex, ey = arc_coefficients(-forward, -yaw, dt)
+        ratio = schedule.swing_speed_ratio
+        if ratio == 1.0 and swing_legs:
+            # A swing as fast as a stance (duty ½): the nominal swing point's arc (below) is the stance arc backwards.
+            cd, sd, exd, eyd = arc_coefficients(forward, yaw, dt)
+            c, s, ex, ey = cd, -sd, exd, -eyd
+        else:
+            c, s, ex, ey = arc_coefficients(-forward, -yaw, dt)
+            if swing_legs:
+                cd, sd, exd, eyd = arc_coefficients(forward, yaw, dt * ratio)
         for i in stance_legs:
             x, y, z = previous[i]
             positions[i] = (c * x - s * y + ex, s * x + c * y + ey, z)
@@ -1017,9 +1023,7 @@ class GaitPlanner:
             # add t_s·dv/dt to the foot speed while the twist ramps); the blend bends it onto the touchdown point,
             # correcting where it would land if the twist held for the rest of the swing.
             half = self.half_period
-            ratio = schedule.swing_speed_ratio
             step_limit = self.max_foot_speed * dt
-            cd, sd, exd, eyd = arc_coefficients(forward, yaw, dt * ratio)
             lifts, nominal, homes, fractions = self._liftoff, self._nominal, self._home_rows(), \
                 schedule.touchdown_fraction
             along_at = touchdown_at = None  # legs at the same swing progress (touchdown fraction) share these

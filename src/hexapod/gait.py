@@ -976,7 +976,10 @@ class GaitPlanner:
         progress = schedule.progress_at[tick]
         held = self._held
         lifting = schedule.lifting_at[tick]
-        twist = self.twist = self._executed_twist()
+        twist = self.target.command.twist
+        if twist is not self.twist:  # not yet walking at the target (else the usual tick: nothing to ramp)
+            twist = self._executed_twist()
+        self.twist = twist
         if lifting:
             settling = self._pending is not None
             # A foot already home when a stop has come to rest has no step left to take. (The thesis' tripod steps

@@ -147,7 +147,7 @@ class Odometer:
             self._standing = self._standing + dt if next_tick and not last_walking else 0.0
         self._measured = measured
         self._last = (tick, twist, walking, pose_yaw)
-        self.pose = Odometry(*self._advance(measured, twist[0], twist[1], dt))
+        self.pose = Odometry._make(self._advance(measured, twist[0], twist[1], dt))
         return self.pose
 
     def _advance(self, start: tuple[float, float, float], forward: float, yaw: float,

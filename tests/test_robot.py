@@ -150,3 +150,43 @@ def test_a_stop_request_mid_swing_ends_with_all_feet_down(config):
     # stop() is a one-off request: the next deflected-stick command walks again.
     robot.step(Command(100.0, 300.0))
     assert robot.state == "walking"
+
+
+def test_a_reports_feet_and_margin_are_those_of_its_own_tick(config):
+    """`feet` and `stability_margin` are worked out when read: still this tick's, however many ticks later."""
+    from hexapod.control.state import RobotState
+    from hexapod.model.body_pose import BodyPose
+    from hexapod.model.support import stability_margin
+
+    robot, _ = make(config)
+    robot.start()
+    run_until(robot, None, RobotState.STANDING)
+    command = Command(80.0, 500.0, pose=BodyPose(x=8.0, y=-5.0))
+    for _ in range(60):
+        robot.step(command)
+    report = robot.step(command)
+    feet, swing, pose = robot.foot_positions, robot.swing, robot.pose
+    planned = robot.planner.positions[~swing]  # the stance feet as planned, neutral frame
+    for _ in range(37):
+        robot.step(command)
+    assert not np.allclose(robot.foot_positions, feet)
+    assert np.array_equal(report.feet, feet)
+    assert report.stance_count == 3 and (pose.x, pose.y) == (8.0, -5.0)
+    assert report.stability_margin == stability_margin(planned.tolist(), (pose.x, pose.y)) > 0.0
+    standing = robot.step(Command.stop(BodyPose(x=8.0)))
+    while robot.state is not RobotState.STANDING:
+        standing = robot.step(Command.stop(BodyPose(x=8.0)))
+    robot.step(Command.stop())
+    assert standing.stance_count == 6 and standing.pose.x == 8.0  # the feet at their start, the body moved over them
+    assert standing.stability_margin == stability_margin(config.start_positions.tolist(), (8.0, 0.0))
+    robot.sit()
+    sitting = robot.step(None)
+    while sitting.state is not RobotState.SITTING_DOWN:
+        sitting = robot.step(None)
+    for _ in range(10):  # well into the staged move: the feet are where the joints put them
+        sitting = robot.step(None)
+    feet = robot.foot_positions
+    for _ in range(5):
+        robot.step(None)
+    assert np.array_equal(sitting.feet, feet) and sitting.stance_count == 6
+    assert sitting.stability_margin == stability_margin(feet.tolist(), (0.0, 0.0))

@@ -29,7 +29,8 @@ from __future__ import annotations
 import dataclasses
 import logging
 import math
-from typing import Any, NamedTuple
+from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -47,7 +48,7 @@ from hexapod.drivers.mpu6050 import MPU6050
 from hexapod.drivers.pi_supply import ThrottledFlags
 from hexapod.drivers.servo import ServoArray
 from hexapod.gait import GROUP_A, GROUP_B, Command, GaitPlanner, JointIntegrator, Limited, Odometry, Twist, unwrap_coxa
-from hexapod.kinematics import SingularPoseError, UnreachableError, leg_forward, leg_to_body
+from hexapod.kinematics import SingularPoseError, UnreachableError, leg_forward, leg_forward_rows, leg_to_body
 from hexapod.model.body_pose import NEUTRAL_POSE, BodyPose
 from hexapod.model.numeric import smoothstep
 from hexapod.model.poses import POSE_NAMES, named_pose
@@ -69,7 +70,7 @@ FALL_TICKS = 3
 """Ticks of free fall in a row that are a fall."""
 
 
-class TickReport(NamedTuple):
+class TickReport:
     """What one `Robot.step` did (an immutable value). Angles rad, positions mm (body frame), counts PCA9685.
 
     twist: the twist this tick executed (forward mm/s, yaw rate rad/s): `executed`
@@ -99,31 +100,48 @@ class TickReport(NamedTuple):
     levelling adds to the commanded pose; imu_reading, this tick's sample and
     the filter's full attitude (quaternion, rad/s, m/s², body axes; None while
     calibrating or failed), for the bridges.
+
+    Every field is an attribute; `feet` and `stability_margin` are worked out when first read (by the bridges,
+    on their threads), from what the tick left for them.
     """
 
-    state: RobotState
-    command: Command
-    executed: Command
-    scale: float
-    phase: float
-    q: NDArray
-    feet: NDArray
-    counts: NDArray | None
-    twist: Twist
-    odometry: Odometry
-    gait: str = "tripod"
-    stance_count: int = 6
-    stability_margin: float = math.nan
-    pose: BodyPose = NEUTRAL_POSE
-    pose_scale: float = 1.0
-    battery: BatteryStatus | None = None
-    pi_supply: ThrottledFlags | None = None
-    contacts: NDArray | None = None
-    ground: tuple[FootState, ...] | None = None
-    imu: ImuStatus | None = None
-    tilt: Tilt | None = None
-    levelling: Tilt | None = None
-    imu_reading: ImuReading | None = None
+    __slots__ = ("_feet", "_feet_of", "_margin", "_margin_of", "battery", "command", "contacts", "counts",
+                 "executed", "gait", "ground", "imu", "imu_reading", "levelling", "odometry", "phase", "pi_supply",
+                 "pose", "pose_scale", "q", "scale", "stance_count", "state", "tilt", "twist")
+
+    def __init__(self, state: RobotState, command: Command, executed: Command, scale: float, phase: float,
+                 q: NDArray, feet: NDArray | Callable[[], NDArray], counts: NDArray | None, twist: Twist,
+                 odometry: Odometry, gait: str = "tripod", stance_count: int = 6,
+                 stability_margin: float | Callable[[], float] = math.nan, pose: BodyPose = NEUTRAL_POSE,
+                 pose_scale: float = 1.0, battery: BatteryStatus | None = None,
+                 pi_supply: ThrottledFlags | None = None, contacts: NDArray | None = None,
+                 ground: tuple[FootState, ...] | None = None, imu: ImuStatus | None = None,
+                 tilt: Tilt | None = None, levelling: Tilt | None = None,
+                 imu_reading: ImuReading | None = None) -> None:
+        """`feet` and `stability_margin` may be given as functions of no arguments that work them out."""
+        self.state, self.command, self.executed, self.scale, self.phase = state, command, executed, scale, phase
+        self.q, self.counts, self.twist, self.odometry, self.gait = q, counts, twist, odometry, gait
+        self.stance_count, self.pose, self.pose_scale, self.battery = stance_count, pose, pose_scale, battery
+        self.pi_supply, self.contacts, self.ground, self.imu = pi_supply, contacts, ground, imu
+        self.tilt, self.levelling, self.imu_reading = tilt, levelling, imu_reading
+        self._feet, self._feet_of = (None, feet) if callable(feet) else (feet, None)
+        self._margin, self._margin_of = (None, stability_margin) if callable(stability_margin) else (
+            stability_margin, None)
+
+    @property
+    def feet(self) -> NDArray:
+        if self._feet is None:
+            self._feet = self._feet_of()
+        return self._feet
+
+    @property
+    def stability_margin(self) -> float:
+        if self._margin is None:
+            self._margin = self._margin_of()
+        return self._margin
+
+    def __repr__(self) -> str:
+        return f"TickReport(state={self.state}, phase={self.phase:.3f}, executed={self.executed.describe()})"
 
 
 _STILL = Twist(0.0, 0.0)
@@ -222,10 +240,12 @@ class Robot:
         self._pending: Request | None = None
         self._shutdown = False
         self._last = Limited(Command.stop(), 1.0, ())
-        self._swing = np.zeros(6, dtype=bool)
-        self._stance: NDArray | None = None
-        self._start_feet = config.start_positions
-        self._standing_margin = stability_margin(self._start_feet.tolist())  # mm, all six feet at their start
+        self._swing: list[bool] = [False] * 6
+        self._stance: list | None = None
+        """The tick's stance feet as rows (mm, neutral frame), for the report's stability margin."""
+        self._start_rows = config.start_positions.tolist()
+        self._standing_margin = stability_margin(self._start_rows)  # mm, all six feet at their start
+        self._origin_rows = [(x, y, 0.0) for x, y in config.origins.tolist()]  # mm, body frame: the legs' mounts
         self.faults = 0
         self.ticks = 0
         self.odometer = Odometer()
@@ -283,7 +303,7 @@ class Robot:
     @property
     def swing(self) -> NDArray:
         """(6,) bool: the legs in swing during the last walking tick (all False before the first step)."""
-        return self._swing.copy()
+        return np.array(self._swing, dtype=bool)
 
     @property
     def phase(self) -> float:
@@ -710,8 +730,8 @@ class Robot:
                 self.hold()
         # The planned stance feet, in the neutral (level) frame; not stepping, every foot is at its start (unless
         # the feet found the ground elsewhere).
-        self._stance = step.positions[~step.swing] if self.planner.active or self.ground is not None \
-            else self._start_feet
+        self._stance = [row for row, lifted in zip(step.position_rows, step.swing_list, strict=True) if not lifted] \
+            if self.planner.active or self.ground is not None else self._start_rows
         posed = not (before.is_neutral and pose.is_neutral)
         if posed:  # the planned feet into the posed body frame (its step's twist becomes (0, 0): see in_body)
             pose = self.pose_limiter.secure(step.positions)
@@ -729,7 +749,7 @@ class Robot:
             self._state = RobotState.WALKING if walking else RobotState.STOPPING
         else:
             self._state = RobotState.STANDING
-        self._swing = step.swing
+        self._swing = step.swing_list
         counts = self._write(q)
         if self._state is RobotState.STANDING and self._pending is not None and (
                 self.pose.is_neutral or not self._levelling_first()):
@@ -835,21 +855,32 @@ class Robot:
         return counts
 
     def _report(self, command: Command, counts) -> TickReport:
-        feet = self.foot_positions
+        q = self.integrator.q.copy()
         pose = self.pose_limiter.pose
+        geometry, origins = self.config.geometry, self._origin_rows
+
+        def feet() -> NDArray:  # worked out when read: forward kinematics of this tick's joints
+            return np.array([(x + o[0], y + o[1], z + o[2]) for (x, y, z), o in zip(
+                leg_forward_rows(q.tolist(), geometry), origins, strict=True)])
+
         if self._state is RobotState.OFF:
             stance, margin = 0, math.nan
-        else:  # walking: the planned stance feet; otherwise all six feet are taken to be down
-            down = self._stance if self._stance is not None else pose.feet_in_neutral(feet)
-            if down is self._start_feet and pose.x == 0.0 and pose.y == 0.0:
-                stance, margin = 6, self._standing_margin
-            else:
-                stance, margin = len(down), stability_margin(down.tolist(), (pose.x, pose.y))
+        elif (down := self._stance) is None:  # not walking: all six feet are taken to be down where they are
+            stance = 6
+
+            def margin() -> float:
+                return stability_margin(pose.feet_in_neutral(feet()).tolist(), (pose.x, pose.y))
+        elif down is self._start_rows and pose.x == 0.0 and pose.y == 0.0:
+            stance, margin = 6, self._standing_margin
+        else:
+            stance = len(down)
+
+            def margin() -> float:
+                return stability_margin(down, (pose.x, pose.y))
         attitude = self.attitude
-        return TickReport(self._state, command, self._last.command, self._last.scale, self.planner.phase,
-                          self.integrator.q.copy(), feet, counts, self._tick_twist, self.odometer.pose,
-                          self.planner.gait.name, stance, margin, pose, self.pose_limiter.last.scale,
-                          self.power.battery, self.power.pi_flags,
+        return TickReport(self._state, command, self._last.command, self._last.scale, self.planner.phase, q, feet,
+                          counts, self._tick_twist, self.odometer.pose, self.planner.gait.name, stance, margin, pose,
+                          self.pose_limiter.last.scale, self.power.battery, self.power.pi_flags,
                           contacts=None if self._contact_state is None else self._contact_state.copy(),
                           ground=None if self.ground is None else tuple(self.ground.state),
                           imu=None if attitude is None else attitude.status,

@@ -66,12 +66,17 @@ class Levelling:
             self.correction = Tilt(*out)
             return self.correction
         errors = (measured.roll - commanded.roll, measured.pitch - commanded.pitch)
+        # `_deadband`, `_clamp` and `_towards` written out: this runs every tick.
+        band, limit, ki, kp, dt = self.deadband, self.limit, self.ki, self.kp, self.dt
+        rate = self.rate * dt
+        integral, correction = self._integral, self.correction
         out = []
-        for axis, error in enumerate(errors):
-            e = _deadband(error, self.deadband)
-            self._integral[axis] = _clamp(self._integral[axis] - self.ki * e * self.dt, self.limit)
-            wanted = _clamp(self._integral[axis] - self.kp * e, self.limit)
-            out.append(self._towards(self.correction[axis], wanted))
+        for axis in (0, 1):
+            error = errors[axis]
+            e = math.copysign(max(0.0, abs(error) - band), error)
+            held = integral[axis] = max(-limit, min(limit, integral[axis] - ki * e * dt))
+            value = correction[axis]
+            out.append(value + max(-rate, min(rate, max(-limit, min(limit, held - kp * e)) - value)))
         self.error = Tilt(*errors)
         self.correction = Tilt(*out)
         return self.correction

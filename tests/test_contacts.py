@@ -54,3 +54,14 @@ def test_a_pin_in_use_is_a_hardware_error_naming_the_leg_and_pin(factory):
     with pytest.raises(HardwareError, match="contact switch of left_middle on GPIO17"):
         ContactSwitches((17, 17, None, None, None, None), NAMES, pin_factory=factory)
     ContactSwitches((17, None, None, None, None, None), NAMES, pin_factory=factory).close()  # the first one was released
+
+
+def test_the_debounced_state_is_read_only_and_a_new_array_only_when_a_switch_changes(factory):
+    switches = ContactSwitches(PINS, NAMES, pin_factory=factory)
+    held = switches.update()
+    assert switches.update() is held  # every switch as it was: the same array, nothing debounced
+    with pytest.raises(ValueError, match="read-only"):
+        held[0] = True  # no caller can change the state the next tick hands out
+    factory.pin(17).drive_low()
+    pressed = switches.update()
+    assert pressed is not held and pressed.tolist() == [True] + [False] * 5 and not held[0]

@@ -131,8 +131,9 @@ def test_the_body_follows_the_plane_of_the_stance_feet_no_foothold_faster_than_h
     gf = finder(config)
     planner = GaitPlanner.from_config(config)
     step = planner.step()  # standing: every foot in stance
-    # The feet found ground 20 mm higher on the right (x > 0): a plane rising to the right.
-    gf.offset[:, 2] = np.where(config.start_positions[:, 0] > 0, 20.0, 0.0)
+    # The feet found ground 20 mm higher on the right (x > 0): a plane rising to the right. (`offset` is a copy:
+    # the finder's own rows are set.)
+    gf._offset = [(0.0, 0.0, 20.0 if x > 0 else 0.0) for x in config.start_positions[:, 0].tolist()]
     previous = gf.offset[:, 2].copy()
     fastest = 0.0
     for _ in range(200):

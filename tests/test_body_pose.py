@@ -86,6 +86,33 @@ def test_feet_in_body_is_rt_of_p_minus_t_and_inverts():
     assert np.all(BodyPose(x=10).feet_in_body(feet)[:, 0] == pytest.approx(feet[:, 0] - 10))
 
 
+def test_rows_in_body_is_feet_in_body_and_remembers_read_only_rows_by_value():
+    rng = np.random.default_rng(3)
+    pose = BodyPose(12.0, -7.0, 25.0, 0.2, -0.1, 0.3)
+    feet = rng.uniform(-250, 250, (6, 3))
+    rows = feet.tolist()
+    answer = pose.rows_in_body(rows, remember=True)
+    np.testing.assert_allclose(answer, pose.feet_in_body(feet), rtol=0, atol=1e-12)
+    assert pose.rows_in_body(feet.tolist(), remember=True) is answer  # the same values: the same answer
+    moved = feet + np.array([0.0, 0.0, 1e-9])
+    again = pose.rows_in_body(moved.tolist(), remember=True)  # other values: worked out
+    assert again is not answer
+    np.testing.assert_allclose(again, pose.feet_in_body(moved), rtol=0, atol=1e-12)
+    assert pose.rows_in_body(moved.tolist()) is not again  # not asked to remember: not looked up either
+    assert BodyPose(x=1.0).rows_in_body(rows, remember=True) != answer  # each pose remembers its own
+
+
+def test_poses_compare_and_hash_by_their_components():
+    pose = BodyPose(1.0, 2.0, 3.0, 0.1, 0.2, 0.3)
+    same = BodyPose(1, 2, 3, 0.1, 0.2, 0.3)
+    assert pose == same and hash(pose) == hash(same) and {pose: 1}[same] == 1
+    assert pose == pose and (pose != same) is False
+    for name in ("x", "y", "z", "roll", "pitch", "yaw"):
+        assert pose != pose.replace(**{name: getattr(pose, name) + 1e-12}), name
+    assert pose != (1.0, 2.0, 3.0, 0.1, 0.2, 0.3)
+    assert BodyPose().is_neutral and not BodyPose(yaw=-1e-300).is_neutral
+
+
 def test_bad_poses_are_refused_naming_the_component():
     with pytest.raises(ValueError, match=r"BodyPose\.pitch must be finite"):
         BodyPose(pitch=math.nan)
@@ -212,6 +239,84 @@ def test_an_executed_pose_out_of_the_workspace_is_cut_back_at_once(config):
     assert "cut back faster than the rate limits" in result.reasons[-1]
     assert limiter.feasible(result.pose, limiter.check_points((0.0, 0.0)))
     assert result.pose.z < 200.0 and result.pose.roll / result.pose.z == pytest.approx(0.1 / 200.0)
+
+
+def narrow_windows(config, half_width=40.0):
+    """The config with every servo allowed only ±half_width° about its angle at the start positions (so the
+    windows, not the reach, bind first)."""
+    planner = GaitPlanner.from_config(config)
+    legs = body_to_leg(planner.start, planner.origins)
+    from hexapod.kinematics import leg_inverse
+    q = leg_inverse(legs, config.geometry)
+    narrowed = []
+    for leg in config.legs:
+        alpha = joint_to_servo_degrees(q[leg.index], leg)
+        joints = tuple(dataclasses.replace(j, min=float(a) - half_width, max=float(a) + half_width)
+                       for j, a in zip(leg.joints, alpha, strict=True))
+        narrowed.append(dataclasses.replace(leg, joints=joints))
+    return config.replace(legs=tuple(narrowed))
+
+
+@pytest.mark.parametrize("half_width", [25.0, 135.0])
+def test_secure_proves_feet_inside_by_balls_exactly_where_the_full_check_passes(config, half_width, monkeypatch):
+    """The pose check of each tick's planned feet skips the inverse kinematics for a foot inside the ball its
+    last full check proved; it keeps the pose exactly when the full check (margin 0) passes, for feet that
+    wander in small steps out of reach (or out of their servo windows) and back, under a held pose and a
+    moving one."""
+    import hexapod.control.pose as pose_module
+    full_checks = []
+    clearance = pose_module._clearance
+    monkeypatch.setattr(pose_module, "_clearance", lambda *args: full_checks.append(args) or clearance(*args))
+    limiter = PoseLimiter.from_config(narrow_windows(config, half_width))
+    rng = np.random.default_rng(21)
+    start = np.asarray(limiter.planner.start, dtype=float)
+    feet = start.copy()
+    outwards = start * [1.0, 1.0, 0.0]
+    pose = BodyPose(z=-20.0, pitch=5 * DEG)
+    outcomes = []
+    for tick in range(2000):
+        if tick % 500 == 250:  # a new pose, then a while with it moving a little every tick
+            pose = BodyPose(x=rng.uniform(-10, 10), z=rng.uniform(-20, 20), roll=rng.uniform(-0.1, 0.1))
+        if 250 <= tick % 500 < 350:
+            pose = pose + BodyPose(z=0.2, yaw=0.002)
+        drift = 0.05 * (start - feet) if tick % 1000 < 500 else 0.002 * outwards  # home, then out of reach
+        feet += drift + rng.normal(0.0, 1.0, feet.shape)
+        inside = limiter.feasible(pose, feet, margin=0.0)
+        limiter.pose = pose
+        checked = len(full_checks)
+        kept = limiter.secure(feet.tolist()) is pose
+        assert kept == inside, tick
+        outcomes.append((inside, len(full_checks) - checked))
+    inside = [checks for passed, checks in outcomes if passed]
+    assert 0.1 < len(inside) / len(outcomes) < 0.9  # the feet did leave and come back
+    assert sum(inside) < 0.25 * 6 * len(inside)  # most feet inside were proven without the full check
+
+
+def test_a_ball_of_clearance_holds_only_feet_that_pass_the_full_check(config):
+    """`_clearance`: every foot within the radius it returns passes the check of margin 0, in the default
+    windows and in narrow ones, for other leg proportions too; feet out of reach get None."""
+    from hexapod.control.pose import _clearance
+    from hexapod.kinematics import LegGeometry
+    rng = np.random.default_rng(22)
+    limiter = PoseLimiter.from_config(narrow_windows(config, 30.0))
+    wide = PoseLimiter.from_config(config)
+    geometries = [config.geometry, LegGeometry(45.0, 150.0, 90.0), LegGeometry(30.0, 100.0, 100.0)]
+    balls = 0
+    for geometry in geometries:
+        for window in (wide._window_rows[0], wide._window_rows[4], limiter._window_rows[2], None):
+            for foot in rng.uniform(-300, 300, (1500, 3)):
+                radius = _clearance(tuple(foot), geometry, window)
+                if not radius:
+                    continue
+                balls += 1
+                directions = rng.normal(size=(20, 3))
+                directions /= np.linalg.norm(directions, axis=1)[:, None]
+                for near in foot + directions * radius * rng.uniform(0.5, 1.0, (20, 1)) * 0.999999:
+                    assert _clearance(tuple(near), geometry, window) is not None, (geometry, window, foot, radius)
+    assert balls > 3000
+    assert _clearance((0.0, 0.0, -100.0), config.geometry, None) is None  # on the coxa axis
+    assert _clearance((400.0, 0.0, 0.0), config.geometry, None) is None  # beyond reach
+    assert _clearance((math.nan, 0.0, -100.0), config.geometry, None) is None
 
 
 def test_a_shifted_raised_and_tilted_body_still_walks_more_slowly_where_the_workspace_demands(config):

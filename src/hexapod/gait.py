@@ -611,15 +611,19 @@ class GaitStep:
         """This tick's planned feet moved from the neutral frame into the posed body frame.
 
         `previous` goes through the pose at the tick's start, `positions` through
-        the pose at its end (`BodyPose.feet_in_body`). The twist of a posed step
+        the pose at its end (`BodyPose.rows_in_body`). The twist of a posed step
         is (0, 0): its feet no longer follow the twist's velocity field in the
         body frame, so the jacobian integration takes the planned chords as its
         increments. With both poses neutral the step is returned as it is.
         """
-        if previous_pose.is_neutral and pose.is_neutral:
+        start_neutral, end_neutral = previous_pose.is_neutral, pose.is_neutral
+        if start_neutral and end_neutral:
             return self
-        return self._replace(positions=pose.feet_in_body(self.positions),
-                             previous=previous_pose.feet_in_body(self.previous), twist=Twist(0.0, 0.0))
+        # The feet at the start first: they are usually the last tick's planned feet, which the pose remembers.
+        previous = self.previous_rows if start_neutral else previous_pose.rows_in_body(self.previous_rows,
+                                                                                       remember=True)
+        positions = self.position_rows if end_neutral else pose.rows_in_body(self.position_rows, remember=True)
+        return self.moved(positions, previous)
 
 
 @dataclass

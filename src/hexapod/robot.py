@@ -714,7 +714,7 @@ class Robot:
             else self._start_feet
         posed = not (before.is_neutral and pose.is_neutral)
         if posed:  # the planned feet into the posed body frame (its step's twist becomes (0, 0): see in_body)
-            pose = self.pose_limiter.secure(step.positions)
+            pose = self.pose_limiter.secure(step.position_rows)
             step = step.in_body(before, pose)
         try:
             # Standing, a pose change moves every foot in the body frame: exact inverse kinematics, as the

@@ -25,9 +25,10 @@ got out of the workspace anyway (the stride grew under it, the feet are still
 out on a stride being walked out) is cut back at once, faster than the rate
 limits: reachable feet come first, and the reason is reported; `secure`
 checks the planned feet of the tick itself (margin 0) before they reach the
-inverse kinematics. The gait's limiter, in turn, shortens the stride to fit
-the executed pose (`limit_command(pose=…)`): whichever moved first is kept,
-and the other gives way.
+inverse kinematics (most of them proven without it: `PoseLimiter._secured`).
+The gait's limiter, in turn, shortens the stride to fit the executed pose
+(`limit_command(pose=…)`): whichever moved first is kept, and the other gives
+way.
 
 Units: mm, rad, mm/s, rad/s, s. The pose is that of the body over its neutral
 standing frame (`hexapod.model.body_pose`).
@@ -44,7 +45,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from hexapod.config import LegConfig, PoseConfig, RobotConfig
 from hexapod.gait import GaitPlanner, Twist, stride_envelope, stride_times
-from hexapod.kinematics import body_to_leg, in_workspace, leg_inverse, leg_inverse_rows
+from hexapod.kinematics import LegGeometry, body_to_leg, in_workspace, leg_inverse, leg_inverse_rows
 from hexapod.model.body_pose import NEUTRAL_POSE, POSE_AXES, BodyPose
 from hexapod.model.numeric import TAU, wrap_angle
 from hexapod.model.servo_mapping import servo_degrees_to_joint
@@ -107,6 +108,7 @@ class PoseLimiter:
             self._window_rows = [list(zip(*rows, strict=True)) for rows in zip(
                 lo.tolist(), ((lo + hi) / 2).tolist(), hi.tolist(), strict=True)]
         self._underside_memo: tuple[BodyPose, float, bool] | None = None
+        self._balls: _Balls | None = None
 
     @classmethod
     def from_config(cls, config: RobotConfig, planner: GaitPlanner | None = None) -> PoseLimiter:
@@ -181,12 +183,8 @@ class PoseLimiter:
             legs.append((x, y, z))
         if self._window_rows is None:
             return True
-        pi = math.pi
-        for q_row, window in zip(leg_inverse_rows(legs, g), self._window_rows, strict=True):
-            for q, (lo, centre, hi) in zip(q_row, window, strict=True):
-                if not lo <= centre + (q - centre + pi) % TAU - pi <= hi:  # wrap_angle(q, centre, TAU), written out
-                    return False
-        return True
+        return all(_joint_margins(q_row, window) is not None
+                   for q_row, window in zip(leg_inverse_rows(legs, g), self._window_rows, strict=True))
 
     def fit(self, pose: BodyPose, points: ArrayLike, margin: float | None = None) -> float:
         """The largest factor s in [0, 1] with `pose.scaled(s)` feasible for the points (0 if none is)."""
@@ -240,7 +238,7 @@ class PoseLimiter:
         if target.is_neutral and self.pose.is_neutral:
             self.last = _NEUTRAL
             return _NEUTRAL
-        stride = (float(twist[0]), float(twist[1]))
+        stride = twist if type(twist) is Twist else (float(twist[0]), float(twist[1]))
         key = (target, walking, stride, self.planner.schedule)
         if self._goal is not None and self._goal[0] == key:
             goal, scale, reasons = self._goal[1]
@@ -254,7 +252,7 @@ class PoseLimiter:
             reasons = tuple(clamp_reasons)
             self._goal = (key, (goal, scale, reasons))
         pose = goal
-        if goal != self.pose:
+        if goal is not self.pose and goal != self.pose:
             pose = self.rate_limited(goal)
             points = self.check_points(stride, positions)
             if not self.feasible(pose, points):
@@ -262,7 +260,9 @@ class PoseLimiter:
                 pose = pose.scaled(self.fit(pose, points))
                 reasons = (*reasons, "cut back faster than the rate limits: the feet were leaving their workspace")
         self.pose = pose
-        self.last = PoseLimited(pose, goal, scale, reasons)
+        last = self.last
+        if not (last.pose is pose and last.goal is goal and last.scale == scale and last.reasons is reasons):
+            self.last = PoseLimited(pose, goal, scale, reasons)
         return self.last
 
     def secure(self, positions: ArrayLike) -> BodyPose:
@@ -271,7 +271,7 @@ class PoseLimiter:
         The last line of defence before inverse kinematics (margin 0): the
         planned feet always stay reachable, and the cut is reported.
         """
-        if self.pose.is_neutral or self.feasible(self.pose, positions, margin=0.0):
+        if self.pose.is_neutral or self._secured(self.pose, positions):
             return self.pose
         factor = self.fit(self.pose, positions, margin=0.0)
         self.pose = self.pose.scaled(factor)
@@ -279,6 +279,146 @@ class PoseLimiter:
         self.last = PoseLimited(self.pose, last.goal, last.scale * factor,
                                 (*last.reasons, "cut back at once: a planned foot was out of reach"))
         return self.pose
+
+    def _secured(self, pose: BodyPose, positions: ArrayLike) -> bool:
+        """`feasible(pose, positions, margin=0.0)`, proven leg by leg from a ball around the last foot checked.
+
+        After a full check (inverse kinematics, the servo windows) a leg keeps a
+        ball in its leg frame that every foot inside it provably passes too
+        (`_clearance`). A foot still inside its ball needs no new check: with the
+        pose unchanged the ball's centre is the neutral-frame foot it was made
+        at (the pose moves points rigidly, so distances are the same in both
+        frames); when the pose changed, the ball moves to the foot now and
+        shrinks by how far that is from its centre in the leg frame. Only a foot
+        outside its ball is checked in full, and gets a new one.
+        """
+        if not isinstance(positions, list) or len(positions) != len(self._origin_rows):  # the tick gives rows
+            positions = np.asarray(positions, dtype=float)
+            if positions.shape != (len(self._origin_rows), 3):
+                return self.feasible(pose, positions, margin=0.0)
+            positions = positions.tolist()
+        balls = self._balls
+        if balls is None or balls.pose is not pose or balls.geometry is not self.planner.geometry:
+            # The underside's clearance depends on the pose alone: checked when the pose is new to the balls.
+            if self._underside is not None and not self._underside_clear(pose, 0.0):
+                return False
+            if balls is None or balls.geometry is not self.planner.geometry:
+                balls = self._balls = _Balls(self.planner.geometry, pose, len(self._origin_rows))
+            else:
+                balls.moved_to(pose, positions, self._origin_rows)
+        for (x, y, z), (cx, cy, cz, r2) in zip(positions, balls.centres, strict=True):
+            x, y, z = x - cx, y - cy, z - cz
+            if not x * x + y * y + z * z < r2:  # NaN fails
+                break
+        else:
+            return True
+        # A foot left its ball: the full check for each such leg, and a new ball for it.
+        for i, ((x, y, z), (cx, cy, cz, r2)) in enumerate(zip(positions, balls.centres, strict=True)):
+            dx, dy, dz = x - cx, y - cy, z - cz
+            if dx * dx + dy * dy + dz * dz < r2:
+                continue
+            ((bx, by, bz),), (ox, oy, oz) = pose.rows_in_body([(x, y, z)]), self._origin_rows[i]
+            leg = (bx - ox, by - oy, bz - oz)
+            radius = _clearance(leg, self.planner.geometry, None if self._window_rows is None else self._window_rows[i])
+            if radius is None:
+                return False
+            balls.centres[i] = (x, y, z, radius * radius) if radius > 0.0 else _Balls.NONE
+            balls.anchors[i] = (*leg, radius)
+        return True
+
+
+class _Balls:
+    """The legs' proven balls (`PoseLimiter._secured`) under one pose: per leg its centre in the neutral frame
+    and its radius squared (mm, mm²), and the same ball in the leg frame (centre, radius)."""
+
+    NONE = (math.nan, math.nan, math.nan, -1.0)
+    """No ball: every foot is outside it."""
+
+    def __init__(self, geometry: LegGeometry, pose: BodyPose, legs: int) -> None:
+        self.geometry = geometry
+        self.pose = pose
+        self.centres: list[tuple[float, float, float, float]] = [self.NONE] * legs
+        self.anchors: list[tuple[float, float, float, float]] = [(math.nan, math.nan, math.nan, 0.0)] * legs
+
+    def moved_to(self, pose: BodyPose, rows: list, origins: list) -> None:
+        """The balls re-centred on the feet `rows` (neutral frame) under a new `pose`, each shrunk by how far its
+        foot is from its centre in the leg frame: the new ball lies inside the old one."""
+        for i, ((bx, by, bz), (ox, oy, oz), (sx, sy, sz, radius)) in enumerate(
+                zip(pose.rows_in_body(rows), origins, self.anchors, strict=True)):
+            leg = (bx - ox, by - oy, bz - oz)
+            left = radius - math.dist(leg, (sx, sy, sz))
+            self.centres[i] = (*rows[i], left * left) if left > 0.0 else self.NONE  # NaN fails
+            self.anchors[i] = (*leg, left)
+        self.pose = pose
+
+
+_CLEARANCE_SAFETY = (0.99, 1e-6)
+"""A proven ball's radius is shrunk to 99 % of the bound, less 1 nm: its feet pass the full check with room
+to spare for the rounding of the check's own floats."""
+
+
+def _joint_margins(q_row: Sequence[float], window: Sequence[tuple[float, float, float]]) -> list[float] | None:
+    """Each joint's distance (rad) to the nearer end of its servo's window (lower, centre, upper), None if one is
+    outside. The angle is taken modulo a turn about the window's centre (`wrap_angle`, written out)."""
+    pi = math.pi
+    margins = []
+    for q, (lo, centre, hi) in zip(q_row, window, strict=True):
+        wrapped = centre + (q - centre + pi) % TAU - pi
+        if not lo <= wrapped <= hi:  # NaN fails too
+            return None
+        above, below = wrapped - lo, hi - wrapped
+        margins.append(above if above < below else below)
+    return margins
+
+
+def _clearance(leg: tuple[float, float, float], geometry: LegGeometry,
+               window: Sequence[tuple[float, float, float]] | None) -> float | None:
+    """How far (mm) the foot `leg` (leg frame) can move in any direction and still pass the check of margin 0
+    (`in_workspace`, its joints in their servo windows, `window`; None: not checked); None if it fails now.
+
+    A move of δ changes the horizontal distance h from the coxa axis and the
+    distance D from the femur joint by ≤ δ each; the coxa angle (the foot's
+    bearing) by ≤ asin(δ/h); the tibia angle q3 = acos((D² − l2² − l3²)/(2 l2 l3))
+    falls as D grows, so its window is a window of D; the femur angle
+    q2 = φ − ψ, with φ the foot's direction seen from the femur joint (it turns
+    by ≤ asin(δ/D), ≤ π/3·δ/D for δ ≤ D/2: asin is convex) and ψ the
+    femur-to-foot angle, which changes with D by ≤ 1/(l2 sin q3) per mm.
+    """
+    l1, l2, l3 = geometry.coxa, geometry.femur, geometry.tibia
+    inner, outer = abs(l2 - l3), l2 + l3
+    x, y, z = leg
+    horizontal = math.hypot(x, y)
+    distance = math.hypot(horizontal - l1, z)
+    if not (inner <= distance <= outer and horizontal > l1 / 2):  # NaN fails too
+        return None
+    radius = min(distance - inner, outer - distance, horizontal - l1 / 2)
+    if window is not None:
+        q = leg_inverse_rows([leg], geometry)[0]
+        margins = _joint_margins(q, window)
+        if margins is None:
+            return None
+        coxa, femur, tibia = margins
+        q3 = q[2]
+        bounds = [radius, horizontal * math.sin(min(coxa, math.pi / 2))]
+        if q3 - tibia > 0.0:  # the knee straightens no further than q3 − margin: D stays below that D
+            bounds.append(math.sqrt(l2 * l2 + l3 * l3 + 2 * l2 * l3 * math.cos(q3 - tibia)) - distance)
+        if q3 + tibia < math.pi:  # nor folds beyond q3 + margin
+            bounds.append(distance - math.sqrt(l2 * l2 + l3 * l3 + 2 * l2 * l3 * math.cos(q3 + tibia)))
+        # The femur, for moves within a quarter less than the reach allows (sin q3 = 0 at its ends).
+        within = min(*bounds, distance / 2, 0.75 * (distance - inner), 0.75 * (outer - distance))
+        least = _least_sin_q3(distance - within, distance + within, l2, l3)
+        radius = min(within, femur / (math.pi / 3 / distance + 1.0 / (l2 * least))) if least > 0.0 else 0.0
+    scale, less = _CLEARANCE_SAFETY
+    return max(0.0, scale * radius - less)
+
+
+def _least_sin_q3(near: float, far: float, l2: float, l3: float) -> float:
+    """The least sin q3 of a leg whose foot is `near` … `far` mm from the femur joint; 0 if a distance has no
+    triangle. By Heron, (2·l2·l3·sin q3)² = (D² − (l2 − l3)²)·((l2 + l3)² − D²): concave in D², so least at an end."""
+    a, b = (l2 - l3) ** 2, (l2 + l3) ** 2
+    near, far = near * near, far * far
+    square = min((near - a) * (b - near), (far - a) * (b - far))
+    return math.sqrt(square) / (2 * l2 * l3) if square > 0.0 else 0.0
 
 
 def _servo_windows(legs: tuple[LegConfig, ...]) -> tuple[NDArray, NDArray]:

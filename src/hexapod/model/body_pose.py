@@ -57,6 +57,8 @@ class BodyPose:
     pitch: float = 0.0
     yaw: float = 0.0
 
+    _rows_memo = None  # (rows, their answer): see rows_in_body (a class attribute, not a field)
+
     def __post_init__(self) -> None:
         for name in POSE_AXES:
             value = getattr(self, name)
@@ -98,9 +100,19 @@ class BodyPose:
         f = float(factor)
         return BodyPose(self.x * f, self.y * f, self.z * f, self.roll * f, self.pitch * f, self.yaw * f)
 
+    def __eq__(self, other: object) -> bool:
+        """Component-wise, as the dataclass compares; the tick compares a held pose with itself, so that is quick."""
+        if other is self:
+            return True
+        if other.__class__ is not self.__class__:
+            return NotImplemented
+        return (self.x == other.x and self.y == other.y and self.z == other.z and self.roll == other.roll
+                and self.pitch == other.pitch and self.yaw == other.yaw)
+
     # -- properties ----------------------------------------------------------------------------------
-    @property
+    @cached_property
     def is_neutral(self) -> bool:
+        """All six components zero (worked out once per pose)."""
         return not any((self.x, self.y, self.z, self.roll, self.pitch, self.yaw))
 
     @property
@@ -129,14 +141,26 @@ class BodyPose:
             return points.copy()
         return (points - self.translation) @ self.rotation  # row-vector form of Rᵀ(p − t)
 
-    def rows_in_body(self, rows: Sequence[Sequence[float]]) -> list[tuple[float, float, float]]:
-        """`feet_in_body` for rows of (x, y, z) mm in plain floats (for the tick's six feet): Rᵀ(p − t)."""
+    def rows_in_body(self, rows: Sequence[Sequence[float]], *,
+                     remember: bool = False) -> list[tuple[float, float, float]]:
+        """`feet_in_body` for rows of (x, y, z) mm in plain floats (for the tick's six feet): Rᵀ(p − t).
+
+        remember: the rows are read-only (a `GaitStep`'s) and the answer is kept
+        with them: asked again for rows of the same values (compared to those,
+        not copied), the pose answers at once. A tick's feet at its start are
+        usually the last tick's planned feet, moved by the same pose.
+        """
+        memo = self._rows_memo
+        if remember and memo is not None and memo[0] == rows:
+            return memo[1]
         (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = self._frame[2]
         tx, ty, tz = self._frame[3]
         out = []
         for x, y, z in rows:
             x, y, z = x - tx, y - ty, z - tz
             out.append((x * r00 + y * r10 + z * r20, x * r01 + y * r11 + z * r21, x * r02 + y * r12 + z * r22))
+        if remember:
+            self.__dict__["_rows_memo"] = (rows, out)  # (frozen: past the dataclass's __setattr__)
         return out
 
     def feet_in_neutral(self, points: ArrayLike) -> NDArray:

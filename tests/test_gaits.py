@@ -139,7 +139,11 @@ def test_schedule_stance_fraction_and_count_match_the_table(config, name):
     for k in range(n):  # the planner's tables of the legs in swing and in stance, tick by tick
         swinging = schedule.swing_mask(k)
         assert schedule.swing_at[k] == tuple(swinging.tolist())
-        assert schedule.swing_legs_at[k] == tuple(np.flatnonzero(swinging).tolist())
+        groups = schedule.swing_groups_at[k]  # the legs in swing, by progress and touchdown fraction
+        assert sorted(i for _, _, legs in groups for i in legs) == np.flatnonzero(swinging).tolist()
+        for p, ahead, legs in groups:
+            assert {schedule.progress(k)[i] for i in legs} == {p} and {schedule.touchdown_fraction[i] for i in legs} == {ahead}
+        assert len({(p, ahead) for p, ahead, _ in groups}) == len(groups)
         assert schedule.stance_legs_at[k] == tuple(np.flatnonzero(~swinging).tolist())
     for k, s in zip(range(n, 3 * n), steps, strict=True):
         assert s.tick == k % n

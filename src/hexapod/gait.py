@@ -320,7 +320,8 @@ class GaitSchedule:
     """Swing over stance speed of a foot relative to the body: stance / swing ticks ≈ β/(1 − β)."""
     progress_at: tuple[tuple[int, ...], ...] = field(init=False, repr=False, compare=False)
     swing_at: tuple[tuple[bool, ...], ...] = field(init=False, repr=False, compare=False)
-    swing_legs_at: tuple[tuple[int, ...], ...] = field(init=False, repr=False, compare=False)
+    swing_groups_at: tuple[tuple[tuple[int, float, tuple[int, ...]], ...], ...] = field(init=False, repr=False,
+                                                                                       compare=False)
     stance_legs_at: tuple[tuple[int, ...], ...] = field(init=False, repr=False, compare=False)
     lifting_at: tuple[tuple[int, ...], ...] = field(init=False, repr=False, compare=False)
     landing_at: tuple[tuple[int, ...], ...] = field(init=False, repr=False, compare=False)
@@ -344,12 +345,14 @@ class GaitSchedule:
         object.__setattr__(self, "touchdown_fraction", tuple(fractions))
         # Whether the cycle has any `boundary` tick (the ripple's overlapping swings have none).
         object.__setattr__(self, "has_boundaries", any(self.boundary(k) for k in range(cycle)))
-        # Per tick of the cycle, for the planner: each leg's progress, whether it swings, the legs in swing and in
-        # stance, the legs lifting off and the legs starting their stance.
+        # Per tick of the cycle, for the planner: each leg's progress, whether it swings, the legs in swing (by
+        # progress and touchdown fraction, see `_swing_groups`) and in stance, the legs lifting off and the legs
+        # starting their stance.
         table = tuple(tuple(self.progress(k)) for k in range(cycle))
         object.__setattr__(self, "progress_at", table)
         object.__setattr__(self, "swing_at", tuple(tuple(p < n for p in row) for row in table))
-        object.__setattr__(self, "swing_legs_at", tuple(tuple(i for i, p in enumerate(row) if p < n) for row in table))
+        object.__setattr__(self, "swing_groups_at", tuple(_swing_groups(row, swing, fractions) for row, swing in
+                                                          zip(table, self.swing_at, strict=True)))
         object.__setattr__(self, "stance_legs_at", tuple(tuple(i for i, p in enumerate(row) if p >= n)
                                                          for row in table))
         object.__setattr__(self, "lifting_at", tuple(tuple(i for i, p in enumerate(row) if p == 0) for row in table))
@@ -384,6 +387,17 @@ class GaitSchedule:
     def boundary(self, tick: int) -> bool:
         """No leg is part-way through a swing at the start of tick `tick` (all feet down, none lifting yet)."""
         return all(p == 0 or p >= self.swing_ticks for p in self.progress(tick))
+
+
+def _swing_groups(progress: Sequence[int], swing: Sequence[bool],
+                  fractions: Sequence[float]) -> tuple[tuple[int, float, tuple[int, ...]], ...]:
+    """The legs in swing as (progress in ticks, touchdown fraction, legs) groups, in the order of their first legs:
+    legs that lifted off together share the swing's timing and its touchdown arc."""
+    groups: dict[tuple[int, float], list[int]] = {}
+    for i, lifted in enumerate(swing):
+        if lifted:
+            groups.setdefault((progress[i], fractions[i]), []).append(i)
+    return tuple((p, ahead, tuple(legs)) for (p, ahead), legs in groups.items())
 
 
 def TripodSchedule(ticks_per_phase: int) -> GaitSchedule:
@@ -694,7 +708,7 @@ class GaitPlanner:
     _liftoff: list = field(init=False, repr=False)
     _nominal: list = field(init=False, repr=False)
     _latched: Twist = field(init=False, default=Twist(0.0, 0.0))
-    _limit_cache: tuple | None = field(init=False, default=None)
+    _limit_cache: tuple = field(init=False, default=(None, None), repr=False)  # (key, Limited) of the last call
     _command: Command = field(init=False, default=Command())
     _pending: Gait | None = field(init=False, default=None)
     _held: list = field(init=False)
@@ -821,7 +835,7 @@ class GaitPlanner:
         self._command = command
         key = (command, pose, self.gait, self._pending, self._first_steps is not None)
         cached = self._limit_cache
-        if cached is not None and cached[0] == key:
+        if cached[0] == key:
             limited = cached[1]
         else:
             limited = self.limits(command, pose=pose)
@@ -838,7 +852,7 @@ class GaitPlanner:
         self.gait = gait
         self.schedule = GaitSchedule(gait, self.schedule.swing_ticks)
         self.tick = 0
-        self._limit_cache = None
+        self._limit_cache = (None, None)
 
     def _executed_twist(self) -> Twist:
         target = self.target.command.twist
@@ -995,10 +1009,10 @@ class GaitPlanner:
         if True in held:
             n = schedule.swing_ticks
             swing = tuple(p < n and not h for p, h in zip(progress, held, strict=True))
-            swing_legs = tuple(i for i in range(6) if swing[i])
+            groups = _swing_groups(progress, swing, schedule.touchdown_fraction)
             stance_legs = tuple(i for i in range(6) if not swing[i])
         else:
-            swing, swing_legs, stance_legs = schedule.swing_at[tick], schedule.swing_legs_at[tick], \
+            swing, groups, stance_legs = schedule.swing_at[tick], schedule.swing_groups_at[tick], \
                 schedule.stance_legs_at[tick]
         twist = self.twist = self._within_foot_speed(twist, previous, stance_legs)
         forward, yaw = twist
@@ -1008,49 +1022,44 @@ class GaitPlanner:
         # about the turning centre at −v_i.
         positions = list(previous)
         ratio = schedule.swing_speed_ratio
-        if ratio == 1.0 and swing_legs:
+        if ratio == 1.0 and groups:
             # A swing as fast as a stance (duty ½): the nominal swing point's arc (below) is the stance arc backwards.
             cd, sd, exd, eyd = arc_coefficients(forward, yaw, dt)
             c, s, ex, ey = cd, -sd, exd, -eyd
         else:
             c, s, ex, ey = arc_coefficients(-forward, -yaw, dt)
-            if swing_legs:
+            if groups:
                 cd, sd, exd, eyd = arc_coefficients(forward, yaw, dt * ratio)
         for i in stance_legs:
             x, y, z = previous[i]
             positions[i] = (c * x - s * y + ex, s * x + c * y + ey, z)
-        if swing_legs:
-            # Each swing foot follows its arc from lift-off, bent by the smoothstep blend onto the touchdown point,
-            # lifted by h·sin(π·t_s/(T/2)). The nominal swing point advances along the field of the twist executed
-            # this tick, scaled to the swing's speed (not the whole arc re-planned with today's twist, which would
-            # add t_s·dv/dt to the foot speed while the twist ramps); the blend bends it onto the touchdown point,
-            # correcting where it would land if the twist held for the rest of the swing.
-            half = self.half_period
-            step_limit = self.max_foot_speed * dt
-            lifts, nominal, homes, fractions = self._liftoff, self._nominal, self._home_rows(), \
-                schedule.touchdown_fraction
-            along_at = touchdown_at = None  # legs at the same swing progress (touchdown fraction) share these
-            for i in swing_legs:
-                x, y, z = row = previous[i]
-                p = progress[i]
-                if p == 0:  # lift-off
-                    lifts[i] = row
-                    nominal[i] = (x, y)
-                if p != along_at:
-                    along_at = p
-                    t_s = (p + 1) * dt
-                    blend = smoothstep(t_s / half)
-                    height = self.step_height * math.sin(math.pi * t_s / half) if 0.0 <= t_s <= half else 0.0
-                    cr, sr, exr, eyr = arc_coefficients(forward, yaw, (half - t_s) * ratio)  # the arc still ahead
+        # Each swing foot follows its arc from lift-off, bent by the smoothstep blend onto the touchdown point,
+        # lifted by h·sin(π·t_s/(T/2)). The nominal swing point advances along the field of the twist executed this
+        # tick, scaled to the swing's speed (not the whole arc re-planned with today's twist, which would add
+        # t_s·dv/dt to the foot speed while the twist ramps); the blend bends it onto the touchdown point,
+        # correcting where it would land if the twist held for the rest of the swing. The legs that lifted off
+        # together share the swing's timing, the arc still ahead and the touchdown arc.
+        half = self.half_period
+        step_limit = self.max_foot_speed * dt
+        lifts, nominal, homes = self._liftoff, self._nominal, self._home_rows()
+        for p, ahead, legs in groups:
+            if p == 0:  # lift-off
+                for i in legs:
+                    lifts[i] = previous[i]
+                    nominal[i] = previous[i][:2]
+            t_s = (p + 1) * dt
+            blend = smoothstep(t_s / half)
+            height = self.step_height * math.sin(math.pi * t_s / half) if 0.0 <= t_s <= half else 0.0
+            cr, sr, exr, eyr = arc_coefficients(forward, yaw, (half - t_s) * ratio)  # the arc still ahead
+            if ahead:  # touchdown this much stance time ahead of home
+                ch, sh, exh, eyh = arc_coefficients(forward, yaw, half * ahead)
+            for i in legs:
+                x, y, _ = previous[i]
                 nx, ny = nominal[i]
                 nx, ny = cd * nx - sd * ny + exd, sd * nx + cd * ny + eyd
                 nominal[i] = (nx, ny)
                 hx, hy, hz = homes[i]
-                ahead = fractions[i]
-                if ahead:  # touchdown this much stance time ahead of home
-                    if ahead != touchdown_at:
-                        touchdown_at = ahead
-                        ch, sh, exh, eyh = arc_coefficients(forward, yaw, half * ahead)
+                if ahead:
                     hx, hy = ch * hx - sh * hy + exh, sh * hx + ch * hy + eyh
                 tx = nx + blend * (hx - (cr * nx - sr * ny + exr))
                 ty = ny + blend * (hy - (sr * nx + cr * ny + eyr))

@@ -48,7 +48,7 @@ from collections.abc import Sequence
 from enum import StrEnum
 
 from hexapod.control.attitude import ImuStatus
-from hexapod.gait import Odometry, Twist, arc_coefficients
+from hexapod.gait import Odometry, Twist
 
 __all__ = ["HeadingSource", "Odometer", "heading_source", "vertical_rate"]
 
@@ -155,8 +155,15 @@ class Odometer:
         """`Odometry.advance` in plain floats, (x, y, heading) from `start`: the same arithmetic, so the same bits;
         the heading's cos and sin are kept for the next tick, which turns from the same heading."""
         x, y, heading = start
-        _, _, ex, ey = arc_coefficients(forward, yaw, t)
-        ahead, left = ey, -ex  # the body frame's (x right, y forward) displacement, seen as REP 103's (x, y)
+        # The arc's displacement (arc_coefficients' ey and −ex): the body frame's (x right, y forward), seen as
+        # REP 103's (ahead, left); its sin/cos terms only (arc_coefficients also returns the rotation).
+        theta = yaw * t
+        if -1e-4 < theta < 1e-4:
+            t2 = theta * theta
+            sinc, cosc = 1.0 - t2 / 6.0, theta / 2.0 - theta * t2 / 24.0
+        else:
+            sinc, cosc = math.sin(theta) / theta, (1.0 - math.cos(theta)) / theta
+        ahead, left = forward * t * sinc, forward * t * cosc
         known, c, s = self._heading_trig
         if heading != known:
             c, s = math.cos(heading), math.sin(heading)

@@ -527,6 +527,7 @@ def limit_command(
 
 
 _NO_TWIST = Twist(0.0, 0.0)
+_new_step = object.__new__
 
 
 class GaitStep:
@@ -587,8 +588,12 @@ class GaitStep:
               twist: Twist = _NO_TWIST) -> GaitStep:
         """The same tick with the feet elsewhere (rows, mm) and this twist (default (0, 0): the feet left the
         twist's field, see `in_body`)."""
-        return GaitStep(None, None, self._swing, self.tick, self.period_end, twist, self.ticks,
-                        position_rows=position_rows, previous_rows=previous_rows, swing_list=self.swing_list)
+        step = _new_step(GaitStep)  # every slot set here: the constructor's checks are not needed
+        step.position_rows, step.previous_rows, step.swing_list = position_rows, previous_rows, self.swing_list
+        step._positions = step._previous = None
+        step._swing, step.tick, step.period_end, step.twist, step.ticks = (self._swing, self.tick, self.period_end,
+                                                                           twist, self.ticks)
+        return step
 
     def _replace(self, **changes: Any) -> GaitStep:
         """A copy with some fields changed: positions / previous / swing as arrays or as `*_rows` / `swing_list`."""

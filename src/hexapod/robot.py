@@ -255,6 +255,7 @@ class Robot:
         self.attitude: Attitude | None = None
         self.levelling = Levelling(config.levelling, self.dt) if config.levelling.enabled else None
         self._free_fall = 0
+        self._stop_tilt = math.radians(config.imu.stop_tilt_deg)  # rad: a tilt beyond it stops the robot
         self._contact_state: NDArray | None = None
         self._ground_halt = False  # the feet found no ground: walking waits for a stop command
         self._offset_memo: tuple[BodyPose, BodyPose, BodyPose] | None = None
@@ -772,7 +773,7 @@ class Robot:
             return contacts, None
         tilt = self.attitude.update()
         if tilt is not None:
-            limit = math.radians(self.config.imu.stop_tilt_deg)
+            limit = self._stop_tilt
             if abs(tilt.roll) > limit or abs(tilt.pitch) > limit:
                 self._safe_stop(f"the body tilted to roll {math.degrees(tilt.roll):+.0f}°, pitch "
                                 f"{math.degrees(tilt.pitch):+.0f}° (beyond imu.stop_tilt_deg = "

@@ -452,6 +452,11 @@ class FoxgloveBridge:
                 self._publish_logs()
             except Exception:  # a bad value must not kill the view for the rest of the run
                 log.exception("Foxglove bridge: could not publish a tick")
+        try:  # the ticks published between the last drain and the stop: a recording ends with the loop's last tick
+            for sample in self._subscription.drain(0.0):
+                self._publish(sample)
+        except Exception:
+            log.exception("Foxglove bridge: could not publish a tick")
         self._publish_logs()
 
     def _time(self, t: float) -> tuple[int, Any]:

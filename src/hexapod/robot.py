@@ -711,7 +711,8 @@ class Robot:
         if fraction < 1.0:  # a low battery caps the speed
             wanted, cap = cap_command(wanted, self.config.gait.max_speed, self.config.gait.max_spin, fraction)
         before, pose = self._limit_pose(command, wanted)
-        self._last = self.planner.set_command(wanted, pose=None if pose.is_neutral else pose)
+        neutral = pose.is_neutral
+        self._last = self.planner.set_command(wanted, pose=None if neutral else pose)
         if fraction < 1.0 and cap < 1.0:
             self._last = self._last._replace(scale=self._last.scale * cap, reasons=(
                 *self._last.reasons, f"battery low: speed capped at {100 * fraction:.0f}%"))
@@ -733,7 +734,7 @@ class Robot:
         # the feet found the ground elsewhere).
         self._stance = [row for row, lifted in zip(step.position_rows, step.swing_list, strict=True) if not lifted] \
             if self.planner.active or self.ground is not None else self._start_rows
-        posed = not (before.is_neutral and pose.is_neutral)
+        posed = not (neutral and before.is_neutral)
         if posed:  # the planned feet into the posed body frame (its step's twist becomes (0, 0): see in_body)
             pose = self.pose_limiter.secure(step.positions)
             step = step.in_body(before, pose)

@@ -184,10 +184,11 @@ class Attitude:
             return None
         self._ahrs.update_no_magnetometer(gyro, accel)
         quaternion = self._ahrs.get_quaternion()
-        m = self._fusion.quaternion_to_matrix(quaternion).tolist()
-        # m takes body axes to the earth's; its last row is the earth's up in body axes: (−cos p·sin r, sin p, cos p·cos r).
-        roll = math.atan2(-m[2][0], m[2][2])
-        pitch = math.asin(max(-1.0, min(1.0, m[2][1])))
+        # The earth's up in body axes, (−cos p·sin r, sin p, cos p·cos r): the last row of the quaternion's rotation
+        # matrix (body axes to the earth's), which the filter hands out as its gravity, the same float32 terms.
+        up_x, up_y, up_z = self._ahrs.get_gravity().tolist()
+        roll = math.atan2(-up_x, up_z)
+        pitch = math.asin(max(-1.0, min(1.0, up_y)))
         if not (math.isfinite(roll) and math.isfinite(pitch)):
             return self._fail("the attitude filter produced a non-finite angle")
         self.tilt = Tilt(roll, pitch)

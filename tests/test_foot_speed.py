@@ -9,12 +9,16 @@ tick by tick, on the register-level emulator.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
 from hexapod.app.cli import format_drift_table
 from hexapod.emulators.pca9685 import FakeBus
 from hexapod.gait import Command
+from hexapod.kinematics import leg_forward, leg_to_body
+from hexapod.model.body_pose import BodyPose
 from hexapod.robot import Robot, RobotState
 
 TOLERANCE = 1e-6  # relative: float rounding of a foot moving exactly at the limit
@@ -58,6 +62,30 @@ def test_switching_from_a_tight_left_arc_to_a_tight_right_arc_at_any_phase(confi
         worst = fastest(robot, Command(120.0, -150.0), 90)
         assert worst <= limit * (1 + TOLERANCE), (offset, worst)
         assert fastest(robot, Command(120.0, 150.0), 90) <= limit * (1 + TOLERANCE), offset
+
+
+def test_a_posed_walk_whose_tilted_lift_is_too_fast_is_held_to_the_limit_foot_by_foot(config):
+    """Pitched 5° at the command whose fastest foot runs at the limit, each swing's lift leans into the
+    horizontal: the planned swing feet would outrun the limit (the stance feet stay well inside it). The jacobian
+    integrator holds back just the feet that would be too fast (the others skip the check), and the feet it
+    reports are forward kinematics of the joints it writes."""
+    robot = standing(config, "jacobian")
+    command = Command(120.0, 300.0).with_pose(BodyPose(z=-20.0, pitch=math.radians(5.0)))
+    limit = config.gait.max_foot_speed
+    planned_worst, worst = 0.0, 0.0
+    before, planned_before = robot.foot_positions, None
+    for _ in range(4 * 60):
+        robot.step(command)
+        feet = robot.foot_positions
+        np.testing.assert_allclose(feet, leg_to_body(leg_forward(robot.joint_angles, config.geometry), config.origins),
+                                   rtol=0, atol=1e-9)
+        planned = robot.pose.feet_in_body(robot.planner.positions)
+        if planned_before is not None and robot.pose == command.pose:
+            planned_worst = max(planned_worst, float(np.max(np.hypot(*(planned - planned_before)[:, :2].T))) / robot.dt)
+            worst = max(worst, float(np.max(np.hypot(*(feet - before)[:, :2].T))) / robot.dt)
+        before, planned_before = feet, planned
+    assert planned_worst > limit * 1.03  # the plan alone would be too fast …
+    assert limit * 0.99 < worst <= limit * (1 + TOLERANCE)  # … the feet run at the limit, never beyond
 
 
 def test_the_spread_reset_keeps_the_feet_on_the_plan(config):

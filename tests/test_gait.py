@@ -24,6 +24,7 @@ from hexapod.gait import (
     simulate_gait,
     swing_height,
 )
+from hexapod.kinematics import leg_forward, leg_to_body
 
 FEET = np.array([[-220, 200, 0], [-250, -50, 0], [-220, -200, 0], [220, 200, 0], [250, 50, 0], [220, -200, 0]], float)
 
@@ -256,6 +257,23 @@ def test_period_mode_latches_the_command_for_a_whole_period(config):
 def test_integrator_rejects_unknown_mode(config):
     with pytest.raises(ValueError, match="jacobian"):
         JointIntegrator("euler", config.geometry, config.origins, 0.02)
+
+
+def test_the_integrators_own_joints_are_read_only_and_joints_set_from_outside_are_read_afresh(config):
+    """The integrator keeps the joints it makes in plain floats too, so the arrays it hands out are read-only;
+    an array assigned from outside is its own: edited in place afterwards, the edit is what the integrator uses."""
+    integrator = JointIntegrator("jacobian", config.geometry, config.origins, config.timing.dt)
+    q = integrator.reset(config.start_positions)
+    with pytest.raises(ValueError, match="read-only"):
+        q[0, 1] = 0.0
+    np.testing.assert_allclose(integrator.feet, config.start_positions, atol=1e-9)
+    edited = q.copy()
+    integrator.q = edited
+    edited[:, 1] += 0.05  # every femur lowered a little, after the assignment
+    np.testing.assert_allclose(integrator.feet, leg_to_body(leg_forward(edited, config.geometry), config.origins),
+                               rtol=0, atol=1e-9)
+    step = GaitStep(config.start_positions, config.start_positions, np.zeros(6, dtype=bool), 0, False, Twist(0.0, 0.0))
+    np.testing.assert_array_equal(integrator.step(step), edited)  # no foot moves: the joints stay as they were set
 
 
 @pytest.mark.parametrize("command", [Command(120.0), Command(80.0, 500.0), Command(60.0, -300.0), Command.spin(0.6)],

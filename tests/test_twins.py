@@ -37,6 +37,7 @@ from hexapod.kinematics import (
     body_to_leg,
     leg_forward,
     leg_forward_rows,
+    leg_forward_terms_rows,
     leg_inverse,
     leg_inverse_rows,
     leg_jacobian_inverse,
@@ -190,12 +191,33 @@ def stand(config):
        st.lists(st.tuples(*[st.floats(-4.0, 4.0)] * 3), min_size=6, max_size=6),
        st.lists(st.booleans(), min_size=6, max_size=6), twists)
 def test_the_integrators_float_jacobian_step_is_its_numpy_step(config, stand, dq, ds, swing, twist):
+    """The tick's one pass over the legs (J⁻¹ factored, from the terms of the last joints) is q + J⁻¹(q)·Δs."""
     integrator = JointIntegrator("jacobian", config.geometry, config.origins, config.timing.dt, leg_names=NAMES)
     integrator.q = stand + np.array(dq)
     previous = integrator.feet
     step = GaitStep(previous + np.array(ds), previous, np.array(swing), 3, False, Twist(*twist))
-    np.testing.assert_allclose(integrator._jacobian_step_floats(step), integrator._jacobian_step_arrays(step),
-                               rtol=0, atol=1e-12)
+    expected = integrator._jacobian_step_arrays(step)
+    np.testing.assert_allclose(integrator.step(step), expected, rtol=0, atol=1e-12)
+    # and again from the joints the integrator made itself (their terms remembered from the step's feet)
+    integrator.feet  # noqa: B018
+    expected = integrator._jacobian_step_arrays(step)
+    np.testing.assert_allclose(integrator.step(step), expected, rtol=0, atol=1e-12)
+
+
+@SLOW
+@given(knee_down_rows, geometries)
+def test_forward_terms_rows_are_the_feet_and_the_inverse_jacobian(q, geometry):
+    """leg_forward_terms_rows: the foot (ρ·c1, ρ·s1, −a) and the terms J⁻¹ is made of (docs/model.md)."""
+    assume(all(_r(row, geometry) > 1.0 for row in q))
+    terms = leg_forward_terms_rows(q, geometry)
+    feet = [(rho * c1, rho * s1, -a) for c1, s1, _, _, _, rho, a, _ in terms]
+    np.testing.assert_allclose(feet, leg_forward(np.array(q), geometry), rtol=0, atol=1e-9)
+    l2, l3 = geometry.femur, geometry.tibia
+    jinv = [[[-s1 / rho, c1 / rho, 0.0],
+             [c1 * c23 / (l2 * s3), s1 * c23 / (l2 * s3), -s23 / (l2 * s3)],
+             [-c1 * b / (l2 * l3 * s3), -s1 * b / (l2 * l3 * s3), a / (l2 * l3 * s3)]]
+            for c1, s1, c23, s23, s3, rho, a, b in terms]
+    np.testing.assert_allclose(jinv, leg_jacobian_inverse(np.array(q), geometry), rtol=1e-9, atol=1e-12)
 
 
 @SLOW
@@ -206,11 +228,12 @@ def test_the_integrators_float_inverse_and_feet_are_the_numpy_kinematics(config,
     integrator = JointIntegrator("exact", config.geometry, config.origins, config.timing.dt, leg_names=NAMES)
     q = stand + np.array(dq)
     feet = leg_to_body(leg_forward(q, config.geometry), config.origins)
-    np.testing.assert_allclose(integrator._feet_rows(q.tolist()), feet, rtol=0, atol=1e-9)
     integrator.q = q.copy()
     integrator.q[:, 0] += np.round(turns) * 2 * math.pi
     expected = unwrap_coxa(leg_inverse(body_to_leg(feet, config.origins), config.geometry), integrator.q)
     np.testing.assert_allclose(integrator.inverse(feet), expected, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(integrator.reset(feet), expected, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(integrator.feet, feet, rtol=0, atol=1e-9)  # FK of the joints the reset made
     integrator.q = q
     np.testing.assert_allclose(integrator.feet, feet, rtol=0, atol=1e-9)
 

@@ -30,7 +30,8 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Mapping, Sequence
+import struct
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
 from typing import Any, NamedTuple
@@ -40,17 +41,17 @@ from numpy.typing import ArrayLike, NDArray
 
 from hexapod.config import TimingConfig
 from hexapod.kinematics import (
+    SINGULARITY_TOLERANCE,
     LegGeometry,
     body_to_leg,
     in_workspace,
     leg_forward,
-    leg_forward_rows,
+    leg_forward_terms_rows,
     leg_inverse,
     leg_inverse_rows,
     leg_jacobian_inverse,
     leg_jacobian_solve_rows,
     leg_to_body,
-    leg_trig_rows,
 )
 from hexapod.model.body_pose import NEUTRAL_POSE, BodyPose
 from hexapod.model.gaits import BUILTIN_GAITS, THESIS_TRIPOD, Anchor, Gait, cycle_ticks
@@ -1112,6 +1113,15 @@ def unwrap_coxa(q: NDArray, reference: NDArray) -> NDArray:
     return q
 
 
+def _legs(rows: list[float]) -> Iterator[tuple[float, float, float]]:
+    """Flat joint rows (q1, q2, q3 of each leg in turn) as one (q1, q2, q3) per leg."""
+    it = iter(rows)
+    return zip(it, it, it, strict=True)
+
+
+_STILL = (0.0, 0.0, 0.0)
+
+
 class JointIntegrator:
     """Turns planned foot positions into joint angles (rad), all six legs at once.
 
@@ -1133,7 +1143,15 @@ class JointIntegrator:
 
     mode "exact": q = leg_inverse(planned(t+Δt)) every tick; nothing
     accumulates and no reset is needed.
+
+    `q` holds the (6, 3) joints (rad). The arrays `step` and `reset` make are read-only: the integrator keeps
+    their values in plain floats for the next tick. Set the joints from outside by assigning an array to `q`.
     """
+
+    FAST_HEADROOM = 0.03
+    """A foot whose planned step is this far below max_foot_speed (and with nothing pending) skips the
+    forward-kinematics check (the linearisation error, measured: ≤ 0.3 %; the field evaluated at a foot a few mm
+    off its plan: ≤ 1 %)."""
 
     def __init__(self, mode: str, geometry: LegGeometry, origins: ArrayLike, dt: float, *,
                  reset_each_period: bool = True, leg_names: Sequence[str] | None = None,
@@ -1149,81 +1167,178 @@ class JointIntegrator:
         self.max_foot_speed = max_foot_speed
         self.q = np.zeros((6, 3))
         self._origin_rows = [(*o, 0.0)[:3] for o in self.origins.tolist()]
-        self._fk_memo: tuple[list, list, list] = ([], [], [])
+        self._pack = struct.Struct(f"{3 * len(self._origin_rows)}d").pack
+        self._mine: NDArray | None = None
+        """The joints array this integrator made last (read-only): `q` until someone assigns another."""
+        self._rows: list[float] = []
+        """`_mine` in plain floats, flat: q1, q2, q3 of each leg in turn (rad)."""
+        self._terms: list | None = None
+        """`leg_forward_terms_rows` of `_rows` once worked out: what the next tick's Jacobian step is made of."""
+        self._feet: list | None = None
+        """The body-frame feet (mm) of `_rows` once worked out."""
         self._pending: list[tuple[float, float, float]] | None = None
         """mm, body frame: the part of the reset (and of held-back steps) still to apply, per foot."""
-        self._settled: tuple[NDArray, list] | None = None
-        """(q, its feet) after the last step: when self.q is still that array, its feet need no new FK."""
+        self._settled: tuple[NDArray, dict[int, tuple[float, float, float]]] | None = None
+        """(q, {leg: foot}) after the last step: the feet the speed limit placed (where forward kinematics of q
+        puts them to rounding), while self.q is still that array."""
 
+    # -- the joints in plain floats --------------------------------------------------------------------
+    def _joints(self) -> list[float]:
+        """The current joints (rad) flat: q1, q2, q3 of each leg in turn."""
+        return self._rows if self.q is self._mine else self.q.ravel().tolist()
+
+    def _set(self, rows: list[float], terms: list | None = None, feet: list | None = None) -> NDArray:
+        """Make flat joint rows (rad) the joints (with their terms and feet when worked out): `q` becomes their
+        read-only (6, 3) array."""
+        self.q = self._mine = np.frombuffer(self._pack(*rows)).reshape(-1, 3)
+        self._rows, self._terms, self._feet = rows, terms, feet
+        return self.q
+
+    def _six(self, rows: Sequence) -> bool:
+        """Whether the joints and these feet rows are one row per leg (the tick's case, run in plain floats)."""
+        n = len(self._origin_rows)
+        return len(rows) == n and (self.q is self._mine or self.q.shape == (n, 3))
+
+    def _six_array(self, feet: NDArray) -> bool:
+        """`_six` for an array of feet."""
+        n = len(self._origin_rows)
+        return feet.shape == (n, 3) and (self.q is self._mine or self.q.shape == (n, 3))
+
+    def _terms_now(self) -> list:
+        """`leg_forward_terms_rows` of the current joints, worked out once for the joints set here."""
+        if self.q is not self._mine:
+            return leg_forward_terms_rows(self.q.tolist(), self.geometry)
+        if self._terms is None:
+            self._terms = leg_forward_terms_rows(_legs(self._rows), self.geometry)
+        return self._terms
+
+    def _feet_now(self) -> list:
+        """The body-frame feet (mm) of the current joints, worked out once for the joints set here."""
+        if self.q is not self._mine:
+            return self._feet_of(self._terms_now(), self._origin_rows)
+        if self._feet is None:
+            self._feet = self._feet_of(self._terms_now(), self._origin_rows)
+        return self._feet
+
+    @staticmethod
+    def _feet_of(terms: list, origins: list) -> list[tuple[float, float, float]]:
+        """Body-frame feet (mm) from legs' `leg_forward_terms_rows` and their mounts: T_i + (ρ·c1, ρ·s1, −a)."""
+        return [(c1 * rho + ox, s1 * rho + oy, oz - a)
+                for (c1, s1, _, _, _, rho, a, _), (ox, oy, oz) in zip(terms, origins, strict=True)]
+
+    def _inverse_rows(self, feet: Sequence, joints: list[float]) -> list[float]:
+        """Flat joint rows (rad) for rows of body-frame feet (mm), each q1 moved by whole turns to within π of
+        the q1 of the flat rows `joints`. UnreachableError names the leg whose foot is out of reach."""
+        legs = leg_inverse_rows([(x - ox, y - oy, z) for (x, y, z), (ox, oy, _) in zip(feet, self._origin_rows,
+                                                                                     strict=True)],
+                                self.geometry, names=self.leg_names)
+        rows: list[float] = []
+        for (q1, q2, q3), reference in zip(legs, joints[::3], strict=True):
+            rows += (wrap_angle(q1, reference), q2, q3)
+        return rows
+
+    # -- the public side -------------------------------------------------------------------------------
     def inverse(self, feet_body: ArrayLike) -> NDArray:
         """Joint angles for body-frame feet (mm), q1 kept continuous with the current angles.
 
         UnreachableError names the leg whose foot is out of reach.
         """
         feet = np.asarray(feet_body, dtype=float)
-        if feet.shape == self.q.shape == (len(self.origins), 3):  # the tick's case, in plain floats
-            rows = leg_inverse_rows([(x - o[0], y - o[1], z) for (x, y, z), o in zip(feet.tolist(), self._origin_rows,
-                                                                                     strict=True)],
-                                    self.geometry, names=self.leg_names)
-            return np.array([(wrap_angle(q1, r), q2, q3) for (q1, q2, q3), r in zip(rows, self.q[:, 0].tolist(),
-                                                                                    strict=True)])
+        if self._six_array(feet):  # the tick's case, in plain floats
+            return np.array(self._inverse_rows(feet.tolist(), self._joints())).reshape(-1, 3)
         q = leg_inverse(body_to_leg(feet, self.origins), self.geometry, names=self.leg_names)
         return unwrap_coxa(q, self.q)
 
     def reset(self, feet_body: ArrayLike) -> NDArray:
         """Set the joints to the inverse kinematics of these feet (the thesis' reset)."""
-        self.q = self.inverse(feet_body)
+        feet = np.asarray(feet_body, dtype=float)
+        if self._six_array(feet):
+            return self._set(self._inverse_rows(feet.tolist(), self._joints()))
+        self.q = self.inverse(feet)
         return self.q
 
     @property
     def feet(self) -> NDArray:
         """(6, 3) feet in the body frame (mm) by forward kinematics of the current joints."""
-        if self.q.shape == (len(self.origins), 3):
-            return np.array(self._feet_rows(self.q.tolist()))
+        if self.q is self._mine or self.q.shape == (len(self._origin_rows), 3):
+            return np.array(self._feet_now())
         return leg_to_body(leg_forward(self.q, self.geometry), self.origins)
-
-    def _feet_rows(self, q_rows: list) -> list[tuple[float, float, float]]:
-        """Body-frame feet for joint rows, remembered for the last rows asked: the tick's report and the
-        next tick's Jacobian step both need the feet of the same joints."""
-        return self._kinematics(q_rows)[0]
-
-    def _kinematics(self, q_rows: list) -> tuple[list[tuple[float, float, float]], list[tuple[float, ...]]]:
-        """(body-frame feet, `leg_trig_rows`) of joint rows, remembered for the last rows asked: the tick's report
-        wants the feet of the joints whose sines and cosines the next tick's Jacobian step needs."""
-        memo = self._fk_memo
-        if q_rows == memo[0]:  # by value: NaN never matches, an edited q is seen
-            return memo[1], memo[2]
-        trig = leg_trig_rows(q_rows)
-        feet = [(x + o[0], y + o[1], z + o[2]) for (x, y, z), o in zip(
-            leg_forward_rows(q_rows, self.geometry, trig=trig), self._origin_rows, strict=True)]
-        self._fk_memo = (q_rows, feet, trig)
-        return feet, trig
 
     def step(self, step: GaitStep) -> NDArray:
         """Joint angles after one planner tick.
 
         UnreachableError / SingularPoseError name the leg whose foot or joints the tick could not handle.
         """
-        if self.mode == "exact":
-            self.q = self.inverse(step.positions)
+        positions = step.position_rows
+        if not self._six(positions):
+            if self.mode == "exact":
+                return self.reset(step.positions)
+            q = self._jacobian_step_arrays(step)
+            self.q = self.inverse(step.positions) if step.period_end and self.reset_each_period else q
             return self.q
-        six = self.q.shape == step.positions.shape == (len(self.origins), 3)
-        rows = (step.positions.tolist(), step.previous.tolist()) if six else None
-        q = self._jacobian_step_floats(step, *rows) if six else self._jacobian_step_arrays(step)
-        if self.max_foot_speed is not None and six:
-            self.q = self._within_foot_speed(q, step, *rows)
-        elif step.period_end and self.reset_each_period:
-            self.q = self.inverse(step.positions)
-        else:
-            self.q = q
-        return self.q
+        if self.mode == "exact":
+            return self._set(self._inverse_rows(positions, self._joints()))
+        joints, moves = self._jacobian_rows(step, positions, step.previous_rows)
+        if self.max_foot_speed is not None:
+            return self._within_foot_speed(joints, step, positions, moves)
+        if step.period_end and self.reset_each_period:
+            return self._set(self._inverse_rows(positions, self._joints() if joints is None else joints))
+        return self.q if joints is None else self._set(joints)
 
-    FAST_HEADROOM = 0.03
-    """Planned steps this far below max_foot_speed skip the forward-kinematics check (the linearisation error,
-    measured: ≤ 0.3 %; the field evaluated at a foot a few mm off its plan: ≤ 1 %)."""
+    # -- the thesis' Jacobian step ---------------------------------------------------------------------
+    def _jacobian_rows(self, step: GaitStep, positions: Sequence,
+                       previous: Sequence) -> tuple[list[float] | None, list[float]]:
+        """q + J⁻¹(q)·Δs for the six legs in plain floats (`_jacobian_step_arrays` in numpy): (the new joints as
+        flat rows, rad — None where no foot moves —; the square of each foot's planned horizontal move in the
+        tick, mm²). One pass over the legs, J⁻¹ applied factored (docs/model.md, "The Jacobian").
 
-    def _within_foot_speed(self, q: NDArray, step: GaitStep, positions: list, previous: list) -> NDArray:
-        """The Jacobian step `q` and the period-end reset, neither moving a foot faster than max_foot_speed.
+        SingularPoseError names the first leg too near a singularity (as `leg_jacobian_solve_rows` does).
+        """
+        l2, l23, tolerance = self.geometry.femur, self.geometry.femur * self.geometry.tibia, SINGULARITY_TOLERANCE
+        joints = self._joints()
+        terms = self._terms_now()
+        forward, yaw = step.twist
+        field = forward != 0.0 or yaw != 0.0
+        if field:
+            dt, feet, swing = self.dt, self._feet_now(), step.swing_list
+            ahead, back = arc_coefficients(forward, yaw, dt), arc_coefficients(-forward, -yaw, dt)
+        rows: list[float] = []
+        moves: list[float] = []
+        still, singular = True, False
+        it = iter(joints)
+        for leg, (q1, q2, q3, (x, y, z), (px, py, pz), (c1, s1, c23, s23, s3, rho, a, b)) in enumerate(
+                zip(it, it, it, positions, previous, terms, strict=True)):
+            dx, dy, dz = x - px, y - py, z - pz
+            moves.append(dx * dx + dy * dy)
+            if field:
+                # The rectangle method of the thesis: the field part of Δs is v_i·Δt with v_i evaluated at the
+                # foot's current (forward-kinematics) position. What the plan adds beyond the field's own
+                # motion (the lift, the tick-mode landing blend) is kept as planned.
+                fx, fy, _ = feet[leg]
+                c, s, ex, ey = ahead if swing[leg] else back
+                sign = 1.0 if swing[leg] else -1.0
+                dx = dx - ((c * px - s * py + ex) - px) + sign * (-yaw * fy) * dt
+                dy = dy - ((s * px + c * py + ey) - py) + sign * (forward + yaw * fx) * dt
+            if still and (dx or dy or dz):  # NaN counts as a change
+                still = False
+            if not (s3 >= tolerance and rho >= tolerance) and not (abs(s3) >= tolerance and abs(rho) >= tolerance):
+                singular = True  # (NaN joints too)
+                rows += (q1, q2, q3)
+                continue
+            along = c1 * dx + s1 * dy  # the foot's step along the leg, mm
+            rows += (q1 + (c1 * dy - s1 * dx) / rho,
+                     q2 + (c23 * along - s23 * dz) / (l2 * s3),
+                     q3 + (a * dz - b * along) / (l23 * s3))
+        if still:
+            return None, moves
+        if singular:  # the solve's own error, naming the first leg at a singularity
+            leg_jacobian_solve_rows(_legs(joints), [_STILL] * len(terms), self.geometry, names=self.leg_names)
+        return rows, moves
+
+    def _within_foot_speed(self, joints: list[float] | None, step: GaitStep, positions: Sequence,
+                           moves: list[float]) -> NDArray:
+        """The Jacobian step's `joints` (None: the joints as they are) and the period-end reset, neither moving a
+        foot faster than max_foot_speed (`moves`: the square of each foot's planned horizontal move, mm²).
 
         Each foot aims at where the step puts it plus what is pending (at a period
         end: the planned position, the thesis' reset); its horizontal move this tick
@@ -1234,43 +1349,70 @@ class JointIntegrator:
         ours = settled is not None and settled[0] is self.q
         if not ours:
             self._pending = None  # the joints were set from outside (a stand-up, a re-seed): nothing carries over
-        reset = step.period_end and self.reset_each_period
-        if not reset and self._pending is None:
-            # Then only the linearisation could make a foot too fast: the Jacobian step moves each foot by the
-            # planned displacement within a few per cent, so a plan with FAST_HEADROOM to spare needs no check.
-            planned = max([math.hypot(x - px, y - py) for (x, y, _), (px, py, _) in zip(positions, previous,
-                                                                                        strict=True)])
-            if planned <= self.max_foot_speed * self.dt * (1.0 - self.FAST_HEADROOM):
-                self._settled = (q, None)
-                return q
-        old = settled[1] if ours and settled[1] is not None else self._feet_rows(self.q.tolist())
-        new = self._feet_rows(q.tolist())
-        if reset:
-            targets = positions
-        elif self._pending is not None:
-            targets = [(x + px, y + py, z + pz) for (x, y, z), (px, py, pz) in zip(new, self._pending, strict=True)]
+        pending = self._pending
+        if step.period_end and self.reset_each_period:
+            checked: Sequence[int] = range(len(moves))
         else:
-            targets = new
+            # Only the linearisation could make a foot with nothing pending too fast: the Jacobian step moves it by
+            # its planned displacement within a few per cent, so a plan with FAST_HEADROOM to spare needs no check.
+            fast = self.max_foot_speed * self.dt * (1.0 - self.FAST_HEADROOM)
+            fast *= fast
+            checked = [i for i, move in enumerate(moves)
+                       if not move <= fast or (pending is not None and pending[i] is not _STILL)]
+            if not checked:
+                q = self.q if joints is None else self._set(joints)
+                self._settled = (q, {})
+                return q
+            positions = None
+        start = self._feet_now()  # the feet at the tick's start (or where the limit placed them: `before`)
+        before = settled[1] if ours else {}
+        unchanged = joints is None
+        if unchanged:
+            joints, terms, new = self._joints(), self._terms_now(), start
+        else:
+            terms = leg_forward_terms_rows(_legs(joints), self.geometry)
+            new = self._feet_of(terms, self._origin_rows)
         limit = self.max_foot_speed * self.dt * (1.0 + 1e-9)
-        achieved, pending, moved = [], [], []
-        for (tx, ty, tz), (ox, oy, _), (nx, ny, nz) in zip(targets, old, new, strict=True):
+        hypot = math.hypot
+        placed, left = {}, None
+        for i in checked:
+            n = new[i]
+            if positions is not None:
+                tx, ty, tz = positions[i]
+            elif pending is not None and pending[i] is not _STILL:
+                px, py, pz = pending[i]
+                tx, ty, tz = n[0] + px, n[1] + py, n[2] + pz
+            else:
+                tx, ty, tz = n
+            ox, oy, _ = before.get(i) or start[i]
             dx, dy = tx - ox, ty - oy
-            distance = math.hypot(dx, dy)
+            distance = hypot(dx, dy)
             if distance > limit:
                 ax, ay = ox + dx * limit / distance, oy + dy * limit / distance
-                achieved.append((ax, ay, tz))
-                pending.append((tx - ax, ty - ay, 0.0))
-            else:
-                achieved.append((tx, ty, tz))
-                pending.append((0.0, 0.0, 0.0))
-            moved.append((tx, ty, tz) != (nx, ny, nz) or distance > limit)
-        self._pending = pending if any(p != (0.0, 0.0, 0.0) for p in pending) else None
-        if any(moved):
-            self.q = q  # inverse() keeps q1 continuous with these angles
-            ik = self.inverse(achieved).tolist()
-            q = np.array([ik[i] if moved[i] else row for i, row in enumerate(q.tolist())])
-            new = [achieved[i] if moved[i] else new[i] for i in range(len(new))]
-        self._settled = (q, new)
+                placed[i] = (ax, ay, tz)
+                if left is None:
+                    left = [_STILL] * len(moves)
+                left[i] = (tx - ax, ty - ay, 0.0)
+            elif (tx, ty, tz) != n:
+                placed[i] = (tx, ty, tz)
+        self._pending = left if left is not None and any(p != _STILL for p in left) else None
+        if not placed:
+            q = self.q if unchanged else self._set(joints, terms, new)
+            self._settled = (q, placed)
+            return q
+        # The placed feet's joints by inverse kinematics, q1 kept continuous with the Jacobian step's.
+        origins, names = self._origin_rows, self.leg_names
+        solved = leg_inverse_rows([(x - origins[i][0], y - origins[i][1], z) for i, (x, y, z) in placed.items()],
+                                  self.geometry,
+                                  names=[names[i] if names is not None else f"target [{i}]" for i in placed])
+        solved = [(wrap_angle(q1, joints[3 * i]), q2, q3) for i, (q1, q2, q3) in zip(placed, solved, strict=True)]
+        rows, terms, new = list(joints), list(terms), list(new)
+        again = leg_forward_terms_rows(solved, self.geometry)
+        for i, row, t, foot in zip(placed, solved, again, self._feet_of(again, [origins[i] for i in placed]),
+                                   strict=True):
+            rows[3 * i:3 * i + 3], terms[i], new[i] = row, t, foot
+        q = self._set(rows, terms, new)
+        self._settled = (q, placed)
         return q
 
     def _jacobian_step_arrays(self, step: GaitStep) -> NDArray:
@@ -1290,33 +1432,6 @@ class JointIntegrator:
             return self.q
         jinv = leg_jacobian_inverse(self.q, self.geometry, names=self.leg_names)
         return self.q + np.einsum("nij,nj->ni", jinv, delta)
-
-    def _jacobian_step_floats(self, step: GaitStep, positions: list | None = None,
-                              previous: list | None = None) -> NDArray:
-        """`_jacobian_step_arrays` for the six legs of a tick, in plain floats (`positions`, `previous`: the step's
-        feet as rows, when the caller has them)."""
-        q_rows = self.q.tolist()
-        if positions is None or previous is None:
-            positions, previous = step.positions.tolist(), step.previous.tolist()
-        forward, yaw = float(step.twist[0]), float(step.twist[1])
-        if forward == 0.0 and yaw == 0.0:
-            delta = [(x - px, y - py, z - pz) for (x, y, z), (px, py, pz) in zip(positions, previous, strict=True)]
-        else:
-            dt = self.dt
-            ahead, back = arc_coefficients(forward, yaw, dt), arc_coefficients(-forward, -yaw, dt)
-            delta = []
-            for (x, y, z), (px, py, pz), (fx, fy, _), swing in zip(positions, previous, self._feet_rows(q_rows),
-                                                                   step.swing.tolist(), strict=True):
-                c, s, ex, ey = ahead if swing else back
-                sign = 1.0 if swing else -1.0
-                delta.append(((x - px) - ((c * px - s * py + ex) - px) + sign * (-yaw * fy) * dt,
-                              (y - py) - ((s * px + c * py + ey) - py) + sign * (forward + yaw * fx) * dt,
-                              (z - pz) - (pz - pz) + sign * 0.0 * dt))
-        if all([dx == 0.0 and dy == 0.0 and dz == 0.0 for dx, dy, dz in delta]):  # NaN counts as a change
-            return self.q
-        dq = leg_jacobian_solve_rows(q_rows, delta, self.geometry, names=self.leg_names,
-                                     trig=self._kinematics(q_rows)[1])
-        return np.array([(q1 + d1, q2 + d2, q3 + d3) for (q1, q2, q3), (d1, d2, d3) in zip(q_rows, dq, strict=True)])
 
 
 def simulate_gait(config, command: Command, *, periods: float = 1.0, mode: str | None = None,

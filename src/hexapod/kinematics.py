@@ -29,6 +29,7 @@ __all__ = [
     "in_workspace",
     "leg_forward",
     "leg_forward_rows",
+    "leg_forward_terms_rows",
     "leg_inverse",
     "leg_inverse_rows",
     "leg_jacobian",
@@ -308,6 +309,19 @@ def leg_forward_rows(q_rows, geometry: LegGeometry, *, trig=None) -> list[tuple[
         r = l1 + l2 * c2 + l3 * c23
         out.append((c1 * r, s1 * r, -(l2 * s2 + l3 * s23)))
     return out
+
+
+def leg_forward_terms_rows(q_rows, geometry: LegGeometry) -> list[tuple[float, ...]]:
+    """What forward kinematics and J⁻¹(q) are made of, per row of joint angles (rad): (c1, s1, c23, s23, s3, ρ,
+    a, b) as docs/model.md, "The Jacobian" names them (ρ, a, b in mm). The foot (leg frame) is (ρ·c1, ρ·s1, −a)."""
+    l1, l2, l3 = geometry.coxa, geometry.femur, geometry.tibia
+    cos, sin = math.cos, math.sin
+    terms = []
+    for q1, q2, q3 in q_rows:
+        c23, s23 = cos(q2 + q3), sin(q2 + q3)
+        femur, tibia = l2 * cos(q2), l3 * c23  # the links' horizontal reach, mm
+        terms.append((cos(q1), sin(q1), c23, s23, sin(q3), l1 + femur + tibia, l2 * sin(q2) + l3 * s23, femur + tibia))
+    return terms
 
 
 def leg_inverse_rows(s_rows, geometry: LegGeometry, *,

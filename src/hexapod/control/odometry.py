@@ -74,9 +74,9 @@ def vertical_rate(orientation: Sequence[float], angular_velocity: Sequence[float
     earth's (z up), as `ImuReading.orientation`; the earth's up in body axes
     is its rotation matrix's last row, and the vertical rate is ω·up.
     """
-    w, x, y, z = (float(v) for v in orientation)
-    up = (2.0 * (x * z - w * y), 2.0 * (y * z + w * x), 1.0 - 2.0 * (x * x + y * y))
-    return sum(u * float(r) for u, r in zip(up, angular_velocity, strict=True))
+    w, x, y, z = orientation
+    rate_x, rate_y, rate_z = angular_velocity
+    return 2.0 * (x * z - w * y) * rate_x + 2.0 * (y * z + w * x) * rate_y + (1.0 - 2.0 * (x * x + y * y)) * rate_z
 
 
 BIAS_SETTLE_S = 0.5

@@ -706,7 +706,9 @@ class GaitPlanner:
     gaits: Mapping[str, Gait] = field(default_factory=lambda: GAITS)
     tick: int = field(init=False, default=0)
     twist: Twist = field(init=False, default=Twist(0.0, 0.0))
-    target: Limited = field(init=False)
+    _target: Limited = field(init=False)
+    _target_twist: Twist = field(init=False, repr=False)
+    _target_stop: bool = field(init=False, repr=False)
     active: bool = field(init=False, default=False)
     _rows: list = field(init=False, repr=False)
     _positions: NDArray | None = field(init=False, default=None, repr=False, compare=False)
@@ -781,6 +783,17 @@ class GaitPlanner:
         self._positions = None
 
     @property
+    def target(self) -> Limited:
+        """The command walked towards, as limited (`set_command`)."""
+        return self._target
+
+    @target.setter
+    def target(self, limited: Limited) -> None:
+        self._target = limited
+        self._target_twist = limited.command.twist  # what the tick reads of it
+        self._target_stop = limited.command.is_stop
+
+    @property
     def position_rows(self) -> list[tuple[float, float, float]]:
         """`positions` as six (x, y, z) rows, mm (read-only)."""
         return self._rows
@@ -793,12 +806,12 @@ class GaitPlanner:
     @property
     def walking(self) -> bool:
         """Stepping with a non-zero target."""
-        return self.active and not self.target.command.is_stop
+        return self.active and not self._target_stop
 
     @property
     def stopping(self) -> bool:
         """Stepping out a stop: the target is zero but the feet are not all home yet."""
-        return self.active and self.target.command.is_stop
+        return self.active and self._target_stop
 
     @property
     def switching(self) -> bool:
@@ -850,7 +863,8 @@ class GaitPlanner:
                     limited = other
         # The key holds this call's objects: the next tick's equal ones are most often these very objects.
         self._limit_cache = (key, limited)
-        self.target = limited
+        if limited is not self._target:
+            self.target = limited
         return limited
 
     def _use_gait(self, gait: Gait) -> None:
@@ -860,7 +874,7 @@ class GaitPlanner:
         self._limit_cache = (None, None)
 
     def _executed_twist(self) -> Twist:
-        target = self.target.command.twist
+        target = self._target_twist
         if self.responsiveness == "period":
             if self.tick == 0:
                 self._latched = target
@@ -936,7 +950,7 @@ class GaitPlanner:
         """
         previous = self._rows
         rows, swing, tick, period_end, twist = self._advance()
-        if not self.target.command.is_stop:  # walking: its rhythm
+        if not self._target_stop:  # walking: its rhythm
             self._pace = 0
             return GaitStep(None, None, None, tick, period_end, twist,
                             position_rows=rows, previous_rows=previous, swing_list=swing)
@@ -959,7 +973,7 @@ class GaitPlanner:
     def _settle_pace(self) -> int:
         """Schedule ticks per Δt: 1 while walking; at rest after a stop, as many as the steps home allow."""
         # The thesis' tripod (START) keeps its rhythm: every foot is home only at a period end.
-        resting = (self.active and self.target.command.is_stop and self.responsiveness == "tick"
+        resting = (self.active and self._target_stop and self.responsiveness == "tick"
                    and self.gait.anchor == Anchor.CENTRE
                    and self.twist == (0.0, 0.0) and self._pending is None and self._first_steps is None)
         if not resting:
@@ -981,7 +995,7 @@ class GaitPlanner:
         previous = self._rows
         switched = False
         if not self.active:
-            if self.target.command.is_stop:
+            if self._target_stop:
                 return previous, _ALL_DOWN, self.tick, False, self.twist
             self.active = True
             self.tick = 0
@@ -995,7 +1009,7 @@ class GaitPlanner:
         progress = schedule.progress_at[tick]
         held = self._held
         lifting = schedule.lifting_at[tick]
-        twist = self.target.command.twist
+        twist = self._target_twist
         if twist is not self.twist:  # not yet walking at the target (else the usual tick: nothing to ramp)
             twist = self._executed_twist()
         self.twist = twist
@@ -1003,7 +1017,7 @@ class GaitPlanner:
             settling = self._pending is not None
             # A foot already home when a stop has come to rest has no step left to take. (The thesis' tripod steps
             # in place until its phase ends instead; a gait without an all-feet-down instant could never finish.)
-            resting = (twist[0] == 0.0 and twist[1] == 0.0 and self.target.command.is_stop
+            resting = (twist[0] == 0.0 and twist[1] == 0.0 and self._target_stop
                        and (self.gait.anchor == Anchor.CENTRE or not schedule.has_boundaries))
             homes = self._home_rows()
             for i in lifting:
@@ -1084,7 +1098,7 @@ class GaitPlanner:
         if self._first_steps is not None and self.tick == self._first_until:
             self._first_steps = None  # every leg has lifted off into the new gait: the gait's own limits again
             self.set_command(self._command)
-        if (self.target.command.is_stop and twist == (0.0, 0.0) and self._at_home()
+        if (self._target_stop and twist == (0.0, 0.0) and self._at_home()
                 and (self.schedule.boundary(self.tick) or not self.schedule.has_boundaries)):
             self.active = False
             self.tick = 0

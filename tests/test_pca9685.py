@@ -213,6 +213,36 @@ def test_random_writes_keep_chip_equal_to_command_and_blocks_whole(updates):
     block_rules_hold(bus, m)
 
 
+@settings(max_examples=60, deadline=None)
+@given(st.integers(0, 12), st.lists(st.lists(st.integers(300, 303), min_size=4, max_size=4), min_size=1, max_size=10),
+       st.lists(st.dictionaries(st.integers(0, 15), st.one_of(st.none(), st.integers(0, 4095)), max_size=2),
+                min_size=10, max_size=10), st.lists(st.booleans(), min_size=10, max_size=10))
+def test_stage_run_sends_the_bytes_stage_sends(first, runs, others, lost):
+    """A run of four channels staged tick after tick (few counts: often unchanged), with other channels
+    written in between and some blocks lost on the way: the same bytes as `stage` with the same update, and a
+    kept block is re-packed each time."""
+    bus, twin_bus = FakeBus(), FakeBus()
+    chip, twin = board(bus), board(twin_bus)
+    chip.begin()
+    twin.begin()
+    for values, other, dropped in zip(runs, others, lost, strict=False):
+        msg = chip.stage_run(first, values)
+        twin_msg = twin.stage(dict(zip(range(first, first + 4), values, strict=True)))
+        assert (msg is None) == (twin_msg is None)
+        if msg is not None:
+            assert bytes(msg) == bytes(twin_msg)
+            if not dropped:  # else the chip never got it: the next stage re-sends those channels
+                chip.transfer([msg])
+                chip.confirm()
+                twin.transfer([twin_msg])
+                twin.confirm()
+        chip.write_counts(other)
+        twin.write_counts(other)
+    dev, twin_dev = bus.device(A), twin_bus.device(A)
+    assert [dev.high_counts(ch) for ch in range(16)] == [twin_dev.high_counts(ch) for ch in range(16)]
+    assert [t.data for t in bus.transactions] == [t.data for t in twin_bus.transactions]
+
+
 def test_off_sends_all_led_off_and_forgets_the_cache():
     bus = FakeBus()
     chip = board(bus)

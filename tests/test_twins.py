@@ -238,6 +238,37 @@ def test_the_servo_writes_float_mapping_is_the_numpy_mapping(config, fractions, 
     np.testing.assert_allclose(servos.servo_degrees, expected_alpha, rtol=0, atol=1e-9)
 
 
+@SLOW
+@given(st.lists(st.floats(0.001, 0.999), min_size=18, max_size=18),
+       st.lists(st.integers(-2, 2), min_size=6, max_size=6), st.integers(0, 17))
+def test_the_servo_writes_affine_line_is_the_numpy_mapping(config, fractions, turns, nudged):
+    """The tick's line (counts = base + gain·q per servo and turn) gives the numpy mapping's counts, takes the
+    turn the float path found, and leaves servos at or past the ends of their windows to the exact paths."""
+    servos = ServoArray(config, FakeBus())
+    servos.begin()
+    u = np.array(fractions).reshape(6, 3)
+    lo = np.array([[j.min for j in leg.joints] for leg in config.legs])
+    hi = np.array([[j.max for j in leg.joints] for leg in config.legs])
+    q = np.stack([servo_degrees_to_joint((lo + u * (hi - lo))[leg.index], leg) for leg in config.legs])
+    q[:, 0] += np.array(turns) * 2 * math.pi
+    expected_alpha = servos.servo_degrees_for(q)
+    expected = servos.counts_for_degrees(expected_alpha)
+    if any(turns):
+        assert servos._write_line(q) is None  # another turn: the float path first, which moves the line there
+    np.testing.assert_array_equal(servos.write(q), expected)
+    counts = servos._write_line(q)
+    assert counts is not None
+    np.testing.assert_array_equal(counts, expected)
+    np.testing.assert_allclose(servos.servo_degrees, expected_alpha, rtol=0, atol=1e-9)
+    i, j = divmod(nudged, 3)
+    beyond = servos.servo_degrees_for(q)
+    beyond[i, j] = hi[i, j] + 1e-9  # clamped, however little
+    q_beyond = np.stack([servo_degrees_to_joint(beyond[leg.index], leg) for leg in config.legs])
+    assert servos._write_line(q_beyond) is None
+    q[i, j] = math.nan
+    assert servos._write_line(q) is None
+
+
 def test_the_servo_writes_float_path_names_the_leg_and_joint_of_a_nan(config):
     servos = ServoArray(config, FakeBus())
     servos.begin()

@@ -133,11 +133,12 @@ RETRY_ERRNOS = frozenset({errno.EREMOTEIO, errno.EIO, errno.ETIMEDOUT, errno.ENX
 _I2C_FUNC_I2C = 0x00000001  # smbus2.I2cFunc.I2C: the adapter can do plain I2C (I2C_RDWR)
 _SMBUS_BLOCK_MAX = 32  # smbus2's write/read_i2c_block_data limit (data bytes)
 _UNKNOWN = object()  # a channel whose register contents are not known
+_READING = tuple(f"reading register 0x{register:02X}" for register in range(256))  # what _call names
 _FULL_OFF_WORD = FULL_BIT << 8  # OFF_L, OFF_H as one little-endian word: full OFF
-_BLOCKS = tuple(struct.Struct("<B" + "HH" * n) for n in range(CHANNELS + 1))
+_BLOCKS = tuple(struct.Struct("<B" + "xxH" * n) for n in range(CHANNELS + 1))
+"""Per channel count n: the register byte, then n × (ON_L, ON_H = 0 as pad bytes, the OFF word little endian)."""
 _BUFFERS = {block.size: ctypes.c_char * block.size for block in _BLOCKS}
 """The ctypes buffer type of each block's length."""
-"""Per channel count n: the register byte, then n × (ON word 0, OFF word), little endian as the chip takes them."""
 
 
 @runtime_checkable
@@ -366,6 +367,8 @@ class PCA9685:
         self._commanded: list[int | None] = [None] * CHANNELS
         self._sent: list[Any] = [_UNKNOWN] * CHANNELS
         self._staged: list[int | None] | None = None
+        self._kept_blocks: dict[int, tuple[struct.Struct, ctypes.Array, i2c_msg]] = {}
+        """stage_run's blocks (`_kept_block`) by first channel and length."""
         self._begun = False
         self._asleep = False
         self.suspect = False
@@ -450,15 +453,17 @@ class PCA9685:
         self._call(f"writing register 0x{register:02X}", self.bus.write_byte_data, self.address, register, value)
 
     def _read_register(self, register: int) -> int:
-        return self._call(f"reading register 0x{register:02X}", self.bus.read_byte_data, self.address, register)
+        return self._call(_READING[register], self.bus.read_byte_data, self.address, register)
 
     def _block_message(self, first: int, values: Sequence[int | None]) -> i2c_msg:
         """One auto-increment block from channel `first`: `channel_bytes` of each value, packed in one call."""
-        words = [0] * (2 * len(values))  # each channel's ON word is 0
-        words[1::2] = [_FULL_OFF_WORD if v is None else v for v in values] if None in values else values
-        payload = _BLOCKS[len(values)].pack(led_register(first), *words)
-        # i2c_msg.write(address, payload), without its copies: the payload in a ctypes buffer of its own length.
-        return i2c_msg(self.address, 0, len(payload), _BUFFERS[len(payload)].from_buffer_copy(payload))
+        if None in values:
+            values = [_FULL_OFF_WORD if v is None else v for v in values]
+        block = _BLOCKS[len(values)]
+        # i2c_msg.write(address, payload), without its copies: packed straight into a ctypes buffer of its length.
+        buffer = _BUFFERS[block.size]()
+        block.pack_into(buffer, 0, led_register(first), *values)
+        return i2c_msg(self.address, 0, block.size, buffer)
 
     def transfer(self, messages: Sequence[i2c_msg], what: str = "writing the channels") -> None:
         """Send block messages for this board (one i2c_rdwr, or ≤ 32-byte SMBus blocks on an SMBus-only bus)."""
@@ -625,19 +630,67 @@ class PCA9685:
             commanded[channel] = value
         return self._pending_message()
 
-    def _pending_message(self) -> i2c_msg | None:
+    def stage_run(self, first: int, values: list[int]) -> i2c_msg | None:
+        """`stage_checked` for consecutive channels `first`, `first` + 1, … (the servo array's usual wiring).
+
+        When the chip held everything else, the block lies within these channels; it
+        is then packed into a buffer this board keeps for that block, valid until the
+        next `stage_run`.
+        """
+        commanded, sent = self._commanded, self._sent
+        end = first + len(values)
+        held = commanded == sent
+        commanded[first:end] = values
+        if not held:
+            return self._pending_message(first, end)
+        was = sent[first:end]
+        if values == was:
+            self._staged = None
+            return None
+        low, high = 0, len(values) - 1
+        while values[low] == was[low]:
+            low += 1
+        while values[high] == was[high]:
+            high -= 1
+        self._staged = list(commanded)
+        key = CHANNELS * (first + low) + high - low
+        kept = self._kept_blocks.get(key)
+        if kept is None:
+            kept = self._kept_blocks[key] = self._kept_block(first + low, high + 1 - low)
+        block, buffer, msg = kept
+        block.pack_into(buffer, 1, *values[low:high + 1])
+        return msg
+
+    def _kept_block(self, first: int, n: int) -> tuple[struct.Struct, ctypes.Array, i2c_msg]:
+        """stage_run's block of n channels from `first`: its struct (the channels), buffer (register byte
+        written) and message."""
+        block = _BLOCKS[n]
+        buffer = _BUFFERS[block.size]()
+        buffer[0] = led_register(first)
+        return struct.Struct(block.format.replace("B", "", 1)), buffer, i2c_msg(self.address, 0, block.size, buffer)
+
+    def _pending_message(self, start: int = 0, end: int = CHANNELS) -> i2c_msg | None:
+        span = self._pending_span(start, end)
+        if span is None:
+            return None
+        first, last = span
+        return self._block_message(first, self._commanded[first:last + 1])
+
+    def _pending_span(self, start: int = 0, end: int = CHANNELS) -> tuple[int, int] | None:
+        """The lowest and highest channel whose commanded counts the chip does not hold (the block to send: it is
+        staged); None when it holds them all. start…end − 1: the channels just commanded, where to look first."""
         commanded, sent = self._commanded, self._sent
         if commanded == sent:  # (_UNKNOWN is only ever in `sent`, and equals nothing)
             self._staged = None
             return None
-        first = 0
+        first = start if commanded[:start] == sent[:start] else 0
         while commanded[first] == sent[first]:
             first += 1
-        last = CHANNELS - 1
+        last = end - 1 if commanded[end:] == sent[end:] else CHANNELS - 1
         while commanded[last] == sent[last]:
             last -= 1
         self._staged = list(commanded)
-        return self._block_message(first, commanded[first:last + 1])
+        return first, last
 
     def confirm(self) -> None:
         """The staged block reached the chip: it now holds those counts."""

@@ -42,10 +42,64 @@ __all__ = ["ServoArray", "known_joint_angles"]
 
 log = logging.getLogger(__name__)
 
+
 _DEGREES_PER_RADIAN = 180.0 / math.pi  # the factor math.degrees multiplies by
 
 
 # -- the 18 servos -------------------------------------------------------------------------------
+
+
+class _AffineLine:
+    """The servo mapping q → counts (docs/model.md, "Servo mapping") as one straight line per servo and turn.
+
+    While α = offset + direction·(degrees(q) − 360°·n) stays inside [min, max]
+    (n: the whole turns the wrap takes off q), the unrounded counts are
+    base(n) + gain·q, with gain (counts/rad) and base (counts) worked out
+    once from the calibration; the counts are their round() (half to even).
+    `inside` accepts only unrounded counts strictly inside each servo's
+    window — [min, max] less a margin far wider than the line's rounding
+    error (≈ 1e-13 counts), and within one turn and the 12-bit counter — so
+    that there the exact mapping would not clamp or wrap otherwise either.
+    Arrays are (6, 3), servo by servo.
+    """
+
+    MARGIN = 1e-6
+    """counts (≈ 1e-6 · 1.3°): how far inside its window a servo must be to be taken on the line."""
+
+    def __init__(self, offset: NDArray, direction: NDArray, lo: NDArray, hi: NDArray, frequency: NDArray,
+                 pulse_line: tuple[float, float, float]) -> None:
+        p0, per_degree, k = pulse_line
+        self.counts_per_us = frequency * k
+        self.min_pulse_us, self.us_per_degree = p0, per_degree
+        self.gain = direction * (_DEGREES_PER_RADIAN * per_degree) * self.counts_per_us
+        self._at_zero = (p0 + offset * per_degree) * self.counts_per_us  # base(0)
+        self._per_turn = direction * (360.0 * per_degree) * self.counts_per_us  # base(n) = base(0) − n · this
+        middle, half = (lo + hi) / 2, np.minimum((hi - lo) / 2, 179.0)  # a window never spans a whole turn
+        low = (p0 + (middle - half) * per_degree) * self.counts_per_us + self.MARGIN
+        high = (p0 + (middle + half) * per_degree) * self.counts_per_us - self.MARGIN
+        self._low = np.maximum(low, self.MARGIN - 0.5)
+        self._high = np.minimum(high, COUNTS_PER_PERIOD - 0.5 - self.MARGIN)
+
+    def base(self, turns: NDArray) -> NDArray:
+        """(6, 3) counts at q = 0 on each servo's line for its turn."""
+        return self._at_zero - turns * self._per_turn
+
+    def inside(self, unrounded: NDArray) -> bool:
+        """Whether every servo's unrounded counts lie inside its window (False for NaN: fmax/fmin drop it)."""
+        return np.fmin(np.fmax(unrounded, self._low), self._high).tobytes() == unrounded.tobytes()
+
+    def servo_degrees(self, unrounded: NDArray) -> NDArray:
+        """(6, 3) servo angles α (deg) for unrounded counts on the line."""
+        return (unrounded / self.counts_per_us - self.min_pulse_us) / self.us_per_degree
+
+
+def _run_of(board: PCA9685, channels: tuple[int, ...], indices: tuple[int, ...]) -> tuple:
+    """(board, first channel, start, stop, channels, indices): the flat servo indices start…stop − 1 feed the
+    consecutive channels from `first` (−1 when the wiring is not that simple: `channels` and `indices` then)."""
+    if channels and channels == tuple(range(channels[0], channels[0] + len(channels))) and \
+            indices == tuple(range(indices[0], indices[0] + len(indices))):
+        return board, channels[0], indices[0], indices[-1] + 1, channels, indices
+    return board, -1, 0, 0, channels, indices
 
 
 def known_joint_angles(config: RobotConfig, readback: dict[str, Readback]) -> NDArray:
@@ -116,6 +170,7 @@ class ServoArray:
                           bus_number=config.i2c_bus, retries=retries, retry_delay=retry_delay, sleep=sleep)
             for name, board in config.boards.items()
         }
+        self._board_list = list(self.boards.values())
         self._combined = bus_supports_i2c(bus)
         """Whether all boards' blocks can share one i2c_rdwr (False on an SMBus-only adapter)."""
         legs = config.legs
@@ -132,7 +187,7 @@ class ServoArray:
         self._frequency = np.array([[self.boards[leg.board].actual_frequency] * 3 for leg in legs])
         self._slots = {name: [(leg.index, j, joint.channel) for leg in legs if leg.board == name
                               for j, joint in enumerate(leg.joints)] for name in self.boards}
-        # The same constants as plain floats, servo by servo in q.ravel() order, for write()'s per-tick path (see
+        # The same constants as plain floats, servo by servo in q.ravel() order, for write()'s exact float path (see
         # _write_floats), and each board with its channels and the flat servo index feeding each.
         self._servo_flat = list(zip(*(a.ravel().tolist() for a in (self._centre, self._offset, self._direction,
                                                                    self._lo, self._hi, self._frequency)), strict=True))
@@ -141,9 +196,16 @@ class ServoArray:
                             COUNTS_PER_PERIOD / 1e6)
         self._board_slots = [(board, tuple(channel for _, _, channel in self._slots[name]),
                               tuple(3 * i + j for i, j, _ in self._slots[name])) for name, board in self.boards.items()]
-        self._counts = np.full(shape, -1, dtype=np.int64)
+        self._board_runs = [_run_of(*slots) for slots in self._board_slots]
+        self._line = _AffineLine(self._offset, self._direction, self._lo, self._hi, self._frequency, self._pulse_line)
+        self._turns = np.zeros(shape)
+        """Whole turns (360°) the wrap takes off each servo's q: the turn the tick's affine line is for."""
+        self._base = self._line.base(self._turns)
+        self._counts_array = np.full(shape, -1, dtype=np.int64)
+        self._counts_table: list[int] | None = None  # the tick's counts, not yet made an array
         self._alpha_array = np.full(shape, np.nan)
         self._alpha_flat: list[float] | None = None  # the tick's servo angles, not yet made an array
+        self._alpha_counts: NDArray | None = None  # or the tick's unrounded counts they are worked out from
         self._clamped = np.zeros(shape, dtype=bool)
         self._any_clamped = False  # = self._clamped.any(), kept with it for the tick's float path
         self._clamp_counts = np.zeros(shape, dtype=np.int64)
@@ -158,8 +220,11 @@ class ServoArray:
         self._ok: set[str] = set()
         self._failed: dict[str, HardwareError] = {}
         self._failing: dict[str, int] = {}
+        """Transfers failed after their retries since the board's last success, per board that has some."""
         self._noted: set[str] = set()
         self._summary = (math.nan, 0)
+        """(s, failed_transfers) at the last NACK-storm summary; the next is due at _summary_due (s)."""
+        self._summary_due = -math.inf
 
     @property
     def _alpha(self) -> NDArray:
@@ -167,12 +232,28 @@ class ServoArray:
         if self._alpha_flat is not None:
             self._alpha_array = np.array(self._alpha_flat).reshape(self._offset.shape)
             self._alpha_flat = None
+        elif self._alpha_counts is not None:
+            self._alpha_array = self._line.servo_degrees(self._alpha_counts)
+            self._alpha_counts = None
         return self._alpha_array
 
     @_alpha.setter
     def _alpha(self, value: NDArray) -> None:
         self._alpha_array = value
-        self._alpha_flat = None
+        self._alpha_flat = self._alpha_counts = None
+
+    @property
+    def _counts(self) -> NDArray[np.int64]:
+        """(6, 3) counts last commanded (−1: full OFF); built from the tick's list when asked."""
+        if self._counts_table is not None:
+            self._counts_array = np.array(self._counts_table, dtype=np.int64).reshape(self._offset.shape)
+            self._counts_table = None
+        return self._counts_array
+
+    @_counts.setter
+    def _counts(self, value: NDArray[np.int64]) -> None:
+        self._counts_array = value
+        self._counts_table = None
 
     @classmethod
     def from_config(cls, config: RobotConfig, bus: SMBusLike | None = None, **kwargs: Any) -> ServoArray:
@@ -353,32 +434,48 @@ class ServoArray:
 
         NaN/inf anywhere raises ValueError naming leg and joint, and nothing is written.
         """
-        counts = self._write_floats(q)
+        counts = self._write_line(q)
+        if counts is None:
+            counts = self._write_floats(q)
         if counts is not None:
             return counts
         return self._write_alpha(self.servo_degrees_for(q))
 
-    def _write_floats(self, q: ArrayLike) -> NDArray[np.int64] | None:
-        """write() for the control tick: the 18 servos' mapping in one flat loop of plain floats (numpy's per-call
-        overhead dominates on (6, 3) arrays), staged on the boards from precomputed channel tables. Same formulas
-        as servo_degrees_for, _limit and pulse_us_to_counts (tests/test_twins.py compares them); None, before
-        any state changed, for anything but a plain in-range write (the numpy path then does the clamp
-        bookkeeping)."""
-        if not self._begun or self._any_clamped:  # servos leaving their clamp: _limit logs it
+    def _write_line(self, q: ArrayLike) -> NDArray[np.int64] | None:
+        """write() for the control tick: every servo on its affine line (`_AffineLine`) in a few numpy calls, when
+        all 18 lie strictly inside their windows (no clamp, no wrap to another turn, finite); else None, before
+        any state changed (the exact paths then decide)."""
+        if (not self._begun or self._any_clamped  # servos leaving their clamp: _limit logs it
+                or type(q) is not np.ndarray or q.shape != self._offset.shape or q.dtype.char != "d"):
             return None
-        if type(q) is np.ndarray and q.shape == self._offset.shape:
-            values = q.ravel().tolist()
-        else:
-            array = np.asarray(q, dtype=float)
-            if array.shape != self._offset.shape:
-                return None
-            values = array.ravel().tolist()
+        unrounded = q * self._line.gain
+        unrounded += self._base
+        if not self._line.inside(unrounded):
+            return None
+        counts = np.rint(unrounded).astype(np.int64)  # rint rounds half to even, as Python's round
+        table = counts.ravel().tolist()
+        self._alpha_counts, self._alpha_flat = unrounded, None
+        self._counts_table = table
+        self._stage_runs(table)
+        return counts
+
+    def _write_floats(self, q: ArrayLike) -> NDArray[np.int64] | None:
+        """write() servo by servo in plain floats, exactly as servo_degrees_for, _limit and pulse_us_to_counts
+        (tests/test_twins.py compares them), for what `_write_line` leaves: a servo near the end of its window or
+        on another turn (whose line it then takes). None, before any state changed, for anything but a plain
+        in-range write (the numpy path then does the clamp bookkeeping)."""
+        if not self._begun or self._any_clamped:
+            return None
+        array = q if type(q) is np.ndarray else np.asarray(q, dtype=float)
+        if array.shape != self._offset.shape:
+            return None
+        values = array.ravel().tolist()
         p0, per_degree, k = self._pulse_line
-        alphas, table = [], []
-        add_alpha, add_counts = alphas.append, table.append
+        alphas, table, turns = [], [], []
         for value, (centre, offset, direction, lo, hi, frequency) in zip(values, self._servo_flat, strict=True):
             # wrap_angle(math.degrees(value), centre, 360.0), written out (math.degrees is value · (180/π))
-            alpha = offset + direction * (centre + (value * _DEGREES_PER_RADIAN - centre + 180.0) % 360.0 - 180.0)
+            shifted = value * _DEGREES_PER_RADIAN - centre + 180.0
+            alpha = offset + direction * (centre + shifted % 360.0 - 180.0)
             if not lo <= alpha <= hi:  # clamped (_limit counts and logs it), or NaN/inf
                 if not math.isfinite(value):
                     self._check(q, "joint angle")  # raises ValueError naming the leg and joint
@@ -386,16 +483,30 @@ class ServoArray:
             counts = round((p0 + alpha * per_degree) * frequency * k)
             if not 0 <= counts < COUNTS_PER_PERIOD:
                 return None
-            add_alpha(alpha)
-            add_counts(counts)
+            alphas.append(alpha)
+            table.append(counts)
+            turns.append(shifted // 360.0)
+        if turns != self._turns.ravel().tolist():
+            self._turns = np.array(turns).reshape(self._offset.shape)
+            self._base = self._line.base(self._turns)
         self._alpha_flat = alphas
-        self._counts = counts_array = np.array(table, dtype=np.int64).reshape(self._offset.shape)
-        staged = []
-        for board, channels, indices in self._board_slots:
-            if (msg := board.stage_checked(channels, [table[i] for i in indices])) is not None:
-                staged.append((board, msg))
-        self._send(staged)
-        return counts_array.copy()
+        self._counts_table = table
+        self._stage_runs(table)
+        return np.array(table, dtype=np.int64).reshape(self._offset.shape)
+
+    def _stage_runs(self, table: list[int]) -> None:
+        """Stage the tick's flat counts on every board and send the blocks together."""
+        boards, messages = [], []
+        for board, first, start, stop, channels, indices in self._board_runs:
+            if first >= 0:
+                msg = board.stage_run(first, table[start:stop])
+            else:
+                msg = board.stage_checked(channels, [table[i] for i in indices])
+            if msg is not None:
+                boards.append(board)
+                messages.append(msg)
+        if messages:
+            self._send(boards, messages)
 
     def write_degrees(self, alpha: ArrayLike) -> NDArray[np.int64]:
         """Drive the servos to servo angles α (deg, (6, 3)), clamped to each servo's range; returns the counts."""
@@ -415,14 +526,16 @@ class ServoArray:
 
     def _stage_table(self, table: list[list[int]], command_only: bool = False) -> None:
         """Stage (6, 3) counts as nested lists on every board, then send the blocks together."""
-        staged = []
+        boards, messages = [], []
         for name, board in self.boards.items():
             update = {channel: table[i][j] for i, j, channel in self._slots[name]}
             if command_only:
                 board.command(update)
             elif (msg := board.stage(update)) is not None:
-                staged.append((board, msg))
-        self._send(staged)
+                boards.append(board)
+                messages.append(msg)
+        if messages:
+            self._send(boards, messages)
 
     def set_servo_degrees(self, leg: int | str, joint: int | str, degrees: float) -> int:
         """Move one servo to α degrees (clamped to its range), leaving the others; returns its counts.
@@ -453,36 +566,37 @@ class ServoArray:
     def _set_channel(self, i: int, j: int, counts: int | None, alpha: float) -> None:
         board = self.boards[self._leg_boards[i]]
         msg = board.stage({int(self.channels[i, j]): counts})
-        self._send([(board, msg)] if msg is not None else [])
+        if msg is not None:
+            self._send([board], [msg])
         self._counts[i, j] = -1 if counts is None else counts
         self._alpha[i, j] = alpha
 
-    def _send(self, staged: list[tuple[PCA9685, i2c_msg]]) -> None:
-        if not staged:
-            return
-        if len(staged) > 1 and self._combined:
+    def _send(self, boards: list[PCA9685], messages: list[i2c_msg]) -> None:
+        """The staged blocks of `boards` (one each, in `messages`): in one i2c_rdwr where the bus allows."""
+        if len(messages) > 1 and self._combined:
             try:
-                _, failures = call_with_retries(self.bus.i2c_rdwr, [msg for _, msg in staged], self.retries,
-                                                self._sleep, self.retry_delay)
+                _, failures = call_with_retries(self.bus.i2c_rdwr, messages, self.retries, self._sleep,
+                                                self.retry_delay)
             except OSError as exc:
                 if exc.errno == errno.EOPNOTSUPP:
                     self._combined = False  # each board falls back to SMBus blocks on its own
                 log.debug("writing boards %s together failed ([Errno %s] %s); writing each on its own to find "
-                          "the one at fault", ", ".join(b.name for b, _ in staged), exc.errno, exc.strerror)
-                for board, msg in staged:
+                          "the one at fault", ", ".join(b.name for b in boards), exc.errno, exc.strerror)
+                for board, msg in zip(boards, messages, strict=True):
                     self._transfer(board, msg)  # a board that keeps failing is named (raised or suspected)
                 return
             if failures:
-                for board, _ in staged:
+                for board in boards:
                     board.errors += failures
                     board.suspect = True
-                log.debug("writing boards %s needed %d retr%s", ", ".join(b.name for b, _ in staged),
+                log.debug("writing boards %s needed %d retr%s", ", ".join(b.name for b in boards),
                           failures, "y" if failures == 1 else "ies")
-            for board, _ in staged:
+            ok = self._ok
+            for board in boards:
                 board.confirm()
-                self._ok.add(board.name)
+                ok.add(board.name)
         else:
-            for board, msg in staged:
+            for board, msg in zip(boards, messages, strict=True):
                 self._transfer(board, msg)
 
     def _transfer(self, board: PCA9685, msg: i2c_msg) -> None:
@@ -558,15 +672,29 @@ class ServoArray:
         """
         if not self._begun:
             return True
-        now = self._clock() if now is None else now
+        if now is None:
+            now = self._clock()
         fine = True
-        if now - self._last_health >= self.health_interval or any([b.suspect for b in self.boards.values()]):
+        due = now - self._last_health >= self.health_interval
+        if not due:
+            for board in self._board_list:
+                if board.suspect:
+                    due = True
+                    break
+        if due:
             self._last_health = now
             self.health_checks += 1
-            for board in self.boards.values():
+            for board in self._board_list:
                 fine = self._read_health(board) and fine
         if self.lost_after is not None:
-            self._account(now)
+            ok = self._ok
+            if self._failed or self._noted or self._failing or now >= self._summary_due:
+                self._account(now)
+            elif ok:  # the usual tick: the boards written went through, nothing to report
+                last_ok = self._last_ok
+                for name in ok:
+                    last_ok[name] = now
+                ok.clear()
         return fine
 
     def _read_health(self, board: PCA9685) -> bool:
@@ -587,21 +715,21 @@ class ServoArray:
 
     def _account(self, now: float) -> None:
         """Note this tick's successes; HardwareError for a board without one for lost_after s (robot time)."""
-        if not self._failed and not self._noted:  # the usual tick: nothing failed, nothing to report
-            for name in self._ok:
-                self._failing[name] = 0
-                self._last_ok[name] = now
-        else:
+        ok = self._ok
+        if self._failed or self._noted:
             self._account_boards(now)
-        since, count = self._summary
-        if math.isnan(since):
-            self._summary = (now, self.failed_transfers)
-        elif now - since >= self.SUMMARY_EVERY:
+        else:  # nothing failed this tick, nothing to report
+            for name in ok:
+                self._last_ok[name] = now
+                self._failing.pop(name, None)
+        if now >= self._summary_due:
+            since, count = self._summary
             if self.failed_transfers > count:
                 log.warning("%d transfers failed even after their retries in the last %.0f s (each was re-sent on "
                             "the next tick)", self.failed_transfers - count, now - since)
             self._summary = (now, self.failed_transfers)
-        self._ok.clear()
+            self._summary_due = now + self.SUMMARY_EVERY
+        ok.clear()
         self._failed.clear()
 
     def _account_boards(self, now: float) -> None:
@@ -612,7 +740,7 @@ class ServoArray:
                 if name in self._noted:
                     log.warning("%s answers again after %.2f s", board.label, silent)
                     self._noted.discard(name)
-                self._failing[name] = 0
+                self._failing.pop(name, None)
                 self._last_ok[name] = now
             elif name in self._failed:
                 exc = self._failed[name]

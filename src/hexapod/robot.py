@@ -241,9 +241,10 @@ class Robot:
         self._shutdown = False
         self._last = Limited(Command.stop(), 1.0, ())
         self._swing: list[bool] = [False] * 6
-        self._stance: list | None = None
-        """The tick's stance feet as rows (mm, neutral frame), for the report's stability margin."""
+        self._stance: tuple[list, list[bool]] | None = None
+        """The tick's planned feet as rows (mm, neutral frame) and its swing mask, for the report's stability margin."""
         self._start_rows = config.start_positions.tolist()
+        self._at_start = (self._start_rows, [False] * 6)
         self._standing_margin = stability_margin(self._start_rows)  # mm, all six feet at their start
         self._origin_rows = [(x, y, 0.0) for x, y in config.origins.tolist()]  # mm, body frame: the legs' mounts
         self.faults = 0
@@ -732,8 +733,8 @@ class Robot:
                 self.hold()
         # The planned stance feet, in the neutral (level) frame; not stepping, every foot is at its start (unless
         # the feet found the ground elsewhere).
-        self._stance = [row for row, lifted in zip(step.position_rows, step.swing_list, strict=True) if not lifted] \
-            if self.planner.active or self.ground is not None else self._start_rows
+        self._stance = (step.position_rows, step.swing_list) if self.planner.active or self.ground is not None \
+            else self._at_start
         posed = not (neutral and before.is_neutral)
         if posed:  # the planned feet into the posed body frame (its step's twist becomes (0, 0): see in_body)
             pose = self.pose_limiter.secure(step.positions)
@@ -872,13 +873,15 @@ class Robot:
 
             def margin() -> float:
                 return stability_margin(pose.feet_in_neutral(feet()).tolist(), (pose.x, pose.y))
-        elif down is self._start_rows and pose.x == 0.0 and pose.y == 0.0:
+        elif down is self._at_start and pose.x == 0.0 and pose.y == 0.0:
             stance, margin = 6, self._standing_margin
         else:
-            stance = len(down)
+            rows, swing = down
+            stance = swing.count(False)
 
             def margin() -> float:
-                return stability_margin(down, (pose.x, pose.y))
+                return stability_margin([row for row, lifted in zip(rows, swing, strict=True) if not lifted],
+                                        (pose.x, pose.y))
         attitude = self.attitude
         return TickReport(self._state, command, self._last.command, self._last.scale, self.planner.phase, q, feet,
                           counts, self._tick_twist, self.odometer.pose, self.planner.gait.name, stance, margin, pose,

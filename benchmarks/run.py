@@ -15,7 +15,9 @@ daemon's tick with and without a connected Foxglove client, 3 minutes), web (the
 daemon's loop with the phone page's server, a page, and a 1 000 messages/s flood of
 mostly malformed messages, 4 minutes), growth (the tick per gait and per enabled
 sensor), startup (`hexapod run` to its first tick, against the baseline, and
-its heavy imports), record (`--record` bytes per minute, JSON lines and MCAP).
+its heavy imports), record (`--record` bytes per minute, JSON lines and MCAP), compare (issue #20's full tick —
+posed, switches, IMU, levelling, the emulators' time subtracted — and the plain walking tick, alternating
+with the pinned baseline 6373297's plain tick in the same run).
 Benchmarks are not tests: nothing here fails on a slow machine; the table
 says which targets of issues 7 and 20 were met.
 """
@@ -50,9 +52,11 @@ QUICK = {"tick_ticks": 1_000, "cold_ticks": 50, "i2c_ticks": 300, "power_ticks":
          "sim_seconds": 3.0, "foxglove_seconds": 2.0, "web_seconds": 2.0, "bridges_seconds": 4.0}
 
 # Issue 20's sections: how the tick grows per gait and sensor, start-up, recording sizes; the simulation's turns.
-SECTIONS += ("growth", "startup", "record")
-FULL |= {"growth_ticks": 5_000, "startup_starts": 9, "record_seconds": 60.0, "sim_rounds": 12}
-QUICK |= {"growth_ticks": 200, "startup_starts": 2, "record_seconds": 5.0, "sim_rounds": 3}
+SECTIONS += ("growth", "startup", "record", "compare")
+FULL |= {"growth_ticks": 5_000, "startup_starts": 9, "record_seconds": 60.0, "sim_rounds": 12, "compare_chunks": 40}
+QUICK |= {"growth_ticks": 200, "startup_starts": 2, "record_seconds": 5.0, "sim_rounds": 3, "compare_chunks": 2}
+TICK_BASELINE = "6373297"
+"""The commit issue #20's tick target is measured against (main when it was filed), alternating in the same run."""
 BASELINE = "5d72c10"
 """The commit the simulation's speed and the start-up are measured against, in the same run (main before #20's
 simulation and start-up work)."""
@@ -77,6 +81,9 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--record-seconds", type=float, help="seconds of robot time recorded per format")
     p.add_argument("--baseline", help=f"commit to time the simulation and the start-up against (default {BASELINE}; "
                                       "none with --quick), or 'none'")
+    p.add_argument("--compare-chunks", type=int, help="turns per tree and case of the tick against its baseline")
+    p.add_argument("--tick-baseline", default=TICK_BASELINE,
+                   help=f"commit the full tick is timed against (default {TICK_BASELINE}, issue #20's pinned baseline)")
     p.add_argument("--foxglove-seconds", type=float,
                    help="seconds of walking per variant (baseline, server, client), split over the rounds")
     p.add_argument("--web-seconds", type=float,
@@ -160,6 +167,10 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
             import record_size
 
             results["record"] = record_size.run(args.sizes["record_seconds"])
+        elif section == "compare":
+            import tick_compare
+
+            results["compare"] = tick_compare.compare(args.tick_baseline, chunks=args.sizes["compare_chunks"])
         elif section == "foxglove":
             import foxglove_load
 
@@ -190,6 +201,12 @@ def targets(r: dict[str, Any]) -> list[dict[str, Any]]:
             c = r["tick"][case]
             limit = 0.02 * c["dt_ms"] * 1e3
             add(f"tick p99 ({case}, wall) < 2% of Δt", c["wall_us"]["p99"], limit, "µs", c["wall_us"]["p99"] < limit)
+    if "compare" in r and "full" in r["compare"].get("cases", {}):
+        c = r["compare"]["cases"]["full"]
+        add(f"full tick median ≤ 0.45× {r['compare']['baseline_commit']}'s plain tick, same run (#20)", c["ratio"],
+            0.45, "×", c["ratio"] <= 0.45)
+        add("full tick median ≤ 50 µs (#20)", c["cpu_us"]["median"], 50.0, "µs", c["cpu_us"]["median"] <= 50.0)
+        add("full tick p99 ≤ 150 µs (#20)", c["cpu_us"]["p99"], 150.0, "µs", c["cpu_us"]["p99"] <= 150.0)
     if "i2c" in r:
         full = r["i2c"]["full_update"]
         add("full update: write messages ≤ 2", full["write_messages"], 2, "messages", full["write_messages"] <= 2)
@@ -254,6 +271,17 @@ def table(r: dict[str, Any]) -> str:
                          f"max {_fmt(c['wall_us']['max'], 0)}"))
             rows.append((f"tick cost, {label} (CPU µs)",
                          f"median {_fmt(c['cpu_us']['median'])}, p99 {_fmt(c['cpu_us']['p99'])}"))
+    if "compare" in r:
+        c = r["compare"]
+        if not c["available"]:
+            rows.append((f"tick against {c['baseline_commit']}", f"not run: {c['reason']}"))
+        for case, k in c.get("cases", {}).items():
+            label = "the full tick (#20: posed arc, switches, IMU, levelling; net CPU µs)" if case == "full" else (
+                f"tick cost, {case} (CPU µs)")
+            rows.append((f"{label} against {c['baseline_commit']}'s {k['baseline_case']}, alternating",
+                         f"median {_fmt(k['cpu_us']['median'])}, p99 {_fmt(k['cpu_us']['p99'])}; baseline median "
+                         f"{_fmt(k['baseline_cpu_us']['median'])}, p99 {_fmt(k['baseline_cpu_us']['p99'])}: "
+                         f"{_fmt(k['ratio'], 3)}×"))
     if "i2c" in r:
         i = r["i2c"]
         f = i["full_update"]

@@ -27,6 +27,7 @@ import subprocess
 import sys
 import tempfile
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -107,6 +108,33 @@ def export(commit: str, where: Path) -> Path:
     return where
 
 
+def compare(baseline: str, cases: tuple[str, ...] = ("full", "jacobian/tick"), chunks: int = 40, ticks: int = 250,
+            against: str | None = None) -> dict[str, Any]:
+    """Per case: the baseline's and this tree's (or `against`'s) tick CPU µs (median, p99) timed alternately, the
+    ratio of the medians and what each child timed; {"available": False, "reason": …} if the baseline cannot be
+    exported (a shallow clone)."""
+    out: dict[str, Any] = {"available": True, "baseline_commit": baseline, "chunks": chunks, "ticks": ticks,
+                           "cases": {}}
+    with tempfile.TemporaryDirectory(prefix="hexapod-baseline-") as tmp:
+        try:
+            base = export(baseline, Path(tmp) / "baseline")
+        except (OSError, subprocess.CalledProcessError) as exc:
+            return {"available": False, "baseline_commit": baseline, "reason": f"could not export {baseline}: {exc}"}
+        tree = export(against, Path(tmp) / "against") if against else ROOT
+        for case in cases:
+            pair = (Child(base, case), Child(tree, case))
+            for _ in range(chunks):
+                for child in pair:
+                    child.run(ticks)
+            for child in pair:
+                child.close()
+            (bm, bp), (tm, tp) = (np.percentile(np.array(c.times) / 1e3, [50, 99]).tolist() for c in pair)
+            out["cases"][case] = {"baseline_case": pair[0].case, "case": pair[1].case,
+                                  "baseline_cpu_us": {"median": bm, "p99": bp}, "cpu_us": {"median": tm, "p99": tp},
+                                  "ratio": tm / bm, "states": [pair[0].state, pair[1].state]}
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("baseline", help="commit to compare against (e.g. 6373297)")
@@ -120,20 +148,15 @@ def main(argv: list[str] | None = None) -> int:
     print(f"tick CPU time, µs: {args.chunks} × {args.ticks} ticks per tree, baseline {args.baseline} and {other} "
           "alternating")
     print(f"{'case':<18}{'baseline med':>14}{'p99':>9}{'other med':>12}{'p99':>9}{'ratio':>8}  state")
-    with tempfile.TemporaryDirectory(prefix="hexapod-baseline-") as tmp:
-        base = export(args.baseline, Path(tmp) / "baseline")
-        tree = export(args.against, Path(tmp) / "against") if args.against else ROOT
-        for case in cases:
-            pair = (Child(base, case), Child(tree, case))
-            for _ in range(args.chunks):
-                for child in pair:
-                    child.run(args.ticks)
-            for child in pair:
-                child.close()
-            (bm, bp), (tm, tp) = (np.percentile(np.array(c.times) / 1e3, [50, 99]) for c in pair)
-            label = case if pair[0].case == pair[1].case else f"{pair[1].case} vs {pair[0].case}"
-            print(f"{label:<18}{bm:>14.1f}{bp:>9.1f}{tm:>12.1f}{tp:>9.1f}{tm / bm:>8.3f}  "
-                  f"{pair[0].state} / {pair[1].state}")
+    r = compare(args.baseline, tuple(cases), args.chunks, args.ticks, args.against)
+    if not r["available"]:
+        print(r["reason"], file=sys.stderr)
+        return 2
+    for case, c in r["cases"].items():
+        label = case if c["case"] == c["baseline_case"] else f"{c['case']} vs {c['baseline_case']}"
+        (bm, bp), (tm, tp) = ((c[key]["median"], c[key]["p99"]) for key in ("baseline_cpu_us", "cpu_us"))
+        print(f"{label:<18}{bm:>14.1f}{bp:>9.1f}{tm:>12.1f}{tp:>9.1f}{c['ratio']:>8.3f}  {c['states'][0]} / "
+              f"{c['states'][1]}")
     return 0
 
 

@@ -21,7 +21,7 @@ def results(tmp_path_factory) -> dict:
     run = subprocess.run(
         [sys.executable, str(ROOT / "benchmarks" / "run.py"), "--quick", "--tick-ticks", "200", "--cold-ticks", "5",
          "--growth-ticks", "50", "--startup-starts", "1", "--record-seconds", "2", "--sim-rounds", "2",
-         "--baseline", "5d72c10",
+         "--baseline", "5d72c10", "--compare-chunks", "1",
          "--i2c-ticks", "120", "--power-ticks", "100", "--loop-ticks", "10", "--loop-variants", "idle,loaded",
          "--sim-seconds", "0.5", "--foxglove-seconds", "2", "--web-seconds", "2", "--bridges-seconds", "3",
          "--out", str(out)],
@@ -154,6 +154,23 @@ def test_startup_reaches_the_first_tick_without_heavy_imports(results):
     else:
         assert "could not export 5d72c10" in st["baseline"]["reason"]
     assert any("imports none" in t["target"] and t["met"] for t in results["targets"])
+
+
+def test_the_full_tick_is_timed_against_the_pinned_baseline(results):
+    """#20's tick (posed, switches, IMU, levelling) and the plain walk, alternating with 6373297's plain walk."""
+    c = results["compare"]
+    if not c["available"]:
+        assert "could not export 6373297" in c["reason"]
+        return
+    assert c["baseline_commit"] == "6373297" and set(c["cases"]) == {"full", "jacobian/tick"}
+    full = c["cases"]["full"]
+    assert full["case"] == "full" and full["baseline_case"] == "jacobian/tick"  # the baseline has no sensors
+    for case in c["cases"].values():
+        assert case["states"] == ["walking", "walking"]
+        assert 0 < case["cpu_us"]["median"] <= case["cpu_us"]["p99"]
+        assert case["ratio"] == case["cpu_us"]["median"] / case["baseline_cpu_us"]["median"]
+    names = [t["target"] for t in results["targets"]]
+    assert any("≤ 0.45× 6373297" in n for n in names) and any("p99 ≤ 150 µs" in n for n in names)
 
 
 def test_recording_sizes(results):

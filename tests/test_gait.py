@@ -14,6 +14,7 @@ from hexapod.gait import (
     THESIS_TRIPOD,
     Command,
     GaitPlanner,
+    GaitStep,
     JointIntegrator,
     TripodSchedule,
     Twist,
@@ -98,6 +99,23 @@ def test_tripod_schedule_three_feet_in_stance_and_swap_every_half_period(config)
     np.testing.assert_array_equal(swings[0], [True, False, True, False, True, False])  # legs 1, 3, 5 first
     changes = [k for k in range(1, len(swings)) if not np.array_equal(swings[k], swings[k - 1])]
     assert changes == [n, 2 * n, 3 * n]
+
+
+def test_the_plan_is_kept_in_float_rows_and_positions_is_their_read_only_array(config):
+    """The planner keeps its feet as six (x, y, z) float rows (the tick's parts hand them on without numpy);
+    `positions` is the same plan as a (6, 3) array that cannot be written to, and setting it moves the rows."""
+    planner = GaitPlanner.from_config(config)
+    planner.set_command(Command(80.0, 500.0))
+    for _ in range(45):
+        step = planner.step()
+        np.testing.assert_array_equal(planner.positions, step.positions)
+        assert [list(row) for row in planner.position_rows] == step.positions.tolist()
+    assert not np.allclose(planner.positions, config.start_positions)
+    with pytest.raises(ValueError, match="read-only"):
+        planner.positions[0, 0] = 0.0
+    planner.positions = config.start_positions
+    assert [list(row) for row in planner.position_rows] == config.start_positions.tolist()
+    np.testing.assert_array_equal(planner.positions, config.start_positions)
 
 
 def test_swing_height_profile():
@@ -258,3 +276,20 @@ def test_starting_from_standing_keeps_every_foot_within_max_foot_speed(config, c
         if not planner.active:
             break
     np.testing.assert_allclose(planner.positions, config.start_positions, atol=1e-9)
+
+
+def test_a_gait_step_carries_its_feet_as_arrays_and_as_rows():
+    """The tick's parts hand the feet on as float rows; the (6, 3) arrays are the same values, built on demand."""
+    rows = [[float(i), 2.0 * i, -100.0] for i in range(6)]
+    step = GaitStep(position_rows=rows, previous=np.zeros((6, 3)), swing_list=[True, False] * 3, tick=2)
+    assert step.positions.shape == (6, 3) and step.positions.tolist() == rows
+    assert step.previous_rows == [[0.0, 0.0, 0.0]] * 6
+    assert step.swing.dtype == bool and step.swing.tolist() == [True, False] * 3
+    moved = step._replace(position_rows=[[0.0, 0.0, -90.0]] * 6, twist=Twist(1.0, 0.0))
+    assert moved.positions[:, 2].tolist() == [-90.0] * 6 and moved.twist == (1.0, 0.0)
+    assert moved.previous is step.previous and moved.tick == 2 and step.positions.tolist() == rows
+    lowered = step.moved([[0.0, 0.0, -95.0]] * 6, step.position_rows)
+    assert lowered.positions[:, 2].tolist() == [-95.0] * 6 and lowered.previous.tolist() == rows
+    assert lowered.twist == (0.0, 0.0) and lowered.swing.tolist() == [True, False] * 3 and lowered.tick == 2
+    with pytest.raises(TypeError, match="positions, previous and swing"):
+        GaitStep(previous=np.zeros((6, 3)), swing=np.zeros(6, bool))

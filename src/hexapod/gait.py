@@ -55,7 +55,7 @@ from hexapod.kinematics import (
 )
 from hexapod.model.body_pose import NEUTRAL_POSE, BodyPose
 from hexapod.model.gaits import BUILTIN_GAITS, THESIS_TRIPOD, Anchor, Gait, cycle_ticks
-from hexapod.model.numeric import smoothstep, wrap_angle
+from hexapod.model.numeric import TAU, smoothstep, wrap_angle
 
 __all__ = [
     "GAITS",
@@ -1134,6 +1134,7 @@ def _legs(rows: list[float]) -> Iterator[tuple[float, float, float]]:
 
 
 _STILL = (0.0, 0.0, 0.0)
+_HALF_TURN = TAU / 2
 
 
 class JointIntegrator:
@@ -1181,6 +1182,7 @@ class JointIntegrator:
         self.max_foot_speed = max_foot_speed
         self.q = np.zeros((6, 3))
         self._origin_rows = [(*o, 0.0)[:3] for o in self.origins.tolist()]
+        self._shape = (len(self._origin_rows), 3)
         self._pack = struct.Struct(f"{3 * len(self._origin_rows)}d").pack
         self._mine: NDArray | None = None
         """The joints array this integrator made last (read-only): `q` until someone assigns another."""
@@ -1204,19 +1206,13 @@ class JointIntegrator:
     def _set(self, rows: list[float], terms: list | None = None, feet: list | None = None) -> NDArray:
         """Make flat joint rows (rad) the joints (with their terms and feet when worked out): `q` becomes their
         read-only (6, 3) array."""
-        self.q = self._mine = np.frombuffer(self._pack(*rows)).reshape(-1, 3)
+        self.q = self._mine = np.ndarray(self._shape, float, self._pack(*rows))
         self._rows, self._terms, self._feet = rows, terms, feet
         return self.q
 
-    def _six(self, rows: Sequence) -> bool:
-        """Whether the joints and these feet rows are one row per leg (the tick's case, run in plain floats)."""
-        n = len(self._origin_rows)
-        return len(rows) == n and (self.q is self._mine or self.q.shape == (n, 3))
-
-    def _six_array(self, feet: NDArray) -> bool:
-        """`_six` for an array of feet."""
-        n = len(self._origin_rows)
-        return feet.shape == (n, 3) and (self.q is self._mine or self.q.shape == (n, 3))
+    def _six(self, feet: NDArray) -> bool:
+        """Whether the joints and these feet are one row per leg (the tick's case, run in plain floats)."""
+        return feet.shape == self._shape and (self.q is self._mine or self.q.shape == self._shape)
 
     def _terms_now(self) -> list:
         """`leg_forward_terms_rows` of the current joints, worked out once for the joints set here."""
@@ -1248,7 +1244,7 @@ class JointIntegrator:
                                 self.geometry, names=self.leg_names)
         rows: list[float] = []
         for (q1, q2, q3), reference in zip(legs, joints[::3], strict=True):
-            rows += (wrap_angle(q1, reference), q2, q3)
+            rows += (reference + (q1 - reference + _HALF_TURN) % TAU - _HALF_TURN, q2, q3)  # wrap_angle, written out
         return rows
 
     # -- the public side -------------------------------------------------------------------------------
@@ -1258,7 +1254,7 @@ class JointIntegrator:
         UnreachableError names the leg whose foot is out of reach.
         """
         feet = np.asarray(feet_body, dtype=float)
-        if self._six_array(feet):  # the tick's case, in plain floats
+        if self._six(feet):  # the tick's case, in plain floats
             return np.array(self._inverse_rows(feet.tolist(), self._joints())).reshape(-1, 3)
         q = leg_inverse(body_to_leg(feet, self.origins), self.geometry, names=self.leg_names)
         return unwrap_coxa(q, self.q)
@@ -1266,7 +1262,7 @@ class JointIntegrator:
     def reset(self, feet_body: ArrayLike) -> NDArray:
         """Set the joints to the inverse kinematics of these feet (the thesis' reset)."""
         feet = np.asarray(feet_body, dtype=float)
-        if self._six_array(feet):
+        if self._six(feet):
             return self._set(self._inverse_rows(feet.tolist(), self._joints()))
         self.q = self.inverse(feet)
         return self.q
@@ -1274,7 +1270,7 @@ class JointIntegrator:
     @property
     def feet(self) -> NDArray:
         """(6, 3) feet in the body frame (mm) by forward kinematics of the current joints."""
-        if self.q is self._mine or self.q.shape == (len(self._origin_rows), 3):
+        if self.q is self._mine or self.q.shape == self._shape:
             return np.array(self._feet_now())
         return leg_to_body(leg_forward(self.q, self.geometry), self.origins)
 
@@ -1284,7 +1280,7 @@ class JointIntegrator:
         UnreachableError / SingularPoseError name the leg whose foot or joints the tick could not handle.
         """
         positions = step.position_rows
-        if not self._six(positions):
+        if len(positions) != len(self._origin_rows) or not (self.q is self._mine or self.q.shape == self._shape):
             if self.mode == "exact":
                 return self.reset(step.positions)
             q = self._jacobian_step_arrays(step)
@@ -1292,47 +1288,53 @@ class JointIntegrator:
             return self.q
         if self.mode == "exact":
             return self._set(self._inverse_rows(positions, self._joints()))
-        joints, moves = self._jacobian_rows(step, positions, step.previous_rows)
+        joints, near = self._jacobian_rows(step, positions, step.previous_rows)
         if self.max_foot_speed is not None:
-            return self._within_foot_speed(joints, step, positions, moves)
+            return self._within_foot_speed(joints, step, positions, near)
         if step.period_end and self.reset_each_period:
             return self._set(self._inverse_rows(positions, self._joints() if joints is None else joints))
         return self.q if joints is None else self._set(joints)
 
     # -- the thesis' Jacobian step ---------------------------------------------------------------------
     def _jacobian_rows(self, step: GaitStep, positions: Sequence,
-                       previous: Sequence) -> tuple[list[float] | None, list[float]]:
+                       previous: Sequence) -> tuple[list[float] | None, list[int]]:
         """q + J⁻¹(q)·Δs for the six legs in plain floats (`_jacobian_step_arrays` in numpy): (the new joints as
-        flat rows, rad — None where no foot moves —; the square of each foot's planned horizontal move in the
-        tick, mm²). One pass over the legs, J⁻¹ applied factored (docs/model.md, "The Jacobian").
+        flat rows, rad — None where no foot moves —; the legs whose planned horizontal move comes within
+        FAST_HEADROOM of max_foot_speed). One pass over the legs, J⁻¹ applied factored from the terms of the
+        joints (docs/model.md, "The Jacobian").
 
         SingularPoseError names the first leg too near a singularity (as `leg_jacobian_solve_rows` does).
         """
         l2, l23, tolerance = self.geometry.femur, self.geometry.femur * self.geometry.tibia, SINGULARITY_TOLERANCE
-        joints = self._joints()
-        terms = self._terms_now()
+        if self.q is self._mine and self._terms is not None:  # the usual tick: the last step's joints
+            joints, terms = self._rows, self._terms
+        else:
+            joints, terms = self._joints(), self._terms_now()
+        fast = math.inf if self.max_foot_speed is None else self.max_foot_speed * self.dt * (1.0 - self.FAST_HEADROOM)
+        fast *= fast
         forward, yaw = step.twist
         field = forward != 0.0 or yaw != 0.0
-        if field:
-            dt, feet, swing = self.dt, self._feet_now(), step.swing_list
-            ahead, back = arc_coefficients(forward, yaw, dt), arc_coefficients(-forward, -yaw, dt)
+        if field:  # per leg kind: the arc's (c, s, ex, ey) over Δt and σ·ω·Δt, σ·v·Δt (σ = +1 swing, −1 stance)
+            dt, origins, swing = self.dt, self._origin_rows, step.swing_list
+            ahead = (*arc_coefficients(forward, yaw, dt), yaw * dt, forward * dt)
+            back = (*arc_coefficients(-forward, -yaw, dt), -yaw * dt, -forward * dt)
         rows: list[float] = []
-        moves: list[float] = []
+        near: list[int] = []
         still, singular = True, False
         it = iter(joints)
         for leg, (q1, q2, q3, (x, y, z), (px, py, pz), (c1, s1, c23, s23, s3, rho, a, b)) in enumerate(
                 zip(it, it, it, positions, previous, terms, strict=True)):
             dx, dy, dz = x - px, y - py, z - pz
-            moves.append(dx * dx + dy * dy)
+            if not dx * dx + dy * dy <= fast:  # (NaN too)
+                near.append(leg)
             if field:
-                # The rectangle method of the thesis: the field part of Δs is v_i·Δt with v_i evaluated at the
-                # foot's current (forward-kinematics) position. What the plan adds beyond the field's own
-                # motion (the lift, the tick-mode landing blend) is kept as planned.
-                fx, fy, _ = feet[leg]
-                c, s, ex, ey = ahead if swing[leg] else back
-                sign = 1.0 if swing[leg] else -1.0
-                dx = dx - ((c * px - s * py + ex) - px) + sign * (-yaw * fy) * dt
-                dy = dy - ((s * px + c * py + ey) - py) + sign * (forward + yaw * fx) * dt
+                # The rectangle method of the thesis: the plan's step less the field's own chord, plus the field
+                # σ·u·Δt at the foot's current position f (forward kinematics: T + (ρ·c1, ρ·s1)); what the plan
+                # adds beyond the field (the lift, the tick-mode landing blend) is kept as planned.
+                c, s, ex, ey, w, v = ahead if swing[leg] else back
+                ox, oy, _ = origins[leg]
+                dx = x - (c * px - s * py + ex) - w * (s1 * rho + oy)
+                dy = y - (s * px + c * py + ey) + v + w * (c1 * rho + ox)
             if still and (dx or dy or dz):  # NaN counts as a change
                 still = False
             if not (s3 >= tolerance and rho >= tolerance) and not (abs(s3) >= tolerance and abs(rho) >= tolerance):
@@ -1344,15 +1346,15 @@ class JointIntegrator:
                      q2 + (c23 * along - s23 * dz) / (l2 * s3),
                      q3 + (a * dz - b * along) / (l23 * s3))
         if still:
-            return None, moves
+            return None, near
         if singular:  # the solve's own error, naming the first leg at a singularity
             leg_jacobian_solve_rows(_legs(joints), [_STILL] * len(terms), self.geometry, names=self.leg_names)
-        return rows, moves
+        return rows, near
 
     def _within_foot_speed(self, joints: list[float] | None, step: GaitStep, positions: Sequence,
-                           moves: list[float]) -> NDArray:
+                           near: list[int]) -> NDArray:
         """The Jacobian step's `joints` (None: the joints as they are) and the period-end reset, neither moving a
-        foot faster than max_foot_speed (`moves`: the square of each foot's planned horizontal move, mm²).
+        foot faster than max_foot_speed (`near`: the legs whose plan comes within FAST_HEADROOM of it).
 
         Each foot aims at where the step puts it plus what is pending (at a period
         end: the planned position, the thesis' reset); its horizontal move this tick
@@ -1364,68 +1366,73 @@ class JointIntegrator:
         if not ours:
             self._pending = None  # the joints were set from outside (a stand-up, a re-seed): nothing carries over
         pending = self._pending
+        legs = len(self._origin_rows)
         if step.period_end and self.reset_each_period:
-            checked: Sequence[int] = range(len(moves))
+            checked: Sequence[int] = range(legs)
         else:
             # Only the linearisation could make a foot with nothing pending too fast: the Jacobian step moves it by
             # its planned displacement within a few per cent, so a plan with FAST_HEADROOM to spare needs no check.
-            fast = self.max_foot_speed * self.dt * (1.0 - self.FAST_HEADROOM)
-            fast *= fast
-            checked = [i for i, move in enumerate(moves)
-                       if not move <= fast or (pending is not None and pending[i] is not _STILL)]
+            checked = near if pending is None else [i for i in range(legs) if i in near or pending[i] is not _STILL]
             if not checked:
                 q = self.q if joints is None else self._set(joints)
                 self._settled = (q, {})
                 return q
             positions = None
-        start = self._feet_now()  # the feet at the tick's start (or where the limit placed them: `before`)
         before = settled[1] if ours else {}
         unchanged = joints is None
+        start_terms = self._terms_now()  # of the joints at the tick's start
         if unchanged:
-            joints, terms, new = self._joints(), self._terms_now(), start
+            joints, terms = self._joints(), start_terms
         else:
             terms = leg_forward_terms_rows(_legs(joints), self.geometry)
-            new = self._feet_of(terms, self._origin_rows)
+        origins = self._origin_rows
         limit = self.max_foot_speed * self.dt * (1.0 + 1e-9)
         hypot = math.hypot
         placed, left = {}, None
         for i in checked:
-            n = new[i]
+            ox, oy, oz = origins[i]
+            c1, s1, _, _, _, rho, a, _ = terms[i]
+            nx, ny, nz = c1 * rho + ox, s1 * rho + oy, oz - a  # where the Jacobian step puts the foot
+            aimed = True  # elsewhere than that
             if positions is not None:
                 tx, ty, tz = positions[i]
             elif pending is not None and pending[i] is not _STILL:
                 px, py, pz = pending[i]
-                tx, ty, tz = n[0] + px, n[1] + py, n[2] + pz
+                tx, ty, tz = nx + px, ny + py, nz + pz
             else:
-                tx, ty, tz = n
-            ox, oy, _ = before.get(i) or start[i]
-            dx, dy = tx - ox, ty - oy
+                tx, ty, tz, aimed = nx, ny, nz, False
+            if i in before:  # where the limit placed the foot
+                fx, fy, _ = before[i]
+            else:  # where the joints at the tick's start put it
+                c1, s1, _, _, _, rho, _, _ = start_terms[i]
+                fx, fy = c1 * rho + ox, s1 * rho + oy
+            dx, dy = tx - fx, ty - fy
             distance = hypot(dx, dy)
             if distance > limit:
-                ax, ay = ox + dx * limit / distance, oy + dy * limit / distance
+                ax, ay = fx + dx * limit / distance, fy + dy * limit / distance
                 placed[i] = (ax, ay, tz)
-                if left is None:
-                    left = [_STILL] * len(moves)
-                left[i] = (tx - ax, ty - ay, 0.0)
-            elif (tx, ty, tz) != n:
+                rest = (tx - ax, ty - ay, 0.0)
+                if rest != _STILL:
+                    if left is None:
+                        left = [_STILL] * legs
+                    left[i] = rest
+            elif aimed and (tx != nx or ty != ny or tz != nz):
                 placed[i] = (tx, ty, tz)
-        self._pending = left if left is not None and any(p != _STILL for p in left) else None
+        self._pending = left
         if not placed:
-            q = self.q if unchanged else self._set(joints, terms, new)
+            q = self.q if unchanged else self._set(joints, terms)
             self._settled = (q, placed)
             return q
         # The placed feet's joints by inverse kinematics, q1 kept continuous with the Jacobian step's.
-        origins, names = self._origin_rows, self.leg_names
+        names = self.leg_names
         solved = leg_inverse_rows([(x - origins[i][0], y - origins[i][1], z) for i, (x, y, z) in placed.items()],
                                   self.geometry,
                                   names=[names[i] if names is not None else f"target [{i}]" for i in placed])
         solved = [(wrap_angle(q1, joints[3 * i]), q2, q3) for i, (q1, q2, q3) in zip(placed, solved, strict=True)]
-        rows, terms, new = list(joints), list(terms), list(new)
-        again = leg_forward_terms_rows(solved, self.geometry)
-        for i, row, t, foot in zip(placed, solved, again, self._feet_of(again, [origins[i] for i in placed]),
-                                   strict=True):
-            rows[3 * i:3 * i + 3], terms[i], new[i] = row, t, foot
-        q = self._set(rows, terms, new)
+        rows, terms = list(joints), list(terms)
+        for i, row, t in zip(placed, solved, leg_forward_terms_rows(solved, self.geometry), strict=True):
+            rows[3 * i:3 * i + 3], terms[i] = row, t
+        q = self._set(rows, terms)
         self._settled = (q, placed)
         return q
 

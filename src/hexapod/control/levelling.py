@@ -66,17 +66,22 @@ class Levelling:
             self.correction = Tilt(*out)
             return self.correction
         errors = (measured.roll - commanded.roll, measured.pitch - commanded.pitch)
-        # `_deadband`, `_clamp` and `_towards` written out: this runs every tick.
+        # `_deadband`, `_clamp` and `_towards` written out (the same values for the finite angles an IMU that is
+        # working gives): this runs every tick.
         band, limit, ki, kp, dt = self.deadband, self.limit, self.ki, self.kp, self.dt
         rate = self.rate * dt
         integral, correction = self._integral, self.correction
         out = []
         for axis in (0, 1):
             error = errors[axis]
-            e = math.copysign(max(0.0, abs(error) - band), error)
-            held = integral[axis] = max(-limit, min(limit, integral[axis] - ki * e * dt))
+            e = error - band if error > band else error + band if error < -band else math.copysign(0.0, error)
+            held = integral[axis] - ki * e * dt
+            held = integral[axis] = limit if held > limit else -limit if held < -limit else held
+            wanted = held - kp * e
+            wanted = limit if wanted > limit else -limit if wanted < -limit else wanted
             value = correction[axis]
-            out.append(value + max(-rate, min(rate, max(-limit, min(limit, held - kp * e)) - value)))
+            move = wanted - value
+            out.append(value + (rate if move > rate else -rate if move < -rate else move))
         self.error = Tilt(*errors)
         self.correction = Tilt(*out)
         return self.correction

@@ -188,7 +188,7 @@ class Attitude:
         # matrix (body axes to the earth's), which the filter hands out as its gravity, the same float32 terms.
         up_x, up_y, up_z = self._ahrs.get_gravity().tolist()
         roll = math.atan2(-up_x, up_z)
-        pitch = math.asin(max(-1.0, min(1.0, up_y)))
+        pitch = math.asin(1.0 if up_y > 1.0 else -1.0 if up_y < -1.0 else up_y)  # float32 rounding can pass ±1
         if not (math.isfinite(roll) and math.isfinite(pitch)):
             return self._fail("the attitude filter produced a non-finite angle")
         self.tilt = Tilt(roll, pitch)

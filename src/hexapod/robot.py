@@ -775,7 +775,8 @@ class Robot:
     def _level(self, tilt: Tilt | None, command: Command) -> None:
         """The levelling's correction for this tick, as the body pose's offset (off in the staged moves)."""
         active = self._motion is None and self._state in _LEVELLING_STATES and not self._levelling_first()
-        correction = self.levelling.step(tilt, Tilt(command.pose.roll, command.pose.pitch), active=active)
+        pose = command.pose
+        correction = self.levelling.step(tilt, (pose.roll, pose.pitch), active=active)
         if correction != (self.pose_offset.roll, self.pose_offset.pitch) or not (
                 self.pose_offset is NEUTRAL_POSE or self.pose_offset is self._level_offset):
             self.pose_offset = NEUTRAL_POSE if correction == (0.0, 0.0) else BodyPose(roll=correction.roll,

@@ -57,15 +57,17 @@ class Levelling:
         self.error = LEVEL
         self._integral = [0.0, 0.0]
 
-    def step(self, measured: Tilt | None, commanded: Tilt = LEVEL, *, active: bool = True) -> Tilt:
-        """One tick: the correction for the measured tilt (rad); None or `active` False: back to zero."""
+    def step(self, measured: Tilt | None, commanded: tuple[float, float] = LEVEL, *, active: bool = True) -> Tilt:
+        """One tick: the correction for the measured tilt (rad); None or `active` False: back to zero.
+
+        commanded: the (roll, pitch) rad the operator's pose asks for (a `Tilt` or a plain pair)."""
         if measured is None or not active:
             out = [self._towards(c, 0.0) for c in self.correction]
             self._integral = [_clamp(o, self.limit) for o in out]  # resumes from where the output is
             self.error = LEVEL
             self.correction = Tilt(*out)
             return self.correction
-        errors = (measured.roll - commanded.roll, measured.pitch - commanded.pitch)
+        errors = (measured[0] - commanded[0], measured[1] - commanded[1])
         # `_deadband`, `_clamp` and `_towards` written out (the same values for the finite angles an IMU that is
         # working gives): this runs every tick.
         band, limit, ki, kp, dt = self.deadband, self.limit, self.ki, self.kp, self.dt

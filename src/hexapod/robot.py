@@ -831,7 +831,7 @@ class Robot:
     def _offset_pose(self, pose: BodyPose) -> BodyPose:
         """`pose` + `pose_offset`, the sum remembered while neither changes (a held pose, a settled correction)."""
         memo = self._offset_memo
-        if memo is None or memo[0] != pose or memo[1] is not self.pose_offset:
+        if memo is None or (memo[0] is not pose and memo[0] != pose) or memo[1] is not self.pose_offset:
             memo = self._offset_memo = (pose, self.pose_offset, pose + self.pose_offset)
         return memo[2]
 

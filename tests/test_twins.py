@@ -81,11 +81,12 @@ def test_inverse_rows_are_leg_inverse(q, geometry):
 @SLOW
 @given(knee_down_rows, geometries, st.integers(0, 5), st.sampled_from(["far", "axis", "nan", "inf"]))
 def test_inverse_rows_raise_what_leg_inverse_raises_naming_the_leg(q, geometry, leg, how):
-    """One foot pushed out of reach (5× as far), onto the coxa axis, or to a non-finite value."""
+    """One foot pushed out of reach (along its direction to twice the leg's whole length: 5× as far is not always
+    out of reach, a folded leg's foot sits near the coxa), onto the coxa axis, or to a non-finite value."""
     assume(all(_r(row, geometry) > 1.0 for row in q))
     feet = leg_forward(np.array(q), geometry)
     if how == "far":
-        feet[leg] *= 5.0
+        feet[leg] *= 2.0 * (geometry.coxa + geometry.femur + geometry.tibia) / float(np.linalg.norm(feet[leg]))
     elif how == "axis":
         feet[leg, :2] = 0.0
     else:

@@ -306,14 +306,18 @@ class PoseLimiter:
                 balls = self._balls = _Balls(self.planner.geometry, pose, len(self._origin_rows))
             else:
                 balls.moved_to(pose, positions, self._origin_rows)
-        for (x, y, z), (cx, cy, cz, r2) in zip(positions, balls.centres, strict=True):
+        centres = balls.centres
+        for first in range(len(centres)):  # (as many as the feet: checked above)
+            x, y, z = positions[first]
+            cx, cy, cz, r2 = centres[first]
             x, y, z = x - cx, y - cy, z - cz
             if not x * x + y * y + z * z < r2:  # NaN fails
                 break
         else:
             return True
         # A foot left its ball: the full check for each such leg, and a new ball for it.
-        for i, ((x, y, z), (cx, cy, cz, r2)) in enumerate(zip(positions, balls.centres, strict=True)):
+        for i in range(first, len(centres)):
+            (x, y, z), (cx, cy, cz, r2) = positions[i], centres[i]
             dx, dy, dz = x - cx, y - cy, z - cz
             if dx * dx + dy * dy + dz * dz < r2:
                 continue
@@ -381,8 +385,9 @@ def _clearance(leg: tuple[float, float, float], geometry: LegGeometry,
     bearing) by ≤ asin(δ/h); the tibia angle q3 = acos((D² − l2² − l3²)/(2 l2 l3))
     falls as D grows, so its window is a window of D; the femur angle
     q2 = φ − ψ, with φ the foot's direction seen from the femur joint (it turns
-    by ≤ asin(δ/D), ≤ π/3·δ/D for δ ≤ D/2: asin is convex) and ψ the
-    femur-to-foot angle, which changes with D by ≤ 1/(l2 sin q3) per mm.
+    by ≤ asin(δ/D)) and ψ(D) the femur-to-foot angle, which has at most one
+    extremum in D (`_femur_to_foot`): its change over D ± δ is read at the ends
+    and there.
     """
     l1, l2, l3 = geometry.coxa, geometry.femur, geometry.tibia
     inner, outer = abs(l2 - l3), l2 + l3
@@ -399,26 +404,37 @@ def _clearance(leg: tuple[float, float, float], geometry: LegGeometry,
             return None
         coxa, femur, tibia = margins
         q3 = q[2]
-        bounds = [radius, horizontal * math.sin(min(coxa, math.pi / 2))]
+        radius = min(radius, horizontal * math.sin(min(coxa, math.pi / 2)))
         if q3 - tibia > 0.0:  # the knee straightens no further than q3 − margin: D stays below that D
-            bounds.append(math.sqrt(l2 * l2 + l3 * l3 + 2 * l2 * l3 * math.cos(q3 - tibia)) - distance)
+            radius = min(radius, math.sqrt(l2 * l2 + l3 * l3 + 2 * l2 * l3 * math.cos(q3 - tibia)) - distance)
         if q3 + tibia < math.pi:  # nor folds beyond q3 + margin
-            bounds.append(distance - math.sqrt(l2 * l2 + l3 * l3 + 2 * l2 * l3 * math.cos(q3 + tibia)))
-        # The femur, for moves within a quarter less than the reach allows (sin q3 = 0 at its ends).
-        within = min(*bounds, distance / 2, 0.75 * (distance - inner), 0.75 * (outer - distance))
-        least = _least_sin_q3(distance - within, distance + within, l2, l3)
-        radius = min(within, femur / (math.pi / 3 / distance + 1.0 / (l2 * least))) if least > 0.0 else 0.0
+            radius = min(radius, distance - math.sqrt(l2 * l2 + l3 * l3 + 2 * l2 * l3 * math.cos(q3 + tibia)))
+        # The femur: the largest of a few shrinking moves whose turn of φ and change of ψ stay within its margin.
+        psi = _femur_to_foot(distance, l2, l3)
+        extremum = math.sqrt(l2 * l2 - l3 * l3) if l2 > l3 else math.nan  # where ψ turns (none if l2 ≤ l3)
+        for _ in range(8):
+            if radius <= 0.0:
+                break
+            ends = [distance - radius, distance + radius]
+            if ends[0] < extremum < ends[1]:
+                ends.append(extremum)
+            change = max(abs(_femur_to_foot(d, l2, l3) - psi) for d in ends)
+            if math.asin(min(1.0, radius / distance)) + change <= 0.999 * femur:
+                break
+            radius *= 0.8
+        else:
+            radius = 0.0
     scale, less = _CLEARANCE_SAFETY
     return max(0.0, scale * radius - less)
 
 
-def _least_sin_q3(near: float, far: float, l2: float, l3: float) -> float:
-    """The least sin q3 of a leg whose foot is `near` … `far` mm from the femur joint; 0 if a distance has no
-    triangle. By Heron, (2·l2·l3·sin q3)² = (D² − (l2 − l3)²)·((l2 + l3)² − D²): concave in D², so least at an end."""
-    a, b = (l2 - l3) ** 2, (l2 + l3) ** 2
-    near, far = near * near, far * far
-    square = min((near - a) * (b - near), (far - a) * (b - far))
-    return math.sqrt(square) / (2 * l2 * l3) if square > 0.0 else 0.0
+def _femur_to_foot(distance: float, l2: float, l3: float) -> float:
+    """ψ (rad): the angle at the femur joint between the femur and the line to the foot, `distance` mm away
+    (the triangle femur l2, tibia l3, that distance; `leg_inverse`'s atan2(l3 sin q3, l2 + l3 cos q3)). As D
+    grows, cos ψ = (l2² + D² − l3²)/(2·l2·D) rises, except below D = √(l2² − l3²) where it falls."""
+    if distance <= 0.0:  # at the femur joint (only with l2 = l3): the limit
+        return math.pi / 2
+    return math.acos(max(-1.0, min(1.0, (l2 * l2 + distance * distance - l3 * l3) / (2 * l2 * distance))))
 
 
 def _servo_windows(legs: tuple[LegConfig, ...]) -> tuple[NDArray, NDArray]:

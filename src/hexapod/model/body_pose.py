@@ -121,12 +121,13 @@ class BodyPose:
         return self._frame[1]
 
     @cached_property
-    def _frame(self) -> tuple[NDArray, NDArray, tuple[tuple[float, ...], ...], tuple[float, float, float]]:
-        """R and t as read-only arrays and as float rows, worked out once per pose (the tick reuses its pose)."""
+    def _frame(self) -> tuple[NDArray, NDArray, tuple[float, ...]]:
+        """R and t as read-only arrays, and R's nine entries row by row then t's three as plain floats: worked out
+        once per pose (the tick reuses its pose)."""
         rotation = pose_rotation(self.roll, self.pitch, self.yaw)
         translation = np.array([self.x, self.y, self.z])
         rotation.flags.writeable = translation.flags.writeable = False
-        return rotation, translation, tuple(map(tuple, rotation.tolist())), (self.x, self.y, self.z)
+        return rotation, translation, (*rotation.ravel().tolist(), self.x, self.y, self.z)
 
     @property
     def rotation(self) -> NDArray:
@@ -153,8 +154,7 @@ class BodyPose:
         memo = self._rows_memo
         if remember and memo is not None and memo[0] == rows:
             return memo[1]
-        (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = self._frame[2]
-        tx, ty, tz = self._frame[3]
+        r00, r01, r02, r10, r11, r12, r20, r21, r22, tx, ty, tz = self._frame[2]
         out = []
         for x, y, z in rows:
             x, y, z = x - tx, y - ty, z - tz

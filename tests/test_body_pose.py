@@ -99,6 +99,11 @@ def test_rows_in_body_is_feet_in_body_and_remembers_read_only_rows_by_value():
     assert again is not answer
     np.testing.assert_allclose(again, pose.feet_in_body(moved), rtol=0, atol=1e-12)
     assert pose.rows_in_body(moved.tolist()) is not again  # not asked to remember: not looked up either
+    one = moved.copy()
+    one[4, 1] += 1e-9  # one foot elsewhere: the others' answers reused, that one worked out
+    partly = pose.rows_in_body(one.tolist(), remember=True)
+    assert [a is b for a, b in zip(partly, again, strict=True)] == [True] * 4 + [False, True]
+    np.testing.assert_allclose(partly, pose.feet_in_body(one), rtol=0, atol=1e-12)
     assert BodyPose(x=1.0).rows_in_body(rows, remember=True) != answer  # each pose remembers its own
 
 
@@ -317,6 +322,25 @@ def test_a_ball_of_clearance_holds_only_feet_that_pass_the_full_check(config):
     assert _clearance((0.0, 0.0, -100.0), config.geometry, None) is None  # on the coxa axis
     assert _clearance((400.0, 0.0, 0.0), config.geometry, None) is None  # beyond reach
     assert _clearance((math.nan, 0.0, -100.0), config.geometry, None) is None
+
+
+def test_a_settled_pose_cut_back_by_the_tick_check_climbs_back_at_the_rate_limits(config):
+    """A pose at its goal stays there for the same target and twist at no cost; cut back by `secure` (a planned
+    foot out of reach), the next steps take it back towards the goal within the rate limits."""
+    from hexapod.gait import Twist
+    limiter = PoseLimiter.from_config(config)
+    target, twist = BodyPose(z=-20.0, pitch=5 * DEG), Twist(0.0, 0.0)
+    for _ in range(300):
+        settled = limiter.step(target, walking=False, twist=twist)
+    assert settled.pose == target and limiter.step(target, walking=False, twist=twist) is settled
+    far = np.asarray(limiter.planner.start, dtype=float) * [1.6, 1.6, 1.0]  # beyond reach under the full pose
+    cut = limiter.secure(far.tolist())
+    assert cut != target and "out of reach" in limiter.last.reasons[-1]
+    after = limiter.step(target, walking=False, twist=twist)
+    assert after.pose != cut
+    step = after.pose.as_array() - cut.as_array()
+    assert 0.0 < math.hypot(*step[:3]) <= config.pose.max_linear_rate * config.timing.dt + 1e-9
+    assert np.all(np.sign(step) == np.sign(target.as_array() - cut.as_array()))
 
 
 def test_a_shifted_raised_and_tilted_body_still_walks_more_slowly_where_the_workspace_demands(config):

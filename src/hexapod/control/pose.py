@@ -109,6 +109,9 @@ class PoseLimiter:
                 lo.tolist(), ((lo + hi) / 2).tolist(), hi.tolist(), strict=True)]
         self._underside_memo: tuple[BodyPose, float, bool] | None = None
         self._balls: _Balls | None = None
+        self._settled: tuple | None = None
+        """(target, walking, twist, schedule, what it returned) of the last step, if it left the pose at its goal:
+        asked the same (the same objects) with nothing changed since, the step has nothing to do."""
 
     @classmethod
     def from_config(cls, config: RobotConfig, planner: GaitPlanner | None = None) -> PoseLimiter:
@@ -120,6 +123,7 @@ class PoseLimiter:
         """Back to the neutral pose at once (after a staged move put the body there)."""
         self.pose = NEUTRAL_POSE
         self.last = _NEUTRAL
+        self._settled = None
 
     # -- the three limits ------------------------------------------------------------------------------
     def bounds(self, walking: bool) -> NDArray:
@@ -235,6 +239,10 @@ class PoseLimiter:
         rad/s), whose stride the pose must leave room for. positions: (6, 3) mm
         the planned feet now, in the neutral frame, checked while the pose moves.
         """
+        settled = self._settled
+        if (settled is not None and settled[0] is target and settled[1] is walking and settled[2] is twist
+                and settled[3] is self.planner.schedule and settled[4] is self.last and self.last.pose is self.pose):
+            return self.last  # the same target, twist and gait as when the pose reached its goal: it stays there
         if target.is_neutral and self.pose.is_neutral:
             self.last = _NEUTRAL
             return _NEUTRAL
@@ -263,6 +271,7 @@ class PoseLimiter:
         last = self.last
         if not (last.pose is pose and last.goal is goal and last.scale == scale and last.reasons is reasons):
             self.last = PoseLimited(pose, goal, scale, reasons)
+        self._settled = (target, walking, twist, self.planner.schedule, self.last) if pose is goal else None
         return self.last
 
     def secure(self, positions: ArrayLike) -> BodyPose:

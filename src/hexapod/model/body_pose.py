@@ -148,12 +148,20 @@ class BodyPose:
 
         remember: the rows are read-only (a `GaitStep`'s) and the answer is kept
         with them: asked again for rows of the same values (compared to those,
-        not copied), the pose answers at once. A tick's feet at its start are
+        not copied), the pose answers at once, and for rows mostly the same (the
+        first one is) it reuses the rows that are. A tick's feet at its start are
         usually the last tick's planned feet, moved by the same pose.
         """
         memo = self._rows_memo
-        if remember and memo is not None and memo[0] == rows:
-            return memo[1]
+        if remember and memo is not None:
+            seen, answer = memo
+            if seen == rows:
+                return answer
+            if len(seen) == len(rows) and seen[0] == rows[0]:
+                out = [old if row == was else self.rows_in_body((row,))[0]
+                       for row, was, old in zip(rows, seen, answer, strict=True)]
+                self.__dict__["_rows_memo"] = (rows, out)
+                return out
         r00, r01, r02, r10, r11, r12, r20, r21, r22, tx, ty, tz = self._frame[2]
         out = []
         for x, y, z in rows:

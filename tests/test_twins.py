@@ -253,20 +253,23 @@ def test_the_servo_writes_affine_line_is_the_numpy_mapping(config, fractions, tu
     q[:, 0] += np.array(turns) * 2 * math.pi
     expected_alpha = servos.servo_degrees_for(q)
     expected = servos.counts_for_degrees(expected_alpha)
-    if any(turns):
-        assert servos._write_line(q) is None  # another turn: the float path first, which moves the line there
-    np.testing.assert_array_equal(servos.write(q), expected)
-    counts = servos._write_line(q)
-    assert counts is not None
-    np.testing.assert_array_equal(counts, expected)
+
+    def on_the_line(angles: np.ndarray) -> np.ndarray:
+        counts = servos.write(angles)
+        assert servos._alpha_counts is not None  # written by the line (the float path keeps its α instead)
+        return counts
+
+    first = servos.write(q)  # another turn: the float path first, which moves the line there
+    assert (servos._alpha_counts is None) == any(turns)
+    np.testing.assert_array_equal(first, expected)
+    np.testing.assert_array_equal(on_the_line(q + 1e-12), servos.counts_for_degrees(servos.servo_degrees_for(q + 1e-12)))
+    np.testing.assert_array_equal(on_the_line(q), expected)
     np.testing.assert_allclose(servos.servo_degrees, expected_alpha, rtol=0, atol=1e-9)
     i, j = divmod(nudged, 3)
     beyond = servos.servo_degrees_for(q)
     beyond[i, j] = hi[i, j] + 1e-9  # clamped, however little
-    q_beyond = np.stack([servo_degrees_to_joint(beyond[leg.index], leg) for leg in config.legs])
-    assert servos._write_line(q_beyond) is None
-    q[i, j] = math.nan
-    assert servos._write_line(q) is None
+    servos.write(np.stack([servo_degrees_to_joint(beyond[leg.index], leg) for leg in config.legs]))
+    assert servos.clamped[i, j] and servos.clamp_counts[i, j] == 1  # the numpy path's bookkeeping saw it
 
 
 def test_the_servo_writes_float_path_names_the_leg_and_joint_of_a_nan(config):

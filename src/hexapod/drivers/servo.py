@@ -56,8 +56,8 @@ class _AffineLine:
     (n: the whole turns the wrap takes off q), the unrounded counts are
     base(n) + gain·q, with gain (counts/rad) and base (counts) worked out
     once from the calibration; the counts are their round() (half to even).
-    `inside` accepts only unrounded counts strictly inside each servo's
-    window — [min, max] less a margin far wider than the line's rounding
+    The tick takes only unrounded counts inside each servo's window
+    [low, high] — [min, max] less a margin far wider than the line's rounding
     error (≈ 1e-13 counts), and within one turn and the 12-bit counter — so
     that there the exact mapping would not clamp or wrap otherwise either.
     Arrays are (6, 3), servo by servo.
@@ -77,16 +77,14 @@ class _AffineLine:
         middle, half = (lo + hi) / 2, np.minimum((hi - lo) / 2, 179.0)  # a window never spans a whole turn
         low = (p0 + (middle - half) * per_degree) * self.counts_per_us + self.MARGIN
         high = (p0 + (middle + half) * per_degree) * self.counts_per_us - self.MARGIN
-        self._low = np.maximum(low, self.MARGIN - 0.5)
-        self._high = np.minimum(high, COUNTS_PER_PERIOD - 0.5 - self.MARGIN)
+        self.low = np.maximum(low, self.MARGIN - 0.5)
+        """(6, 3) counts: the lower end of each servo's window."""
+        self.high = np.minimum(high, COUNTS_PER_PERIOD - 0.5 - self.MARGIN)
+        """(6, 3) counts: the upper end."""
 
     def base(self, turns: NDArray) -> NDArray:
         """(6, 3) counts at q = 0 on each servo's line for its turn."""
         return self._at_zero - turns * self._per_turn
-
-    def inside(self, unrounded: NDArray) -> bool:
-        """Whether every servo's unrounded counts lie inside its window (False for NaN: fmax/fmin drop it)."""
-        return np.fmin(np.fmax(unrounded, self._low), self._high).tobytes() == unrounded.tobytes()
 
     def servo_degrees(self, unrounded: NDArray) -> NDArray:
         """(6, 3) servo angles α (deg) for unrounded counts on the line."""
@@ -174,7 +172,7 @@ class ServoArray:
         self._combined = bus_supports_i2c(bus)
         """Whether all boards' blocks can share one i2c_rdwr (False on an SMBus-only adapter)."""
         legs = config.legs
-        shape = (len(legs), 3)
+        shape = self._shape = (len(legs), 3)
         self._leg_names = tuple(leg.name for leg in legs)
         self._leg_boards = tuple(leg.board for leg in legs)
         self.channels = np.array([[j.channel for j in leg.joints] for leg in legs], dtype=np.int64)
@@ -433,35 +431,33 @@ class ServoArray:
         """Drive the servos to joint angles q (rad, (6, 3)); returns the (6, 3) counts commanded.
 
         NaN/inf anywhere raises ValueError naming leg and joint, and nothing is written.
+
+        The control tick's path: every servo on its affine line (`_AffineLine`) in a
+        few numpy calls, when all 18 lie strictly inside their windows (no clamp, no
+        wrap to another turn, finite). Anything else, before any state changed, goes
+        the exact float path, then the numpy one (the clamp bookkeeping).
         """
-        counts = self._write_line(q)
-        if counts is None:
-            counts = self._write_floats(q)
+        if (self._begun and not self._any_clamped  # servos leaving their clamp: _limit logs it
+                and type(q) is np.ndarray and q.shape == self._shape and q.dtype.char == "d"):
+            line = self._line
+            unrounded = q * line.gain
+            unrounded += self._base
+            # inside every window: clamping to them changes nothing (fmax/fmin drop a NaN: it changes it)
+            if np.fmin(np.fmax(unrounded, line.low), line.high).tobytes() == unrounded.tobytes():
+                counts = np.rint(unrounded).astype(np.int64)  # rint rounds half to even, as Python's round
+                table = counts.ravel().tolist()
+                self._alpha_counts, self._alpha_flat = unrounded, None
+                self._counts_table = table
+                self._stage_runs(table)
+                return counts
+        counts = self._write_floats(q)
         if counts is not None:
             return counts
         return self._write_alpha(self.servo_degrees_for(q))
 
-    def _write_line(self, q: ArrayLike) -> NDArray[np.int64] | None:
-        """write() for the control tick: every servo on its affine line (`_AffineLine`) in a few numpy calls, when
-        all 18 lie strictly inside their windows (no clamp, no wrap to another turn, finite); else None, before
-        any state changed (the exact paths then decide)."""
-        if (not self._begun or self._any_clamped  # servos leaving their clamp: _limit logs it
-                or type(q) is not np.ndarray or q.shape != self._offset.shape or q.dtype.char != "d"):
-            return None
-        unrounded = q * self._line.gain
-        unrounded += self._base
-        if not self._line.inside(unrounded):
-            return None
-        counts = np.rint(unrounded).astype(np.int64)  # rint rounds half to even, as Python's round
-        table = counts.ravel().tolist()
-        self._alpha_counts, self._alpha_flat = unrounded, None
-        self._counts_table = table
-        self._stage_runs(table)
-        return counts
-
     def _write_floats(self, q: ArrayLike) -> NDArray[np.int64] | None:
         """write() servo by servo in plain floats, exactly as servo_degrees_for, _limit and pulse_us_to_counts
-        (tests/test_twins.py compares them), for what `_write_line` leaves: a servo near the end of its window or
+        (tests/test_twins.py compares them), for what the affine line leaves: a servo near the end of its window or
         on another turn (whose line it then takes). None, before any state changed, for anything but a plain
         in-range write (the numpy path then does the clamp bookkeeping)."""
         if not self._begun or self._any_clamped:

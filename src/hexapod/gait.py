@@ -602,16 +602,23 @@ class GaitStep:
             self._swing = np.array(self.swing_list, dtype=bool)
         return self._swing
 
+    @classmethod
+    def of_rows(cls, position_rows: Sequence[Sequence[float]], previous_rows: Sequence[Sequence[float]],
+                swing_list: Sequence[bool], tick: int, period_end: bool, twist: Twist, ticks: int = 1,
+                swing: NDArray | None = None) -> GaitStep:
+        """A step from its rows (the planner's, every tick): the constructor without its keyword parsing."""
+        step = _new_step(cls)
+        step.position_rows, step.previous_rows, step.swing_list = position_rows, previous_rows, swing_list
+        step._positions = step._previous = None
+        step._swing, step.tick, step.period_end, step.twist, step.ticks = swing, tick, period_end, twist, ticks
+        return step
+
     def moved(self, position_rows: Sequence[Sequence[float]], previous_rows: Sequence[Sequence[float]],
               twist: Twist = _NO_TWIST) -> GaitStep:
         """The same tick with the feet elsewhere (rows, mm) and this twist (default (0, 0): the feet left the
         twist's field, see `in_body`)."""
-        step = _new_step(GaitStep)  # every slot set here: the constructor's checks are not needed
-        step.position_rows, step.previous_rows, step.swing_list = position_rows, previous_rows, self.swing_list
-        step._positions = step._previous = None
-        step._swing, step.tick, step.period_end, step.twist, step.ticks = (self._swing, self.tick, self.period_end,
-                                                                           twist, self.ticks)
-        return step
+        return GaitStep.of_rows(position_rows, previous_rows, self.swing_list, self.tick, self.period_end, twist,
+                                self.ticks, self._swing)
 
     def _replace(self, **changes: Any) -> GaitStep:
         """A copy with some fields changed: positions / previous / swing as arrays or as `*_rows` / `swing_list`."""
@@ -956,8 +963,7 @@ class GaitPlanner:
         rows, swing, tick, period_end, twist = self._advance()
         if not self._target_stop:  # walking: its rhythm
             self._pace = 0
-            return GaitStep(None, None, None, tick, period_end, twist,
-                            position_rows=rows, previous_rows=previous, swing_list=swing)
+            return GaitStep.of_rows(rows, previous, swing, tick, period_end, twist)
         pace = self._settle_pace()
         done = 1
         if pace > 1:
@@ -971,8 +977,7 @@ class GaitPlanner:
                 if done >= pace:
                     idle -= 1
                 done += 1
-        return GaitStep(None, None, None, tick, period_end, twist, done,
-                        position_rows=rows, previous_rows=previous, swing_list=swing)
+        return GaitStep.of_rows(rows, previous, swing, tick, period_end, twist, done)
 
     def _settle_pace(self) -> int:
         """Schedule ticks per Δt: 1 while walking; at rest after a stop, as many as the steps home allow."""

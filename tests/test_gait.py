@@ -24,6 +24,7 @@ from hexapod.gait import (
     simulate_gait,
     swing_height,
 )
+from hexapod.kinematics import leg_forward, leg_to_body
 
 FEET = np.array([[-220, 200, 0], [-250, -50, 0], [-220, -200, 0], [220, 200, 0], [250, 50, 0], [220, -200, 0]], float)
 
@@ -258,6 +259,23 @@ def test_integrator_rejects_unknown_mode(config):
         JointIntegrator("euler", config.geometry, config.origins, 0.02)
 
 
+def test_the_integrators_own_joints_are_read_only_and_joints_set_from_outside_are_read_afresh(config):
+    """The integrator keeps the joints it makes in plain floats too, so the arrays it hands out are read-only;
+    an array assigned from outside is its own: edited in place afterwards, the edit is what the integrator uses."""
+    integrator = JointIntegrator("jacobian", config.geometry, config.origins, config.timing.dt)
+    q = integrator.reset(config.start_positions)
+    with pytest.raises(ValueError, match="read-only"):
+        q[0, 1] = 0.0
+    np.testing.assert_allclose(integrator.feet, config.start_positions, atol=1e-9)
+    edited = q.copy()
+    integrator.q = edited
+    edited[:, 1] += 0.05  # every femur lowered a little, after the assignment
+    np.testing.assert_allclose(integrator.feet, leg_to_body(leg_forward(edited, config.geometry), config.origins),
+                               rtol=0, atol=1e-9)
+    step = GaitStep(config.start_positions, config.start_positions, np.zeros(6, dtype=bool), 0, False, Twist(0.0, 0.0))
+    np.testing.assert_array_equal(integrator.step(step), edited)  # no foot moves: the joints stay as they were set
+
+
 @pytest.mark.parametrize("command", [Command(120.0), Command(80.0, 500.0), Command(60.0, -300.0), Command.spin(0.6)],
                          ids=["straight", "arc-left", "arc-right", "spin"])
 def test_starting_from_standing_keeps_every_foot_within_max_foot_speed(config, command):
@@ -288,6 +306,8 @@ def test_a_gait_step_carries_its_feet_as_arrays_and_as_rows():
     moved = step._replace(position_rows=[[0.0, 0.0, -90.0]] * 6, twist=Twist(1.0, 0.0))
     assert moved.positions[:, 2].tolist() == [-90.0] * 6 and moved.twist == (1.0, 0.0)
     assert moved.previous is step.previous and moved.tick == 2 and step.positions.tolist() == rows
+    same = GaitStep.of_rows(rows, step.previous_rows, step.swing_list, 2, False, Twist(1.0, 0.0))
+    assert same.positions.tolist() == rows and same.swing.tolist() == [True, False] * 3 and same.ticks == 1
     lowered = step.moved([[0.0, 0.0, -95.0]] * 6, step.position_rows)
     assert lowered.positions[:, 2].tolist() == [-95.0] * 6 and lowered.previous.tolist() == rows
     assert lowered.twist == (0.0, 0.0) and lowered.swing.tolist() == [True, False] * 3 and lowered.tick == 2

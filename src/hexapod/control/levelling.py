@@ -57,26 +57,33 @@ class Levelling:
         self.error = LEVEL
         self._integral = [0.0, 0.0]
 
-    def step(self, measured: Tilt | None, commanded: Tilt = LEVEL, *, active: bool = True) -> Tilt:
-        """One tick: the correction for the measured tilt (rad); None or `active` False: back to zero."""
+    def step(self, measured: Tilt | None, commanded: tuple[float, float] = LEVEL, *, active: bool = True) -> Tilt:
+        """One tick: the correction for the measured tilt (rad); None or `active` False: back to zero.
+
+        commanded: the (roll, pitch) rad the operator's pose asks for (a `Tilt` or a plain pair)."""
         if measured is None or not active:
             out = [self._towards(c, 0.0) for c in self.correction]
             self._integral = [_clamp(o, self.limit) for o in out]  # resumes from where the output is
             self.error = LEVEL
             self.correction = Tilt(*out)
             return self.correction
-        errors = (measured.roll - commanded.roll, measured.pitch - commanded.pitch)
-        # `_deadband`, `_clamp` and `_towards` written out: this runs every tick.
+        errors = (measured[0] - commanded[0], measured[1] - commanded[1])
+        # `_deadband`, `_clamp` and `_towards` written out (the same values for the finite angles an IMU that is
+        # working gives): this runs every tick.
         band, limit, ki, kp, dt = self.deadband, self.limit, self.ki, self.kp, self.dt
         rate = self.rate * dt
         integral, correction = self._integral, self.correction
         out = []
         for axis in (0, 1):
             error = errors[axis]
-            e = math.copysign(max(0.0, abs(error) - band), error)
-            held = integral[axis] = max(-limit, min(limit, integral[axis] - ki * e * dt))
+            e = error - band if error > band else error + band if error < -band else math.copysign(0.0, error)
+            held = integral[axis] - ki * e * dt
+            held = integral[axis] = limit if held > limit else -limit if held < -limit else held
+            wanted = held - kp * e
+            wanted = limit if wanted > limit else -limit if wanted < -limit else wanted
             value = correction[axis]
-            out.append(value + max(-rate, min(rate, max(-limit, min(limit, held - kp * e)) - value)))
+            move = wanted - value
+            out.append(value + (rate if move > rate else -rate if move < -rate else move))
         self.error = Tilt(*errors)
         self.correction = Tilt(*out)
         return self.correction

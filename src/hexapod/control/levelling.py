@@ -27,10 +27,6 @@ from hexapod.control.attitude import LEVEL, Tilt
 __all__ = ["Levelling"]
 
 
-def _deadband(error: float, band: float) -> float:
-    return math.copysign(max(0.0, abs(error) - band), error)
-
-
 def _clamp(value: float, limit: float) -> float:
     return max(-limit, min(limit, value))
 
@@ -68,8 +64,9 @@ class Levelling:
             self.correction = Tilt(*out)
             return self.correction
         errors = (measured[0] - commanded[0], measured[1] - commanded[1])
-        # `_deadband`, `_clamp` and `_towards` written out (the same values for the finite angles an IMU that is
-        # working gives): this runs every tick.
+        # Per axis: the deadband (errors within it count as zero, larger ones less the band), then `_clamp` and
+        # `_towards` written out as comparisons (builtin max/min cost ~10× as much; the same values for the finite
+        # angles a working IMU gives): this runs every tick.
         band, limit, ki, kp, dt = self.deadband, self.limit, self.ki, self.kp, self.dt
         rate = self.rate * dt
         integral, correction = self._integral, self.correction

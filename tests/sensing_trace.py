@@ -27,6 +27,7 @@ from hexapod.emulators.pca9685 import FakeBus
 from hexapod.gait import Command
 from hexapod.model.body_pose import BodyPose
 from hexapod.robot import Robot
+from tests.walk_trace import written
 
 TRACE = Path(__file__).parent / "data" / "sensing_trace.npz"
 TICKS = 1200
@@ -106,16 +107,7 @@ def record(integration: str) -> dict[str, np.ndarray]:
         out["pose"].append(dataclasses.astuple(report.pose))
         out["levelling"].append(tuple(report.levelling) if report.levelling is not None else (math.nan, math.nan))
         out["state"].append(report.state.value)
-    read_seqs = {t.seq for t in bus.transactions if t.read}
-    writes = [t for t in bus.transactions if not t.read and t.seq not in read_seqs and t.address != 0x68]
-    arrays = {key: np.array(value) for key, value in out.items()}
-    arrays.update({
-        "address": np.array([t.address for t in writes], dtype=np.int64),
-        "register": np.array([-1 if t.register is None else t.register for t in writes], dtype=np.int64),
-        "length": np.array([len(t.data) for t in writes], dtype=np.int64),
-        "data": np.frombuffer(b"".join(t.data for t in writes), dtype=np.uint8),
-    })
-    return arrays
+    return {**{key: np.array(value) for key, value in out.items()}, **written(bus, skip=(imu.address,))}
 
 
 def main() -> None:

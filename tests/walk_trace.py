@@ -62,15 +62,19 @@ def record(integration: str, gait: str = THESIS_TRIPOD.name) -> dict[str, np.nda
             robot.sit()
         robot.step(command)
         qs[k] = robot.joint_angles
+    return {"q": qs, **written(bus), "state": np.array([robot.state])}
+
+
+def written(bus: FakeBus, *, skip: tuple[int, ...] = ()) -> dict[str, np.ndarray]:
+    """The bus's writes as arrays — address, register (−1: none), length, the data bytes — less those of
+    read transactions (the health check's register pointers) and those to the addresses in `skip`."""
     read_seqs = {t.seq for t in bus.transactions if t.read}
-    writes = [t for t in bus.transactions if not t.read and t.seq not in read_seqs]
+    writes = [t for t in bus.transactions if not t.read and t.seq not in read_seqs and t.address not in skip]
     return {
-        "q": qs,
         "address": np.array([t.address for t in writes], dtype=np.int64),
         "register": np.array([-1 if t.register is None else t.register for t in writes], dtype=np.int64),
         "length": np.array([len(t.data) for t in writes], dtype=np.int64),
         "data": np.frombuffer(b"".join(t.data for t in writes), dtype=np.uint8),
-        "state": np.array([robot.state]),
     }
 
 

@@ -303,9 +303,9 @@ def test_a_gait_step_carries_its_feet_as_arrays_and_as_rows():
     assert step.positions.shape == (6, 3) and step.positions.tolist() == rows
     assert step.previous_rows == [[0.0, 0.0, 0.0]] * 6
     assert step.swing.dtype == bool and step.swing.tolist() == [True, False] * 3
-    moved = step._replace(position_rows=[[0.0, 0.0, -90.0]] * 6, twist=Twist(1.0, 0.0))
+    moved = step.moved([[0.0, 0.0, -90.0]] * 6, step.previous_rows, Twist(1.0, 0.0))
     assert moved.positions[:, 2].tolist() == [-90.0] * 6 and moved.twist == (1.0, 0.0)
-    assert moved.previous is step.previous and moved.tick == 2 and step.positions.tolist() == rows
+    assert moved.previous_rows is step.previous_rows and moved.tick == 2 and step.positions.tolist() == rows
     same = GaitStep.of_rows(rows, step.previous_rows, step.swing_list, 2, False, Twist(1.0, 0.0))
     assert same.positions.tolist() == rows and same.swing.tolist() == [True, False] * 3 and same.ticks == 1
     lowered = step.moved([[0.0, 0.0, -95.0]] * 6, step.position_rows)

@@ -34,7 +34,7 @@ import struct
 from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
-from typing import Any, NamedTuple
+from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -620,18 +620,6 @@ class GaitStep:
         twist's field, see `in_body`)."""
         return GaitStep.of_rows(position_rows, previous_rows, self.swing_list, self.tick, self.period_end, twist,
                                 self.ticks, self._swing)
-
-    def _replace(self, **changes: Any) -> GaitStep:
-        """A copy with some fields changed: positions / previous / swing as arrays or as `*_rows` / `swing_list`."""
-        fields: dict[str, Any] = {"tick": self.tick, "period_end": self.period_end, "twist": self.twist,
-                                  "ticks": self.ticks}
-        for array, rows in (("positions", "position_rows"), ("previous", "previous_rows"), ("swing", "swing_list")):
-            if array in changes or rows in changes:
-                fields[array], fields[rows] = changes.pop(array, None), changes.pop(rows, None)
-            else:
-                fields[array], fields[rows] = getattr(self, "_" + array), getattr(self, rows)
-        fields.update(changes)
-        return GaitStep(**fields)
 
     def __repr__(self) -> str:
         return (f"GaitStep(positions={self.position_rows!r}, previous={self.previous_rows!r}, "
@@ -1271,6 +1259,11 @@ class JointIntegrator:
             return self._set(self._inverse_rows(feet.tolist(), self._joints()))
         self.q = self.inverse(feet)
         return self.q
+
+    def feet_for(self, q: NDArray) -> NDArray:
+        """(6, 3) feet in the body frame (mm) of six legs' joints `q` (rad), by the forward kinematics of `feet`;
+        reads nothing that a step changes (a report works it out on another thread)."""
+        return np.array(self._feet_of(leg_forward_terms_rows(q.tolist(), self.geometry), self._origin_rows))
 
     @property
     def feet(self) -> NDArray:

@@ -48,7 +48,7 @@ from hexapod.drivers.mpu6050 import MPU6050
 from hexapod.drivers.pi_supply import ThrottledFlags
 from hexapod.drivers.servo import ServoArray
 from hexapod.gait import GROUP_A, GROUP_B, Command, GaitPlanner, JointIntegrator, Limited, Odometry, Twist, unwrap_coxa
-from hexapod.kinematics import SingularPoseError, UnreachableError, leg_forward, leg_forward_rows, leg_to_body
+from hexapod.kinematics import SingularPoseError, UnreachableError, leg_forward, leg_to_body
 from hexapod.model.body_pose import NEUTRAL_POSE, BodyPose
 from hexapod.model.numeric import smoothstep
 from hexapod.model.poses import POSE_NAMES, named_pose
@@ -246,7 +246,6 @@ class Robot:
         self._start_rows = config.start_positions.tolist()
         self._at_start = (self._start_rows, [False] * 6)
         self._standing_margin = stability_margin(self._start_rows)  # mm, all six feet at their start
-        self._origin_rows = [(x, y, 0.0) for x, y in config.origins.tolist()]  # mm, body frame: the legs' mounts
         self.faults = 0
         self.ticks = 0
         self.odometer = Odometer()
@@ -859,13 +858,12 @@ class Robot:
         return counts
 
     def _report(self, command: Command, counts) -> TickReport:
-        q = self.integrator.q.copy()
+        integrator = self.integrator
+        q = integrator.q.copy()
         pose = self.pose_limiter.pose
-        geometry, origins = self.config.geometry, self._origin_rows
 
         def feet() -> NDArray:  # worked out when read: forward kinematics of this tick's joints
-            return np.array([(x + o[0], y + o[1], z + o[2]) for (x, y, z), o in zip(
-                leg_forward_rows(q.tolist(), geometry), origins, strict=True)])
+            return integrator.feet_for(q)
 
         if self._state is RobotState.OFF:
             stance, margin = 0, math.nan

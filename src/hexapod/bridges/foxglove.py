@@ -444,20 +444,17 @@ class FoxgloveBridge:
 
     def _run(self) -> None:
         self._resend.set()
-        while not self._stop.is_set():
-            samples = self._subscription.drain(0.1)
+        stopping = False
+        while not stopping:
+            # Once stopped, one more drain: a recording ends with the ticks published before the stop.
+            stopping = self._stop.is_set()
+            samples = self._subscription.drain(0.0 if stopping else 0.1)
             try:
                 for sample in samples:
                     self._publish(sample)
                 self._publish_logs()
             except Exception:  # a bad value must not kill the view for the rest of the run
                 log.exception("Foxglove bridge: could not publish a tick")
-        try:  # the ticks published between the last drain and the stop: a recording ends with the loop's last tick
-            for sample in self._subscription.drain(0.0):
-                self._publish(sample)
-        except Exception:
-            log.exception("Foxglove bridge: could not publish a tick")
-        self._publish_logs()
 
     def _time(self, t: float) -> tuple[int, Any]:
         if self._t0_ns is None:  # the first tick is now: robot time t maps onto the wall clock from here on

@@ -859,7 +859,9 @@ class Robot:
 
     def _report(self, command: Command, counts) -> TickReport:
         integrator = self.integrator
-        q = integrator.q.copy()
+        q = integrator.q
+        if q.flags.writeable or not isinstance(q.base, bytes):  # (the integrator's own joints are immutable)
+            q = q.copy()
         pose = self.pose_limiter.pose
 
         def feet() -> NDArray:  # worked out when read: forward kinematics of this tick's joints
@@ -885,7 +887,7 @@ class Robot:
         return TickReport(self._state, command, self._last.command, self._last.scale, self.planner.phase, q, feet,
                           counts, self._tick_twist, self.odometer.pose, self.planner.gait.name, stance, margin, pose,
                           self.pose_limiter.last.scale, self.power.battery, self.power.pi_flags,
-                          contacts=None if self._contact_state is None else self._contact_state.copy(),
+                          contacts=self._contact_state,
                           ground=None if self.ground is None else tuple(self.ground.state),
                           imu=None if attitude is None else attitude.status,
                           tilt=None if attitude is None else attitude.tilt,

@@ -27,6 +27,8 @@ from hexapod.gait import (
     Twist,
     arc_coefficients,
     arc_displacement,
+    stride_envelope,
+    stride_rows,
     swing_height,
     unwrap_coxa,
 )
@@ -35,6 +37,8 @@ from hexapod.kinematics import (
     SingularPoseError,
     UnreachableError,
     body_to_leg,
+    in_workspace,
+    in_workspace_rows,
     leg_forward,
     leg_forward_rows,
     leg_forward_terms_rows,
@@ -135,6 +139,34 @@ def test_arc_coefficients_are_arc_displacement(twist, t, points):
     c, s, ex, ey = arc_coefficients(*twist, t)
     moved = [(c * x - s * y + ex, s * x + c * y + ey, z) for x, y, z in points]
     np.testing.assert_allclose(moved, arc_displacement(np.array(points), twist, t), rtol=0, atol=1e-9)
+
+
+@SLOW
+@given(twists, st.floats(0.0, 60.0), st.floats(0.0, 1.0), st.floats(0.0, 1.0),
+       st.lists(st.tuples(*[st.floats(-300.0, 300.0)] * 3), min_size=6, max_size=6))
+def test_stride_rows_are_the_stride_envelope(twist, height, ahead, behind, start):
+    rows = stride_rows(start, *twist, height, ahead, behind)
+    envelope = stride_envelope(np.array(start), twist, height, ahead, behind)
+    assert np.array_equal(np.array(rows).reshape(envelope.shape), envelope)  # the same operations, bit for bit
+
+
+@SLOW
+@given(geometries, st.floats(0.0, 20.0), st.floats(0.0, 150.0),
+       st.lists(st.tuples(*[st.floats(-1.0, 1.0)] * 3), min_size=6, max_size=18),
+       st.lists(st.tuples(st.floats(-100.0, 100.0), st.floats(-100.0, 100.0), st.floats(-10.0, 10.0)), min_size=6,
+                max_size=6), st.sampled_from([None, math.nan, math.inf]))
+def test_in_workspace_rows_is_in_workspace(geometry, margin, spread, noise, origins, spoiled):
+    """All the points reachable by their legs (point j by leg j mod 6) or not, as the numpy check says — also with
+    one coordinate NaN or infinite. The points are spread by up to `spread` mm about a reachable foot of each leg,
+    so that both answers come up."""
+    legs = [origins[j % 6] for j in range(len(noise))]
+    foot = (geometry.coxa + 0.7 * geometry.femur, 0.3 * geometry.femur, -0.6 * geometry.tibia)
+    points = [(ox + foot[0] + spread * a, oy + foot[1] + spread * b, oz + foot[2] + spread * c)
+              for (a, b, c), (ox, oy, oz) in zip(noise, legs, strict=True)]
+    if spoiled is not None:
+        points[len(points) // 2] = (spoiled, *points[len(points) // 2][1:])
+    expected = bool(np.all(in_workspace(np.array(points) - np.array(legs), geometry, margin)))
+    assert in_workspace_rows(points, origins, geometry, margin) is expected
 
 
 def thesis_feet(start, twist: Twist, tick: int, ticks_per_phase: int, dt: float, step_height: float):

@@ -45,6 +45,7 @@ from hexapod.kinematics import (
     LegGeometry,
     body_to_leg,
     in_workspace,
+    in_workspace_rows,
     leg_forward,
     leg_forward_terms_rows,
     leg_inverse,
@@ -455,6 +456,19 @@ def stride_envelope(start: ArrayLike, twist: Twist | Sequence[float], step_heigh
     return np.concatenate((moved, lifted))
 
 
+def stride_rows(start_rows: Sequence[Sequence[float]], forward: float, yaw: float, step_height: float, ahead: float,
+                behind: float) -> list[tuple[float, float, float]]:
+    """`stride_envelope` in plain floats, flattened: its (6, n, 3) points as rows, point k of leg i at n·k + i
+    (mm; `start_rows`: the n feet's start positions; the twist forward mm/s, yaw rad/s; ahead, behind: s)."""
+    rows: list[tuple[float, float, float]] = []
+    for sign, t in ((1.0, 0.5 * ahead), (1.0, ahead), (-1.0, 0.5 * behind), (-1.0, behind)):
+        c, s, ex, ey = arc_coefficients(sign * forward, sign * yaw, t)
+        rows += [(c * x - s * y + ex, s * x + c * y + ey, z) for x, y, z in start_rows]
+    n = len(start_rows)
+    return rows + [(x, y, z + step_height) for x, y, z in rows[:n]] + [(x, y, z + step_height)
+                                                                        for x, y, z in rows[2 * n:3 * n]]
+
+
 def limit_command(
     command: Command,
     start: ArrayLike,
@@ -505,21 +519,41 @@ def limit_command(
         scale = min(scale, max_spin / abs(yaw))
         reasons.append(f"yaw rate {yaw:.2f} rad/s > max_spin {max_spin:.2f}")
 
-    fractions = np.array([0.5, 1.0])
-    if first_steps is not None:
+    if first_steps is None:  # (the usual case, every time the command changes: in plain floats)
+        start_rows, origin_rows = start.tolist(), [(*o, 0.0)[:3] for o in np.asarray(origins, dtype=float).tolist()]
+
+        def stride_points(s: float) -> list:
+            return stride_rows(start_rows, forward * s, yaw * s, step_height, ahead_time, behind_time)
+
+        def fastest_foot(points: list, forward: float, yaw: float) -> float:  # |foot_velocities|, mm/s
+            sqrt = math.sqrt
+            return max(sqrt((-yaw * y) * (-yaw * y) + (forward + yaw * x) * (forward + yaw * x)) for x, y, _ in points)
+
+        def reachable(points: list) -> bool:
+            points = start_rows + points
+            return in_workspace_rows(pose.rows_in_body(points) if posed else points, origin_rows, geometry, margin)
+    else:
+        fractions = np.array([0.5, 1.0])
         feet_now = np.asarray(first_steps[0], dtype=float)
         walked = np.asarray(first_steps[1], dtype=float)
 
-    def stride_points(s: float) -> NDArray:
-        tw = (forward * s, yaw * s)
-        points = stride_envelope(start, tw, step_height, ahead_time, behind_time)
-        if first_steps is None:
-            return points
-        first = arc_displacement(feet_now[None], (-tw[0], -tw[1]), fractions[:, None] * walked[None, :])
-        return np.concatenate((points, first))
+        def stride_points(s: float) -> NDArray:
+            tw = (forward * s, yaw * s)
+            points = stride_envelope(start, tw, step_height, ahead_time, behind_time)
+            first = arc_displacement(feet_now[None], (-tw[0], -tw[1]), fractions[:, None] * walked[None, :])
+            return np.concatenate((points, first))
+
+        def fastest_foot(points: NDArray, forward: float, yaw: float) -> float:
+            return float(np.max(np.linalg.norm(foot_velocities(points, (forward, yaw)), axis=-1)))
+
+        def reachable(points: NDArray) -> bool:
+            points = np.concatenate((start[None], points))
+            if posed:
+                points = pose.feet_in_body(points)
+            return bool(np.all(in_workspace(body_to_leg(points, origins), geometry, margin)))
 
     points = stride_points(scale)
-    fastest = float(np.max(np.linalg.norm(foot_velocities(points, (forward * scale, yaw * scale)), axis=-1)))
+    fastest = fastest_foot(points, forward * scale, yaw * scale)
     if ratio > 1.0:
         fastest *= ratio
     if fastest > max_foot_speed:
@@ -527,11 +561,8 @@ def limit_command(
         reasons.append(f"fastest foot {fastest:.0f} mm/s > max_foot_speed {max_foot_speed:.0f}")
         points = None
 
-    def feasible(s: float, points: NDArray | None = None) -> bool:
-        points = stride_points(s) if points is None else points
-        if posed:
-            points = pose.feet_in_body(np.concatenate((start[None], points)))
-        return bool(np.all(in_workspace(body_to_leg(points, origins), geometry, margin)))
+    def feasible(s: float, points=None) -> bool:
+        return reachable(stride_points(s) if points is None else points)
 
     if not feasible(scale, points):
         lo, hi = 0.0, scale

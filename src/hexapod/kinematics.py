@@ -325,6 +325,22 @@ def leg_forward_terms_rows(q_rows, geometry: LegGeometry) -> list[tuple[float, .
     return terms
 
 
+def in_workspace_rows(rows, origins, geometry: LegGeometry, margin: float = 0.0) -> bool:
+    """Whether every body-frame point of `rows` (mm) is reachable by its leg with `margin` mm to spare: `in_workspace`
+    in floats, all at once. Point j belongs to leg j mod len(origins) (the legs' mounts, mm), as a (k, 6, 3) stack
+    of points flattens (mounts as (x, y, z) rows); a NaN is unreachable."""
+    l1 = geometry.coxa
+    inner, outer, out_from_axis = abs(geometry.femur - geometry.tibia) + margin, geometry.femur + geometry.tibia - margin, \
+        l1 / 2 + margin
+    hypot, legs = math.hypot, len(origins)
+    for j, (x, y, z) in enumerate(rows):
+        ox, oy, oz = origins[j % legs]
+        horizontal = hypot(x - ox, y - oy)
+        if not (inner <= hypot(horizontal - l1, z - oz) <= outer and horizontal > out_from_axis):  # NaN fails too
+            return False
+    return True
+
+
 def leg_inverse_rows(s_rows, geometry: LegGeometry, *,
                      names: Sequence[str] | None = None) -> list[tuple[float, float, float]]:
     """Joint angles (rad) for rows of leg-frame feet (mm): `leg_inverse` in floats.

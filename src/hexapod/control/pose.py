@@ -258,6 +258,9 @@ class PoseLimiter:
                 clamp_reasons.append(f"scaled by {scale:.3f}: a foot would come within "
                                      f"{self.limits.workspace_margin:g} mm of the edge of its workspace")
             reasons = tuple(clamp_reasons)
+            if self._goal is not None and self._goal[1][0] == goal:  # the same goal again (the stride changed):
+                kept, kept_scale, kept_reasons = self._goal[1]  # its objects, so what follows sees nothing new
+                goal, reasons = kept, kept_reasons if kept_reasons == reasons and kept_scale == scale else reasons
             self._goal = (key, (goal, scale, reasons))
         pose = goal
         if goal is not self.pose and goal != self.pose:

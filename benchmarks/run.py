@@ -276,8 +276,9 @@ def table(r: dict[str, Any]) -> str:
         if not c["available"]:
             rows.append((f"tick against {c['baseline_commit']}", f"not run: {c['reason']}"))
         for case, k in c.get("cases", {}).items():
-            label = "the full tick (#20: posed arc, switches, IMU, levelling; net CPU µs)" if case == "full" else (
-                f"tick cost, {case} (CPU µs)")
+            label = {"full": "the full tick (#20: posed arc, switches, IMU, levelling; net CPU µs)",
+                     "moving": "the full tick with the stick moving (a new command every tick; net CPU µs)"}.get(
+                case, f"tick cost, {case} (CPU µs)")
             rows.append((f"{label} against {c['baseline_commit']}'s {k['baseline_case']}, alternating",
                          f"median {_fmt(k['cpu_us']['median'])}, p99 {_fmt(k['cpu_us']['p99'])}; baseline median "
                          f"{_fmt(k['baseline_cpu_us']['median'])}, p99 {_fmt(k['baseline_cpu_us']['p99'])}: "

@@ -16,7 +16,10 @@ The case "full" is the issue's tick (#20): `tick_cost.sensing_robot` walking the
 arc posed (`POSES[0]`) with the contact switches, the MPU6050 and the levelling
 against their emulators, each tick's time in the emulators subtracted. A tree
 without it (the baseline 6373297) times its plain jacobian/tick walk instead,
-which is what the issue's target is measured against; the line says so.
+which is what the issue's target is measured against; the line says so. The
+case "moving" is the full tick with the stick moving: the command's speed
+swings ±10 mm/s over 2 s, a new command every tick, as a gamepad's sticks give
+one (the baseline walks its plain tick under the same commands).
 """
 
 from __future__ import annotations
@@ -34,9 +37,10 @@ import numpy as np
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
 CASES = ("jacobian/tick", "exact/tick", "jacobian/period", "standing")
+"""The plain cases; "full" and "moving" (see above) are asked for by name."""
 
 CHILD = """
-import json, sys, time
+import dataclasses, json, math, sys, time
 sys.path.insert(0, {bench!r})
 import tick_cost
 from common import ARC, default_config, stand_up
@@ -48,11 +52,13 @@ from hexapod.robot import Robot
 
 case = {case!r}
 press, emulators = (lambda: None), None
-if case == "full" and hasattr(tick_cost, "sensing_robot"):
+moving = case == "moving"
+if case in ("full", "moving") and hasattr(tick_cost, "sensing_robot"):
+    case = "full"
     command = ARC.with_pose(tick_cost.POSES[0])
     robot, press, emulators = tick_cost.sensing_robot(command)
 else:  # a tree without the full case (the baseline) times the plain walking tick in its place
-    case = "jacobian/tick" if case == "full" else case
+    case = "jacobian/tick" if case in ("full", "moving") else case
     integration, responsiveness = ("jacobian", "tick") if case == "standing" else case.split("/")
     command = None if case == "standing" else ARC
     config = default_config()
@@ -60,12 +66,19 @@ else:  # a tree without the full case (the baseline) times the plain walking tic
     stand_up(robot)
     for _ in range(2 * round(config.timing.gait_period / config.timing.dt)):
         robot.step(command)
-step, cpu = robot.step, time.thread_time_ns
+# "moving": the stick moves, the command changes every tick — the speed swings ±10 mm/s over 2 s
+commands = [dataclasses.replace(command, speed=command.speed + 10.0 * math.sin(math.pi * k / 50)) for k in range(100)] \
+    if moving else [command]
+if moving:
+    case += ", stick moving"
+step, cpu, tick = robot.step, time.thread_time_ns, 0
 print("ready", case, flush=True)
 for line in sys.stdin:
     n = int(line)
     times = [0] * n
     for i in range(n):
+        command = commands[tick % len(commands)]
+        tick += 1
         if emulators is not None:
             emulators.take()
         c0 = cpu()
@@ -108,7 +121,7 @@ def export(commit: str, where: Path) -> Path:
     return where
 
 
-def compare(baseline: str, cases: tuple[str, ...] = ("full", "jacobian/tick"), chunks: int = 40, ticks: int = 250,
+def compare(baseline: str, cases: tuple[str, ...] = ("full", "moving", "jacobian/tick"), chunks: int = 40, ticks: int = 250,
             against: str | None = None) -> dict[str, Any]:
     """Per case: the baseline's and this tree's (or `against`'s) tick CPU µs (median, p99) timed alternately, the
     ratio of the medians and what each child timed; {"available": False, "reason": …} if the baseline cannot be

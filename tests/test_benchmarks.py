@@ -157,14 +157,17 @@ def test_startup_reaches_the_first_tick_without_heavy_imports(results):
 
 
 def test_the_full_tick_is_timed_against_the_pinned_baseline(results):
-    """#20's tick (posed, switches, IMU, levelling) and the plain walk, alternating with 6373297's plain walk."""
+    """#20's tick (posed, switches, IMU, levelling; held and with the stick moving) and the plain walk, alternating
+    with 6373297's plain walk (under the same commands)."""
     c = results["compare"]
     if not c["available"]:
         assert "could not export 6373297" in c["reason"]
         return
-    assert c["baseline_commit"] == "6373297" and set(c["cases"]) == {"full", "jacobian/tick"}
-    full = c["cases"]["full"]
+    assert c["baseline_commit"] == "6373297" and set(c["cases"]) == {"full", "moving", "jacobian/tick"}
+    full, moving = c["cases"]["full"], c["cases"]["moving"]
     assert full["case"] == "full" and full["baseline_case"] == "jacobian/tick"  # the baseline has no sensors
+    # The stick moving: a new command every tick, for both trees
+    assert moving["case"] == "full, stick moving" and moving["baseline_case"] == "jacobian/tick, stick moving"
     for case in c["cases"].values():
         assert case["states"] == ["walking", "walking"]
         assert 0 < case["cpu_us"]["median"] <= case["cpu_us"]["p99"]

@@ -297,6 +297,39 @@ def test_secure_proves_feet_inside_by_balls_exactly_where_the_full_check_passes(
     assert sum(inside) < 0.25 * 6 * len(inside)  # most feet inside were proven without the full check
 
 
+@pytest.mark.parametrize(("half_width", "speeding"), [(None, 8.0), (40.0, 3.0)])
+def test_a_moving_sticks_stride_is_proven_by_balls_only_where_the_full_check_passes(config, half_width, speeding,
+                                                                                    monkeypatch):
+    """With the stick moving (a new twist every tick), the pose limiter proves the stride's points inside the balls
+    of the last ones checked instead of checking them all: it says "fits" only where the full check (the limiter's
+    margin) passes, for a twist that wanders in small steps out of the workspace and back, under held poses (the
+    default servo windows, and narrow ones); and most ticks need no full check of a point."""
+    import hexapod.control.pose as pose_module
+    full_checks = []
+    clearance = pose_module._clearance
+    monkeypatch.setattr(pose_module, "_clearance", lambda *args: full_checks.append(args) or clearance(*args))
+    limiter = PoseLimiter.from_config(config if half_width is None else narrow_windows(config, half_width))
+    rng = np.random.default_rng(23)
+    forward, yaw = 0.0, 0.0
+    outcomes = []
+    for tick in range(2000):
+        if tick % 500 == 0:
+            pose = BodyPose(x=rng.uniform(-15, -5), z=rng.uniform(5, 15), roll=rng.uniform(-0.05, 0.05))
+        outward = 1.0 if tick % 500 < 250 else -1.0  # faster and faster, then back
+        forward = max(0.0, forward + outward * rng.uniform(0.0, speeding))
+        yaw = float(np.clip(yaw + rng.normal(0.0, 0.005), -0.3, 0.3))
+        stride = (forward, yaw)
+        checked = len(full_checks)
+        proven = limiter._stride_proven(pose, stride)
+        fits = limiter.feasible(pose, limiter.check_points(stride))
+        assert fits or not proven, (tick, stride)
+        outcomes.append((fits, proven, len(full_checks) - checked))
+    fitting = [(proven, checks) for fits, proven, checks in outcomes if fits]
+    assert 0.1 < len(fitting) / len(outcomes) < 0.9  # the stride did leave the workspace and come back
+    assert sum(proven for proven, _ in fitting) > 0.6 * len(fitting)  # proven where it fits, mostly
+    assert sum(checks for _, checks in fitting) < 0.1 * 42 * len(fitting)  # mostly without a point's full check
+
+
 def test_a_ball_of_clearance_holds_only_feet_that_pass_the_full_check(config):
     """`_clearance`: every foot within the radius it returns passes the check of margin 0, in the default
     windows and in narrow ones, for other leg proportions too; feet out of reach get None."""

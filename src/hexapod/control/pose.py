@@ -44,7 +44,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from hexapod.config import LegConfig, PoseConfig, RobotConfig
-from hexapod.gait import GaitPlanner, Twist, stride_envelope, stride_times
+from hexapod.gait import GaitPlanner, Twist, stride_envelope, stride_rows, stride_times
 from hexapod.kinematics import LegGeometry, body_to_leg, in_workspace, leg_inverse, leg_inverse_rows
 from hexapod.model.body_pose import NEUTRAL_POSE, POSE_AXES, BodyPose
 from hexapod.model.numeric import TAU, wrap_angle
@@ -109,6 +109,10 @@ class PoseLimiter:
                 lo.tolist(), ((lo + hi) / 2).tolist(), hi.tolist(), strict=True)]
         self._underside_memo: tuple[BodyPose, float, bool] | None = None
         self._balls: _Balls | None = None
+        self._stride_balls: tuple | None = None
+        """(the stride's key, the balls of its points, the start rows, the stride times) of `_stride_proven`."""
+        self._clamped: tuple[tuple, tuple[BodyPose, list[str]]] | None = None
+        """((target, walking), `clamp`'s answer) of the last clamp (a held pose repeats it)."""
         self._settled: tuple | None = None
         """(target, walking, twist, schedule, what it returned) of the last step, if it left the pose at its goal:
         asked the same (the same objects) with nothing changed since, the step has nothing to do."""
@@ -251,8 +255,8 @@ class PoseLimiter:
         if self._goal is not None and self._goal[0] == key:
             goal, scale, reasons = self._goal[1]
         else:
-            clamped, clamp_reasons = self.clamp(target, walking)
-            scale = self.fit(clamped, self.check_points(stride))
+            clamped, clamp_reasons = self._clamp_once(target, walking)
+            scale = 1.0 if self._stride_proven(clamped, stride) else self.fit(clamped, self.check_points(stride))
             goal = clamped if scale >= 1.0 else clamped.scaled(scale)
             if scale < 1.0:
                 clamp_reasons.append(f"scaled by {scale:.3f}: a foot would come within "
@@ -276,6 +280,62 @@ class PoseLimiter:
             self.last = PoseLimited(pose, goal, scale, reasons)
         self._settled = (target, walking, twist, self.planner.schedule, self.last) if pose is goal else None
         return self.last
+
+    def _clamp_once(self, target: BodyPose, walking: bool) -> tuple[BodyPose, list[str]]:
+        """`clamp`, remembered for the last target and walking flag (a new list of its reasons each time)."""
+        memo = self._clamped
+        if memo is None or memo[0][1] is not walking or (memo[0][0] is not target and memo[0][0] != target):
+            memo = self._clamped = ((target, walking), self.clamp(target, walking))
+        clamped, reasons = memo[1]
+        return clamped, list(reasons)
+
+    def _stride_proven(self, pose: BodyPose, stride: tuple[float, float]) -> bool:
+        """Whether the stride of the twist `stride` provably fits under `pose`: `feasible(pose, check_points(stride))`
+        proven point by point from balls, False where the proof cannot tell (then the full check decides).
+
+        As `_secured` proves the tick's feet: a point of the stride that passed the full check keeps a ball (in the
+        neutral frame, the pose moving points rigidly) whose every point passes it too — the check of margin 0
+        (`_clearance`) less the limiter's margin: a move of δ changes the distances the margin applies to by ≤ δ.
+        While the twist changes (a stick moving, a ramp) the stride's points move a little each tick and mostly stay
+        in their balls; a point outside its ball is checked again and gets a new one. The balls are kept per pose
+        (the same object), margin and schedule.
+        """
+        p, margin = self.planner, self.limits.workspace_margin
+        if stride == (0.0, 0.0) or not (stride[0] == stride[0] and stride[1] == stride[1]):  # (NaN: the full check)
+            return False
+        key = (pose, p.schedule, p.geometry, p.start, margin, p.step_height, p.half_period)
+        kept = self._stride_balls
+        if kept is None or any(a is not b for a, b in zip(kept[0][:4], key[:4], strict=True)) or kept[0][4:] != key[4:]:
+            start = p.start.tolist()
+            if self._underside is not None and not pose.is_neutral and not self._underside_clear(pose, margin):
+                return False
+            if not self._prove_rows(pose, start, margin, None):  # the start, which no stride moves
+                return False
+            kept = self._stride_balls = (key, _Balls(p.geometry, pose, 6 * len(start)), start,
+                                         stride_times(p.schedule, p.half_period))
+        _, balls, start, times = kept
+        return self._prove_rows(pose, stride_rows(start, stride[0], stride[1], p.step_height, *times), margin, balls)
+
+    def _prove_rows(self, pose: BodyPose, rows: list, margin: float, balls: _Balls | None) -> bool:
+        """Whether every neutral-frame point of `rows` (point j of leg j mod 6) passes `feasible`'s check of
+        `margin` under `pose`, proven from `balls` (None: from each point's own clearance) — False where not proven.
+        A point outside its ball is proven from its own clearance and gets a new ball."""
+        legs, windows, geometry = len(self._origin_rows), self._window_rows, self.planner.geometry
+        centres = None if balls is None else balls.centres
+        for j, (x, y, z) in enumerate(rows):
+            if centres is not None:
+                cx, cy, cz, r2 = centres[j]
+                dx, dy, dz = x - cx, y - cy, z - cz
+                if dx * dx + dy * dy + dz * dz < r2:  # NaN fails
+                    continue
+            ((bx, by, bz),), (ox, oy, oz) = pose.rows_in_body([(x, y, z)]), self._origin_rows[j % legs]
+            radius = _clearance((bx - ox, by - oy, bz - oz), geometry, None if windows is None else windows[j % legs])
+            if radius is None or not radius > margin:
+                return False
+            if centres is not None:
+                left = radius - margin
+                centres[j] = (x, y, z, left * left)
+        return True
 
     def secure(self, positions: ArrayLike) -> BodyPose:
         """The executed pose, scaled back at once if the tick's planned feet (6, 3) mm would be out of reach under it.

@@ -10,7 +10,10 @@ one child process per tree and case, each with a robot walking as
 children then take turns: each times `--ticks` ticks (the thread's CPU time
 per tick), `--chunks` times over, baseline and this tree alternating chunk
 by chunk, so both see the same machine load. Prints, per case, the median and
-p99 over all timed ticks (µs) and the ratio of the medians.
+p99 over all timed ticks (µs) and the ratio of the medians. Every case is timed
+net of its emulators, on both sides: the time inside the emulated bus (and, in
+the full tick, the pins' and the IMU's emulators) is subtracted tick by tick
+with this tree's `emulator_clock`, loaded into the baseline's child too.
 
 The case "full" is the issue's tick (#20): `tick_cost.sensing_robot` walking the
 arc posed (`POSES[0]`) with the contact switches, the MPU6050 and the levelling
@@ -40,8 +43,11 @@ CASES = ("jacobian/tick", "exact/tick", "jacobian/period", "standing")
 """The plain cases; "full" and "moving" (see above) are asked for by name."""
 
 CHILD = """
-import dataclasses, json, math, sys, time
+import dataclasses, importlib.util, json, math, sys, time
 sys.path.insert(0, {bench!r})
+spec = importlib.util.spec_from_file_location("emulator_clock_of_the_bench", {clock!r})  # this tree's, both sides
+emulator_clock = importlib.util.module_from_spec(spec)
+spec.loader.exec_module(emulator_clock)
 import tick_cost
 from common import ARC, default_config, stand_up
 try:
@@ -62,10 +68,15 @@ else:  # a tree without the full case (the baseline) times the plain walking tic
     integration, responsiveness = ("jacobian", "tick") if case == "standing" else case.split("/")
     command = None if case == "standing" else ARC
     config = default_config()
-    robot = Robot(config, FakeBus(record=False), integration=integration, responsiveness=responsiveness)
+    bus = FakeBus(record=False)
+    robot = Robot(config, bus, integration=integration, responsiveness=responsiveness)
     stand_up(robot)
     for _ in range(2 * round(config.timing.gait_period / config.timing.dt)):
         robot.step(command)
+    emulators = emulator_clock.EmulatorClock()  # the emulated bus's own time subtracted, as in the full tick
+    for name in emulator_clock.BUS_METHODS:
+        if hasattr(bus, name):
+            emulators.wrap(bus, name)
 # "moving": the stick moves, the command changes every tick — the speed swings ±10 mm/s over 2 s
 commands = [dataclasses.replace(command, speed=command.speed + 10.0 * math.sin(math.pi * k / 50)) for k in range(100)] \
     if moving else [command]
@@ -93,7 +104,7 @@ class Child:
     """A robot in a child process that times `n` ticks on request."""
 
     def __init__(self, tree: Path, case: str) -> None:
-        code = CHILD.format(bench=str(tree / "benchmarks"), case=case)
+        code = CHILD.format(bench=str(tree / "benchmarks"), case=case, clock=str(HERE / "emulator_clock.py"))
         env = {"PYTHONPATH": str(tree / "src"), "PATH": "/usr/bin:/bin"}
         self.proc = subprocess.Popen([sys.executable, "-c", code], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
                                      text=True, env=env, cwd=tree)

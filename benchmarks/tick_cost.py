@@ -16,6 +16,7 @@ from collections.abc import Callable
 from typing import Any
 
 from common import ARC, default_config, percentiles, stand_up
+from emulator_clock import BUS_METHODS, EmulatorClock
 from hexapod.app.demo import with_sensors
 from hexapod.emulators import FakeMPU6050
 from hexapod.emulators.pca9685 import FakeBus
@@ -86,43 +87,6 @@ def measure_case(integration: str, responsiveness: str, ticks: int, command: Com
         "dt_ms": config.timing.dt * 1e3,
     })
     return result
-
-
-class EmulatorClock:
-    """The time a tick spends inside the emulators' own code, to subtract from the tick's.
-
-    `wrap(obj, name)` replaces the bound method `name` on that instance (a FakeBus's i2c_rdwr, a MockPin's
-    _get_state, …) by one that adds the time (time.perf_counter_ns) between entering and leaving the real
-    method to `ns`. Only the emulator's call is inside the bracket: the wrapper's own call overhead stays in
-    the tick's time, so the subtraction never flatters the controller by more than one clock read per call.
-    """
-
-    def __init__(self) -> None:
-        self.ns = 0
-        self.calls = 0
-
-    def wrap(self, obj: Any, name: str) -> None:
-        inner = getattr(obj, name)
-        clock = time.perf_counter_ns
-
-        def timed(*args: Any, **kwargs: Any) -> Any:
-            t0 = clock()
-            try:
-                return inner(*args, **kwargs)
-            finally:
-                self.ns += clock() - t0
-                self.calls += 1
-
-        setattr(obj, name, timed)
-
-    def take(self) -> int:
-        """ns spent in the emulators since the last take."""
-        ns, self.ns = self.ns, 0
-        return ns
-
-
-BUS_METHODS = ("i2c_rdwr", "read_i2c_block_data", "read_byte_data", "write_byte_data", "write_i2c_block_data")
-"""The FakeBus entry points a tick can call (the servo blocks, the IMU burst, the boards' health reads)."""
 
 
 def sensing_robot(command: Command = ARC) -> tuple[Robot, Callable[[], None], EmulatorClock]:

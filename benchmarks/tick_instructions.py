@@ -13,10 +13,10 @@ start-up, not the set-up, not the switch presses between the ticks); the
 count over `--ticks` ticks, divided by them. Garbage collection is off in the
 child (a collection would land in some tick or other). The robots are those
 of `tick_cost`: "plain" walks the arc (jacobian, tick), "full" is the issue's
-tick (#20), `tick_cost.sensing_robot` walking the arc posed. "full, net" is
-the full tick less the emulators' parts (the FakeBus entry points with the
+tick (#20), `tick_cost.sensing_robot` walking the arc posed. "…, net" is
+the tick less the emulators' parts (the FakeBus entry points with the
 PCA9685s and the MPU6050 behind them, the MockPins' reads), each counted the
-same way. Needs valgrind; about 15 s per figure.
+same way — for a baseline's plain walk too, so that both sides are net. Needs valgrind; about 15 s per figure.
 """
 
 from __future__ import annotations
@@ -120,11 +120,12 @@ def main(argv: list[str] | None = None) -> int:
     for case in args.cases.split(","):
         figures[case] = count(args.src, case, "robot.step", args.ticks)
         print(f"{case:<28}{figures[case]:>12,.0f} instructions per tick", flush=True)
-        if case == "full":
-            emulated = {name: count(args.src, case, target, args.ticks) for name, target in EMULATORS.items()}
-            figures |= {f"full: {name}": v for name, v in emulated.items()}
-            figures["full, net"] = figures["full"] - sum(emulated.values())
-            print(f"{'full, net (less emulators)':<28}{figures['full, net']:>12,.0f}", flush=True)
+        # Less the emulators, as the timings are: the plain walk has only the bus (its PCA9685s) to subtract.
+        emulated = {name: count(args.src, case, target, args.ticks) for name, target in EMULATORS.items()
+                    if case == "full" or name != "pins"}
+        figures |= {f"{case}: {name}": v for name, v in emulated.items()}
+        figures[f"{case}, net"] = figures[case] - sum(emulated.values())
+        print(f"{case + ', net (less emulators)':<28}{figures[f'{case}, net']:>12,.0f}", flush=True)
     if args.parts:
         for name, target in PARTS.items():
             figures[f"full: {name}"] = count(args.src, "full", target, args.ticks)

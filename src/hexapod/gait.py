@@ -526,8 +526,9 @@ def limit_command(
             return stride_rows(start_rows, forward * s, yaw * s, step_height, ahead_time, behind_time)
 
         def fastest_foot(points: list, forward: float, yaw: float) -> float:  # |foot_velocities|, mm/s
-            sqrt = math.sqrt
-            return max(sqrt((-yaw * y) * (-yaw * y) + (forward + yaw * x) * (forward + yaw * x)) for x, y, _ in points)
+            spin = -yaw
+            return math.sqrt(max((spin * y) * (spin * y) + (forward + yaw * x) * (forward + yaw * x)
+                                 for x, y, _ in points))  # (the root of the largest square: the largest root)
 
         def reachable(points: list) -> bool:
             points = start_rows + points

@@ -16,6 +16,7 @@ from hexapod.gait import (
     GaitPlanner,
     GaitStep,
     JointIntegrator,
+    ReachBalls,
     TripodSchedule,
     Twist,
     arc_displacement,
@@ -25,6 +26,7 @@ from hexapod.gait import (
     swing_height,
 )
 from hexapod.kinematics import leg_forward, leg_to_body
+from hexapod.model.body_pose import BodyPose
 
 FEET = np.array([[-220, 200, 0], [-250, -50, 0], [-220, -200, 0], [220, 200, 0], [250, 50, 0], [220, -200, 0]], float)
 
@@ -199,6 +201,35 @@ def test_limits_keep_strides_inside_the_workspace(config):
     # The limited command really walks: the exact-mode inverse kinematics never fails over a period.
     run = simulate_gait(config, limited.command, periods=2, mode="exact")
     assert np.all(np.isfinite(run["q"]))
+
+
+@pytest.mark.parametrize("pose", [None, BodyPose(x=-10.0, z=15.0, roll=0.05)])
+def test_limits_with_reach_balls_are_the_limits_without_them(config, pose, monkeypatch):
+    """With the stick moving (a new command every tick), `limit_command` proves most strides reachable from the
+    balls of the last one checked: its answer is the full check's, command for command, for a twist that wanders in
+    small steps out of the workspace and back (neutral and posed) — most of them without the check."""
+    import hexapod.gait as gait_module
+    checks = []
+    clearances = gait_module.reach_clearances
+    monkeypatch.setattr(gait_module, "reach_clearances", lambda *args: checks.append(1) or clearances(*args))
+    limits = _limits(config) | {"max_speed": 1e4, "max_foot_speed": 1e4, "pose": pose}
+    rng = np.random.default_rng(24)
+    balls, forward, yaw, outcomes = ReachBalls(), 0.0, 0.0, []
+    start, origins = config.start_positions, config.origins  # (the balls are kept for these very arrays)
+    for tick in range(1200):
+        outward = 1.0 if tick % 400 < 200 else -1.0  # faster and faster, then back
+        forward = max(0.0, forward + outward * rng.uniform(0.0, 8.0))
+        yaw = float(np.clip(yaw + rng.normal(0.0, 0.005), -0.3, 0.3))
+        command = Command.from_twist(Twist(forward, yaw))
+        before = len(checks)
+        proven = limit_command(command, start, origins, config.geometry, reach=balls, **limits)
+        checked = len(checks) - before
+        full = limit_command(command, start, origins, config.geometry, **limits)
+        assert proven == full, tick
+        outcomes.append((full.scale == 1.0, checked))
+    fitting = [checked for fits, checked in outcomes if fits]
+    assert 0.1 < len(fitting) / len(outcomes) < 0.9  # the stride did leave the workspace and come back
+    assert sum(1 for checked in fitting if checked == 0) > 0.8 * len(fitting)  # mostly proven without the check
 
 
 def test_tick_mode_command_change_mid_phase_never_makes_a_foot_jump(config):

@@ -47,6 +47,7 @@ from hexapod.kinematics import (
     leg_jacobian_inverse,
     leg_jacobian_solve_rows,
     leg_to_body,
+    reach_clearances,
 )
 from hexapod.model.servo_mapping import servo_degrees_to_joint
 from hexapod.robot import pose_joint_angles
@@ -167,6 +168,28 @@ def test_in_workspace_rows_is_in_workspace(geometry, margin, spread, noise, orig
         points[len(points) // 2] = (spoiled, *points[len(points) // 2][1:])
     expected = bool(np.all(in_workspace(np.array(points) - np.array(legs), geometry, margin)))
     assert in_workspace_rows(points, origins, geometry, margin) is expected
+
+
+def test_a_reach_clearance_holds_only_points_that_stay_in_the_workspace():
+    """`reach_clearances`: every point moved by less than its clearance is still reachable with the margin (the
+    numpy check), for other leg proportions too; and the bound is tight — moved by twice it, some are not."""
+    rng = np.random.default_rng(25)
+    origins = [(60.0, 120.0, 0.0), (80.0, 0.0, 0.0), (60.0, -120.0, 5.0)]
+    beyond = 0
+    for geometry in (LegGeometry(29.0, 84.0, 127.0), LegGeometry(45.0, 150.0, 90.0), LegGeometry(30.0, 100.0, 100.0)):
+        for margin in (0.0, 10.0):
+            for _ in range(300):
+                legs = np.array(origins)
+                points = legs + rng.uniform(-250.0, 250.0, legs.shape)
+                clearances = reach_clearances(points.tolist(), origins, geometry, margin)
+                if clearances is None:
+                    continue
+                directions = rng.normal(size=points.shape)
+                directions /= np.linalg.norm(directions, axis=1)[:, None]
+                radius = np.array(clearances)[:, None]
+                assert np.all(in_workspace(points + directions * radius * 0.999 - legs, geometry, margin))
+                beyond += not np.all(in_workspace(points + directions * radius * 2.0 - legs, geometry, margin))
+    assert beyond > 50
 
 
 def thesis_feet(start, twist: Twist, tick: int, ticks_per_phase: int, dt: float, step_height: float):

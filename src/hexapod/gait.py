@@ -45,7 +45,6 @@ from hexapod.kinematics import (
     LegGeometry,
     body_to_leg,
     in_workspace,
-    in_workspace_rows,
     leg_forward,
     leg_forward_terms_rows,
     leg_inverse,
@@ -53,6 +52,7 @@ from hexapod.kinematics import (
     leg_jacobian_inverse,
     leg_jacobian_solve_rows,
     leg_to_body,
+    reach_clearances,
 )
 from hexapod.model.body_pose import NEUTRAL_POSE, BodyPose
 from hexapod.model.gaits import BUILTIN_GAITS, THESIS_TRIPOD, Anchor, Gait, cycle_ticks
@@ -469,6 +469,37 @@ def stride_rows(start_rows: Sequence[Sequence[float]], forward: float, yaw: floa
                                                                         for x, y, z in rows[2 * n:3 * n]]
 
 
+class ReachBalls:
+    """Balls (mm, neutral frame) in which `limit_command`'s stride points stay reachable: one about each point of the
+    last stride it checked in full, of radius that point's `reach_clearances` (less 1 ppb and 1 nm for the check's
+    own rounding). The body pose moves points rigidly, so under the same pose a point inside its ball is reachable
+    with the margin: a command whose stride's points all lie in their balls needs no check — a stick moving gives a
+    new command every tick, and its stride's points move a little (docs/model.md, "Limits")."""
+
+    def __init__(self) -> None:
+        self.key: tuple | None = None
+        """(pose, geometry, start, origins, margin) the balls were made for, compared by identity."""
+        self.centres: list[tuple[float, float, float, float]] = []
+        """Per point its ball's centre and radius squared (mm, mm²); radius² −1: no ball."""
+
+    def hold(self, key: tuple, points: Sequence[Sequence[float]]) -> bool:
+        """Whether every point lies in its ball (made for the same `key`)."""
+        if self.key is None or len(points) != len(self.centres) or any(
+                a is not b for a, b in zip(self.key, key, strict=True)):
+            return False
+        for (x, y, z), (cx, cy, cz, r2) in zip(points, self.centres, strict=True):
+            dx, dy, dz = x - cx, y - cy, z - cz
+            if not dx * dx + dy * dy + dz * dz < r2:  # NaN fails
+                return False
+        return True
+
+    def make(self, key: tuple, points: Sequence[Sequence[float]], clearances: Sequence[float]) -> None:
+        """New balls about `points` (neutral frame), of their reach clearances (mm)."""
+        self.key = key
+        self.centres = [(x, y, z, r * r) if (r := c * (1.0 - 1e-9) - 1e-6) > 0.0 else (x, y, z, -1.0)
+                        for (x, y, z), c in zip(points, clearances, strict=True)]
+
+
 def limit_command(
     command: Command,
     start: ArrayLike,
@@ -484,6 +515,7 @@ def limit_command(
     schedule: GaitSchedule | None = None,
     first_steps: tuple[ArrayLike, ArrayLike] | None = None,
     pose: BodyPose | None = None,
+    reach: ReachBalls | None = None,
 ) -> Limited:
     """Scale `command` (speed and yaw rate together, so the radius is kept) until it is feasible.
 
@@ -499,7 +531,9 @@ def limit_command(
     `pose`: the body pose over the feet (docs/model.md, "Body pose"); the
     workspace is checked with the body there, so a lowered or tilted body walks
     with shorter strides where its workspace demands. The limited command
-    keeps the command's pose.
+    keeps the command's pose. `reach`: the balls of the last stride checked (the
+    caller's, kept between its calls), which prove most strides reachable when
+    the command changed a little; where they cannot, the full check decides.
     """
     forward, yaw = command.twist
     if forward == 0.0 and yaw == 0.0:
@@ -530,9 +564,18 @@ def limit_command(
             return math.sqrt(max((spin * y) * (spin * y) + (forward + yaw * x) * (forward + yaw * x)
                                  for x, y, _ in points))  # (the root of the largest square: the largest root)
 
+        key = (pose, geometry, start, origins, margin)
+
         def reachable(points: list) -> bool:
             points = start_rows + points
-            return in_workspace_rows(pose.rows_in_body(points) if posed else points, origin_rows, geometry, margin)
+            if reach is not None and reach.hold(key, points):
+                return True
+            clearances = reach_clearances(pose.rows_in_body(points) if posed else points, origin_rows, geometry, margin)
+            if clearances is None:
+                return False
+            if reach is not None:
+                reach.make(key, points, clearances)
+            return True
     else:
         fractions = np.array([0.5, 1.0])
         feet_now = np.asarray(first_steps[0], dtype=float)
@@ -748,6 +791,7 @@ class GaitPlanner:
     _nominal: list = field(init=False, repr=False)
     _latched: Twist = field(init=False, default=Twist(0.0, 0.0))
     _limit_cache: tuple = field(init=False, default=(None, None), repr=False)  # (key, Limited) of the last call
+    _reach: ReachBalls = field(init=False, default_factory=ReachBalls, repr=False)  # limit_command's, kept
     _command: Command = field(init=False, default=Command())
     _pending: Gait | None = field(init=False, default=None)
     _held: list = field(init=False)
@@ -853,12 +897,13 @@ class GaitPlanner:
     def limits(self, command: Command, gait: Gait | None = None, pose: BodyPose | None = None) -> Limited:
         """`command` as `gait`'s limits (default: the current gait's) let it through, the body at `pose`
         (None = neutral); see `limit_command`."""
-        schedule = self.schedule if gait is None or gait == self.gait else GaitSchedule(gait, self.schedule.swing_ticks)
+        ours = gait is None or gait == self.gait
+        schedule = self.schedule if ours else GaitSchedule(gait, self.schedule.swing_ticks)
         return limit_command(
             command, self.start, self.origins, self.geometry, half_period=self.half_period,
             step_height=self.step_height, max_speed=self.max_speed, max_foot_speed=self.max_foot_speed,
             max_spin=self.max_spin, margin=self.workspace_margin, schedule=schedule,
-            first_steps=self._first_steps if gait is None or gait == self.gait else None, pose=pose,
+            first_steps=self._first_steps if ours else None, pose=pose, reach=self._reach if ours else None,
         )
 
     def set_command(self, command: Command, pose: BodyPose | None = None) -> Limited:

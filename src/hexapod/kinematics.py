@@ -325,20 +325,31 @@ def leg_forward_terms_rows(q_rows, geometry: LegGeometry) -> list[tuple[float, .
     return terms
 
 
-def in_workspace_rows(rows, origins, geometry: LegGeometry, margin: float = 0.0) -> bool:
-    """Whether every body-frame point of `rows` (mm) is reachable by its leg with `margin` mm to spare: `in_workspace`
-    in floats, all at once. Point j belongs to leg j mod len(origins) (the legs' mounts, mm), as a (k, 6, 3) stack
-    of points flattens (mounts as (x, y, z) rows); a NaN is unreachable."""
+def reach_clearances(rows, origins, geometry: LegGeometry, margin: float = 0.0) -> list[float] | None:
+    """How far (mm) each body-frame point of `rows` may move and stay reachable by its leg with `margin` mm to spare
+    (`in_workspace`'s bounds: the distance from the femur joint and from the coxa axis change by no more than the
+    move); None if a point is not reachable now (a NaN is not). Point j belongs to leg j mod len(origins) (the legs'
+    mounts as (x, y, z) rows, mm), as a (k, 6, 3) stack of points flattens."""
     l1 = geometry.coxa
     inner, outer, out_from_axis = abs(geometry.femur - geometry.tibia) + margin, geometry.femur + geometry.tibia - margin, \
         l1 / 2 + margin
     hypot, legs = math.hypot, len(origins)
+    clearances = []
     for j, (x, y, z) in enumerate(rows):
         ox, oy, oz = origins[j % legs]
         horizontal = hypot(x - ox, y - oy)
-        if not (inner <= hypot(horizontal - l1, z - oz) <= outer and horizontal > out_from_axis):  # NaN fails too
-            return False
-    return True
+        distance = hypot(horizontal - l1, z - oz)
+        if not (inner <= distance <= outer and horizontal > out_from_axis):  # NaN fails too
+            return None
+        near = distance - inner if distance - inner < outer - distance else outer - distance
+        clearances.append(near if near < horizontal - out_from_axis else horizontal - out_from_axis)
+    return clearances
+
+
+def in_workspace_rows(rows, origins, geometry: LegGeometry, margin: float = 0.0) -> bool:
+    """Whether every body-frame point of `rows` (mm) is reachable by its leg with `margin` mm to spare: `in_workspace`
+    in floats, all at once (`reach_clearances`' rows and mounts)."""
+    return reach_clearances(rows, origins, geometry, margin) is not None
 
 
 def leg_inverse_rows(s_rows, geometry: LegGeometry, *,

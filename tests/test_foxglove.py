@@ -135,7 +135,10 @@ def test_a_twist_of_0_08_m_s_walks_the_simulated_robot_forward_and_odometry_agre
     published = _of(events, "published")[0]
     states = [e for e in _of(events, "msg", "/hexapod/state")]
     during = [s["data"] for s in states if published["first_ms"] < s["recv_ms"] <= published["last_ms"] + 100]
-    assert during and {d["driver"] for d in during[5:]} == {"foxglove"}
+    drivers = [d["driver"] for d in during]
+    assert "foxglove" in drivers
+    took_over = drivers.index("foxglove")  # the first states may have left before the first twist arrived
+    assert set(drivers[took_over:]) == {"foxglove"} and took_over < len(drivers) // 2  # and it kept the robot
     end = during[-1]
     assert end["odometry"]["x"] > 100.0  # mm in 3 s
     assert end["odometry"]["heading_source"] == "twist"  # no [imu]: dead reckoning

@@ -72,7 +72,7 @@ class Case:
             nominal = config.start_positions[:, 2] + 1.0
 
             def press() -> None:  # a switch is pressed while its foot is down (at most 1 mm above nominal)
-                down = robot.pose.feet_in_neutral(robot.foot_positions)[:, 2] <= nominal
+                down = robot.pose.feet_in_neutral(robot.integrator.feet_for(robot.integrator.q))[:, 2] <= nominal
                 for pin, pressed in zip(leg_pins, down.tolist(), strict=True):
                     pin.drive_low() if pressed else pin.drive_high()
 

@@ -105,7 +105,9 @@ def sensing_robot(command: Command = ARC) -> tuple[Robot, Callable[[], None], Em
     nominal = config.start_positions[:, 2] + 1.0
 
     def press() -> None:  # the feet in the level frame the pose is taken over, so a posed body presses them too
-        down = robot.pose.feet_in_neutral(robot.foot_positions)[:, 2] <= nominal
+        # (`feet_for` caches nothing: `robot.foot_positions` would work out, between the ticks and uncounted,
+        # forward kinematics the next tick then finds done)
+        down = robot.pose.feet_in_neutral(robot.integrator.feet_for(robot.integrator.q))[:, 2] <= nominal
         for pin, pressed in zip(leg_pins, down.tolist(), strict=True):
             pin.drive_low() if pressed else pin.drive_high()
 

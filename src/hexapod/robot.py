@@ -884,15 +884,15 @@ class Robot:
                 return stability_margin([row for row, lifted in zip(rows, swing, strict=True) if not lifted],
                                         (pose.x, pose.y))
         attitude = self.attitude
+        if attitude is None:
+            imu = tilt = reading = None
+        else:
+            imu, tilt, reading = attitude.status, attitude.tilt, attitude.reading
         return TickReport(self._state, command, self._last.command, self._last.scale, self.planner.phase, q, feet,
                           counts, self._tick_twist, self.odometer.pose, self.planner.gait.name, stance, margin, pose,
-                          self.pose_limiter.last.scale, self.power.battery, self.power.pi_flags,
-                          contacts=self._contact_state,
-                          ground=None if self.ground is None else tuple(self.ground.state),
-                          imu=None if attitude is None else attitude.status,
-                          tilt=None if attitude is None else attitude.tilt,
-                          levelling=None if self.levelling is None else self.levelling.correction,
-                          imu_reading=None if attitude is None else attitude.reading)
+                          self.pose_limiter.last.scale, self.power.battery, self.power.pi_flags, self._contact_state,
+                          None if self.ground is None else tuple(self.ground.state), imu, tilt,
+                          None if self.levelling is None else self.levelling.correction, reading)  # (positional: fast)
 
     def describe_joint(self, leg: int, joint: int) -> str:
         """"left_front coxa": the leg's name and the joint's."""

@@ -16,7 +16,7 @@ from hexapod.gait import (
     GaitPlanner,
     GaitStep,
     JointIntegrator,
-    ReachBalls,
+    StrideBalls,
     TripodSchedule,
     Twist,
     arc_displacement,
@@ -214,7 +214,7 @@ def test_limits_with_reach_balls_are_the_limits_without_them(config, pose, monke
     monkeypatch.setattr(gait_module, "reach_clearances", lambda *args: checks.append(1) or clearances(*args))
     limits = _limits(config) | {"max_speed": 1e4, "max_foot_speed": 1e4, "pose": pose}
     rng = np.random.default_rng(24)
-    balls, forward, yaw, outcomes = ReachBalls(), 0.0, 0.0, []
+    balls, forward, yaw, outcomes = StrideBalls(), 0.0, 0.0, []
     start, origins = config.start_positions, config.origins  # (the balls are kept for these very arrays)
     for tick in range(1200):
         outward = 1.0 if tick % 400 < 200 else -1.0  # faster and faster, then back

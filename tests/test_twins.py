@@ -28,7 +28,9 @@ from hexapod.gait import (
     arc_coefficients,
     arc_displacement,
     stride_envelope,
+    stride_reach,
     stride_rows,
+    stride_shift,
     swing_height,
     unwrap_coxa,
 )
@@ -168,6 +170,26 @@ def test_in_workspace_rows_is_in_workspace(geometry, margin, spread, noise, orig
         points[len(points) // 2] = (spoiled, *points[len(points) // 2][1:])
     expected = bool(np.all(in_workspace(np.array(points) - np.array(legs), geometry, margin)))
     assert in_workspace_rows(points, origins, geometry, margin) is expected
+
+
+def test_a_strides_points_move_no_farther_than_the_twist_bound():
+    """`stride_shift`: between two twists every point of the stride (`stride_rows`, the same start) moves by at most
+    the bound — which is tight to a small factor (some point goes beyond half of it)."""
+    rng = np.random.default_rng(26)
+    tightest = 0.0
+    for _ in range(400):
+        start = rng.uniform(-300.0, 300.0, (6, 3)).tolist()
+        ahead, behind = rng.uniform(0.05, 1.0, 2)
+        twist = (rng.uniform(-400.0, 400.0), rng.uniform(-1.5, 1.5))
+        other = (twist[0] + rng.normal(0.0, 20.0), twist[1] + rng.normal(0.0, 0.05))
+        if rng.uniform() < 0.3:  # a straight walk speeding up or slowing, a spin changing
+            other = (other[0], twist[1]) if rng.uniform() < 0.5 else (twist[0], other[1])
+        moved = np.linalg.norm(np.array(stride_rows(start, *other, 30.0, ahead, behind))
+                               - np.array(stride_rows(start, *twist, 30.0, ahead, behind)), axis=1).max()
+        bound = stride_shift(twist, other, stride_reach(start, ahead, behind))
+        assert moved <= bound * (1 + 1e-9) + 1e-9, (twist, other, moved, bound)
+        tightest = max(tightest, moved / bound)
+    assert tightest > 0.5
 
 
 def test_a_reach_clearance_holds_only_points_that_stay_in_the_workspace():

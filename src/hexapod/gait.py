@@ -469,35 +469,87 @@ def stride_rows(start_rows: Sequence[Sequence[float]], forward: float, yaw: floa
                                                                         for x, y, z in rows[2 * n:3 * n]]
 
 
-class ReachBalls:
-    """Balls (mm, neutral frame) in which `limit_command`'s stride points stay reachable: one about each point of the
-    last stride it checked in full, of radius that point's `reach_clearances` (less 1 ppb and 1 nm for the check's
-    own rounding). The body pose moves points rigidly, so under the same pose a point inside its ball is reachable
-    with the margin: a command whose stride's points all lie in their balls needs no check — a stick moving gives a
-    new command every tick, and its stride's points move a little (docs/model.md, "Limits")."""
+class StrideBalls:
+    """Balls (mm, neutral frame) about the points of the stride last checked in full, each of a radius within which
+    every point passes that check — `limit_command`'s reach (`reach_clearances`), the pose limiter's reach and servo
+    windows — less 1 ppb and 1 nm for the check's own rounding. The body pose moves points rigidly, so under the same
+    pose a point inside its ball passes: a stride whose points all lie in their balls needs no check. A stick moving
+    gives a new twist every tick, and its stride's points move a little; how far is bounded by how far the twist is
+    from the one the balls were made for (`hold_twist`; docs/model.md, "Limits")."""
 
     def __init__(self) -> None:
-        self.key: tuple | None = None
-        """(pose, geometry, start, origins, margin) the balls were made for, compared by identity."""
+        self.key: tuple[tuple, tuple] | None = None
+        """What the balls were made for: (the pose, the geometry, … by identity; the margin, … by value)."""
         self.centres: list[tuple[float, float, float, float]] = []
         """Per point its ball's centre and radius squared (mm, mm²); radius² −1: no ball."""
+        self.twist: tuple[float, float] | None = None
+        """The twist (mm/s, rad/s) whose stride the balls were made about."""
+        self.smallest = -1.0
+        """mm, the smallest radius."""
+        self.reach = (0.0, 0.0)
+        """(T s, R mm): the stride's longest time and its start points' largest distance from the body centre."""
+
+    def made_for(self, key: tuple[tuple, tuple]) -> bool:
+        """Made for `key`: (objects, compared by identity; numbers, compared by value)."""
+        if self.key is None:
+            return False
+        (objects, values), (mine, numbers) = key, self.key
+        return values == numbers and all(a is b for a, b in zip(objects, mine, strict=True))
+
+    def hold_twist(self, key: tuple, twist: tuple[float, float]) -> bool:
+        """Whether every point of `twist`'s stride (from the same start) lies in its ball, from the twists alone: a
+        point carried for t ≤ T moves by at most t·|Δv| + t·(R + |v|·t)·|Δω| when the twist changes by (Δv, Δω)."""
+        if self.twist is None or not self.made_for(key):
+            return False
+        return stride_shift(self.twist, twist, self.reach) < self.smallest  # (NaN: not held)
 
     def hold(self, key: tuple, points: Sequence[Sequence[float]]) -> bool:
         """Whether every point lies in its ball (made for the same `key`)."""
-        if self.key is None or len(points) != len(self.centres) or any(
-                a is not b for a, b in zip(self.key, key, strict=True)):
-            return False
-        for (x, y, z), (cx, cy, cz, r2) in zip(points, self.centres, strict=True):
+        return self.outside(key, points) == []
+
+    def outside(self, key: tuple, points: Sequence[Sequence[float]]) -> list[int] | None:
+        """The indices of the points outside their balls (None: the balls are not for `key` and these points)."""
+        if len(points) != len(self.centres) or not self.made_for(key):
+            return None
+        out = []
+        for j, ((x, y, z), (cx, cy, cz, r2)) in enumerate(zip(points, self.centres, strict=True)):
             dx, dy, dz = x - cx, y - cy, z - cz
             if not dx * dx + dy * dy + dz * dz < r2:  # NaN fails
-                return False
-        return True
+                out.append(j)
+        return out
 
-    def make(self, key: tuple, points: Sequence[Sequence[float]], clearances: Sequence[float]) -> None:
-        """New balls about `points` (neutral frame), of their reach clearances (mm)."""
-        self.key = key
-        self.centres = [(x, y, z, r * r) if (r := c * (1.0 - 1e-9) - 1e-6) > 0.0 else (x, y, z, -1.0)
-                        for (x, y, z), c in zip(points, clearances, strict=True)]
+    def renew(self, indices: Sequence[int], points: Sequence[Sequence[float]], clearances: Sequence[float]) -> None:
+        """New balls for the points at `indices` (of their clearances, mm); the twist bound holds no more."""
+        for j, c in zip(indices, clearances, strict=True):
+            x, y, z = points[j]
+            r = c * (1.0 - 1e-9) - 1e-6
+            self.centres[j] = (x, y, z, r * r if r > 0.0 else -1.0)
+        self.twist, self.smallest = None, -1.0
+
+    def make(self, key: tuple, points: Sequence[Sequence[float]], clearances: Sequence[float],
+             twist: tuple[float, float] | None = None, reach: tuple[float, float] = (0.0, 0.0)) -> None:
+        """New balls about `points` (neutral frame), of their clearances (mm); `twist`, `reach`: the stride's (see
+        `hold_twist`; None: no twist bound)."""
+        self.key, self.twist, self.reach = key, twist, reach
+        radii = [c * (1.0 - 1e-9) - 1e-6 for c in clearances]
+        self.centres = [(x, y, z, r * r if r > 0.0 else -1.0) for (x, y, z), r in zip(points, radii, strict=True)]
+        self.smallest = min(radii) if radii and min(radii) > 0.0 else -1.0
+
+
+def stride_shift(twist: tuple[float, float], other: tuple[float, float], reach: tuple[float, float]) -> float:
+    """mm: how far a point of a stride moves at most when its twist (mm/s, rad/s) changes to `other`, `reach` =
+    `stride_reach`'s (T, R): t·|Δv| + t·(R + |v|·t)·|Δω| for t ≤ T, |v| the larger speed. (A point carried for t s
+    from p₀ changes by ≤ t per mm/s of v, and by ≤ ∫|p| ≤ t·(|p₀| + |v|·t) per rad/s of ω: docs/model.md.)"""
+    (v0, w0), (v, w) = twist, other
+    t, radius = reach
+    fastest = abs(v) if abs(v) > abs(v0) else abs(v0)
+    return t * abs(v - v0) + t * (radius + fastest * t) * abs(w - w0)
+
+
+def stride_reach(start_rows: Sequence[Sequence[float]], ahead: float, behind: float) -> tuple[float, float]:
+    """(T s, R mm) for `StrideBalls.hold_twist`: the stride's longest time, its start points' largest distance from the
+    body centre."""
+    return (ahead if ahead > behind else behind), max(math.hypot(x, y) for x, y, _ in start_rows)
 
 
 def limit_command(
@@ -515,7 +567,7 @@ def limit_command(
     schedule: GaitSchedule | None = None,
     first_steps: tuple[ArrayLike, ArrayLike] | None = None,
     pose: BodyPose | None = None,
-    reach: ReachBalls | None = None,
+    reach: StrideBalls | None = None,
 ) -> Limited:
     """Scale `command` (speed and yaw rate together, so the radius is kept) until it is feasible.
 
@@ -532,7 +584,7 @@ def limit_command(
     workspace is checked with the body there, so a lowered or tilted body walks
     with shorter strides where its workspace demands. The limited command
     keeps the command's pose. `reach`: the balls of the last stride checked (the
-    caller's, kept between its calls), which prove most strides reachable when
+    caller's `StrideBalls`, kept between its calls), which prove most strides reachable when
     the command changed a little; where they cannot, the full check decides.
     """
     forward, yaw = command.twist
@@ -555,6 +607,15 @@ def limit_command(
 
     if first_steps is None:  # (the usual case, every time the command changes: in plain floats)
         start_rows, origin_rows = start.tolist(), [(*o, 0.0)[:3] for o in np.asarray(origins, dtype=float).tolist()]
+        key = ((pose, geometry, start, origins), (margin, step_height, ahead_time, behind_time))
+        if reach is not None and scale >= 1.0:
+            # Proven from the twist alone where it can be: no foot faster than |v| + |ω|·(R + |v|·T) (a point of the
+            # stride is at most R + |v|·T from the body centre), and the stride in the balls of the last one checked.
+            t, radius = stride_reach(start_rows, ahead_time, behind_time)
+            bound = abs(forward) + abs(yaw) * (radius + abs(forward) * t)
+            bound *= (ratio if ratio > 1.0 else 1.0) * (1.0 + 1e-9)  # (room for the rounding of the speeds)
+            if bound <= max_foot_speed and reach.hold_twist(key, (forward, yaw)):
+                return Limited(command, 1.0, ())
 
         def stride_points(s: float) -> list:
             return stride_rows(start_rows, forward * s, yaw * s, step_height, ahead_time, behind_time)
@@ -564,9 +625,7 @@ def limit_command(
             return math.sqrt(max((spin * y) * (spin * y) + (forward + yaw * x) * (forward + yaw * x)
                                  for x, y, _ in points))  # (the root of the largest square: the largest root)
 
-        key = (pose, geometry, start, origins, margin)
-
-        def reachable(points: list) -> bool:
+        def reachable(points: list, s: float) -> bool:
             points = start_rows + points
             if reach is not None and reach.hold(key, points):
                 return True
@@ -574,7 +633,8 @@ def limit_command(
             if clearances is None:
                 return False
             if reach is not None:
-                reach.make(key, points, clearances)
+                reach.make(key, points, clearances, (forward * s, yaw * s),
+                           stride_reach(start_rows, ahead_time, behind_time))
             return True
     else:
         fractions = np.array([0.5, 1.0])
@@ -590,7 +650,7 @@ def limit_command(
         def fastest_foot(points: NDArray, forward: float, yaw: float) -> float:
             return float(np.max(np.linalg.norm(foot_velocities(points, (forward, yaw)), axis=-1)))
 
-        def reachable(points: NDArray) -> bool:
+        def reachable(points: NDArray, s: float) -> bool:
             points = np.concatenate((start[None], points))
             if posed:
                 points = pose.feet_in_body(points)
@@ -606,7 +666,7 @@ def limit_command(
         points = None
 
     def feasible(s: float, points=None) -> bool:
-        return reachable(stride_points(s) if points is None else points)
+        return reachable(stride_points(s) if points is None else points, s)
 
     if not feasible(scale, points):
         lo, hi = 0.0, scale
@@ -791,7 +851,7 @@ class GaitPlanner:
     _nominal: list = field(init=False, repr=False)
     _latched: Twist = field(init=False, default=Twist(0.0, 0.0))
     _limit_cache: tuple = field(init=False, default=(None, None), repr=False)  # (key, Limited) of the last call
-    _reach: ReachBalls = field(init=False, default_factory=ReachBalls, repr=False)  # limit_command's, kept
+    _reach: StrideBalls = field(init=False, default_factory=StrideBalls, repr=False)  # limit_command's, kept
     _command: Command = field(init=False, default=Command())
     _pending: Gait | None = field(init=False, default=None)
     _held: list = field(init=False)

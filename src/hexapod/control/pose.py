@@ -44,7 +44,15 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from hexapod.config import LegConfig, PoseConfig, RobotConfig
-from hexapod.gait import GaitPlanner, Twist, stride_envelope, stride_rows, stride_times
+from hexapod.gait import (
+    GaitPlanner,
+    StrideBalls,
+    Twist,
+    stride_envelope,
+    stride_reach,
+    stride_rows,
+    stride_times,
+)
 from hexapod.kinematics import LegGeometry, body_to_leg, in_workspace, leg_inverse, leg_inverse_rows
 from hexapod.model.body_pose import NEUTRAL_POSE, POSE_AXES, BodyPose
 from hexapod.model.numeric import TAU, wrap_angle
@@ -109,8 +117,10 @@ class PoseLimiter:
                 lo.tolist(), ((lo + hi) / 2).tolist(), hi.tolist(), strict=True)]
         self._underside_memo: tuple[BodyPose, float, bool] | None = None
         self._balls: _Balls | None = None
-        self._stride_balls: tuple | None = None
-        """(the stride's key, the balls of its points, the start rows, the stride times) of `_stride_proven`."""
+        self._stride_balls = StrideBalls()
+        """The balls of `_stride_proven`."""
+        self._stride_of: tuple | None = None
+        """(schedule, start, the start as rows, the stride times, `stride_reach`) for `_stride_proven`."""
         self._clamped: tuple[tuple, tuple[BodyPose, list[str]]] | None = None
         """((target, walking), `clamp`'s answer) of the last clamp (a held pose repeats it)."""
         self._settled: tuple | None = None
@@ -291,51 +301,60 @@ class PoseLimiter:
 
     def _stride_proven(self, pose: BodyPose, stride: tuple[float, float]) -> bool:
         """Whether the stride of the twist `stride` provably fits under `pose`: `feasible(pose, check_points(stride))`
-        proven point by point from balls, False where the proof cannot tell (then the full check decides).
+        proven from balls, False where the proof cannot tell (then the full check decides).
 
-        As `_secured` proves the tick's feet: a point of the stride that passed the full check keeps a ball (in the
+        As `_secured` proves the tick's feet: a point of the stride that passed the full check has a ball (in the
         neutral frame, the pose moving points rigidly) whose every point passes it too — the check of margin 0
         (`_clearance`) less the limiter's margin: a move of δ changes the distances the margin applies to by ≤ δ.
-        While the twist changes (a stick moving, a ramp) the stride's points move a little each tick and mostly stay
-        in their balls; a point outside its ball is checked again and gets a new one. The balls are kept per pose
-        (the same object), margin and schedule.
+        While the twist changes (a stick moving, a ramp) the stride's points move a little each tick: the balls
+        hold them, proven from the change of the twist alone or point by point (`StrideBalls`); a stride that leaves
+        them is checked again and gets new ones. The balls are kept per pose (the same object), gait and margin.
         """
         p, margin = self.planner, self.limits.workspace_margin
         if stride == (0.0, 0.0) or not (stride[0] == stride[0] and stride[1] == stride[1]):  # (NaN: the full check)
             return False
-        key = (pose, p.schedule, p.geometry, p.start, margin, p.step_height, p.half_period)
-        kept = self._stride_balls
-        if kept is None or any(a is not b for a, b in zip(kept[0][:4], key[:4], strict=True)) or kept[0][4:] != key[4:]:
+        if self._stride_of is None or self._stride_of[0] is not p.schedule or self._stride_of[1] is not p.start:
             start = p.start.tolist()
-            if self._underside is not None and not pose.is_neutral and not self._underside_clear(pose, margin):
+            times = stride_times(p.schedule, p.half_period)
+            self._stride_of = (p.schedule, p.start, start, times, stride_reach(start, *times))
+        _, _, start, times, reach = self._stride_of
+        balls = self._stride_balls
+        key = ((pose, p.schedule, p.geometry, p.start), (margin, p.step_height, p.half_period))
+        if balls.hold_twist(key, stride):
+            return True
+        if not balls.made_for(key) and self._underside is not None and not pose.is_neutral and (
+                not self._underside_clear(pose, margin)):  # (the underside depends on the pose alone)
+            return False
+        rows = start + stride_rows(start, stride[0], stride[1], p.step_height, *times)
+        outside = balls.outside(key, rows)
+        if outside is not None and len(outside) <= len(start):  # a few points left their balls: new ones for them
+            clearances = self._clearances(pose, [rows[j] for j in outside], margin, outside)
+            if clearances is None:
                 return False
-            if not self._prove_rows(pose, start, margin, None):  # the start, which no stride moves
-                return False
-            kept = self._stride_balls = (key, _Balls(p.geometry, pose, 6 * len(start)), start,
-                                         stride_times(p.schedule, p.half_period))
-        _, balls, start, times = kept
-        return self._prove_rows(pose, stride_rows(start, stride[0], stride[1], p.step_height, *times), margin, balls)
+            balls.renew(outside, rows, clearances)
+            return True
+        clearances = self._clearances(pose, rows, margin)
+        if clearances is None:
+            return False
+        balls.make(key, rows, clearances, stride, reach)  # (all new: the twist bound holds again)
+        return True
 
-    def _prove_rows(self, pose: BodyPose, rows: list, margin: float, balls: _Balls | None) -> bool:
-        """Whether every neutral-frame point of `rows` (point j of leg j mod 6) passes `feasible`'s check of
-        `margin` under `pose`, proven from `balls` (None: from each point's own clearance) — False where not proven.
-        A point outside its ball is proven from its own clearance and gets a new ball."""
-        legs, windows, geometry = len(self._origin_rows), self._window_rows, self.planner.geometry
-        centres = None if balls is None else balls.centres
-        for j, (x, y, z) in enumerate(rows):
-            if centres is not None:
-                cx, cy, cz, r2 = centres[j]
-                dx, dy, dz = x - cx, y - cy, z - cz
-                if dx * dx + dy * dy + dz * dz < r2:  # NaN fails
-                    continue
-            ((bx, by, bz),), (ox, oy, oz) = pose.rows_in_body([(x, y, z)]), self._origin_rows[j % legs]
+    def _clearances(self, pose: BodyPose, rows: list, margin: float,
+                    indices: Sequence[int] | None = None) -> list[float] | None:
+        """Per neutral-frame point of `rows` (point j of leg j mod 6, j its index in `indices` if given) how far (mm)
+        it may move and still pass `feasible`'s check of `margin` under `pose` (`_clearance` less the margin); None
+        if a point does not pass, or passes too narrowly to prove it."""
+        legs, windows, geometry, origins = len(self._origin_rows), self._window_rows, self.planner.geometry, \
+            self._origin_rows
+        out = []
+        for k, (bx, by, bz) in enumerate(pose.rows_in_body(rows)):
+            j = k if indices is None else indices[k]
+            ox, oy, oz = origins[j % legs]
             radius = _clearance((bx - ox, by - oy, bz - oz), geometry, None if windows is None else windows[j % legs])
             if radius is None or not radius > margin:
-                return False
-            if centres is not None:
-                left = radius - margin
-                centres[j] = (x, y, z, left * left)
-        return True
+                return None
+            out.append(radius - margin)
+        return out
 
     def secure(self, positions: ArrayLike) -> BodyPose:
         """The executed pose, scaled back at once if the tick's planned feet (6, 3) mm would be out of reach under it.

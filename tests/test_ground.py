@@ -132,8 +132,9 @@ def test_the_body_follows_the_plane_of_the_stance_feet_no_foothold_faster_than_h
     planner = GaitPlanner.from_config(config)
     step = planner.step()  # standing: every foot in stance
     # The feet found ground 20 mm higher on the right (x > 0): a plane rising to the right. (`offset` is a copy:
-    # the finder's own rows are set.)
-    gf._offset = [(0.0, 0.0, 20.0 if x > 0 else 0.0) for x in config.start_positions[:, 0].tolist()]
+    # the finder's own rows are set — where it put the feet last tick, from the planner's rows then.)
+    gf._planned = step.position_rows
+    gf._feet = [(row[0], row[1], row[2] + 20.0) if row[0] > 0 else row for row in step.position_rows]
     previous = gf.offset[:, 2].copy()
     fastest = 0.0
     for _ in range(200):
@@ -174,3 +175,45 @@ def test_a_stance_foot_whose_switch_opens_is_lowered_until_it_closes_again_at_mo
             assert world.finder.on_ground[4]  # pressed again: back in the plane fit
         else:
             assert min(heights) == pytest.approx(-REACH) and heights[-1] == pytest.approx(-REACH)
+
+
+def test_what_a_foot_found_rides_along_with_the_stance_feet_on_their_arc(config):
+    """Walking an arc on flat ground, the feet touch down early and stay where they touched: through its stance
+    a foot's offset from its plan turns with the body (by −yaw·Δt a tick) and keeps its length and height —
+    the planner's stance feet and the found ones move on the same arc. (No following: height_rate 0.)"""
+    world = World(config, flat, command=Command(80.0, 500.0), height_rate=0.0)
+    n = config.timing.half_period_ticks
+    checked = 0
+    before = swung = None
+    for _ in range(6 * n):
+        planned, step = world.tick()
+        offset = step.positions - planned.positions
+        if before is not None and not planned.period_end:
+            theta = -planned.twist[1] * config.timing.dt
+            turn = np.array([[math.cos(theta), math.sin(theta)], [-math.sin(theta), math.cos(theta)]])
+            turned = before[:, :2] @ turn
+            for leg in np.flatnonzero(~planned.swing & ~swung):
+                assert offset[leg, :2] == pytest.approx(turned[leg], abs=1e-9)
+                assert offset[leg, 2] == pytest.approx(before[leg, 2], abs=1e-12)
+                checked += np.hypot(*before[leg, :2]) > 1.0  # (a foot really off its plan)
+        before, swung = offset, planned.swing
+    assert checked > 3 * n and theta != 0.0
+
+
+def test_the_plane_fit_is_the_least_squares_plane_through_the_feet_on_the_ground(config):
+    from hexapod.control.ground import _plane_fit
+
+    xy = [(x, y) for x, y, _ in config.start_positions.tolist()]
+    rng = np.random.default_rng(1)
+    for down in ((True,) * 6, (True, False, True, False, True, False), (False, True, True, True, False, True)):
+        m00, m01, m02, m11, m12, m22 = _plane_fit(xy, down)
+        z = rng.uniform(-20.0, 20.0, 6) * down
+        legs = np.flatnonzero(down)
+        x, y = np.array(xy)[legs].T
+        sums = z[legs].sum(), (x * z[legs]).sum(), (y * z[legs]).sum()
+        fit = (m00 * sums[0] + m01 * sums[1] + m02 * sums[2], m01 * sums[0] + m11 * sums[1] + m12 * sums[2],
+               m02 * sums[0] + m12 * sums[1] + m22 * sums[2])
+        expected = np.linalg.lstsq(np.column_stack([np.ones(len(legs)), x, y]), z[legs], rcond=None)[0]
+        assert fit == pytest.approx(expected, abs=1e-9)
+    assert _plane_fit(xy, (True, True, False, False, False, False)) is None  # two feet
+    assert _plane_fit([(0.0, y) for y in (-1.0, 0.0, 1.0)], (True, True, True)) is None  # three on one line

@@ -87,9 +87,8 @@ class FootState(StrEnum):
 
 _SIN_RISE = math.sin(math.pi * RISE)
 _STANCE, _SEARCHING = FootState.STANCE, FootState.SEARCHING  # (an enum member through its class is slow)
-_ZERO = (0.0, 0.0, 0.0)
-"""A foot's offset where it is as planned (`GroundFinder._offset` holds this very tuple then)."""
-_NO_LAG = (0.0, 0.0)
+_LEVEL = (0.0, 0.0, 0.0)
+"""`GroundFinder.plane` where the feet on the ground are level (this very tuple)."""
 
 Row = tuple[float, float, float] | list[float]
 """A foot's (x, y, z), mm."""
@@ -98,12 +97,6 @@ Row = tuple[float, float, float] | list[float]
 def plane_tilt(b: float, c: float) -> tuple[float, float]:
     """(roll, pitch) rad of the plane z = a + b·x + c·y, as the body pose counts them (+ roll = right side down)."""
     return -math.atan(b), math.atan(c)
-
-
-def _tilt_rotation(roll: float, pitch: float) -> tuple[tuple[float, float, float], ...]:
-    """Rx(pitch)·Ry(roll), row by row: the body pose's rotation without yaw (hexapod.model.body_pose)."""
-    cr, sr, cp, sp = math.cos(roll), math.sin(roll), math.cos(pitch), math.sin(pitch)
-    return (cr, 0.0, sr), (sp * sr, cp, -sp * cr), (-cp * sr, sp, cp * cr)
 
 
 class GroundFinder:
@@ -115,10 +108,16 @@ class GroundFinder:
     switch (the others walk blind).
 
     The tick works on plain float rows, leg by leg (numpy's per-call overhead
-    dominates on six feet); the arrays are built where they leave it. The
-    swing's shape (its blend, warp and search depth per tick of it) is worked
-    out once, and so are the plane fit's terms in x and y for each set of feet
-    on the ground.
+    dominates on six feet); the arrays are built where they leave it. What it
+    keeps from tick to tick is where it put the feet (and the planner's rows
+    it put them from): a foot on the ground moves from there on the stance
+    arc of the tick's twist, as the planner moves its stance feet (the planner
+    does, but at a period end, when a walk's end sets them home); a foot in
+    the air is its plan plus what it is off it, worked out from its swing's
+    record (what the foot was off its plan at lift-off, blended out). A foot
+    exactly as planned is the planned row itself. The swing's shape (its
+    blend, warp and search depth per tick of it) is worked out once, and so is
+    the plane fit's inverse for each set of feet on the ground.
     """
 
     def __init__(self, start: ArrayLike, names: Sequence[str], *, swing_ticks: int, dt: float, step_height: float,
@@ -134,9 +133,12 @@ class GroundFinder:
         self._blind = (~np.asarray(present, dtype=bool)).tolist() if present is not None else [False] * n
         self._start_rows = [tuple(row) for row in self.start.tolist()]
         self._start_xy = [(x, y) for x, y, _ in self._start_rows]
+        self._reach = max(abs(x) for x, _ in self._start_xy), max(abs(y) for _, y in self._start_xy)
         self._shares = [self._share(k, 1) for k in range(self.swing_ticks)]  # the swing's shape, tick by tick
-        self._plane_terms: dict[tuple[bool, ...], tuple[float, ...] | None] = {}
-        self._twist, self._arc = Twist(0.0, 0.0), None  # this tick's twist and stance arc (`_stance_arc`)
+        self._plane_fits: dict[tuple[bool, ...], tuple[float, ...] | None] = {}
+        # The tick's twist and the stance feet's arc over Δt (`_stance_arc`), kept while the twist holds.
+        self._twist: Twist | None = None
+        self._arc: tuple[float, float, float, float] | None = None
         self._misses = [0] * n
         self.faults: list[str] = []
         """Messages of the faults found so far (a stuck switch), one per leg."""
@@ -147,19 +149,22 @@ class GroundFinder:
     def reset(self) -> None:
         """Every foot on the ground at its planned position, nothing followed (after a staged move)."""
         n = len(self.start)
-        self._offset = [_ZERO] * n
+        # Where the last tick put the feet, and the planner's rows it put them from (None: every foot as planned).
+        self._feet: list[Row] = []
+        self._planned: list[Row] | None = None
         self.state = [FootState.BLIND if b else FootState.STANCE for b in self._blind]
-        self.plane = (0.0, 0.0, 0.0)
+        self.plane = _LEVEL
         """(height mm, roll rad, pitch rad) of the plane through the feet on the ground, relative to the body's
         nominal, as last fitted: what the body is moving towards."""
         self._progress = [-1] * n  # ticks into the current swing, −1 in planned stance
-        self._landed = [False] * n
-        self._pressed_since_liftoff = [False] * n
-        self._liftoff = [_ZERO] * n
+        # Each leg's swing (since its last lift-off): (touched down, its switch pressed since the lift-off, walking
+        # blind, the x, y, z mm the foot was off its plan at lift-off — less any lag, `_held_back` —, the plan's x, y
+        # mm then); read in one go on every tick of the swing, written on its events.
+        self._swings = [(False, False, blind, 0.0, 0.0, 0.0, x, y)
+                        for blind, (x, y, _) in zip(self._blind, self._start_rows, strict=True)]
+        self._lifted = list(self._swings)  # each as it lifted off
         self._on_ground = [True] * n
         self._settle = [0.0] * n  # mm a foot on a step up still goes on along its swing
-        self._lift_planned = list(self._start_rows)  # where the plan lifted each foot off
-        self._lag = [_NO_LAG] * n  # mm the swing is behind its plan, over the ground, after touching
         self._reached = [0.0] * n  # mm a stance foot was lowered to close its switch again (`REACH`)
 
     def clear_stop(self) -> None:
@@ -168,7 +173,9 @@ class GroundFinder:
     @property
     def offset(self) -> NDArray:
         """(6, 3) mm where each foot is relative to where the planner has it."""
-        return np.array(self._offset)
+        if self._planned is None:
+            return np.zeros((len(self.start), 3))
+        return np.array(self._feet, dtype=float) - np.array(self._planned, dtype=float)
 
     @property
     def blind(self) -> NDArray:
@@ -202,59 +209,107 @@ class GroundFinder:
         elif isinstance(touching, np.ndarray):
             touching = touching.tolist()
         planned, before, swing = step.position_rows, step.previous_rows, step.swing_list
-        self._twist, self._arc = step.twist, None
-        theta = -float(self._twist[1]) * self.dt  # the stance feet's rotation this tick (see `_stance_arc`)
-        c, s = math.cos(theta), math.sin(theta)
+        if step.twist != self._twist:  # (held between the planner's ramps)
+            self._twist, self._arc = step.twist, None
+        c, s, ex, ey = self._arc or self._stance_arc()
         ticks = step.ticks  # of the schedule in this Δt: more than 1 for the steps home at rest
-        progress, on_ground, offsets = self._progress, self._on_ground, self._offset
-        feet, actual_before, new_offsets = [], [], []
+        progress, on_ground = self._progress, self._on_ground
+        # Where the feet really were: where this finder put them last tick, while the planner goes on from the
+        # rows it planned then (else its new rows, each foot as far off them as it was off the old ones).
+        actual_before = self._feet if before is self._planned else self._placed(before)
+        feet = list(planned)  # (a foot as planned is left as it is: the very row)
         moved = False
-        for i, lifted in enumerate(swing):
-            p, b, o = planned[i], before[i], offsets[i]
-            if o is _ZERO:
-                actual = b
-            else:  # where the foot really was
-                b0, b1, b2 = b
-                actual = (a0, a1, a2) = (b0 + o[0], b1 + o[1], b2 + o[2])
-            actual_before.append(actual)
+        sz = sxz = syz = 0.0  # the sums of the heights of the feet on the ground, for the plane fit (`_follow_ground`)
+        shape_k = -1
+        for i, (lifted, pressed, (p0, p1, p2), previous, actual, k, record) in enumerate(
+                zip(swing, contacts, planned, before, actual_before, progress, self._swings, strict=True)):
             if lifted:
-                x, y, z = foot = self._swing(i, p, b, actual, contacts[i], touching[i], ticks)
-                p0, p1, p2 = p
+                if k < 0:
+                    record = self._lift_off(i, previous, actual, pressed)
+                    k = 0
+                progress[i] = k + ticks
+                if k != shape_k:  # (the feet that lifted off together share it)
+                    shape_k = k
+                    done, searching, rest, stretch, height = (
+                        self._shares[k] if ticks == 1 and k < self.swing_ticks else self._share(k, ticks))
+                landed, held, walks_blind, lx, ly, lz, ox, oy = record
+                if pressed and not (landed or walks_blind):
+                    landed = self._pressed_in_swing(i, done, actual)
+                    if not landed:  # (it may have turned blind)
+                        _, held, walks_blind, lx, ly, lz, ox, oy = self._swings[i]
+                elif held and not pressed:
+                    held = False
+                    self._swings[i] = (landed, held, walks_blind, lx, ly, lz, ox, oy)
+                if not landed:
+                    # The plan's swing, with what the foot was off its plan at lift-off blended out (rest:
+                    # 1 − smoothstep(s), s the share of the swing done by the tick's end).
+                    if walks_blind:
+                        d0, d1, d2 = lx * rest, ly * rest, lz * rest
+                    else:
+                        # Clear what the foot may meet: up and down faster than the plan's h·sin(πs), the height
+                        # held in between, and the way forward mostly covered up there (smoothstep progress
+                        # instead of even).
+                        d0, d1, d2 = lx * rest + (p0 - ox) * stretch, ly * rest + (p1 - oy) * stretch, lz * rest + height
+                        if searching:
+                            self.state[i] = _SEARCHING
+                        elif touching[i]:
+                            d0, d1 = self._held_back(i, planned[i], actual, d0, d1, rest)
+                    if d0 or d1 or d2:  # (a NaN is true: it counts as a change)
+                        feet[i] = (p0 + d0, p1 + d1, p2 + d2)
+                        moved = True
+                    continue  # (in the air: out of the plane fit)
+                # On the ground (touched down early): a stance foot until the plan's swing ends.
+                feet[i] = foot = self._touched_down(i, planned[i], previous, actual)
+                fz = foot[2]
             else:
-                pressed = contacts[i]
-                if progress[i] >= 0 or not pressed:  # the swing ended this tick, or its switch is open
-                    lower = self._stance(i, pressed, contacts, swing)
-                else:
-                    lower = 0.0
-                    if not on_ground[i] and not self._blind[i] and self.state[i] is _STANCE:
-                        on_ground[i] = True
-                if o is _ZERO:
-                    if lower == 0.0:  # on the ground where planned
-                        feet.append(p)
-                        new_offsets.append(_ZERO)
+                if pressed and k < 0 and on_ground[i]:  # standing on the ground
+                    if actual is previous:  # where planned
                         continue
-                    (a0, a1, a2) = (b0, b1, b2) = b
-                # The offset rides along with the stance feet: rotated by the tick's yaw, as the planner moves them.
-                dx, dy, dz = a0 - b0, a1 - b1, a2 - b2 - lower
-                p0, p1, p2 = p
-                foot = (x, y, z) = (p0 + (c * dx - s * dy), p1 + (s * dx + c * dy), p2 + dz)
-            feet.append(foot)
-            d0, d1, d2 = x - p0, y - p1, z - p2
-            if d0 or d1 or d2:  # (a NaN is true: it counts as a change)
-                new_offsets.append((d0, d1, d2))
-                moved = True
-            else:
-                new_offsets.append(_ZERO)
-        if self._follow_ground(feet, planned, new_offsets):
+                    x, y, fz = actual
+                else:  # the swing ended this tick, its switch is open, or it is not on the ground (found none)
+                    lower = self._stance(i, pressed, contacts, swing)
+                    if actual is previous and lower == 0.0:
+                        continue
+                    x, y, fz = actual
+                    fz -= lower
+                if not step.period_end:  # on the ground, it moves as the planner moves its stance feet (not set
+                    # home at a walk's end)
+                    feet[i] = (c * x - s * y + ex, s * x + c * y + ey, fz)
+                else:  # as far off the plan as it was, rotated by the tick's yaw
+                    b0, b1, b2 = previous
+                    dx, dy = x - b0, y - b1
+                    fz = p2 + (fz - b2)
+                    feet[i] = (p0 + (c * dx - s * dy), p1 + (s * dx + c * dy), fz)
             moved = True
-        self._offset = new_offsets
+            d2 = fz - p2
+            if d2 and on_ground[i]:  # (a zero adds nothing: the sums are never −0)
+                x, y = self._start_xy[i]
+                sz, sxz, syz = sz + d2, sxz + x * d2, syz + y * d2
+        if sz or sxz or syz:  # (a NaN is true)
+            if self._follow_ground(feet, planned, sz, sxz, syz):
+                moved = True
+        elif self.plane is not _LEVEL and self._fit() is not None:  # level, and not too few feet to tell
+            self.plane = _LEVEL
+        self._planned = planned
         if not moved:  # every foot as planned
+            self._feet = planned
             return step
+        self._feet = feet
         return step.moved(feet, actual_before)
+
+    def _placed(self, rows: list[Row]) -> list[Row]:
+        """The feet where this finder put them last tick, moved with the plan onto its `rows`."""
+        if self._planned is None:
+            return rows
+        placed = []
+        for row, foot, old in zip(rows, self._feet, self._planned, strict=True):
+            placed.append(row if foot is old else
+                          (row[0] + (foot[0] - old[0]), row[1] + (foot[1] - old[1]), row[2] + (foot[2] - old[2])))
+        return placed
 
     def _stance_arc(self) -> tuple[float, float, float, float]:
         """Where a foot standing on the ground goes this tick: the stance feet's arc (arc_displacement of the
-        negated twist, in its (c, s, ex, ey) form); worked out on first use in the tick."""
+        negated twist, in its (c, s, ex, ey) form), as the planner moves them; kept while the twist holds."""
         if self._arc is None:
             forward, yaw = self._twist
             self._arc = arc_coefficients(-float(forward), -float(yaw), self.dt)
@@ -285,7 +340,7 @@ class GroundFinder:
 
     def _end_swing(self, i: int) -> None:
         self._progress[i] = -1
-        if self._blind[i] or self._landed[i]:
+        if self._blind[i] or self._swings[i][0]:
             self._on_ground[i] = True
             return
         self._misses[i] += 1
@@ -295,83 +350,59 @@ class GroundFinder:
         if self._misses[i] >= MISSES_TO_STOP and self.stop_reason is None:
             self.stop_reason = f"{self.names[i]} found no ground {self._misses[i]} swings in a row"
 
-    def _lift_off(self, i: int, previous: Row, actual: Row, pressed: bool) -> None:
+    def _lift_off(self, i: int, previous: Row, actual: Row, pressed: bool) -> tuple:
+        """A swing begins, the plan's foot lifting off `previous`, the foot at `actual`: its record (`_swings`)."""
         self._progress[i] = 0
-        self._landed[i] = False
-        self._liftoff[i] = (actual[0] - previous[0], actual[1] - previous[1], actual[2] - previous[2])
-        self._lift_planned[i] = tuple(previous)
-        self._lag[i] = _NO_LAG
-        self._pressed_since_liftoff[i] = bool(pressed)
+        x, y, z = previous
+        self._swings[i] = self._lifted[i] = record = (False, bool(pressed), self._blind[i], actual[0] - x,
+                                                      actual[1] - y, actual[2] - z, x, y)
         self._on_ground[i] = False
         if not self._blind[i]:
             self.state[i] = FootState.SWING
+        return record
 
-    def _swing(self, i: int, planned: Row, previous: Row, actual: Row, pressed: bool, touching: bool,
-               ticks: int = 1) -> Row:
-        k = self._progress[i]
-        if k < 0:
-            self._lift_off(i, previous, actual, pressed)
-            k = 0
-        self._progress[i] = k + ticks
-        if self._landed[i]:  # touched down early: a stance foot until the plan's swing ends
-            return self._touched_down(i, planned, previous, actual)
-        # How far into the swing the foot was when the switch was read, and the swing's shape at the tick's end.
-        done, s, rest, stretch, rise, depth, ahead = (
-            self._shares[k] if ticks == 1 and k < self.swing_ticks else self._share(k, ticks))
-        if not self._blind[i]:
-            held = self._pressed_since_liftoff[i]
-            if held and not pressed:
-                held = self._pressed_since_liftoff[i] = False
-            if held and done >= STUCK_AT:
+    def _pressed_in_swing(self, i: int, done: float, actual: Row) -> bool:
+        """A swing foot's switch pressed, `done` into the swing, the foot at `actual`: whether it touched down (in
+        the second half, at most step_height above nominal); pressed since the lift-off after `STUCK_AT`, a fault."""
+        _, held, *lift = self._swings[i]
+        if held:
+            if done >= STUCK_AT:
                 self._fault(i)
-            elif pressed and done >= SEARCH_FROM and actual[2] - self._start_rows[i][2] <= self.step_height + 1e-9:
-                self._landed[i] = True
-                self._on_ground[i] = True
-                self._misses[i] = 0
-                self.state[i] = _STANCE
-                self._settle[i] = SETTLE if actual[2] - self._start_rows[i][2] > STEP_UP else 0.0
-                return self._touched_down(i, planned, previous, actual)
-        # The plan's swing, with what the foot was off its plan at lift-off blended out (rest: 1 − smoothstep).
-        px, py, pz = planned
-        lx, ly, lz = self._liftoff[i]
-        x, y, z = px + lx * rest, py + ly * rest, pz + lz * rest
-        if self._blind[i]:
-            return x, y, z
-        # Clear what the foot may meet: up and down faster than the plan's h·sin(πs), the height held in
-        # between, and the way forward mostly covered up there (smoothstep progress instead of even).
-        ox, oy, _ = self._lift_planned[i]
-        x += (px - ox) * stretch
-        y += (py - oy) * stretch
-        z += rise
-        if s > SEARCH_FROM:
-            z -= depth
-            self.state[i] = _SEARCHING
-        elif touching:
-            # Touching something on the way up (a riser behind or in front): rise first, go on when free —
-            # the foot stays put over the ground meanwhile instead of pushing into it.
-            c, sn, ex, ey = self._stance_arc()
-            hx, hy = c * actual[0] - sn * actual[1] + ex, sn * actual[0] + c * actual[1] + ey
-            self._lag[i] = (x - hx, y - hy)
-            return hx, hy, z
-        lag = self._lag[i]
-        if lag[0] != 0.0 or lag[1] != 0.0:  # caught up by the end of the swing
-            shrink = rest / ahead if ahead > 0.0 else 0.0
-            lag = self._lag[i] = (lag[0] * shrink, lag[1] * shrink)
-            x -= lag[0]
-            y -= lag[1]
-        return x, y, z
+                # Blind, it follows the plan from its lift-off (what it lagged behind forgotten), as a blind leg does.
+                self._swings[i] = (False, True, True, *self._lifted[i][3:])
+            return False
+        if done >= SEARCH_FROM and actual[2] - self._start_rows[i][2] <= self.step_height + 1e-9:
+            self._swings[i] = (True, False, *lift)
+            self._on_ground[i] = True
+            self._misses[i] = 0
+            self.state[i] = _STANCE
+            self._settle[i] = SETTLE if actual[2] - self._start_rows[i][2] > STEP_UP else 0.0
+            return True
+        return False
 
-    def _share(self, k: int, ticks: int) -> tuple[float, ...]:
-        """The swing's shape `ticks` ticks on from tick k of it: (k/n; s, the share done at the tick's end;
-        1 − smoothstep(s); the warp's stretch of the way forward and its rise, mm; the search's depth, mm;
-        1 − smoothstep(k/n))."""
+    def _held_back(self, i: int, planned: Row, actual: Row, dx: float, dy: float, rest: float) -> tuple[float, float]:
+        """Touching something on the way up (a riser behind or in front): the foot rises first and goes on when
+        free — it stays put over the ground meanwhile instead of pushing into it (its offset (dx, dy) from
+        `planned` in the swing becomes the returned one), and is as far behind its plan then, shrinking as
+        what it was off at lift-off does (`rest`: caught up by the end of the swing)."""
+        c, s, ex, ey = self._stance_arc()
+        x, y, _ = actual
+        hx, hy = c * x - s * y + ex - planned[0], s * x + c * y + ey - planned[1]
+        landed, held, blind, lx, ly, lz, ox, oy = self._swings[i]
+        self._swings[i] = (landed, held, blind, lx - (dx - hx) / rest, ly - (dy - hy) / rest, lz, ox, oy)
+        return hx, hy
+
+    def _share(self, k: int, ticks: int) -> tuple:
+        """The swing's shape `ticks` ticks on from tick k of it: (k/n; whether it searches by the tick's end, s >
+        `SEARCH_FROM`, s the share done then; 1 − smoothstep(s); the warp's stretch of the way forward; its rise
+        less the search's depth, mm)."""
         n = self.swing_ticks
         s = min(k + ticks, n) / n
         blend = smoothstep(s)
         lift = math.sin(math.pi * s)
         rise, stretch = (self.step_height * (min(1.0, lift / _SIN_RISE) - lift), blend / s - 1.0) if WARP else (0.0, 0.0)
         depth = self.step_depth * ((s - SEARCH_FROM) / (1.0 - SEARCH_FROM)) ** DEPTH_POWER if s > SEARCH_FROM else 0.0
-        return k / n, s, 1.0 - blend, stretch, rise, depth, 1.0 - smoothstep(k / n)
+        return k / n, s > SEARCH_FROM, 1.0 - blend, stretch, rise - depth
 
     def _touched_down(self, i: int, planned: Row, previous: Row, actual: Row) -> Row:
         """A foot on the ground during its planned swing: it stays put on the ground (moves as a stance foot) —
@@ -400,65 +431,66 @@ class GroundFinder:
         log.error("%s", message)
 
     # -- the body follows the ground -------------------------------------------------------------------
-    def _follow_ground(self, feet: list[Row], planned: list[Row], offsets: list[Row]) -> bool:
-        """The body moved one tick towards the plane through the feet on the ground: `feet` and their `offsets`
-        from the plan moved in place; whether they moved."""
-        fit = self._fit_plane(offsets)
+    def _follow_ground(self, feet: list[Row], planned: list[Row], sz: float, sxz: float, syz: float) -> bool:
+        """The body moved one tick towards the plane through the feet on the ground: `feet` moved in place;
+        whether they moved.
+
+        The plane z = a + b·x + c·y is the least-squares one through the heights z (off the plan) of the feet on the
+        ground, x and y at their starts (Σz, Σxz, Σyz given, not all 0): the 3×3 normal equations, their inverse
+        kept per set of feet on the ground (`_plane_fit`); none without three of them off one line.
+        """
+        fit = self._fit()
         if fit is None:
             return False
-        a, b, c = fit
-        self.plane = (a, *plane_tilt(b, c))
+        m00, m01, m02, m11, m12, m22 = fit
+        a, b, c = m00 * sz + m01 * sxz + m02 * syz, m01 * sz + m11 * sxz + m12 * syz, m02 * sz + m12 * sxz + m22 * syz
+        roll, pitch = -math.atan(b), math.atan(c)  # (plane_tilt)
+        self.plane = (a, roll, pitch)
         if a == 0.0 and b == 0.0 and c == 0.0:
             return False
-        # No foothold's height changing faster than height_rate: the fastest of them (a NaN first stays, as in max()).
-        fastest = -1.0
-        for x, y in self._start_xy:
-            rate = abs(a + b * x + c * y)
-            if rate > fastest or fastest == -1.0:
-                fastest = rate
+        # No foothold's height changing faster than height_rate: the fastest of them (a NaN first stays, as in max()),
+        # unless none can be (|a + b·x + c·y| ≤ |a| + |b|·max |x| + |c|·max |y|; a NaN is never within).
         limit = self.height_rate * self.dt
-        if fastest > limit:
-            a, b, c = a * limit / fastest, b * limit / fastest, c * limit / fastest
-        # The body moves up by a and tilts with the plane over feet that stay put: p → Rᵀ(p − t), row-vector form
-        # (Rᵀ's row 0 column 1 is 0).
-        (r00, _, r02), (r10, r11, r12), (r20, r21, r22) = _tilt_rotation(*plane_tilt(b, c))
+        reach_x, reach_y = self._reach
+        tilt = (b if b >= 0.0 else -b) * reach_x + (c if c >= 0.0 else -c) * reach_y
+        if not (a if a >= 0.0 else -a) + tilt <= limit:
+            fastest = -1.0
+            for x, y in self._start_xy:
+                rate = abs(a + b * x + c * y)
+                if rate > fastest or fastest == -1.0:
+                    fastest = rate
+            if fastest > limit:
+                a, b, c = a * limit / fastest, b * limit / fastest, c * limit / fastest
+                roll, pitch = -math.atan(b), math.atan(c)
+        # The body moves up by a and tilts with the plane over feet that stay put: p → Rᵀ(p − t), R = Rx(pitch)·Ry(roll)
+        # the body pose's rotation without yaw (hexapod.model.body_pose): rows (cr, 0, sr), (sp·sr, cp, −sp·cr),
+        # (−cp·sr, sp, cp·cr).
+        cr, sr, cp, sp = math.cos(roll), math.sin(roll), math.cos(pitch), math.sin(pitch)
+        spsr, spcr, cpsr, cpcr = sp * sr, sp * cr, cp * sr, cp * cr
+        # Only a move without a tilt to speak of can leave a foot exactly as planned: the planned row then (as
+        # planned, it takes the plan's twist on).
         for i, (x, y, z) in enumerate(feet):
             z -= a
-            feet[i] = (fx, fy, fz) = (x * r00 + y * r10 + z * r20, y * r11 + z * r21, x * r02 + y * r12 + z * r22)
-            p0, p1, p2 = planned[i]
-            d0, d1, d2 = fx - p0, fy - p1, fz - p2
-            offsets[i] = (d0, d1, d2) if d0 or d1 or d2 else _ZERO
+            feet[i] = (x * cr + y * spsr - z * cpsr, y * cp + z * sp, x * sr - y * spcr + z * cpcr)
+        if tilt < 1e-9:
+            for i, foot in enumerate(feet):
+                if foot == tuple(planned[i]):
+                    feet[i] = planned[i]
         return True
 
-    def _fit_plane(self, offsets: list[Row]) -> tuple[float, float, float] | None:
-        """Least squares z = a + b·x + c·y through the heights (offsets) of the feet on the ground (x, y at their
-        starts); None without three of them off one line. The 3×3 normal equations by Cramer's rule, their terms
-        in x and y kept per set of feet on the ground."""
+    def _fit(self) -> tuple[float, ...] | None:
+        """`_plane_fit` for the feet on the ground now, kept per set of them."""
         key = tuple(self._on_ground)
-        terms = self._plane_terms.get(key, False)
-        if terms is False:
-            terms = self._plane_terms[key] = _plane_terms(self._start_xy, key)
-        if terms is None:
-            return None
-        sz = sxz = syz = 0.0
-        for i, x, y in terms[0]:
-            z = offsets[i][2]
-            if z != 0.0:  # (a zero adds nothing: the sums are never −0)
-                sz, sxz, syz = sz + z, sxz + x * z, syz + y * z
-        if sz == 0.0 and sxz == 0.0 and syz == 0.0:
-            return 0.0, 0.0, 0.0
-        _, n, sx, sy, sxx, sxy, syy, det, ca, cb, cc = terms
-        # Cramer's rule on [[n, sx, sy], [sx, sxx, sxy], [sy, sxy, syy]] · (a, b, c) = (sz, sxz, syz).
-        a = (sz * ca - sx * (sxz * syy - sxy * syz) + sy * (sxz * sxy - sxx * syz)) / det
-        b = (n * (sxz * syy - syz * sxy) - sz * cb + sy * (sx * syz - sxz * sy)) / det
-        c = (n * (sxx * syz - sxy * sxz) - sx * (sx * syz - sxz * sy) + sz * cc) / det
-        return a, b, c
+        fit = self._plane_fits.get(key, False)
+        if fit is False:
+            fit = self._plane_fits[key] = _plane_fit(self._start_xy, key)
+        return fit
 
 
-def _plane_terms(xy: list[tuple[float, float]], down: tuple[bool, ...]) -> tuple | None:
-    """The terms in x and y of the plane fit through the feet `down` at `xy` (mm): ((leg, x, y) of each foot down,
-    n, Σx, Σy, Σx², Σxy, Σy², the determinant, the cofactors of Σz in a, b, c); None without three feet off one
-    line."""
+def _plane_fit(xy: list[tuple[float, float]], down: tuple[bool, ...]) -> tuple[float, ...] | None:
+    """The inverse of the plane fit's normal equations [[n, Σx, Σy], [Σx, Σx², Σxy], [Σy, Σxy, Σy²]] through the
+    feet `down` at `xy` (mm), a symmetric matrix: its entries 00, 01, 02, 11, 12, 22; None without three feet off
+    one line."""
     n = sx = sy = sxx = sxy = syy = 0.0
     for (x, y), on in zip(xy, down, strict=True):
         if on:
@@ -466,9 +498,10 @@ def _plane_terms(xy: list[tuple[float, float]], down: tuple[bool, ...]) -> tuple
             sx, sy, sxx, sxy, syy = sx + x, sy + y, sxx + x * x, sxy + x * y, syy + y * y
     if n < 3.0:
         return None
-    det = n * (sxx * syy - sxy * sxy) - sx * (sx * syy - sxy * sy) + sy * (sx * sxy - sxx * sy)
+    # The cofactors (the matrix is symmetric, so is its adjugate).
+    c00, c01, c02 = sxx * syy - sxy * sxy, sxy * sy - sx * syy, sx * sxy - sxx * sy
+    c11, c12, c22 = n * syy - sy * sy, sx * sy - n * sxy, n * sxx - sx * sx
+    det = n * c00 + sx * c01 + sy * c02
     if abs(det) < 1e-6 * max(1.0, sxx * syy):
         return None
-    legs = tuple((i, x, y) for i, ((x, y), on) in enumerate(zip(xy, down, strict=True)) if on)
-    return (legs, n, sx, sy, sxx, sxy, syy, det, sxx * syy - sxy * sxy, sx * syy - sxy * sy,
-            sx * sxy - sxx * sy)
+    return c00 / det, c01 / det, c02 / det, c11 / det, c12 / det, c22 / det

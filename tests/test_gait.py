@@ -18,13 +18,16 @@ from hexapod.gait import (
     JointIntegrator,
     TripodSchedule,
     Twist,
+    arc_coefficients,
     arc_displacement,
     foot_velocities,
     limit_command,
     simulate_gait,
     swing_height,
+    swing_step_bound,
 )
 from hexapod.kinematics import leg_forward, leg_to_body
+from hexapod.model.numeric import smoothstep
 
 FEET = np.array([[-220, 200, 0], [-250, -50, 0], [-220, -200, 0], [220, 200, 0], [250, 50, 0], [220, -200, 0]], float)
 
@@ -172,6 +175,49 @@ def test_stance_feet_move_along_the_arc(config):
     np.testing.assert_allclose(np.linalg.norm(after[0] - after[1]), np.linalg.norm(before[0] - before[1]))
     heading = math.atan2(*(after[1] - after[0])[::-1]) - math.atan2(*(before[1] - before[0])[::-1])
     assert heading == pytest.approx(-0.096, abs=1e-9)
+
+
+def test_a_stance_foot_keeps_its_speed_along_its_arc():
+    """Why the planner checks the stance feet against max_foot_speed only when the twist changes or a foot lands
+    (docs/model.md, "Limits"): a foot carried tick by tick along the stance arc of a held twist keeps its speed
+    |u| under that twist — the arc is a rotation about the turning centre."""
+    rng = np.random.default_rng(5)
+    for _ in range(300):
+        forward, yaw = rng.uniform(-150, 150), rng.choice([0.0, rng.uniform(-1.0, 1.0)])
+        c, s, ex, ey = arc_coefficients(-forward, -yaw, 0.02)
+        x, y = rng.uniform(-400, 400, 2)
+        speed = math.hypot(yaw * y, forward + yaw * x)
+        for _ in range(100):
+            x, y = c * x - s * y + ex, s * x + c * y + ey
+        assert math.hypot(yaw * y, forward + yaw * x) == pytest.approx(speed, rel=1e-12, abs=1e-12)
+
+
+def test_a_swing_foot_following_its_aim_never_moves_farther_in_a_tick_than_its_bound(config):
+    """`swing_step_bound`, sampled: while the twist holds, a swing foot at its nominal point N plus blend σ times
+    its aim a moves at most chord + steepest·|a| in a tick (σ and its steepest step the planner's own swing profile;
+    N along the planner's nominal arc). The bound is tight — some sample moves within 1 % of it — so a bound half
+    as large (a clamp skipped twice as readily) fails here."""
+    planner = GaitPlanner.from_config(config)
+    profile, steepest = planner._profile, planner._steepest
+    t_s = (np.arange(planner.schedule.swing_ticks) + 1) * planner.dt  # each tick's end
+    blends = np.array([blend for blend, _ in profile])
+    np.testing.assert_allclose(blends, [smoothstep(t / planner.half_period) for t in t_s], atol=1e-15)
+    np.testing.assert_allclose([lift for _, lift in profile],
+                               swing_height(t_s, planner.half_period, planner.step_height), atol=1e-12)
+    assert steepest == pytest.approx(np.diff(blends).max(), rel=1e-12)
+    rng = np.random.default_rng(6)
+    closest = 0.0
+    for _ in range(300):
+        *_, turn, shift = planner._arcs_for(Twist(rng.uniform(-150, 150), rng.uniform(-1.0, 1.0)))
+        point, aim = complex(*rng.uniform(-400, 400, 2)), complex(*rng.normal(0.0, 60.0, 2))
+        bound = swing_step_bound(abs(turn * point + shift - point), abs(aim), steepest)
+        foot = point + profile[0][0] * aim
+        for blend, _ in profile[1:]:
+            point = turn * point + shift
+            step, foot = abs(point + blend * aim - foot), point + blend * aim
+            assert step <= bound * (1 + 1e-12)
+            closest = max(closest, step / bound)
+    assert closest > 0.99
 
 
 def _limits(config):

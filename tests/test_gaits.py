@@ -145,6 +145,11 @@ def test_schedule_stance_fraction_and_count_match_the_table(config, name):
             assert {schedule.progress(k)[i] for i in legs} == {p} and {schedule.touchdown_fraction[i] for i in legs} == {ahead}
         assert len({(p, ahead) for p, ahead, _ in groups}) == len(groups)
         assert schedule.stance_legs_at[k] == tuple(np.flatnonzero(~swinging).tolist())
+        assert schedule.legs_at[k] == (schedule.swing_at[k], groups, schedule.stance_legs_at[k],
+                                       schedule.lifting_at[k], schedule.landing_at[k])
+        assert schedule.lifting_at[k] == tuple(i for i, p in enumerate(schedule.progress(k)) if p == 0)
+        assert schedule.landing_at[k] == tuple(i for i, p in enumerate(schedule.progress(k))
+                                               if p == schedule.swing_ticks)
     for k, s in zip(range(n, 3 * n), steps, strict=True):
         assert s.tick == k % n
         t = Fraction(2 * (k % n) + 1, 2 * n)  # the tick's middle, as a fraction of the cycle

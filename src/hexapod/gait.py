@@ -34,6 +34,7 @@ import struct
 from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
+from itertools import pairwise
 from typing import NamedTuple
 
 import numpy as np
@@ -81,6 +82,7 @@ __all__ = [
     "stride_envelope",
     "stride_times",
     "swing_height",
+    "swing_step_bound",
     "unwrap_coxa",
 ]
 
@@ -263,6 +265,16 @@ def swing_height(t_swing: ArrayLike, half_period: float, step_height: float) -> 
     return np.where(inside, step_height * np.sin(np.pi * np.clip(t_swing, 0.0, half_period) / half_period), 0.0)
 
 
+def swing_step_bound(chord: float, aim: float, steepest: float) -> float:
+    """mm: the most a swing foot moves in one tick while the twist holds, the foot following its aim.
+
+    The foot is at its nominal point N plus σ times its aim a (`GaitPlanner`, docs/model.md "Limits"); a tick
+    moves N by its chord (mm, the same every tick: N turns rigidly about the turning centre) and σ by at most
+    `steepest`, so the foot by at most chord + steepest·|a|. `aim`: |a| mm.
+    """
+    return chord + steepest * aim
+
+
 def arc_coefficients(forward: float, yaw: float, t: float) -> tuple[float, float, float, float]:
     """(c, s, ex, ey) with which `arc_displacement` moves a point by (x, y) → (c·x − s·y + ex, s·x + c·y + ey).
 
@@ -326,6 +338,8 @@ class GaitSchedule:
     stance_legs_at: tuple[tuple[int, ...], ...] = field(init=False, repr=False, compare=False)
     lifting_at: tuple[tuple[int, ...], ...] = field(init=False, repr=False, compare=False)
     landing_at: tuple[tuple[int, ...], ...] = field(init=False, repr=False, compare=False)
+    legs_at: tuple[tuple, ...] = field(init=False, repr=False, compare=False)
+    """Per tick: (swing_at, swing_groups_at, stance_legs_at, lifting_at, landing_at) of the tick, in one look-up."""
 
     def __post_init__(self) -> None:
         if self.swing_ticks < 2:
@@ -358,6 +372,8 @@ class GaitSchedule:
                                                          for row in table))
         object.__setattr__(self, "lifting_at", tuple(tuple(i for i, p in enumerate(row) if p == 0) for row in table))
         object.__setattr__(self, "landing_at", tuple(tuple(i for i, p in enumerate(row) if p == n) for row in table))
+        object.__setattr__(self, "legs_at", tuple(zip(self.swing_at, self.swing_groups_at, self.stance_legs_at,
+                                                      self.lifting_at, self.landing_at, strict=True)))
 
     @property
     def ticks_per_phase(self) -> int:
@@ -712,8 +728,12 @@ class GaitPlanner:
     active: bool = field(init=False, default=False)
     _rows: list = field(init=False, repr=False)
     _positions: NDArray | None = field(init=False, default=None, repr=False, compare=False)
-    _liftoff: list = field(init=False, repr=False)
     _nominal: list = field(init=False, repr=False)
+    _aims: list = field(init=False, repr=False)
+    _profile: tuple = field(init=False, repr=False, compare=False)
+    _steepest: float = field(init=False, repr=False, compare=False)
+    _arcs: tuple = field(init=False, default=(None,), repr=False, compare=False)
+    _checked: Twist | None = field(init=False, default=None, repr=False, compare=False)
     _latched: Twist = field(init=False, default=Twist(0.0, 0.0))
     _limit_cache: tuple = field(init=False, default=(None, None), repr=False)  # (key, Limited) of the last call
     _command: Command = field(init=False, default=Command())
@@ -738,6 +758,7 @@ class GaitPlanner:
         if self.gaits.get(self.gait.name) != self.gait:
             self.gaits = {**self.gaits, self.gait.name: self.gait}
         self.schedule = GaitSchedule(self.gait, round(ticks))
+        self._profile, self._steepest = self._swing_profile()
         self.target = Limited(Command.stop(), 1.0, ())
         self.reset()
 
@@ -757,8 +778,8 @@ class GaitPlanner:
     def reset(self) -> None:
         """All feet at their start positions, standing still, at the start of a cycle."""
         self.positions = self.start
-        self._liftoff = list(self._rows)
-        self._nominal = [(x, y) for x, y, _ in self._rows]
+        self._nominal = [complex(x, y) for x, y, _ in self._rows]
+        self._aims = [(0j, z, 0.0, False) for _, _, z in self._rows]
         self.tick = 0
         self.twist = Twist(0.0, 0.0)
         self._latched = Twist(0.0, 0.0)
@@ -781,6 +802,7 @@ class GaitPlanner:
     def positions(self, feet: ArrayLike) -> None:
         self._rows = [tuple(row) for row in np.array(feet, dtype=float).reshape(6, 3).tolist()]
         self._positions = None
+        self._checked = None  # feet moved from outside: their speeds are checked again
 
     @property
     def target(self) -> Limited:
@@ -870,8 +892,60 @@ class GaitPlanner:
     def _use_gait(self, gait: Gait) -> None:
         self.gait = gait
         self.schedule = GaitSchedule(gait, self.schedule.swing_ticks)
+        self._profile, self._steepest = self._swing_profile()
         self.tick = 0
         self._limit_cache = (None, None)
+        self._arcs, self._checked = (None,), None  # another swing speed ratio; the stance changes
+
+    def _swing_profile(self) -> tuple[tuple[tuple[float, float], ...], float]:
+        """(per tick of a swing (0 … n − 1): the smoothstep blend from the lift-off point onto the touchdown point
+        and the lift h·sin(π·t_s/(T/2)) mm, at the tick's end t_s = (p + 1)·Δt s; the blend's largest step from one
+        tick to the next)."""
+        half, profile = self.half_period, []
+        for p in range(self.schedule.swing_ticks):
+            t_s = (p + 1) * self.dt
+            height = self.step_height * math.sin(math.pi * t_s / half) if 0.0 <= t_s <= half else 0.0
+            profile.append((smoothstep(t_s / half), height))
+        steepest = max((b - a for (a, _), (b, _) in pairwise(profile)), default=0.0)
+        return tuple(profile), steepest
+
+    def _arcs_for(self, twist: Twist) -> tuple[Twist, float, float, float, float, complex, complex]:
+        """(twist, the stance feet's arc over Δt as `arc_coefficients`' (c, s, ex, ey), the nominal swing point's arc
+        over Δt as (turn, shift)): the stance feet move about the turning centre at −v_i, the nominal swing point
+        at +v_i·(stance/swing time). The nominal point is the complex number x + iy, which its arc moves to
+        turn·(x + iy) + shift: turn = c + is, shift = ex + i·ey (the same products and sums as the rows').
+        """
+        forward, yaw = twist
+        ratio = self.schedule.swing_speed_ratio
+        cd, sd, exd, eyd = arc_coefficients(forward, yaw, self.dt * ratio)
+        if ratio == 1.0:  # a swing as fast as a stance (duty ½): the stance arc is the nominal swing arc backwards
+            return twist, cd, -sd, exd, -eyd, complex(cd, sd), complex(exd, eyd)
+        return twist, *arc_coefficients(-forward, -yaw, self.dt), complex(cd, sd), complex(exd, eyd)
+
+    def _aim(self, p: int, ahead: float, legs: Sequence[int], twist: Twist, previous: Sequence, turn: complex,
+             shift: complex) -> None:
+        """The aims of swing legs `legs` at progress `p` (before this tick's step), under `twist`: per leg (the aim:
+        x + iy mm from where its nominal point would land if the twist held for the rest of the swing to the
+        touchdown point, `ahead`·T/2 s of stance ahead of home; the lift-off z and home z − lift-off z, mm; whether
+        the foot is free of the max_foot_speed clamp while it follows this aim, `swing_step_bound` — the clamp
+        still runs on this tick). turn, shift: the nominal point's arc over Δt (`_arcs_for`)."""
+        forward, yaw = twist
+        half, ratio, nominal, aims = self.half_period, self.schedule.swing_speed_ratio, self._nominal, self._aims
+        cr, sr, exr, eyr = arc_coefficients(forward, yaw, (half - p * self.dt) * ratio)  # the rest of the swing
+        if ahead:
+            ch, sh, exh, eyh = arc_coefficients(forward, yaw, half * ahead)
+        homes, steepest, step_limit = self._home_rows(), self._steepest, self.max_foot_speed * self.dt
+        for i in legs:
+            point = nominal[i]
+            nx, ny = point.real, point.imag
+            hx, hy, hz = homes[i]
+            if ahead:
+                hx, hy = ch * hx - sh * hy + exh, sh * hx + ch * hy + eyh
+            lz = previous[i][2] if p == 0 else aims[i][1]
+            aim = complex(hx - (cr * nx - sr * ny + exr), hy - (sr * nx + cr * ny + eyr))
+            chord = abs(turn * point + shift - point)
+            free = swing_step_bound(chord, abs(aim), steepest) <= step_limit * (1.0 - 1e-9)
+            aims[i] = (aim, lz, hz - lz, free)
 
     def _executed_twist(self) -> Twist:
         target = self._target_twist
@@ -922,6 +996,7 @@ class GaitPlanner:
         """`start` as float rows, converted again only when `start` is another array."""
         if self._home_memo is None or self._home_memo[0] is not self.start:
             self._home_memo = (self.start, self.start.tolist())
+            self._arcs = (None,)  # the swings aim anew
         return self._home_memo[1]
 
     def _at_home(self) -> bool:
@@ -999,14 +1074,14 @@ class GaitPlanner:
             self.tick = 0
             n = self.schedule.swing_ticks
             self._held = [0 < p < n for p in self.schedule.progress(0)]
+            self._checked = None
         elif self._pending is not None and not any(self._in_swing()):
             self._switch_gait()
             switched = True
         schedule = self.schedule
         tick = self.tick
-        progress = schedule.progress_at[tick]
+        swing, groups, stance_legs, lifting, landing = schedule.legs_at[tick]
         held = self._held
-        lifting = schedule.lifting_at[tick]
         twist = self._target_twist
         if twist is not self.twist:  # not yet walking at the target (else the usual tick: nothing to ramp)
             twist = self._executed_twist()
@@ -1021,73 +1096,69 @@ class GaitPlanner:
             for i in lifting:
                 # A new swing starts, except while settling into a gait switch or for a resting foot at home.
                 held[i] = settling or (resting and _at(previous[i], homes[i]))
-        for i in schedule.landing_at[tick]:
-            held[i] = False  # a stance begins: a leg held down through a swing takes part again
-        if True in held:
-            n = schedule.swing_ticks
+        if landing:
+            for i in landing:
+                held[i] = False  # a stance begins: a leg held down through a swing takes part again
+            self._checked = None  # feet landed: their speeds are checked
+        if True in held:  # the legs held down through their swing stand
+            n, progress = schedule.swing_ticks, schedule.progress_at[tick]
             swing = tuple(p < n and not h for p, h in zip(progress, held, strict=True))
             groups = _swing_groups(progress, swing, schedule.touchdown_fraction)
             stance_legs = tuple(i for i in range(6) if not swing[i])
-        else:
-            swing, groups, stance_legs = schedule.swing_at[tick], schedule.swing_groups_at[tick], \
-                schedule.stance_legs_at[tick]
-        twist = self.twist = self._within_foot_speed(twist, previous, stance_legs)
-        forward, yaw = twist
-        dt = self.dt
+        if twist != self._checked:
+            # The stance feet turn rigidly about the turning centre: while the twist holds and no foot lands, each
+            # keeps the speed this check found (docs/model.md, "Limits").
+            checked = self._within_foot_speed(twist, previous, stance_legs)
+            self._checked = twist if checked is twist else None
+            twist = self.twist = checked
+        arcs = self._arcs
+        held_twist = arcs[0] == twist  # the last tick's: the swings keep their aims
+        if not held_twist:
+            arcs = self._arcs = self._arcs_for(twist)
+        _, c, s, ex, ey, turn, shift = arcs
 
         # Six feet in plain floats (numpy's per-call overhead dominates here). The stance feet move on their arcs
         # about the turning centre at −v_i.
         positions = list(previous)
-        ratio = schedule.swing_speed_ratio
-        if ratio == 1.0 and groups:
-            # A swing as fast as a stance (duty ½): the nominal swing point's arc (below) is the stance arc backwards.
-            cd, sd, exd, eyd = arc_coefficients(forward, yaw, dt)
-            c, s, ex, ey = cd, -sd, exd, -eyd
-        else:
-            c, s, ex, ey = arc_coefficients(-forward, -yaw, dt)
-            if groups:
-                cd, sd, exd, eyd = arc_coefficients(forward, yaw, dt * ratio)
         for i in stance_legs:
             x, y, z = previous[i]
             positions[i] = (c * x - s * y + ex, s * x + c * y + ey, z)
-        # Each swing foot follows its arc from lift-off, bent by the smoothstep blend onto the touchdown point,
-        # lifted by h·sin(π·t_s/(T/2)). The nominal swing point advances along the field of the twist executed this
-        # tick, scaled to the swing's speed (not the whole arc re-planned with today's twist, which would add
-        # t_s·dv/dt to the foot speed while the twist ramps); the blend bends it onto the touchdown point,
-        # correcting where it would land if the twist held for the rest of the swing. The legs that lifted off
-        # together share the swing's timing, the arc still ahead and the touchdown arc.
-        half = self.half_period
-        step_limit = self.max_foot_speed * dt
-        lifts, nominal, homes = self._liftoff, self._nominal, self._home_rows()
+        # Each swing foot follows its nominal point bent by the smoothstep blend onto the touchdown point, lifted by
+        # h·sin(π·t_s/(T/2)). The nominal point starts at lift-off and advances along the field of the twist executed
+        # this tick, scaled to the swing's speed (not the whole arc re-planned with today's twist, which would add
+        # t_s·dv/dt to the foot speed while the twist ramps). The blend carries the foot by the swing's aim: from
+        # where the nominal point would land if the twist held for the rest of the swing to the touchdown point.
+        # The aim is worked out at lift-off and when the twist changes; while the twist holds, the nominal point
+        # turns rigidly along its arc and would land at the same place, so the aim holds too. (Nominal points and
+        # aims are complex numbers x + iy: a tick's arc is one product and one sum.)
+        nominal, aims, profile = self._nominal, self._aims, self._profile
         for p, ahead, legs in groups:
             if p == 0:  # lift-off
                 for i in legs:
-                    lifts[i] = previous[i]
-                    nominal[i] = previous[i][:2]
-            t_s = (p + 1) * dt
-            blend = smoothstep(t_s / half)
-            height = self.step_height * math.sin(math.pi * t_s / half) if 0.0 <= t_s <= half else 0.0
-            cr, sr, exr, eyr = arc_coefficients(forward, yaw, (half - t_s) * ratio)  # the arc still ahead
-            if ahead:  # touchdown this much stance time ahead of home
-                ch, sh, exh, eyh = arc_coefficients(forward, yaw, half * ahead)
+                    x, y, _ = previous[i]
+                    nominal[i] = complex(x, y)
+            aimed = p == 0 or not held_twist
+            if aimed:
+                self._aim(p, ahead, legs, twist, previous, turn, shift)
+            blend, height = profile[p]
             for i in legs:
-                x, y, _ = previous[i]
-                nx, ny = nominal[i]
-                nx, ny = cd * nx - sd * ny + exd, sd * nx + cd * ny + eyd
-                nominal[i] = (nx, ny)
-                hx, hy, hz = homes[i]
-                if ahead:
-                    hx, hy = ch * hx - sh * hy + exh, sh * hx + ch * hy + eyh
-                tx = nx + blend * (hx - (cr * nx - sr * ny + exr))
-                ty = ny + blend * (hy - (sr * nx + cr * ny + eyr))
+                point = turn * nominal[i] + shift
+                nominal[i] = point
+                aim, lz, dz, free = aims[i]
+                foot = point + blend * aim
+                tx, ty = foot.real, foot.imag
                 # Catching up on a changed command (starting to walk: the twist ramps while the touchdown point
                 # moves out) never makes the foot faster than max_foot_speed; a foot that cannot catch up lands
-                # short, where it is, and its next swing corrects the rest.
-                moved = math.hypot(tx - x, ty - y)
-                if moved > step_limit:
-                    tx, ty = x + (tx - x) * step_limit / moved, y + (ty - y) * step_limit / moved
-                lz = lifts[i][2]
-                positions[i] = (tx, ty, lz + blend * (hz - lz) + height)
+                # short, where it is, and its next swing corrects the rest. A foot free of the clamp cannot be
+                # too fast while it follows its aim (docs/model.md, "Limits").
+                if aimed or not free:
+                    x, y, _ = previous[i]
+                    moved, step_limit = math.hypot(tx - x, ty - y), self.max_foot_speed * self.dt
+                    if moved > step_limit:
+                        tx, ty = x + (tx - x) * step_limit / moved, y + (ty - y) * step_limit / moved
+                        if free:  # not where its aim puts it: checked every tick
+                            aims[i] = (aim, lz, dz, False)
+                positions[i] = (tx, ty, lz + blend * dz + height)
         self._rows = positions
         self._positions = None
 

@@ -112,11 +112,13 @@ class Odometer:
         """rad/s: the gyro's residual bias about the vertical, measured standing."""
         self.bias_samples = 0
         """Standing samples in `vertical_bias`."""
-        self._measured: tuple[float, float, float] = self.pose  # (x, y, heading) through the previous tick stepped
+        # (x, y, heading, the heading's cos and sin) through the previous tick stepped, where the gyro turns from
+        self._measured: tuple[float, float, float, float, float] = (0.0, 0.0, 0.0, 1.0, 0.0)
         self._last: tuple[int, Twist, bool, float] | None = None  # (tick, twist, walking, body yaw) of that tick
         self._yaw_before = 0.0  # the body pose's yaw (rad) before that tick
         self._standing = 0.0  # s stood since the last walking tick
-        self._heading_trig = (0.0, 1.0, 0.0)  # (heading, its cos, its sin): each heading is turned from twice
+        self._arc_of: tuple = (None, None)  # (twist, Δt) of the last tick's prediction …
+        self._arc = (0.0, 0.0, 0.0)  # … and its `_arc_travel`
 
     def step(self, tick: int, twist: Twist, dt: float, *, walking: bool, pose_yaw: float = 0.0,
              yaw_rate: float | None = None) -> Odometry:
@@ -127,7 +129,7 @@ class Odometer:
         vertical rate (rad/s, `vertical_rate`) read at the start of this tick,
         the turn of the previous tick — None without a ready IMU.
         """
-        last, measured = self._last, self.pose  # the last tick as it was predicted: by the executed twist
+        last, measured = self._last, None  # None: the last tick as it was predicted, by the executed twist
         if last is None:
             self._yaw_before = pose_yaw
         else:
@@ -135,8 +137,10 @@ class Odometer:
             next_tick = last_tick == tick - 1
             if yaw_rate is not None and next_tick and math.isfinite(yaw_rate):
                 turn = yaw_rate - (last_yaw - self._yaw_before) / dt  # the stance frame's, not the body's
-                if last_walking:
-                    measured = self._advance(self._measured, last_twist[0], turn - self.vertical_bias, dt)
+                if last_walking:  # the last tick again: its executed forward speed along the measured turn
+                    x, y, heading, c, s = self._measured
+                    ahead, left, turned = _arc_travel(last_twist[0], turn - self.vertical_bias, dt)
+                    measured = (x + c * ahead - s * left, y + s * ahead + c * left, heading + turned)
                     self.gyro_ticks += 1
                 elif self._standing >= BIAS_SETTLE_S and abs(turn - self.vertical_bias) <= BIAS_LIMIT:
                     self.bias_samples += 1
@@ -145,27 +149,27 @@ class Odometer:
             self._yaw_before = last_yaw
             # s stood (stepped ticks in a row) since the last walking tick, by the end of the last tick
             self._standing = self._standing + dt if next_tick and not last_walking else 0.0
-        self._measured = measured
+        x, y, heading = self.pose if measured is None else measured
+        c, s = math.cos(heading), math.sin(heading)
+        self._measured = (x, y, heading, c, s)
         self._last = (tick, twist, walking, pose_yaw)
-        self.pose = Odometry._make(self._advance(measured, twist[0], twist[1], dt))
+        # This tick's prediction along the executed twist's arc: the same arc tick after tick while the twist holds.
+        if self._arc_of != (twist, dt):
+            self._arc_of, self._arc = (twist, dt), _arc_travel(twist[0], twist[1], dt)
+        ahead, left, turned = self._arc
+        self.pose = Odometry._make((x + c * ahead - s * left, y + s * ahead + c * left, heading + turned))
         return self.pose
 
-    def _advance(self, start: tuple[float, float, float], forward: float, yaw: float,
-                 t: float) -> tuple[float, float, float]:
-        """`Odometry.advance` in plain floats, (x, y, heading) from `start`: the same arithmetic, so the same bits;
-        the heading's cos and sin are kept for the next tick, which turns from the same heading."""
-        x, y, heading = start
-        # The arc's displacement (arc_coefficients' ey and −ex): the body frame's (x right, y forward), seen as
-        # REP 103's (ahead, left); its sin/cos terms only (arc_coefficients also returns the rotation).
-        theta = yaw * t
-        if -1e-4 < theta < 1e-4:
-            t2 = theta * theta
-            sinc, cosc = 1.0 - t2 / 6.0, theta / 2.0 - theta * t2 / 24.0
-        else:
-            sinc, cosc = math.sin(theta) / theta, (1.0 - math.cos(theta)) / theta
-        ahead, left = forward * t * sinc, forward * t * cosc
-        known, c, s = self._heading_trig
-        if heading != known:
-            c, s = math.cos(heading), math.sin(heading)
-            self._heading_trig = (heading, c, s)
-        return x + c * ahead - s * left, y + s * ahead + c * left, heading + yaw * t
+
+def _arc_travel(forward: float, yaw: float, t: float) -> tuple[float, float, float]:
+    """(ahead, left, turn): holding (forward mm/s, yaw rad/s) for t s moves the body mm ahead and to the left of
+    where it started (REP 103's x and y in its start frame) and turns it by rad — `Odometry.advance`'s arc, the same
+    arithmetic (`arc_coefficients`' ey, −ex and θ), so dead reckoning is the chain of `Odometry.advance` bit for bit.
+    """
+    theta = yaw * t
+    if -1e-4 < theta < 1e-4:
+        t2 = theta * theta
+        sinc, cosc = 1.0 - t2 / 6.0, theta / 2.0 - theta * t2 / 24.0
+    else:
+        sinc, cosc = math.sin(theta) / theta, (1.0 - math.cos(theta)) / theta
+    return forward * t * sinc, forward * t * cosc, theta

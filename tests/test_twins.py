@@ -199,10 +199,47 @@ def test_the_integrators_float_jacobian_step_is_its_numpy_step(config, stand, dq
     step = GaitStep(previous + np.array(ds), previous, np.array(swing), 3, False, Twist(*twist))
     expected = integrator._jacobian_step_arrays(step)
     np.testing.assert_allclose(integrator.step(step), expected, rtol=0, atol=1e-12)
-    # and again from the joints the integrator made itself (their terms remembered from the step's feet)
-    integrator.feet  # noqa: B018
+    # the same pass worked out the new joints' terms: exactly the kernel's forward kinematics of them
+    assert np.array_equal(integrator.feet, integrator.feet_for(integrator.q))
+    # and again from the joints the integrator made itself (from those terms)
     expected = integrator._jacobian_step_arrays(step)
     np.testing.assert_allclose(integrator.step(step), expected, rtol=0, atol=1e-12)
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.lists(st.tuples(*[st.floats(-0.3, 0.3)] * 3), min_size=6, max_size=6), st.integers(0, 5),
+       st.tuples(*[st.floats(-4.0, 4.0)] * 3).filter(lambda d: max(map(abs, d)) > 1e-3))
+def test_a_jacobian_step_leaves_the_legs_whose_feet_stay_exactly_as_they_were(config, stand, dq, leg, ds):
+    """Δs = 0 for a foot (no twist, no plan of its own): its joints are kept as they are, not recomputed."""
+    integrator = JointIntegrator("jacobian", config.geometry, config.origins, config.timing.dt, leg_names=NAMES)
+    integrator.q = before = stand + np.array(dq)
+    previous = integrator.feet
+    moved = previous.copy()
+    moved[leg] += ds
+    step = GaitStep(moved, previous, np.zeros(6, bool), 3, False, Twist(0.0, 0.0))
+    expected = integrator._jacobian_step_arrays(step)
+    q = integrator.step(step)
+    np.testing.assert_allclose(q, expected, rtol=0, atol=1e-12)
+    others = np.arange(6) != leg
+    assert np.array_equal(q[others], before[others]) and not np.array_equal(q[leg], before[leg])
+    assert np.array_equal(integrator.feet, integrator.feet_for(q))
+
+
+@pytest.mark.parametrize("moving", ["all", "the singular leg", "another leg", "none"])
+def test_the_jacobian_step_names_the_leg_at_a_singularity_when_any_foot_moves(config, stand, moving):
+    integrator = JointIntegrator("jacobian", config.geometry, config.origins, config.timing.dt, leg_names=NAMES)
+    q = stand.copy()
+    q[4, 2] = 0.0  # right_middle's knee straight: sin q3 = 0
+    integrator.q = q
+    previous = integrator.feet
+    ds = np.zeros((6, 3))
+    ds[{"all": slice(None), "the singular leg": 4, "another leg": 1, "none": []}[moving]] = (0.5, -0.3, 0.2)
+    step = GaitStep(previous + ds, previous, np.zeros(6, bool), 3, False, Twist(0.0, 0.0))
+    if moving == "none":
+        assert integrator.step(step) is integrator.q
+        return
+    with pytest.raises(SingularPoseError, match="right_middle"):
+        integrator.step(step)
 
 
 @SLOW

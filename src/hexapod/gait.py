@@ -1175,6 +1175,10 @@ class JointIntegrator:
         self.max_foot_speed = max_foot_speed
         self.q = np.zeros((6, 3))
         self._origin_rows = [(*o, 0.0)[:3] for o in self.origins.tolist()]
+        self._links = (geometry.coxa, geometry.femur, geometry.tibia)
+        self._fast = math.inf if max_foot_speed is None else (max_foot_speed * dt * (1.0 - self.FAST_HEADROOM)) ** 2
+        """mm²: a planned horizontal step whose square is more than this is checked against max_foot_speed
+        (FAST_HEADROOM)."""
         self._shape = (len(self._origin_rows), 3)
         self._pack = struct.Struct(f"{3 * len(self._origin_rows)}d").pack
         self._mine: NDArray | None = None
@@ -1185,9 +1189,9 @@ class JointIntegrator:
         """`leg_forward_terms_rows` of `_rows` once worked out: what the next tick's Jacobian step is made of."""
         self._feet: list | None = None
         """The body-frame feet (mm) of `_rows` once worked out."""
-        self._pending: list[tuple[float, float, float]] | None = None
-        """mm, body frame: the part of the reset (and of held-back steps) still to apply, per foot."""
-        self._settled: tuple[NDArray, dict[int, tuple[float, float, float]]] | None = None
+        self._pending: dict[int, tuple[float, float, float]] | None = None
+        """mm, body frame: the part of the reset (and of held-back steps) still to apply, by leg."""
+        self._settled: tuple[NDArray, Mapping[int, tuple[float, float, float]]] | None = None
         """(q, {leg: foot}) after the last step: the feet the speed limit placed (where forward kinematics of q
         puts them to rounding), while self.q is still that array."""
 
@@ -1286,30 +1290,31 @@ class JointIntegrator:
             return self.q
         if self.mode == "exact":
             return self._set(self._inverse_rows(positions, self._joints()))
-        joints, near = self._jacobian_rows(step, positions, step.previous_rows)
+        joints, terms, near = self._jacobian_rows(step, positions, step.previous_rows)
         if self.max_foot_speed is not None:
-            return self._within_foot_speed(joints, step, positions, near)
+            return self._within_foot_speed(joints, terms, step, positions, near)
         if step.period_end and self.reset_each_period:
             return self._set(self._inverse_rows(positions, self._joints() if joints is None else joints))
-        return self.q if joints is None else self._set(joints)
+        return self.q if joints is None else self._set(joints, terms)
 
     # -- the thesis' Jacobian step ---------------------------------------------------------------------
     def _jacobian_rows(self, step: GaitStep, positions: Sequence,
-                       previous: Sequence) -> tuple[list[float] | None, list[int]]:
+                       previous: Sequence) -> tuple[list[float] | None, list | None, list[int]]:
         """q + J⁻¹(q)·Δs for the six legs in plain floats (`_jacobian_step_arrays` in numpy): (the new joints as
-        flat rows, rad — None where no foot moves —; the legs whose planned horizontal move comes within
-        FAST_HEADROOM of max_foot_speed). One pass over the legs, J⁻¹ applied factored from the terms of the
-        joints (docs/model.md, "The Jacobian").
+        flat rows, rad, and their `leg_forward_terms_rows` — both None where no foot moves —; the legs whose
+        planned horizontal move comes within FAST_HEADROOM of max_foot_speed). One pass over the legs: J⁻¹ applied
+        factored from the terms of the joints, and the terms of the new joints worked out for the next tick
+        (docs/model.md, "The Jacobian"). A leg whose foot does not move keeps its joints and terms.
 
         SingularPoseError names the first leg too near a singularity (as `leg_jacobian_solve_rows` does).
         """
-        l2, l23, tolerance = self.geometry.femur, self.geometry.femur * self.geometry.tibia, SINGULARITY_TOLERANCE
+        l1, l2, l3 = self._links
+        l23, tolerance, cos, sin = l2 * l3, SINGULARITY_TOLERANCE, math.cos, math.sin
         if self.q is self._mine and self._terms is not None:  # the usual tick: the last step's joints
             joints, terms = self._rows, self._terms
         else:
             joints, terms = self._joints(), self._terms_now()
-        fast = math.inf if self.max_foot_speed is None else self.max_foot_speed * self.dt * (1.0 - self.FAST_HEADROOM)
-        fast *= fast
+        fast = self._fast
         forward, yaw = step.twist
         field = forward != 0.0 or yaw != 0.0
         if field:  # per leg kind: the arc's (c, s, ex, ey) over Δt and σ·ω·Δt, σ·v·Δt (σ = +1 swing, −1 stance)
@@ -1317,11 +1322,13 @@ class JointIntegrator:
             ahead = (*arc_coefficients(forward, yaw, dt), yaw * dt, forward * dt)
             back = (*arc_coefficients(-forward, -yaw, dt), -yaw * dt, -forward * dt)
         rows: list[float] = []
+        new: list[tuple] = []
         near: list[int] = []
-        still, singular = True, False
+        moved = singular = False
         it = iter(joints)
-        for leg, (q1, q2, q3, (x, y, z), (px, py, pz), (c1, s1, c23, s23, s3, rho, a, b)) in enumerate(
+        for leg, (q1, q2, q3, (x, y, z), (px, py, pz), leg_terms) in enumerate(
                 zip(it, it, it, positions, previous, terms, strict=True)):
+            c1, s1, c23, s23, s3, rho, a, b = leg_terms
             dx, dy, dz = x - px, y - py, z - pz
             if not dx * dx + dy * dy <= fast:  # (NaN too)
                 near.append(leg)
@@ -1333,26 +1340,32 @@ class JointIntegrator:
                 ox, oy, _ = origins[leg]
                 dx = x - (c * px - s * py + ex) - w * (s1 * rho + oy)
                 dy = y - (s * px + c * py + ey) + v + w * (c1 * rho + ox)
-            if still and (dx or dy or dz):  # NaN counts as a change
-                still = False
             if not (s3 >= tolerance and rho >= tolerance) and not (abs(s3) >= tolerance and abs(rho) >= tolerance):
                 singular = True  # (NaN joints too)
-                rows += (q1, q2, q3)
-                continue
-            along = c1 * dx + s1 * dy  # the foot's step along the leg, mm
-            rows += (q1 + (c1 * dy - s1 * dx) / rho,
-                     q2 + (c23 * along - s23 * dz) / (l2 * s3),
-                     q3 + (a * dz - b * along) / (l23 * s3))
-        if still:
-            return None, near
-        if singular:  # the solve's own error, naming the first leg at a singularity
-            leg_jacobian_solve_rows(_legs(joints), [_STILL] * len(terms), self.geometry, names=self.leg_names)
-        return rows, near
+                moved = moved or bool(dx or dy or dz)
+            elif dx or dy or dz:  # NaN counts as a change
+                along = c1 * dx + s1 * dy  # the foot's step along the leg, mm
+                q1 += (c1 * dy - s1 * dx) / rho
+                q2 += (c23 * along - s23 * dz) / (l2 * s3)
+                q3 += (a * dz - b * along) / (l23 * s3)
+                q23 = q2 + q3  # the new joints' terms, as leg_forward_terms_rows works them out
+                c23, s23 = cos(q23), sin(q23)
+                b = l2 * cos(q2) + l3 * c23
+                leg_terms = (cos(q1), sin(q1), c23, s23, sin(q3), l1 + b, l2 * sin(q2) + l3 * s23, b)
+                moved = True
+            rows += (q1, q2, q3)
+            new.append(leg_terms)
+        if singular and moved:  # the solve's own error, naming the first leg at a singularity
+            leg_jacobian_solve_rows(list(_legs(joints)), [_STILL] * len(terms), self.geometry, names=self.leg_names)
+        if not moved:
+            return None, None, near
+        return rows, new, near
 
-    def _within_foot_speed(self, joints: list[float] | None, step: GaitStep, positions: Sequence,
-                           near: list[int]) -> NDArray:
-        """The Jacobian step's `joints` (None: the joints as they are) and the period-end reset, neither moving a
-        foot faster than max_foot_speed (`near`: the legs whose plan comes within FAST_HEADROOM of it).
+    def _within_foot_speed(self, joints: list[float] | None, terms: list | None, step: GaitStep,
+                           positions: Sequence, near: list[int]) -> NDArray:
+        """The Jacobian step's `joints` with their `terms` (None: the joints as they are) and the period-end reset,
+        neither moving a foot faster than max_foot_speed (`near`: the legs whose plan comes within FAST_HEADROOM
+        of it).
 
         Each foot aims at where the step puts it plus what is pending (at a period
         end: the planned position, the thesis' reset); its horizontal move this tick
@@ -1361,19 +1374,16 @@ class JointIntegrator:
         """
         settled = self._settled
         ours = settled is not None and settled[0] is self.q
-        if not ours:
-            self._pending = None  # the joints were set from outside (a stand-up, a re-seed): nothing carries over
-        pending = self._pending
-        legs = len(self._origin_rows)
+        pending = self._pending if ours else None  # (joints set from outside: a stand-up, a re-seed: none carries)
         if step.period_end and self.reset_each_period:
-            checked: Sequence[int] = range(legs)
+            checked: Sequence[int] = range(len(self._origin_rows))
         else:
             # Only the linearisation could make a foot with nothing pending too fast: the Jacobian step moves it by
             # its planned displacement within a few per cent, so a plan with FAST_HEADROOM to spare needs no check.
-            checked = near if pending is None else [i for i in range(legs) if i in near or pending[i] is not _STILL]
+            checked = near if pending is None else sorted({*near, *pending})
             if not checked:
-                q = self.q if joints is None else self._set(joints)
-                self._settled = (q, {})
+                q = self.q if joints is None else self._set(joints, terms)
+                self._settled, self._pending = (q, {}), None
                 return q
             positions = None
         before = settled[1] if ours else {}
@@ -1381,12 +1391,11 @@ class JointIntegrator:
         start_terms = self._terms_now()  # of the joints at the tick's start
         if unchanged:
             joints, terms = self._joints(), start_terms
-        else:
-            terms = leg_forward_terms_rows(_legs(joints), self.geometry)
         origins = self._origin_rows
         limit = self.max_foot_speed * self.dt * (1.0 + 1e-9)
         hypot = math.hypot
-        placed, left = {}, None
+        placed: dict[int, tuple[float, float, float]] = {}
+        left: dict[int, tuple[float, float, float]] = {}
         for i in checked:
             ox, oy, oz = origins[i]
             c1, s1, _, _, _, rho, a, _ = terms[i]
@@ -1394,7 +1403,7 @@ class JointIntegrator:
             aimed = True  # elsewhere than that
             if positions is not None:
                 tx, ty, tz = positions[i]
-            elif pending is not None and pending[i] is not _STILL:
+            elif pending is not None and i in pending:
                 px, py, pz = pending[i]
                 tx, ty, tz = nx + px, ny + py, nz + pz
             else:
@@ -1409,14 +1418,11 @@ class JointIntegrator:
             if distance > limit:
                 ax, ay = fx + dx * limit / distance, fy + dy * limit / distance
                 placed[i] = (ax, ay, tz)
-                rest = (tx - ax, ty - ay, 0.0)
-                if rest != _STILL:
-                    if left is None:
-                        left = [_STILL] * legs
-                    left[i] = rest
+                if tx != ax or ty != ay:
+                    left[i] = (tx - ax, ty - ay, 0.0)
             elif aimed and (tx != nx or ty != ny or tz != nz):
                 placed[i] = (tx, ty, tz)
-        self._pending = left
+        self._pending = left or None
         if not placed:
             q = self.q if unchanged else self._set(joints, terms)
             self._settled = (q, placed)
@@ -1426,11 +1432,15 @@ class JointIntegrator:
         solved = leg_inverse_rows([(x - origins[i][0], y - origins[i][1], z) for i, (x, y, z) in placed.items()],
                                   self.geometry,
                                   names=[names[i] if names is not None else f"target [{i}]" for i in placed])
-        solved = [(wrap_angle(q1, joints[3 * i]), q2, q3) for i, (q1, q2, q3) in zip(placed, solved, strict=True)]
-        rows, terms = list(joints), list(terms)
-        for i, row, t in zip(placed, solved, leg_forward_terms_rows(solved, self.geometry), strict=True):
-            rows[3 * i:3 * i + 3], terms[i] = row, t
-        q = self._set(rows, terms)
+        if unchanged:  # the lists are the joints' own: change copies
+            joints, terms = list(joints), list(terms)
+        for i, (q1, q2, q3) in zip(placed, solved, strict=True):
+            reference = joints[3 * i]
+            joints[3 * i:3 * i + 3] = reference + (q1 - reference + _HALF_TURN) % TAU - _HALF_TURN, q2, q3  # wrap_angle
+        for i, leg_terms in zip(placed, leg_forward_terms_rows([joints[3 * i:3 * i + 3] for i in placed],
+                                                                self.geometry), strict=True):
+            terms[i] = leg_terms
+        q = self._set(joints, terms)
         self._settled = (q, placed)
         return q
 

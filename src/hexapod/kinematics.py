@@ -320,8 +320,8 @@ def leg_forward_terms_rows(q_rows, geometry: LegGeometry) -> list[tuple[float, .
     for q1, q2, q3 in q_rows:
         q23 = q2 + q3
         c23, s23 = cos(q23), sin(q23)
-        femur, tibia = l2 * cos(q2), l3 * c23  # the links' horizontal reach, mm (ρ summed as leg_forward does)
-        terms.append((cos(q1), sin(q1), c23, s23, sin(q3), l1 + femur + tibia, l2 * sin(q2) + l3 * s23, femur + tibia))
+        b = l2 * cos(q2) + l3 * c23  # femur and tibia's horizontal reach, mm
+        terms.append((cos(q1), sin(q1), c23, s23, sin(q3), l1 + b, l2 * sin(q2) + l3 * s23, b))
     return terms
 
 

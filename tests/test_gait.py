@@ -278,6 +278,21 @@ def test_limits_with_reach_balls_are_the_limits_without_them(config, pose, monke
     assert sum(1 for checked in fitting if checked == 0) > 0.8 * len(fitting)  # mostly proven without the check
 
 
+@pytest.mark.parametrize("gait", ["tripod", "tetrapod", "ripple", "wave"])
+def test_the_steps_home_at_rest_take_feet_a_denormal_distance_from_home(config, gait):
+    """A walk so slow that the feet end a denormal distance from home (Hypothesis found one): the steps home at rest
+    work out their pace (max_foot_speed over that distance is infinite) and the planner comes to rest."""
+    planner = GaitPlanner.from_config(config, responsiveness="tick")
+    planner.set_command(Command(7.66e-239, 1.0, gait=gait))
+    for _ in range(30):
+        planner.step()
+    planner.set_command(Command.stop())
+    for _ in range(400):
+        planner.step()
+    assert not planner.active
+    np.testing.assert_allclose(planner.positions, planner.start, atol=1e-9)
+
+
 def test_tick_mode_command_change_mid_phase_never_makes_a_foot_jump(config):
     planner = GaitPlanner.from_config(config, responsiveness="tick")
     planner.set_command(Command(100.0))

@@ -86,25 +86,55 @@ def test_feet_in_body_is_rt_of_p_minus_t_and_inverts():
     assert np.all(BodyPose(x=10).feet_in_body(feet)[:, 0] == pytest.approx(feet[:, 0] - 10))
 
 
-def test_rows_in_body_is_feet_in_body_and_remembers_read_only_rows_by_value():
+def test_rows_in_body_is_feet_in_body_and_recalls_the_last_two_rows_it_remembered():
     rng = np.random.default_rng(3)
     pose = BodyPose(12.0, -7.0, 25.0, 0.2, -0.1, 0.3)
     feet = rng.uniform(-250, 250, (6, 3))
     rows = feet.tolist()
     answer = pose.rows_in_body(rows, remember=True)
     np.testing.assert_allclose(answer, pose.feet_in_body(feet), rtol=0, atol=1e-12)
-    assert pose.rows_in_body(feet.tolist(), remember=True) is answer  # the same values: the same answer
+    assert pose.rows_in_body(feet.tolist(), recall=True) is answer  # the same values: the same answer
+    assert pose.rows_in_body(feet.tolist()) is not answer  # not asked to recall: worked out
     moved = feet + np.array([0.0, 0.0, 1e-9])
-    again = pose.rows_in_body(moved.tolist(), remember=True)  # other values: worked out
+    again = pose.rows_in_body(moved.tolist(), remember=True)
     assert again is not answer
     np.testing.assert_allclose(again, pose.feet_in_body(moved), rtol=0, atol=1e-12)
-    assert pose.rows_in_body(moved.tolist()) is not again  # not asked to remember: not looked up either
+    elsewhere = feet + 5.0
+    recalled = pose.rows_in_body(elsewhere.tolist(), recall=True)  # not kept: recalled, it is not remembered
+    np.testing.assert_allclose(recalled, pose.feet_in_body(elsewhere), rtol=0, atol=1e-12)
+    assert pose.rows_in_body(rows, recall=True) is answer and pose.rows_in_body(moved.tolist(), recall=True) is again
     one = moved.copy()
     one[4, 1] += 1e-9  # one foot elsewhere: the others' answers reused, that one worked out
-    partly = pose.rows_in_body(one.tolist(), remember=True)
+    one[2, 0] = np.nextafter(one[2, 0], np.inf)  # and one the same point to rounding: reused
+    partly = pose.rows_in_body(one.tolist(), recall=True)
     assert [a is b for a, b in zip(partly, again, strict=True)] == [True] * 4 + [False, True]
     np.testing.assert_allclose(partly, pose.feet_in_body(one), rtol=0, atol=1e-12)
-    assert BodyPose(x=1.0).rows_in_body(rows, remember=True) != answer  # each pose remembers its own
+    one[2, 0] += 1e-11  # 10 fm is no longer the same point
+    assert [a is b for a, b in zip(pose.rows_in_body(one.tolist(), recall=True), again, strict=True)] == [
+        True, True, False, True, False, True]
+    pose.rows_in_body(elsewhere.tolist(), remember=True)  # a third remembered: the first is forgotten
+    assert pose.rows_in_body(rows, recall=True) is not answer and pose.rows_in_body(moved.tolist(), recall=True) is again
+    assert BodyPose(x=1.0).rows_in_body(rows, recall=True) != answer  # each pose remembers its own
+
+
+def test_a_posed_walk_moves_each_planned_foot_into_the_body_frame_once(config, monkeypatch):
+    """Each tick's planned feet go into the posed body frame once (the pose check moves them, `in_body` recalls
+    them); the feet at the next tick's start are those very rows, so the chords the Jacobian integration takes
+    add up to the path of the feet."""
+    from hexapod.gait import GaitStep
+    moved = []
+    in_body = GaitStep.in_body
+    monkeypatch.setattr(GaitStep, "in_body", lambda step, before, pose: moved.append(
+        (step, before, pose, in_body(step, before, pose))) or moved[-1][3])
+    robot, _ = standing(config)
+    posed = BodyPose(z=-20.0, pitch=5 * DEG)
+    for _ in range(200):
+        robot.step(Command(80.0, radius=500.0, pose=posed))
+    held = [(step, out) for step, before, pose, out in moved if before is pose and pose == posed]
+    assert len(held) > 100 and robot.state is RobotState.WALKING
+    for (_, last), (step, out) in zip(held, held[1:], strict=False):
+        np.testing.assert_allclose(out.position_rows, posed.feet_in_body(step.positions), rtol=0, atol=1e-12)
+        assert all(a is b for a, b in zip(out.previous_rows, last.position_rows, strict=True))
 
 
 def test_poses_compare_and_hash_by_their_components():

@@ -638,10 +638,10 @@ class GaitStep:
         start_neutral, end_neutral = previous_pose.is_neutral, pose.is_neutral
         if start_neutral and end_neutral:
             return self
-        # The feet at the start first: they are usually the last tick's planned feet, which the pose remembers.
-        previous = self.previous_rows if start_neutral else previous_pose.rows_in_body(self.previous_rows,
-                                                                                       remember=True)
-        positions = self.position_rows if end_neutral else pose.rows_in_body(self.position_rows, remember=True)
+        # The pose check (`PoseLimiter.secure`) has moved the planned feet already, and the feet at the start are
+        # usually the last tick's planned feet: the poses recall them.
+        previous = self.previous_rows if start_neutral else previous_pose.rows_in_body(self.previous_rows, recall=True)
+        positions = self.position_rows if end_neutral else pose.rows_in_body(self.position_rows, recall=True)
         return self.moved(positions, previous)
 
 

@@ -38,6 +38,8 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from math import dist
+from operator import lt
 from typing import NamedTuple
 
 import numpy as np
@@ -108,10 +110,11 @@ class PoseLimiter:
             self._window_rows = [list(zip(*rows, strict=True)) for rows in zip(
                 lo.tolist(), ((lo + hi) / 2).tolist(), hi.tolist(), strict=True)]
         self._underside_memo: tuple[BodyPose, float, bool] | None = None
-        self._balls: _Balls | None = None
+        self._legs = len(self._origin_rows)
+        self._balls = _Balls(planner.geometry, self._legs)
         self._settled: tuple | None = None
-        """(target, walking, twist, schedule, what it returned) of the last step, if it left the pose at its goal:
-        asked the same (the same objects) with nothing changed since, the step has nothing to do."""
+        """(target, walking, twist, schedule, what it returned, the pose) of the last step, if it left the pose at
+        its goal: asked the same (equal values) with nothing changed since, the step has nothing to do."""
 
     @classmethod
     def from_config(cls, config: RobotConfig, planner: GaitPlanner | None = None) -> PoseLimiter:
@@ -239,9 +242,7 @@ class PoseLimiter:
         rad/s), whose stride the pose must leave room for. positions: (6, 3) mm
         the planned feet now, in the neutral frame, checked while the pose moves.
         """
-        settled = self._settled
-        if (settled is not None and settled[0] is target and settled[1] is walking and settled[2] is twist
-                and settled[3] is self.planner.schedule and settled[4] is self.last and self.last.pose is self.pose):
+        if self._settled == (target, walking, twist, self.planner.schedule, self.last, self.pose):
             return self.last  # the same target, twist and gait as when the pose reached its goal: it stays there
         if target.is_neutral and self.pose.is_neutral:
             self.last = _NEUTRAL
@@ -271,14 +272,17 @@ class PoseLimiter:
         last = self.last
         if not (last.pose is pose and last.goal is goal and last.scale == scale and last.reasons is reasons):
             self.last = PoseLimited(pose, goal, scale, reasons)
-        self._settled = (target, walking, twist, self.planner.schedule, self.last) if pose is goal else None
+        self._settled = (target, walking, twist, self.planner.schedule, self.last, pose) if pose is goal else None
         return self.last
 
     def secure(self, positions: ArrayLike) -> BodyPose:
         """The executed pose, scaled back at once if the tick's planned feet (6, 3) mm would be out of reach under it.
 
         The last line of defence before inverse kinematics (margin 0): the
-        planned feet always stay reachable, and the cut is reported.
+        planned feet always stay reachable, and the cut is reported. positions:
+        the neutral-frame feet as six (x, y, z) rows, read-only (a `GaitStep`'s
+        `position_rows`: the pose remembers them moved into the body frame), or
+        as an array.
         """
         if self.pose.is_neutral or self._secured(self.pose, positions):
             return self.pose
@@ -293,76 +297,53 @@ class PoseLimiter:
         """`feasible(pose, positions, margin=0.0)`, proven leg by leg from a ball around the last foot checked.
 
         After a full check (inverse kinematics, the servo windows) a leg keeps a
-        ball in its leg frame that every foot inside it provably passes too
-        (`_clearance`). A foot still inside its ball needs no new check: with the
-        pose unchanged the ball's centre is the neutral-frame foot it was made
-        at (the pose moves points rigidly, so distances are the same in both
-        frames); when the pose changed, the ball moves to the foot now and
-        shrinks by how far that is from its centre in the leg frame. Only a foot
-        outside its ball is checked in full, and gets a new one.
+        ball that every foot inside it provably passes too (`_clearance`). The
+        check depends on the foot in the leg frame alone (the body's underside,
+        on the pose alone, is checked once per pose), so the ball stays where it
+        was made in the body frame, whatever the pose: a foot still inside it
+        needs no new check. Only a foot outside its ball is checked in full, and
+        gets a new one. The feet are moved into the body frame for this once,
+        and the pose remembers them (`BodyPose.rows_in_body`): the tick's
+        `GaitStep.in_body` takes them from there.
         """
-        if not isinstance(positions, list) or len(positions) != len(self._origin_rows):  # the tick gives rows
+        if type(positions) is not list or len(positions) != self._legs:  # the tick gives rows
             positions = np.asarray(positions, dtype=float)
-            if positions.shape != (len(self._origin_rows), 3):
+            if positions.shape != (self._legs, 3):
                 return self.feasible(pose, positions, margin=0.0)
             positions = positions.tolist()
         balls = self._balls
-        if balls is None or balls.pose is not pose or balls.geometry is not self.planner.geometry:
-            # The underside's clearance depends on the pose alone: checked when the pose is new to the balls.
+        if balls.pose is not pose or balls.geometry is not self.planner.geometry:
             if self._underside is not None and not self._underside_clear(pose, 0.0):
                 return False
-            if balls is None or balls.geometry is not self.planner.geometry:
-                balls = self._balls = _Balls(self.planner.geometry, pose, len(self._origin_rows))
-            else:
-                balls.moved_to(pose, positions, self._origin_rows)
-        centres = balls.centres
-        for first in range(len(centres)):  # (as many as the feet: checked above)
-            x, y, z = positions[first]
-            cx, cy, cz, r2 = centres[first]
-            x, y, z = x - cx, y - cy, z - cz
-            if not x * x + y * y + z * z < r2:  # NaN fails
-                break
-        else:
+            if balls.geometry is not self.planner.geometry:
+                balls = self._balls = _Balls(self.planner.geometry, self._legs)
+            balls.pose = pose
+        feet = pose.rows_in_body(positions, remember=True)
+        centres, radii = balls.centres, balls.radii
+        if all(map(lt, map(dist, feet, centres), radii)):  # every foot inside its ball (a NaN is not)
             return True
         # A foot left its ball: the full check for each such leg, and a new ball for it.
-        for i in range(first, len(centres)):
-            (x, y, z), (cx, cy, cz, r2) = positions[i], centres[i]
-            dx, dy, dz = x - cx, y - cy, z - cz
-            if dx * dx + dy * dy + dz * dz < r2:
+        for i, foot in enumerate(feet):
+            if dist(foot, centres[i]) < radii[i]:
                 continue
-            ((bx, by, bz),), (ox, oy, oz) = pose.rows_in_body([(x, y, z)]), self._origin_rows[i]
-            leg = (bx - ox, by - oy, bz - oz)
-            radius = _clearance(leg, self.planner.geometry, None if self._window_rows is None else self._window_rows[i])
+            ox, oy, oz = self._origin_rows[i]
+            radius = _clearance((foot[0] - ox, foot[1] - oy, foot[2] - oz), self.planner.geometry,
+                                None if self._window_rows is None else self._window_rows[i])
             if radius is None:
                 return False
-            balls.centres[i] = (x, y, z, radius * radius) if radius > 0.0 else _Balls.NONE
-            balls.anchors[i] = (*leg, radius)
+            centres[i], radii[i] = foot, radius if radius > 0.0 else -1.0
         return True
 
 
 class _Balls:
-    """The legs' proven balls (`PoseLimiter._secured`) under one pose: per leg its centre in the neutral frame
-    and its radius squared (mm, mm²), and the same ball in the leg frame (centre, radius)."""
+    """The legs' proven balls (`PoseLimiter._secured`): per leg its centre in the body frame (mm) and its radius
+    (mm; −1 for none), and the last pose whose underside was found clear."""
 
-    NONE = (math.nan, math.nan, math.nan, -1.0)
-    """No ball: every foot is outside it."""
-
-    def __init__(self, geometry: LegGeometry, pose: BodyPose, legs: int) -> None:
+    def __init__(self, geometry: LegGeometry, legs: int) -> None:
         self.geometry = geometry
-        self.pose = pose
-        self.centres: list[tuple[float, float, float, float]] = [self.NONE] * legs
-        self.anchors: list[tuple[float, float, float, float]] = [(math.nan, math.nan, math.nan, 0.0)] * legs
-
-    def moved_to(self, pose: BodyPose, rows: list, origins: list) -> None:
-        """The balls re-centred on the feet `rows` (neutral frame) under a new `pose`, each shrunk by how far its
-        foot is from its centre in the leg frame: the new ball lies inside the old one."""
-        for i, ((bx, by, bz), (ox, oy, oz), (sx, sy, sz, radius)) in enumerate(
-                zip(pose.rows_in_body(rows), origins, self.anchors, strict=True)):
-            leg = (bx - ox, by - oy, bz - oz)
-            left = radius - math.dist(leg, (sx, sy, sz))
-            self.centres[i] = (*rows[i], left * left) if left > 0.0 else self.NONE  # NaN fails
-            self.anchors[i] = (*leg, left)
-        self.pose = pose
+        self.pose: BodyPose | None = None
+        self.centres: list[Sequence[float]] = [(0.0, 0.0, 0.0)] * legs
+        self.radii = [-1.0] * legs
 
 
 _CLEARANCE_SAFETY = (0.99, 1e-6)

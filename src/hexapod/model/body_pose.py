@@ -57,7 +57,7 @@ class BodyPose:
     pitch: float = 0.0
     yaw: float = 0.0
 
-    _rows_memo = None  # (rows, their answer): see rows_in_body (a class attribute, not a field)
+    _rows_memo = None  # [rows, answer, earlier rows, their answer]: see rows_in_body (a class attribute, not a field)
 
     def __post_init__(self) -> None:
         for name in POSE_AXES:
@@ -122,12 +122,12 @@ class BodyPose:
 
     @cached_property
     def _frame(self) -> tuple[NDArray, NDArray, tuple[float, ...]]:
-        """R and t as read-only arrays, and R's nine entries row by row then t's three as plain floats: worked out
-        once per pose (the tick reuses its pose)."""
+        """R and t as read-only arrays, and as plain floats R's nine entries row by row then the three of −Rᵀt
+        (mm): worked out once per pose (the tick reuses its pose)."""
         rotation = pose_rotation(self.roll, self.pitch, self.yaw)
         translation = np.array([self.x, self.y, self.z])
         rotation.flags.writeable = translation.flags.writeable = False
-        return rotation, translation, (*rotation.ravel().tolist(), self.x, self.y, self.z)
+        return rotation, translation, (*rotation.ravel().tolist(), *(-(translation @ rotation)).tolist())
 
     @property
     def rotation(self) -> NDArray:
@@ -142,34 +142,50 @@ class BodyPose:
             return points.copy()
         return (points - self.translation) @ self.rotation  # row-vector form of Rᵀ(p − t)
 
-    def rows_in_body(self, rows: Sequence[Sequence[float]], *,
-                     remember: bool = False) -> list[tuple[float, float, float]]:
-        """`feet_in_body` for rows of (x, y, z) mm in plain floats (for the tick's six feet): Rᵀ(p − t).
+    def rows_in_body(self, rows: Sequence[Sequence[float]], *, remember: bool = False,
+                     recall: bool = False) -> list[tuple[float, float, float]]:
+        """`feet_in_body` for rows of (x, y, z) mm in plain floats (for the tick's six feet): Rᵀp − Rᵀt.
 
-        remember: the rows are read-only (a `GaitStep`'s) and the answer is kept
-        with them: asked again for rows of the same values (compared to those,
-        not copied), the pose answers at once, and for rows mostly the same (the
-        first one is) it reuses the rows that are. A tick's feet at its start are
-        usually the last tick's planned feet, moved by the same pose.
+        remember: the pose keeps the rows and the answer (the last two so kept).
+        recall: the answer is taken from what the pose kept where it can
+        (`_recalled`), else worked out (and not kept). Either way the rows and
+        the answer are read-only (a `GaitStep`'s). The tick remembers its
+        planned feet (`PoseLimiter.secure`) and recalls them and the feet at its
+        start: the last tick's planned feet, to rounding.
         """
-        memo = self._rows_memo
-        if remember and memo is not None:
-            seen, answer = memo
-            if seen == rows:
-                return answer
-            if len(seen) == len(rows) and seen[0] == rows[0]:
-                out = [old if row == was else self.rows_in_body((row,))[0]
-                       for row, was, old in zip(rows, seen, answer, strict=True)]
-                self.__dict__["_rows_memo"] = (rows, out)
-                return out
-        r00, r01, r02, r10, r11, r12, r20, r21, r22, tx, ty, tz = self._frame[2]
+        if recall:
+            memo = self._rows_memo
+            if memo is not None:
+                if memo[0] == rows:  # (compared, not copied: a quick look when they are the very rows)
+                    return memo[1]
+                if memo[2] == rows:
+                    return memo[3]
+                recalled = self._recalled(rows, memo)
+                if recalled is not None:
+                    return recalled
+        r00, r01, r02, r10, r11, r12, r20, r21, r22, k0, k1, k2 = self._frame[2]
         out = []
+        append = out.append
         for x, y, z in rows:
-            x, y, z = x - tx, y - ty, z - tz
-            out.append((x * r00 + y * r10 + z * r20, x * r01 + y * r11 + z * r21, x * r02 + y * r12 + z * r22))
+            append((x * r00 + y * r10 + z * r20 + k0, x * r01 + y * r11 + z * r21 + k1,
+                    x * r02 + y * r12 + z * r22 + k2))
         if remember:
-            self.__dict__["_rows_memo"] = (rows, out)  # (frozen: past the dataclass's __setattr__)
+            memo = self._rows_memo
+            if memo is None:  # (frozen: past the dataclass's __setattr__)
+                self.__dict__["_rows_memo"] = [rows, out, None, None]
+            else:
+                memo[:] = rows, out, memo[0], memo[1]
         return out
+
+    def _recalled(self, rows: Sequence[Sequence[float]], memo: list) -> list[tuple[float, float, float]] | None:
+        """`rows_in_body` of rows mostly the same as some the pose kept (`memo`: rows, answer, the earlier rows,
+        answer), if their first row is the same point (`_same_point`) as a kept first row: the kept answers for
+        every row that is the same point, the others worked out; None if no kept rows start there."""
+        for seen, answer in ((memo[0], memo[1]), (memo[2], memo[3])):
+            if seen is not None and len(seen) == len(rows) and _same_point(seen[0], rows[0]):
+                return [old if row == was or _same_point(row, was) else self.rows_in_body((row,))[0]
+                        for row, was, old in zip(rows, seen, answer, strict=True)]
+        return None
 
     def feet_in_neutral(self, points: ArrayLike) -> NDArray:
         """Body-frame points s (mm, (..., 3)) in the neutral frame: R·s + t, the inverse of `feet_in_body`."""
@@ -185,6 +201,15 @@ class BodyPose:
         parts += [f"{name} {math.degrees(value):+.1f}°" for name, value in
                   zip(("roll", "pitch", "yaw"), (self.roll, self.pitch, self.yaw), strict=True) if value]
         return ", ".join(parts) if parts else "neutral"
+
+
+_SAME_POINT = 1e-12
+"""mm: points this close are the same to rounding (a foot handed on as b + (f − b) for f, say)."""
+
+
+def _same_point(a: Sequence[float], b: Sequence[float]) -> bool:
+    """Whether two (x, y, z) mm points are at most `_SAME_POINT` apart (a NaN never is)."""
+    return math.dist(a, b) <= _SAME_POINT
 
 
 NEUTRAL_POSE = BodyPose()

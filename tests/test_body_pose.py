@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import math
 
 import numpy as np
@@ -132,7 +133,7 @@ def test_a_posed_walk_moves_each_planned_foot_into_the_body_frame_once(config, m
         robot.step(Command(80.0, radius=500.0, pose=posed))
     held = [(step, out) for step, before, pose, out in moved if before is pose and pose == posed]
     assert len(held) > 100 and robot.state is RobotState.WALKING
-    for (_, last), (step, out) in zip(held, held[1:], strict=False):
+    for (_, last), (step, out) in itertools.pairwise(held):
         np.testing.assert_allclose(out.position_rows, posed.feet_in_body(step.positions), rtol=0, atol=1e-12)
         assert all(a is b for a, b in zip(out.previous_rows, last.position_rows, strict=True))
 
@@ -325,6 +326,24 @@ def test_secure_proves_feet_inside_by_balls_exactly_where_the_full_check_passes(
     inside = [checks for passed, checks in outcomes if passed]
     assert 0.1 < len(inside) / len(outcomes) < 0.9  # the feet did leave and come back
     assert sum(inside) < 0.25 * 6 * len(inside)  # most feet inside were proven without the full check
+
+
+def test_secure_takes_the_very_rows_it_proved_under_the_pose_as_proven(config, monkeypatch):
+    """A robot standing still hands on the same planned rows every tick: proven once under the pose, they are
+    neither moved into the body frame nor checked again; other rows of the same values are."""
+    import hexapod.control.pose as pose_module
+    limiter = PoseLimiter.from_config(config)
+    limiter.pose = pose = BodyPose(z=-20.0, pitch=5 * DEG)
+    rows = np.asarray(limiter.planner.start, dtype=float).tolist()
+    assert limiter.secure(rows) is pose
+    moved = pose.rows_in_body(rows, recall=True)
+    assert pose.rows_in_body(rows, remember=True) is moved  # the very rows: not moved again
+    full_checks = []
+    clearance = pose_module._clearance
+    monkeypatch.setattr(pose_module, "_clearance", lambda *args: full_checks.append(args) or clearance(*args))
+    limiter._balls.radii[:] = [-1.0] * 6  # no ball left: a foot tested again needs the full check
+    assert limiter.secure(rows) is pose and not full_checks
+    assert limiter.secure([list(row) for row in rows]) is pose and len(full_checks) == 6
 
 
 def test_a_ball_of_clearance_holds_only_feet_that_pass_the_full_check(config):

@@ -319,8 +319,11 @@ class PoseLimiter:
                 balls = self._balls = _Balls(self.planner.geometry, self._legs)
             balls.pose = pose
         feet = pose.rows_in_body(positions, remember=True)
+        if feet is balls.proven:  # the same feet as last time (a robot standing still): proven then
+            return True
         centres, radii = balls.centres, balls.radii
         if all(map(lt, map(dist, feet, centres), radii)):  # every foot inside its ball (a NaN is not)
+            balls.proven = feet
             return True
         # A foot left its ball: the full check for each such leg, and a new ball for it.
         for i, foot in enumerate(feet):
@@ -332,16 +335,18 @@ class PoseLimiter:
             if radius is None:
                 return False
             centres[i], radii[i] = foot, radius if radius > 0.0 else -1.0
+        balls.proven = feet
         return True
 
 
 class _Balls:
     """The legs' proven balls (`PoseLimiter._secured`): per leg its centre in the body frame (mm) and its radius
-    (mm; −1 for none), and the last pose whose underside was found clear."""
+    (mm; −1 for none); the last pose whose underside was found clear, and the last feet (body frame) proven."""
 
     def __init__(self, geometry: LegGeometry, legs: int) -> None:
         self.geometry = geometry
         self.pose: BodyPose | None = None
+        self.proven: list | None = None
         self.centres: list[Sequence[float]] = [(0.0, 0.0, 0.0)] * legs
         self.radii = [-1.0] * legs
 

@@ -163,6 +163,10 @@ class BodyPose:
                 recalled = self._recalled(rows, memo)
                 if recalled is not None:
                     return recalled
+        elif remember:
+            memo = self._rows_memo
+            if memo is not None and memo[0] is rows:  # the very rows remembered last (a robot standing still)
+                return memo[1]
         r00, r01, r02, r10, r11, r12, r20, r21, r22, k0, k1, k2 = self._frame[2]
         out = []
         append = out.append
@@ -183,8 +187,8 @@ class BodyPose:
         every row that is the same point, the others worked out; None if no kept rows start there."""
         for seen, answer in ((memo[0], memo[1]), (memo[2], memo[3])):
             if seen is not None and len(seen) == len(rows) and _same_point(seen[0], rows[0]):
-                return [old if row == was or _same_point(row, was) else self.rows_in_body((row,))[0]
-                        for row, was, old in zip(rows, seen, answer, strict=True)]
+                return [answer[i] if row == seen[i] or _same_point(row, seen[i]) else self.rows_in_body((row,))[0]
+                        for i, row in enumerate(rows)]
         return None
 
     def feet_in_neutral(self, points: ArrayLike) -> NDArray:
@@ -208,8 +212,8 @@ _SAME_POINT = 1e-12
 
 
 def _same_point(a: Sequence[float], b: Sequence[float]) -> bool:
-    """Whether two (x, y, z) mm points are at most `_SAME_POINT` apart (a NaN never is)."""
-    return math.dist(a, b) <= _SAME_POINT
+    """Whether two (x, y, z) mm points are equal or at most `_SAME_POINT` apart (a NaN never is)."""
+    return a == b or math.dist(a, b) <= _SAME_POINT
 
 
 NEUTRAL_POSE = BodyPose()

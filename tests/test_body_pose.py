@@ -351,8 +351,8 @@ def test_a_moving_sticks_stride_is_proven_by_balls_only_where_the_full_check_pas
                                                                                     monkeypatch):
     """With the stick moving (a new twist every tick), the pose limiter proves the stride's points inside the balls
     of the last ones checked instead of checking them all: it says "fits" only where the full check (the limiter's
-    margin) passes, for a twist that wanders in small steps out of the workspace and back, under held poses (the
-    default servo windows, and narrow ones); and most ticks need no full check of a point."""
+    margin) passes, for a twist that wanders in small steps out of the workspace and back, under held poses and
+    moving ones (the default servo windows, and narrow ones); and most ticks need no full check of a point."""
     import hexapod.control.pose as pose_module
     full_checks = []
     clearance = pose_module._clearance
@@ -364,6 +364,8 @@ def test_a_moving_sticks_stride_is_proven_by_balls_only_where_the_full_check_pas
     for tick in range(2000):
         if tick % 500 == 0:
             pose = BodyPose(x=rng.uniform(-15, -5), z=rng.uniform(5, 15), roll=rng.uniform(-0.05, 0.05))
+        if 100 <= tick % 500 < 200:  # the levelling at work: the pose moves a little every tick
+            pose = pose + BodyPose(z=rng.normal(0.0, 0.05), roll=rng.normal(0.0, 0.001), pitch=rng.normal(0.0, 0.001))
         outward = 1.0 if tick % 500 < 250 else -1.0  # faster and faster, then back
         forward = max(0.0, forward + outward * rng.uniform(0.0, speeding))
         yaw = float(np.clip(yaw + rng.normal(0.0, 0.005), -0.3, 0.3))
@@ -377,6 +379,23 @@ def test_a_moving_sticks_stride_is_proven_by_balls_only_where_the_full_check_pas
     assert 0.1 < len(fitting) / len(outcomes) < 0.9  # the stride did leave the workspace and come back
     assert sum(proven for proven, _ in fitting) > 0.6 * len(fitting)  # proven where it fits, mostly
     assert sum(checks for _, checks in fitting) < 0.1 * 42 * len(fitting)  # mostly without a point's full check
+
+
+def test_a_held_stride_under_a_moving_pose_is_proven_only_where_the_full_check_passes(config):
+    """The levelling at work moves the pose every tick under a held twist: the stride's balls (body frame) prove it
+    only where the full check passes, also as the pose leaves the workspace and comes back."""
+    limiter = PoseLimiter.from_config(config)
+    stride = (250.0, 0.05)
+    outcomes = []
+    for tick in range(600):
+        shift = 40.0 * math.sin(2 * math.pi * tick / 300)  # mm: out of reach at the ends and back
+        pose = BodyPose(x=shift, z=0.5 * abs(shift), roll=0.002 * shift)
+        proven = limiter._stride_proven(pose, stride)
+        fits = limiter.feasible(pose, limiter.check_points(stride))
+        assert fits or not proven, tick
+        outcomes.append((fits, proven))
+    assert 0.1 < sum(fits for fits, _ in outcomes) / len(outcomes) < 0.9
+    assert sum(proven for _, proven in outcomes) > 0.5 * sum(fits for fits, _ in outcomes)
 
 
 def test_a_ball_of_clearance_holds_only_feet_that_pass_the_full_check(config):

@@ -486,24 +486,40 @@ def stride_rows(start_rows: Sequence[Sequence[float]], forward: float, yaw: floa
 
 
 class StrideBalls:
-    """Balls (mm, neutral frame) about the points of the stride last checked in full, each of a radius within which
+    """Balls (mm, body frame) about the points of the stride last checked in full, each of a radius within which
     every point passes that check — `limit_command`'s reach (`reach_clearances`), the pose limiter's reach and servo
-    windows — less 1 ppb and 1 nm for the check's own rounding. The body pose moves points rigidly, so under the same
-    pose a point inside its ball passes: a stride whose points all lie in their balls needs no check. A stick moving
-    gives a new twist every tick, and its stride's points move a little; how far is bounded by how far the twist is
-    from the one the balls were made for (`hold_twist`; docs/model.md, "Limits")."""
+    windows — less 1 ppb and 1 nm for the check's own rounding. In the body frame (a leg's frame shifted by its mount)
+    they hold whatever moved the points there: a stick moving changes the twist and so the stride, the levelling
+    the pose over it, every tick. A stride whose points, in the body frame, all lie in their balls needs no check.
+    Under the pose the balls were made in, how far the twist is from theirs bounds how far the points moved
+    (`hold_twist`), without working them out (docs/model.md, "Limits")."""
 
     def __init__(self) -> None:
         self.key: tuple[tuple, tuple] | None = None
-        """What the balls were made for: (the pose, the geometry, … by identity; the margin, … by value)."""
+        """What the balls were made for: (the geometry, the start, … by identity; the margin, … by value)."""
         self.centres: list[tuple[float, float, float, float]] = []
-        """Per point its ball's centre and radius squared (mm, mm²); radius² −1: no ball."""
+        """Per point its ball's centre (body frame) and radius squared (mm, mm²); radius² −1: no ball."""
+        self.pose: object = None
+        """The pose (the object) the balls were made under."""
         self.twist: tuple[float, float] | None = None
-        """The twist (mm/s, rad/s) whose stride the balls were made about."""
+        """The twist (mm/s, rad/s) whose stride the balls were made about (None: not all of them: no twist bound)."""
         self.smallest = -1.0
         """mm, the smallest radius."""
         self.reach = (0.0, 0.0)
         """(T s, R mm): the stride's longest time and its start points' largest distance from the body centre."""
+        self.asked: object = None
+        """The pose of the last `settled` question, and how many times in a row it was asked."""
+        self.times = 0
+
+    def settled(self, pose: object) -> bool:
+        """Whether `pose` (the object) was asked about the last two times too, and the balls were made under another:
+        it is held now (not just asked twice in one tick), and balls made under it give the twist bound while it
+        holds."""
+        if pose is self.asked:
+            self.times += 1
+        else:
+            self.asked, self.times = pose, 1
+        return self.times >= 3 and pose is not self.pose
 
     def made_for(self, key: tuple[tuple, tuple]) -> bool:
         """Made for `key`: (objects, compared by identity; numbers, compared by value)."""
@@ -512,19 +528,17 @@ class StrideBalls:
         (objects, values), (mine, numbers) = key, self.key
         return values == numbers and all(a is b for a, b in zip(objects, mine, strict=True))
 
-    def hold_twist(self, key: tuple, twist: tuple[float, float]) -> bool:
-        """Whether every point of `twist`'s stride (from the same start) lies in its ball, from the twists alone: a
-        point carried for t ≤ T moves by at most t·|Δv| + t·(R + |v|·t)·|Δω| when the twist changes by (Δv, Δω)."""
-        if self.twist is None or not self.made_for(key):
+    def hold_twist(self, key: tuple, pose: object, twist: tuple[float, float]) -> bool:
+        """Whether every point of `twist`'s stride (from the same start, under the same `pose` object) lies in its
+        ball, from the twists alone: a point carried for t ≤ T moves by at most t·|Δv| + t·(R + |v|·t)·|Δω| when the
+        twist changes by (Δv, Δω) (`stride_shift`)."""
+        if self.twist is None or pose is not self.pose or not self.made_for(key):
             return False
         return stride_shift(self.twist, twist, self.reach) < self.smallest  # (NaN: not held)
 
-    def hold(self, key: tuple, points: Sequence[Sequence[float]]) -> bool:
-        """Whether every point lies in its ball (made for the same `key`)."""
-        return self.outside(key, points) == []
-
     def outside(self, key: tuple, points: Sequence[Sequence[float]]) -> list[int] | None:
-        """The indices of the points outside their balls (None: the balls are not for `key` and these points)."""
+        """The indices of the points (body frame) outside their balls (None: the balls are not for `key` and
+        these points)."""
         if len(points) != len(self.centres) or not self.made_for(key):
             return None
         out = []
@@ -535,18 +549,18 @@ class StrideBalls:
         return out
 
     def renew(self, indices: Sequence[int], points: Sequence[Sequence[float]], clearances: Sequence[float]) -> None:
-        """New balls for the points at `indices` (of their clearances, mm); the twist bound holds no more."""
+        """New balls about the points at `indices` (body frame; of their clearances, mm); no twist bound from now."""
         for j, c in zip(indices, clearances, strict=True):
             x, y, z = points[j]
             r = c * (1.0 - 1e-9) - 1e-6
             self.centres[j] = (x, y, z, r * r if r > 0.0 else -1.0)
         self.twist, self.smallest = None, -1.0
 
-    def make(self, key: tuple, points: Sequence[Sequence[float]], clearances: Sequence[float],
+    def make(self, key: tuple, pose: object, points: Sequence[Sequence[float]], clearances: Sequence[float],
              twist: tuple[float, float] | None = None, reach: tuple[float, float] = (0.0, 0.0)) -> None:
-        """New balls about `points` (neutral frame), of their clearances (mm); `twist`, `reach`: the stride's (see
-        `hold_twist`; None: no twist bound)."""
-        self.key, self.twist, self.reach = key, twist, reach
+        """New balls about `points` (body frame, under `pose`), of their clearances (mm); `twist`, `reach`: the
+        stride's (see `hold_twist`; None: no twist bound)."""
+        self.key, self.pose, self.twist, self.reach = key, pose, twist, reach
         radii = [c * (1.0 - 1e-9) - 1e-6 for c in clearances]
         self.centres = [(x, y, z, r * r if r > 0.0 else -1.0) for (x, y, z), r in zip(points, radii, strict=True)]
         self.smallest = min(radii) if radii and min(radii) > 0.0 else -1.0
@@ -623,14 +637,14 @@ def limit_command(
 
     if first_steps is None:  # (the usual case, every time the command changes: in plain floats)
         start_rows, origin_rows = start.tolist(), [(*o, 0.0)[:3] for o in np.asarray(origins, dtype=float).tolist()]
-        key = ((pose, geometry, start, origins), (margin, step_height, ahead_time, behind_time))
+        key = ((geometry, start, origins), (margin, step_height, ahead_time, behind_time))
         if reach is not None and scale >= 1.0:
             # Proven from the twist alone where it can be: no foot faster than |v| + |ω|·(R + |v|·T) (a point of the
             # stride is at most R + |v|·T from the body centre), and the stride in the balls of the last one checked.
             t, radius = stride_reach(start_rows, ahead_time, behind_time)
             bound = abs(forward) + abs(yaw) * (radius + abs(forward) * t)
             bound *= (ratio if ratio > 1.0 else 1.0) * (1.0 + 1e-9)  # (room for the rounding of the speeds)
-            if bound <= max_foot_speed and reach.hold_twist(key, (forward, yaw)):
+            if bound <= max_foot_speed and reach.hold_twist(key, pose, (forward, yaw)):
                 return Limited(command, 1.0, ())
 
         def stride_points(s: float) -> list:
@@ -643,13 +657,15 @@ def limit_command(
 
         def reachable(points: list, s: float) -> bool:
             points = start_rows + points
-            if reach is not None and reach.hold(key, points):
-                return True
-            clearances = reach_clearances(pose.rows_in_body(points) if posed else points, origin_rows, geometry, margin)
+            if posed:
+                points = pose.rows_in_body(points)
+            if reach is not None and reach.outside(key, points) == [] and not reach.settled(pose):
+                return True  # (a held pose gets balls made under it, for the twist bound)
+            clearances = reach_clearances(points, origin_rows, geometry, margin)
             if clearances is None:
                 return False
             if reach is not None:
-                reach.make(key, points, clearances, (forward * s, yaw * s),
+                reach.make(key, pose, points, clearances, (forward * s, yaw * s),
                            stride_reach(start_rows, ahead_time, behind_time))
             return True
     else:

@@ -110,6 +110,8 @@ class PoseLimiter:
             origins = np.asarray(planner.origins, dtype=float)
             self._underside = (np.column_stack((origins[:, :2], np.full(len(origins), float(sit_z)))),
                                np.asarray(planner.start, dtype=float)[:, 2])
+        self._underside_rows = None if self._underside is None else (self._underside[0].tolist(),
+                                                                        self._underside[1].tolist())
         # The same in plain floats, for `feasible` on one tick's six feet: the mounts, and each joint's window.
         self._origin_rows = [(*o, 0.0)[:3] for o in np.asarray(planner.origins, dtype=float).tolist()]
         self._window_rows = None
@@ -185,8 +187,10 @@ class PoseLimiter:
         memo = self._underside_memo
         if memo is not None and memo[0] == pose and memo[1] == margin:
             return memo[2]
-        corners, floor = self._underside
-        clear = not np.any(pose.feet_in_neutral(corners)[:, 2] < floor + margin)
+        corners, floor = self._underside_rows
+        _, _, _, _, _, _, r20, r21, r22, *_ = pose._frame[2]  # R's last row: a body point's height in the neutral frame
+        z = pose.z
+        clear = all(not x * r20 + y * r21 + c * r22 + z < f + margin for (x, y, c), f in zip(corners, floor, strict=True))
         self._underside_memo = (pose, margin, clear)
         return clear
 
@@ -280,8 +284,10 @@ class PoseLimiter:
         pose = goal
         if goal is not self.pose and goal != self.pose:
             pose = self.rate_limited(goal)
-            points = self.check_points(stride, positions)
-            if not self.feasible(pose, points):
+            # Proven (the stride from its balls, the feet now in floats) or else checked in full.
+            if not (self._stride_proven(pose, stride) and (positions is None or self._feasible_rows(
+                    pose, [tuple(row) for row in positions], self.limits.workspace_margin))) and not self.feasible(
+                    pose, points := self.check_points(stride, positions)):
                 # The stride grew under the pose, or the feet are off their stride: reachability comes first.
                 pose = pose.scaled(self.fit(pose, points))
                 reasons = (*reasons, "cut back faster than the rate limits: the feet were leaving their workspace")
@@ -305,50 +311,53 @@ class PoseLimiter:
         proven from balls, False where the proof cannot tell (then the full check decides).
 
         As `_secured` proves the tick's feet: a point of the stride that passed the full check has a ball (in the
-        neutral frame, the pose moving points rigidly) whose every point passes it too — the check of margin 0
-        (`_clearance`) less the limiter's margin: a move of δ changes the distances the margin applies to by ≤ δ.
-        While the twist changes (a stick moving, a ramp) the stride's points move a little each tick: the balls
-        hold them, proven from the change of the twist alone or point by point (`StrideBalls`); a stride that leaves
-        them is checked again and gets new ones. The balls are kept per pose (the same object), gait and margin.
+        body frame, where the check is made) whose every point passes it too — the check of margin 0 (`_clearance`)
+        less the limiter's margin: a move of δ changes the distances the margin applies to by ≤ δ. While the twist
+        changes (a stick moving, a ramp) or the pose does (the levelling at work) the stride's points move a little
+        each tick: the balls hold them — under the same pose, proven from the change of the twist alone —, and a
+        point that leaves its ball is checked again and gets a new one (`StrideBalls`). The balls are kept per gait
+        and margin.
         """
         p, margin = self.planner, self.limits.workspace_margin
-        if stride == (0.0, 0.0) or not (stride[0] == stride[0] and stride[1] == stride[1]):  # (NaN: the full check)
+        if not (stride[0] == stride[0] and stride[1] == stride[1]):  # (NaN: the full check)
             return False
+        if stride == (0.0, 0.0):  # no stride: the start alone, checked in floats
+            return (self._underside is None or pose.is_neutral or self._underside_clear(pose, margin)) and (
+                self._feasible_rows(pose, p.start.tolist(), margin))
         if self._stride_of is None or self._stride_of[0] is not p.schedule or self._stride_of[1] is not p.start:
             start = p.start.tolist()
             times = stride_times(p.schedule, p.half_period)
             self._stride_of = (p.schedule, p.start, start, times, stride_reach(start, *times))
         _, _, start, times, reach = self._stride_of
         balls = self._stride_balls
-        key = ((pose, p.schedule, p.geometry, p.start), (margin, p.step_height, p.half_period))
-        if balls.hold_twist(key, stride):
+        key = ((p.schedule, p.geometry, p.start), (margin, p.step_height, p.half_period))
+        if balls.hold_twist(key, pose, stride):
             return True
-        if not balls.made_for(key) and self._underside is not None and not pose.is_neutral and (
-                not self._underside_clear(pose, margin)):  # (the underside depends on the pose alone)
-            return False
-        rows = start + stride_rows(start, stride[0], stride[1], p.step_height, *times)
+        if self._underside is not None and not pose.is_neutral and not self._underside_clear(pose, margin):
+            return False  # (the underside depends on the pose alone, and is remembered for it)
+        rows = pose.rows_in_body(start + stride_rows(start, stride[0], stride[1], p.step_height, *times))
         outside = balls.outside(key, rows)
-        if outside is not None and len(outside) <= len(start):  # a few points left their balls: new ones for them
-            clearances = self._clearances(pose, [rows[j] for j in outside], margin, outside)
-            if clearances is None:
-                return False
-            balls.renew(outside, rows, clearances)
+        if outside is not None and len(outside) <= len(start) and not balls.settled(pose):
+            if outside:  # a few points left their balls: new ones for them
+                clearances = self._clearances([rows[j] for j in outside], margin, outside)
+                if clearances is None:
+                    return False
+                balls.renew(outside, rows, clearances)
             return True
-        clearances = self._clearances(pose, rows, margin)
+        clearances = self._clearances(rows, margin)
         if clearances is None:
             return False
-        balls.make(key, rows, clearances, stride, reach)  # (all new: the twist bound holds again)
+        balls.make(key, pose, rows, clearances, stride, reach)  # (all new: the twist bound holds again)
         return True
 
-    def _clearances(self, pose: BodyPose, rows: list, margin: float,
-                    indices: Sequence[int] | None = None) -> list[float] | None:
-        """Per neutral-frame point of `rows` (point j of leg j mod 6, j its index in `indices` if given) how far (mm)
-        it may move and still pass `feasible`'s check of `margin` under `pose` (`_clearance` less the margin); None
-        if a point does not pass, or passes too narrowly to prove it."""
+    def _clearances(self, rows: list, margin: float, indices: Sequence[int] | None = None) -> list[float] | None:
+        """Per body-frame point of `rows` (point j of leg j mod 6, j its index in `indices` if given) how far (mm) it
+        may move and still pass `feasible`'s check of `margin` (`_clearance` less the margin); None if a point does
+        not pass, or passes too narrowly to prove it."""
         legs, windows, geometry, origins = len(self._origin_rows), self._window_rows, self.planner.geometry, \
             self._origin_rows
         out = []
-        for k, (bx, by, bz) in enumerate(pose.rows_in_body(rows)):
+        for k, (bx, by, bz) in enumerate(rows):
             j = k if indices is None else indices[k]
             ox, oy, oz = origins[j % legs]
             radius = _clearance((bx - ox, by - oy, bz - oz), geometry, None if windows is None else windows[j % legs])

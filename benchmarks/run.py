@@ -277,7 +277,8 @@ def table(r: dict[str, Any]) -> str:
             rows.append((f"tick against {c['baseline_commit']}", f"not run: {c['reason']}"))
         for case, k in c.get("cases", {}).items():
             label = {"full": "the full tick (#20: posed arc, switches, IMU, levelling; net CPU µs)",
-                     "moving": "the full tick with the stick moving (a new command every tick; net CPU µs)"}.get(
+                     "moving": "the full tick with the stick moving (a new command every tick; net CPU µs)",
+                     "levelling": "the full tick on rolling ground (the levelling at work; net CPU µs)"}.get(
                 case, f"tick cost, {case} (CPU µs)")
             rows.append((f"{label} against {c['baseline_commit']}'s {k['baseline_case']}, alternating",
                          f"median {_fmt(k['cpu_us']['median'])}, p99 {_fmt(k['cpu_us']['p99'])}; baseline median "

@@ -22,7 +22,10 @@ without it (the baseline 6373297) times its plain jacobian/tick walk instead,
 which is what the issue's target is measured against; the line says so. The
 case "moving" is the full tick with the stick moving: the command's speed
 swings ±10 mm/s over 2 s, a new command every tick, as a gamepad's sticks give
-one (the baseline walks its plain tick under the same commands).
+one (the baseline walks its plain tick under the same commands). The case
+"levelling" is the full tick on rolling ground: the IMU feels the body's tilt
+(its pose's and a ground rolling ±4° over 4 s), so the levelling's correction,
+and with it the body pose, changes every tick (`sensing_robot(tilting=True)`).
 """
 
 from __future__ import annotations
@@ -58,13 +61,14 @@ from hexapod.robot import Robot
 
 case = {case!r}
 press, emulators = (lambda: None), None
-moving = case == "moving"
-if case in ("full", "moving") and hasattr(tick_cost, "sensing_robot"):
+moving, tilting = case == "moving", case == "levelling"
+if case in ("full", "moving", "levelling") and hasattr(tick_cost, "sensing_robot"):
     case = "full"
     command = ARC.with_pose(tick_cost.POSES[0])
-    robot, press, emulators = tick_cost.sensing_robot(command)
+    robot, press, emulators = tick_cost.sensing_robot(command, **dict(tilting=True) if tilting else {{}})
 else:  # a tree without the full case (the baseline) times the plain walking tick in its place
-    case = "jacobian/tick" if case in ("full", "moving") else case
+    case = "jacobian/tick" if case in ("full", "moving", "levelling") else case
+    tilting = False  # (no IMU: its plain walk)
     integration, responsiveness = ("jacobian", "tick") if case == "standing" else case.split("/")
     command = None if case == "standing" else ARC
     config = default_config()
@@ -82,6 +86,8 @@ commands = [dataclasses.replace(command, speed=command.speed + 10.0 * math.sin(m
     if moving else [command]
 if moving:
     case += ", stick moving"
+if tilting:
+    case += ", levelling at work"
 step, cpu, tick = robot.step, time.thread_time_ns, 0
 print("ready", case, flush=True)
 for line in sys.stdin:
@@ -132,7 +138,8 @@ def export(commit: str, where: Path) -> Path:
     return where
 
 
-def compare(baseline: str, cases: tuple[str, ...] = ("full", "moving", "jacobian/tick"), chunks: int = 40, ticks: int = 250,
+def compare(baseline: str, cases: tuple[str, ...] = ("full", "moving", "levelling", "jacobian/tick"), chunks: int = 40,
+            ticks: int = 250,
             against: str | None = None) -> dict[str, Any]:
     """Per case: the baseline's and this tree's (or `against`'s) tick CPU µs (median, p99) timed alternately, the
     ratio of the medians and what each child timed; {"available": False, "reason": …} if the baseline cannot be

@@ -89,16 +89,25 @@ def measure_case(integration: str, responsiveness: str, ticks: int, command: Com
     return result
 
 
-def sensing_robot(command: Command = ARC) -> tuple[Robot, Callable[[], None], EmulatorClock]:
+SLOPE_ROLL_DEG, SLOPE_TICKS = 4.0, 200
+"""The rolling ground of `sensing_robot(tilting=True)`: ± this roll (°) over this many ticks (4 s)."""
+
+
+def sensing_robot(command: Command = ARC, *, tilting: bool = False) -> tuple[Robot, Callable[[], None],
+                                                                             EmulatorClock]:
     """A robot with the foot switches (gpiozero MockFactory pins), the MPU6050 (the emulator, with its noise) and
     the levelling on, stood up and walking `command` for two periods; (robot, press, clock). `press()` (call it
     between ticks) presses each switch while its foot is down (at most 1 mm above nominal, under the body pose); `clock` times
-    the emulators' own code in the ticks (the FakeBus with its FakePCA9685s and FakeMPU6050, the pins' reads)."""
+    the emulators' own code in the ticks (the FakeBus with its FakePCA9685s and FakeMPU6050, the pins' reads).
+    tilting: `press()` also has the IMU feel the body's tilt — its executed pose's and a ground rolling by
+    ±SLOPE_ROLL_DEG — and the rates of it, so the levelling works (its correction, and so the pose, changes every
+    tick); without it the IMU reads level, and the levelling, against the pose's pitch, settles at its limit."""
     from gpiozero.pins.mock import MockFactory
 
     config = with_sensors(default_config())
     bus = FakeBus(addresses=[b.address for b in config.boards.values()], record=False)
-    bus.attach(FakeMPU6050(noise_seed=0))
+    imu = FakeMPU6050(noise_seed=0)
+    bus.attach(imu)
     pins = MockFactory()
     robot = Robot(config, bus, pin_factory=pins)
     leg_pins = [pins.pin(leg.contact_pin) for leg in config.legs]
@@ -110,10 +119,20 @@ def sensing_robot(command: Command = ARC) -> tuple[Robot, Callable[[], None], Em
         down = robot.pose.feet_in_neutral(robot.integrator.feet_for(robot.integrator.q))[:, 2] <= nominal
         for pin, pressed in zip(leg_pins, down.tolist(), strict=True):
             pin.drive_low() if pressed else pin.drive_high()
+        if tilting and felt is not None:
+            tick = robot.ticks
+            roll = robot.pose.roll + math.radians(SLOPE_ROLL_DEG) * math.sin(2 * math.pi * tick / SLOPE_TICKS)
+            pitch = robot.pose.pitch
+            rates = (math.degrees(pitch - felt[1]) / robot.dt, math.degrees(roll - felt[0]) / robot.dt, 0.0)
+            felt[:] = roll, pitch
+            imu.set_motion((-math.sin(roll), math.sin(pitch) * math.cos(roll), math.cos(roll) * math.cos(pitch)), rates)
+
+    felt = None  # the tilt the IMU felt last (rad), once the robot walks (the gyro's calibration wants it still)
 
     for pin in leg_pins:
         pin.drive_low()
     stand_up(robot, after_tick=press)
+    felt = [0.0, 0.0]
     for _ in range(2 * round(config.timing.gait_period / config.timing.dt)):
         robot.step(command)
         press()

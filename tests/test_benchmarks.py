@@ -163,8 +163,9 @@ def test_the_full_tick_is_timed_against_the_pinned_baseline(results):
     if not c["available"]:
         assert "could not export 6373297" in c["reason"]
         return
-    assert c["baseline_commit"] == "6373297" and set(c["cases"]) == {"full", "moving", "jacobian/tick"}
+    assert c["baseline_commit"] == "6373297" and set(c["cases"]) == {"full", "moving", "levelling", "jacobian/tick"}
     full, moving = c["cases"]["full"], c["cases"]["moving"]
+    assert c["cases"]["levelling"]["case"] == "full, levelling at work"
     assert full["case"] == "full" and full["baseline_case"] == "jacobian/tick"  # the baseline has no sensors
     # The stick moving: a new command every tick, for both trees
     assert moving["case"] == "full, stick moving" and moving["baseline_case"] == "jacobian/tick, stick moving"

@@ -1230,6 +1230,8 @@ def _legs(rows: list[float]) -> Iterator[tuple[float, float, float]]:
 
 _STILL = (0.0, 0.0, 0.0)
 _HALF_TURN = TAU / 2
+_JOINT_ROW = np.dtype((np.float64, (3,)))
+"""One leg's (q1, q2, q3), rad: packed floats read as this are a (legs, 3) float array."""
 
 
 class JointIntegrator:
@@ -1305,7 +1307,7 @@ class JointIntegrator:
     def _set(self, rows: list[float], terms: list | None = None, feet: list | None = None) -> NDArray:
         """Make flat joint rows (rad) the joints (with their terms and feet when worked out): `q` becomes their
         read-only (6, 3) array."""
-        self.q = self._mine = np.ndarray(self._shape, float, self._pack(*rows))
+        self.q = self._mine = np.frombuffer(self._pack(*rows), _JOINT_ROW)
         self._rows, self._terms, self._feet = rows, terms, feet
         return self.q
 
@@ -1426,11 +1428,10 @@ class JointIntegrator:
         rows: list[float] = []
         new: list[tuple] = []
         near: list[int] = []
-        moved = singular = False
+        kept, moved, singular = 0, False, False
         it = iter(joints)
-        for leg, (q1, q2, q3, (x, y, z), (px, py, pz), leg_terms) in enumerate(
+        for leg, (q1, q2, q3, (x, y, z), (px, py, pz), (c1, s1, c23, s23, s3, rho, a, b)) in enumerate(
                 zip(it, it, it, positions, previous, terms, strict=True)):
-            c1, s1, c23, s23, s3, rho, a, b = leg_terms
             dx, dy, dz = x - px, y - py, z - pz
             if not dx * dx + dy * dy <= fast:  # (NaN too)
                 near.append(leg)
@@ -1442,10 +1443,8 @@ class JointIntegrator:
                 ox, oy, _ = origins[leg]
                 dx = x - (c * px - s * py + ex) - w * (s1 * rho + oy)
                 dy = y - (s * px + c * py + ey) + v + w * (c1 * rho + ox)
-            if not (s3 >= tolerance and rho >= tolerance) and not (abs(s3) >= tolerance and abs(rho) >= tolerance):
-                singular = True  # (NaN joints too)
-                moved = moved or bool(dx or dy or dz)
-            elif dx or dy or dz:  # NaN counts as a change
+            if ((s3 >= tolerance and rho >= tolerance) or (abs(s3) >= tolerance and abs(rho) >= tolerance)) and (
+                    dx or dy or dz):  # away from a singularity, and the foot moves (NaN counts as a move)
                 along = c1 * dx + s1 * dy  # the foot's step along the leg, mm
                 q1 += (c1 * dy - s1 * dx) / rho
                 q2 += (c23 * along - s23 * dz) / (l2 * s3)
@@ -1453,10 +1452,16 @@ class JointIntegrator:
                 q23 = q2 + q3  # the new joints' terms, as leg_forward_terms_rows works them out
                 c23, s23 = cos(q23), sin(q23)
                 b = l2 * cos(q2) + l3 * c23
-                leg_terms = (cos(q1), sin(q1), c23, s23, sin(q3), l1 + b, l2 * sin(q2) + l3 * s23, b)
-                moved = True
-            rows += (q1, q2, q3)
-            new.append(leg_terms)
+                rows += (q1, q2, q3)
+                new.append((cos(q1), sin(q1), c23, s23, sin(q3), l1 + b, l2 * sin(q2) + l3 * s23, b))
+                continue
+            rows += (q1, q2, q3)  # the foot stays: its joints and terms too
+            new.append(terms[leg])
+            kept += 1
+            if not (abs(s3) >= tolerance and abs(rho) >= tolerance):  # (NaN joints too)
+                singular = True
+                moved = moved or bool(dx or dy or dz)
+        moved = moved or kept < len(new)
         if singular and moved:  # the solve's own error, naming the first leg at a singularity
             leg_jacobian_solve_rows(list(_legs(joints)), [_STILL] * len(terms), self.geometry, names=self.leg_names)
         if not moved:

@@ -126,6 +126,8 @@ class PoseLimiter:
         """The balls of `_stride_proven`."""
         self._stride_of: tuple | None = None
         """(schedule, start, the start as rows, the stride times, `stride_reach`) for `_stride_proven`."""
+        self._stride_planned: tuple | None = None
+        """(stride, times, step height, the start and the stride's points in the neutral frame) of the last stride."""
         self._clamped: tuple[tuple, tuple[BodyPose, list[str]]] | None = None
         """((target, walking), `clamp`'s answer) of the last clamp (a held pose repeats it)."""
         self._settled: tuple | None = None
@@ -152,13 +154,16 @@ class PoseLimiter:
         return bounds * lim.walking_fraction if walking else bounds
 
     def clamp(self, target: BodyPose, walking: bool) -> tuple[BodyPose, list[str]]:
-        """The target with each component within its absolute limit, and what was clamped."""
-        values = target.as_array()
-        bounds = self.bounds(walking)
-        clamped = np.clip(values, -bounds, bounds)
+        """The target with each component within its absolute limit (`bounds`), and what was clamped."""
+        values = (target.x, target.y, target.z, target.roll, target.pitch, target.yaw)
+        lim = self.limits
+        fraction = lim.walking_fraction if walking else 1.0  # (in floats: the levelling moves the target every tick)
+        bounds = [b * fraction for b in (lim.max_shift, lim.max_shift, lim.max_height, lim.max_tilt, lim.max_tilt,
+                                         lim.max_yaw)]
+        clamped = [b if v > b else -b if v < -b else v for v, b in zip(values, bounds, strict=True)]
         reasons = [f"{name} {_fmt(name, v)} beyond ±{_fmt(name, b)}{' (walking)' if walking else ''}"
                    for name, v, c, b in zip(POSE_AXES, values, clamped, bounds, strict=True) if v != c]
-        return (BodyPose.from_array(clamped) if reasons else target), reasons
+        return (BodyPose(*clamped) if reasons else target), reasons
 
     def feasible(self, pose: BodyPose, points: ArrayLike, margin: float | None = None) -> bool:
         """Whether the neutral-frame points (..., 6, 3) mm, under `pose`, are all inside the workspace.
@@ -335,7 +340,11 @@ class PoseLimiter:
             return True
         if self._underside is not None and not pose.is_neutral and not self._underside_clear(pose, margin):
             return False  # (the underside depends on the pose alone, and is remembered for it)
-        rows = pose.rows_in_body(start + stride_rows(start, stride[0], stride[1], p.step_height, *times))
+        planned = self._stride_planned  # (the stride, asked twice a tick, under the goal and the pose on its way)
+        if planned is None or planned[0] != stride or planned[1] is not times or planned[2] != p.step_height:
+            planned = self._stride_planned = (stride, times, p.step_height,
+                                              start + stride_rows(start, stride[0], stride[1], p.step_height, *times))
+        rows = pose.rows_in_body(planned[3])
         outside = balls.outside(key, rows)
         if outside is not None and len(outside) <= len(start) and not balls.settled(pose):
             if outside:  # a few points left their balls: new ones for them

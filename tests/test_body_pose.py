@@ -378,7 +378,7 @@ def test_a_moving_sticks_stride_is_proven_by_balls_only_where_the_full_check_pas
     fitting = [(proven, checks) for fits, proven, checks in outcomes if fits]
     assert 0.1 < len(fitting) / len(outcomes) < 0.9  # the stride did leave the workspace and come back
     assert sum(proven for proven, _ in fitting) > 0.6 * len(fitting)  # proven where it fits, mostly
-    assert sum(checks for _, checks in fitting) < 0.1 * 42 * len(fitting)  # mostly without a point's full check
+    assert sum(1 for _, checks in fitting if checks == 0) > 0.6 * len(fitting)  # mostly without a point's check
 
 
 def test_a_held_stride_under_a_moving_pose_is_proven_only_where_the_full_check_passes(config):

@@ -27,6 +27,7 @@ from hexapod.gait import (
     Twist,
     arc_coefficients,
     arc_displacement,
+    pose_shift,
     stride_envelope,
     stride_reach,
     stride_rows,
@@ -190,6 +191,29 @@ def test_a_strides_points_move_no_farther_than_the_twist_bound():
         assert moved <= bound * (1 + 1e-9) + 1e-9, (twist, other, moved, bound)
         tightest = max(tightest, moved / bound)
     assert tightest > 0.5
+
+
+def test_a_body_frame_point_moves_no_farther_than_the_pose_bound():
+    """`pose_shift`: when the body pose changes, a neutral-frame point within `extent` of the body centre (in the
+    body frame) moves in the body frame by at most the bound — tight to a small factor."""
+    from hexapod.model.body_pose import BodyPose
+    rng = np.random.default_rng(27)
+    tightest = 0.0
+    for _ in range(400):
+        pose = BodyPose(*rng.uniform(-30.0, 30.0, 3), *rng.uniform(-0.3, 0.3, 3))
+        step = rng.normal(0.0, [2.0, 2.0, 2.0, 0.02, 0.02, 0.02])
+        if rng.uniform() < 0.5:
+            step[:3] = 0.0  # a turn alone (the levelling's)
+        other = BodyPose(*(np.array([pose.x, pose.y, pose.z, pose.roll, pose.pitch, pose.yaw]) + step))
+        points = rng.uniform(-350.0, 350.0, (12, 3))
+        before, after = pose.feet_in_body(points), other.feet_in_body(points)
+        extent = float(np.linalg.norm(before, axis=1).max())
+        moved = float(np.linalg.norm(after - before, axis=1).max())
+        bound = pose_shift(pose, other, extent)
+        assert moved <= bound * (1 + 1e-9) + 1e-9, (pose, other, moved, bound)
+        tightest = max(tightest, moved / bound)
+    assert tightest > 0.5
+    assert pose_shift(None, None, 100.0) == 0.0
 
 
 def test_a_reach_clearance_holds_only_points_that_stay_in_the_workspace():

@@ -492,7 +492,7 @@ class StrideBalls:
     they hold whatever moved the points there: a stick moving changes the twist and so the stride, the levelling
     the pose over it, every tick. A stride whose points, in the body frame, all lie in their balls needs no check.
     Under the pose the balls were made in, how far the twist is from theirs bounds how far the points moved
-    (`hold_twist`), without working them out (docs/model.md, "Limits")."""
+    (`hold_motion`), without working them out (docs/model.md, "Limits")."""
 
     def __init__(self) -> None:
         self.key: tuple[tuple, tuple] | None = None
@@ -507,9 +507,22 @@ class StrideBalls:
         """mm, the smallest radius."""
         self.reach = (0.0, 0.0)
         """(T s, R mm): the stride's longest time and its start points' largest distance from the body centre."""
+        self.extent = 0.0
+        """mm: the balls' centres' largest distance from the body centre."""
         self.asked: object = None
         """The pose of the last `settled` question, and how many times in a row it was asked."""
         self.times = 0
+        self.lost = 0
+        """Questions in a row that `hold_motion` could not answer."""
+        self.patience = 8
+        self.held = False
+        """Whether `hold_motion` has held since the balls were made."""
+
+    def stale(self) -> bool:
+        """Whether `hold_motion` has not held for `patience` questions in a row (the twist and the pose went far
+        from the balls', or some balls were renewed): balls made all anew would give the bound back. The patience
+        doubles each time new balls never held (up to 1024 questions), and is 8 again once they do."""
+        return self.lost >= self.patience
 
     def settled(self, pose: object) -> bool:
         """Whether `pose` (the object) was asked about the last two times too, and the balls were made under another:
@@ -528,13 +541,20 @@ class StrideBalls:
         (objects, values), (mine, numbers) = key, self.key
         return values == numbers and all(a is b for a, b in zip(objects, mine, strict=True))
 
-    def hold_twist(self, key: tuple, pose: object, twist: tuple[float, float]) -> bool:
-        """Whether every point of `twist`'s stride (from the same start, under the same `pose` object) lies in its
-        ball, from the twists alone: a point carried for t ≤ T moves by at most t·|Δv| + t·(R + |v|·t)·|Δω| when the
-        twist changes by (Δv, Δω) (`stride_shift`)."""
-        if self.twist is None or pose is not self.pose or not self.made_for(key):
-            return False
-        return stride_shift(self.twist, twist, self.reach) < self.smallest  # (NaN: not held)
+    def hold_motion(self, key: tuple, pose: BodyPose | None, twist: tuple[float, float]) -> bool:
+        """Whether every point of `twist`'s stride (from the same start) under `pose` (None: neutral) lies in its
+        ball, from how far the twist and the pose are from the balls' own: a point carried for t ≤ T moves by at most
+        t·|Δv| + t·(R + |v|·t)·|Δω| (`stride_shift`), and a pose change moves a body-frame point b by at most
+        |Δt| + (|Δroll| + |Δpitch| + |Δyaw|)·|b| (`pose_shift`)."""
+        if self.twist is not None and self.made_for(key):
+            shift = stride_shift(self.twist, twist, self.reach)
+            if pose is not self.pose:
+                shift += pose_shift(self.pose, pose, self.extent)
+            if shift < self.smallest:  # (NaN: not held)
+                self.lost, self.held = 0, True
+                return True
+        self.lost += 1
+        return False
 
     def outside(self, key: tuple, points: Sequence[Sequence[float]]) -> list[int] | None:
         """The indices of the points (body frame) outside their balls (None: the balls are not for `key` and
@@ -559,8 +579,10 @@ class StrideBalls:
     def make(self, key: tuple, pose: object, points: Sequence[Sequence[float]], clearances: Sequence[float],
              twist: tuple[float, float] | None = None, reach: tuple[float, float] = (0.0, 0.0)) -> None:
         """New balls about `points` (body frame, under `pose`), of their clearances (mm); `twist`, `reach`: the
-        stride's (see `hold_twist`; None: no twist bound)."""
-        self.key, self.pose, self.twist, self.reach = key, pose, twist, reach
+        stride's (see `hold_motion`; None: no such bound)."""
+        self.key, self.pose, self.twist, self.reach, self.lost = key, pose, twist, reach, 0
+        self.patience, self.held = 8 if self.held else min(2 * self.patience, 1024), False
+        self.extent = max(math.sqrt(x * x + y * y + z * z) for x, y, z in points) if points else 0.0
         radii = [c * (1.0 - 1e-9) - 1e-6 for c in clearances]
         self.centres = [(x, y, z, r * r if r > 0.0 else -1.0) for (x, y, z), r in zip(points, radii, strict=True)]
         self.smallest = min(radii) if radii and min(radii) > 0.0 else -1.0
@@ -576,8 +598,18 @@ def stride_shift(twist: tuple[float, float], other: tuple[float, float], reach: 
     return t * abs(v - v0) + t * (radius + fastest * t) * abs(w - w0)
 
 
+def pose_shift(pose: BodyPose | None, other: BodyPose | None, extent: float) -> float:
+    """mm: how far a body-frame point within `extent` mm of the body centre moves at most when the body pose (None:
+    neutral) changes to `other` with the neutral-frame point held: |Δt| + (|Δroll| + |Δpitch| + |Δyaw|)·extent.
+    (b = Rᵀ(p − t); R = Rz·Rx·Ry, and each factor's change is at most its angle's: docs/model.md.)"""
+    a = (0.0,) * 6 if pose is None else (pose.x, pose.y, pose.z, pose.roll, pose.pitch, pose.yaw)
+    b = (0.0,) * 6 if other is None else (other.x, other.y, other.z, other.roll, other.pitch, other.yaw)
+    return (math.sqrt((b[0] - a[0]) ** 2 + (b[1] - a[1]) ** 2 + (b[2] - a[2]) ** 2)
+            + (abs(b[3] - a[3]) + abs(b[4] - a[4]) + abs(b[5] - a[5])) * extent)
+
+
 def stride_reach(start_rows: Sequence[Sequence[float]], ahead: float, behind: float) -> tuple[float, float]:
-    """(T s, R mm) for `StrideBalls.hold_twist`: the stride's longest time, its start points' largest distance from the
+    """(T s, R mm) for `StrideBalls.hold_motion`: the stride's longest time, its start points' largest distance from the
     body centre."""
     return (ahead if ahead > behind else behind), max(math.hypot(x, y) for x, y, _ in start_rows)
 
@@ -644,7 +676,7 @@ def limit_command(
             t, radius = stride_reach(start_rows, ahead_time, behind_time)
             bound = abs(forward) + abs(yaw) * (radius + abs(forward) * t)
             bound *= (ratio if ratio > 1.0 else 1.0) * (1.0 + 1e-9)  # (room for the rounding of the speeds)
-            if bound <= max_foot_speed and reach.hold_twist(key, pose, (forward, yaw)):
+            if bound <= max_foot_speed and reach.hold_motion(key, pose, (forward, yaw)):
                 return Limited(command, 1.0, ())
 
         def stride_points(s: float) -> list:
@@ -659,8 +691,9 @@ def limit_command(
             points = start_rows + points
             if posed:
                 points = pose.rows_in_body(points)
-            if reach is not None and reach.outside(key, points) == [] and not reach.settled(pose):
-                return True  # (a held pose gets balls made under it, for the twist bound)
+            if reach is not None and reach.outside(key, points) == [] and not reach.settled(pose) and (
+                    not reach.stale()):
+                return True  # (a held pose, or balls far behind, get balls made anew, for the motion bound)
             clearances = reach_clearances(points, origin_rows, geometry, margin)
             if clearances is None:
                 return False

@@ -319,7 +319,7 @@ class PoseLimiter:
         body frame, where the check is made) whose every point passes it too — the check of margin 0 (`_clearance`)
         less the limiter's margin: a move of δ changes the distances the margin applies to by ≤ δ. While the twist
         changes (a stick moving, a ramp) or the pose does (the levelling at work) the stride's points move a little
-        each tick: the balls hold them — under the same pose, proven from the change of the twist alone —, and a
+        each tick: the balls hold them — proven from how far the twist and the pose moved, or point by point —, and a
         point that leaves its ball is checked again and gets a new one (`StrideBalls`). The balls are kept per gait
         and margin.
         """
@@ -336,17 +336,17 @@ class PoseLimiter:
         _, _, start, times, reach = self._stride_of
         balls = self._stride_balls
         key = ((p.schedule, p.geometry, p.start), (margin, p.step_height, p.half_period))
-        if balls.hold_twist(key, pose, stride):
-            return True
         if self._underside is not None and not pose.is_neutral and not self._underside_clear(pose, margin):
             return False  # (the underside depends on the pose alone, and is remembered for it)
+        if balls.hold_motion(key, pose, stride):
+            return True
         planned = self._stride_planned  # (the stride, asked twice a tick, under the goal and the pose on its way)
         if planned is None or planned[0] != stride or planned[1] is not times or planned[2] != p.step_height:
             planned = self._stride_planned = (stride, times, p.step_height,
                                               start + stride_rows(start, stride[0], stride[1], p.step_height, *times))
         rows = pose.rows_in_body(planned[3])
         outside = balls.outside(key, rows)
-        if outside is not None and len(outside) <= len(start) and not balls.settled(pose):
+        if outside is not None and len(outside) <= len(start) and not balls.settled(pose) and not balls.stale():
             if outside:  # a few points left their balls: new ones for them
                 clearances = self._clearances([rows[j] for j in outside], margin, outside)
                 if clearances is None:

@@ -226,7 +226,7 @@ def test_stage_run_sends_the_bytes_stage_sends(first, runs, others, lost):
     chip.begin()
     twin.begin()
     for values, other, dropped in zip(runs, others, lost, strict=False):
-        msg = chip.stage_run(first, values)
+        msg = chip.stage_run(PCA9685.run_registers(first, 4), b"".join(channel_bytes(v) for v in values))
         twin_msg = twin.stage(dict(zip(range(first, first + 4), values, strict=True)))
         assert (msg is None) == (twin_msg is None)
         if msg is not None:

@@ -73,6 +73,7 @@ __all__ = [
     "led_register",
     "open_i2c_bus",
     "prescale_for",
+    "retry_after",
 ]
 
 log = logging.getLogger("hexapod.pca9685")
@@ -132,13 +133,18 @@ RETRY_ERRNOS = frozenset({errno.EREMOTEIO, errno.EIO, errno.ETIMEDOUT, errno.ENX
 
 _I2C_FUNC_I2C = 0x00000001  # smbus2.I2cFunc.I2C: the adapter can do plain I2C (I2C_RDWR)
 _SMBUS_BLOCK_MAX = 32  # smbus2's write/read_i2c_block_data limit (data bytes)
-_UNKNOWN = object()  # a channel whose register contents are not known
 _READING = tuple(f"reading register 0x{register:02X}" for register in range(256))  # what _call names
 _FULL_OFF_WORD = FULL_BIT << 8  # OFF_L, OFF_H as one little-endian word: full OFF
-_BLOCKS = tuple(struct.Struct("<B" + "xxH" * n) for n in range(CHANNELS + 1))
-"""Per channel count n: the register byte, then n × (ON_L, ON_H = 0 as pad bytes, the OFF word little endian)."""
-_BUFFERS = {block.size: ctypes.c_char * block.size for block in _BLOCKS}
-"""The ctypes buffer type of each block's length."""
+_CHANNEL = struct.Struct("<xxH")
+"""A channel's four registers: ON_L, ON_H = 0 (pad bytes), then the OFF word little endian."""
+_IMAGE = struct.Struct("<" + "xxH" * CHANNELS)
+"""The 16 channels' registers LED0_ON_L … LED15_OFF_H (64 bytes: a board's register image)."""
+_IMAGE_BITS = 8 * _IMAGE.size
+_CHANNEL_OF_BIT = tuple((_IMAGE_BITS - n) // 32 for n in range(_IMAGE_BITS + 1))
+"""The channel whose registers hold bit n − 1 of an image read as a big-endian int (n: a bit_length)."""
+_UNKNOWN = (1 << _IMAGE_BITS) - 1
+"""The held image when the chip's channels are not known: all ones, unlike every channel's registers (ON_H is
+always 0), so every channel differs from it."""
 
 
 @runtime_checkable
@@ -257,17 +263,27 @@ def call_with_retries(fn: Callable[..., Any], args: Sequence[Any], retries: int,
     Returns (result, number of failed attempts). The last OSError propagates
     (any other OSError at once).
     """
+    try:
+        return fn(*args), 0
+    except OSError as exc:
+        return retry_after(exc, fn, args, retries, sleep, delay)
+
+
+def retry_after(exc: OSError, fn: Callable[..., Any], args: Sequence[Any], retries: int,
+                sleep: Callable[[float], Any], delay: float) -> tuple[Any, int]:
+    """`call_with_retries` once its first attempt failed with `exc` (for a caller that makes that attempt itself)."""
     failures = 0
     while True:
+        if exc.errno not in RETRY_ERRNOS or failures >= retries:
+            exc.failed_attempts = failures + 1  # type: ignore[attr-defined]
+            raise exc
+        failures += 1
+        if delay > 0:
+            sleep(delay)
         try:
             return fn(*args), failures
-        except OSError as exc:
-            if exc.errno not in RETRY_ERRNOS or failures >= retries:
-                exc.failed_attempts = failures + 1  # type: ignore[attr-defined]
-                raise
-            failures += 1
-            if delay > 0:
-                sleep(delay)
+        except OSError as again:
+            exc = again
 
 
 def _power_of_ten(n: int) -> bool:
@@ -364,11 +380,15 @@ class PCA9685:
         self.retry_delay = retry_delay
         self._sleep = sleep
         self._plain_i2c = bus_supports_i2c(bus)
-        self._commanded: list[int | None] = [None] * CHANNELS
-        self._sent: list[Any] = [_UNKNOWN] * CHANNELS
-        self._staged: list[int | None] | None = None
-        self._kept_blocks: dict[int, tuple[struct.Struct, ctypes.Array, i2c_msg]] = {}
-        """stage_run's blocks (`_kept_block`) by first channel and length."""
+        self._registers = bytearray(_IMAGE.pack(*[_FULL_OFF_WORD] * CHANNELS))
+        """The register image of the latest commanded counts (`_IMAGE`; never commanded: full OFF)."""
+        self._held = _UNKNOWN
+        """The image the chip is known to hold, as int.from_bytes(image) (big endian: LED0_ON_L highest)."""
+        self._staged: int | None = None
+        """The image of the block staged last (held once it is confirmed)."""
+        self._kept_blocks: list[list[tuple[bytearray, i2c_msg, slice] | None]] = [[None] * CHANNELS
+                                                                                 for _ in range(CHANNELS)]
+        """stage_run's blocks (`_kept_block`) by first and last channel."""
         self._begun = False
         self._asleep = False
         self.suspect = False
@@ -413,7 +433,7 @@ class PCA9685:
     @property
     def commanded(self) -> tuple[int | None, ...]:
         """The 16 channels' latest commanded counts (None = full OFF)."""
-        return tuple(self._commanded)
+        return tuple(None if word == _FULL_OFF_WORD else word for word in _IMAGE.unpack(self._registers))
 
     @property
     def begun(self) -> bool:
@@ -455,15 +475,12 @@ class PCA9685:
     def _read_register(self, register: int) -> int:
         return self._call(_READING[register], self.bus.read_byte_data, self.address, register)
 
-    def _block_message(self, first: int, values: Sequence[int | None]) -> i2c_msg:
-        """One auto-increment block from channel `first`: `channel_bytes` of each value, packed in one call."""
-        if None in values:
-            values = [_FULL_OFF_WORD if v is None else v for v in values]
-        block = _BLOCKS[len(values)]
-        # i2c_msg.write(address, payload), without its copies: packed straight into a ctypes buffer of its length.
-        buffer = _BUFFERS[block.size]()
-        block.pack_into(buffer, 0, led_register(first), *values)
-        return i2c_msg(self.address, 0, block.size, buffer)
+    def _block_message(self, first: int, last: int) -> i2c_msg:
+        """One auto-increment block: the commanded registers of channels first … last, after LEDfirst_ON_L."""
+        payload = self._registers[4 * first:4 * last + 4]
+        payload.insert(0, led_register(first))
+        # i2c_msg.write(address, payload), with one copy fewer
+        return i2c_msg(self.address, 0, len(payload), (ctypes.c_char * len(payload)).from_buffer_copy(payload))
 
     def transfer(self, messages: Sequence[i2c_msg], what: str = "writing the channels") -> None:
         """Send block messages for this board (one i2c_rdwr, or ≤ 32-byte SMBus blocks on an SMBus-only bus)."""
@@ -544,9 +561,9 @@ class PCA9685:
         self._first_contact(self.bus.write_byte_data, (self.address, MODE1, SLEEP | AI))
         self._write_register(MODE2, OUTDRV)
         self._write_register(PRE_SCALE, self._prescale)
-        self._sent = [_UNKNOWN] * CHANNELS
-        self.transfer([self._block_message(0, self._commanded)], "preloading the channels")
-        self._sent = list(self._commanded)
+        self._held = _UNKNOWN
+        self.transfer([self._block_message(0, CHANNELS - 1)], "preloading the channels")
+        self._held = int.from_bytes(self._registers)
         self._staged = None
         self._begun = True
         self._asleep = True
@@ -586,13 +603,15 @@ class PCA9685:
     # -- channels ------------------------------------------------------------------------
 
     def _merge(self, counts: Mapping[int, int | None]) -> None:
-        commanded = self._commanded
+        registers = self._registers
         for channel, value in counts.items():
             if type(channel) is not int or not 0 <= channel < CHANNELS:  # type(): rejects bool too
                 channel = self._checked_channel(channel)
-            if value is not None and (type(value) is not int or not 0 <= value < COUNTS_PER_PERIOD):
+            if value is None:
+                value = _FULL_OFF_WORD
+            elif type(value) is not int or not 0 <= value < COUNTS_PER_PERIOD:
                 value = self._checked_counts(channel, value)
-            commanded[channel] = value
+            _CHANNEL.pack_into(registers, 4 * channel, value)
 
     def _checked_channel(self, channel: Any) -> int:
         if isinstance(channel, bool) or not isinstance(channel, numbers.Integral) or not 0 <= channel < CHANNELS:
@@ -624,79 +643,72 @@ class PCA9685:
 
     def stage_checked(self, channels: Sequence[int], values: Sequence[int]) -> i2c_msg | None:
         """`stage` for counts the caller has already checked (ints 0…4095 on channels 0…15), in channel, value
-        pairs: the servo array's per-tick path."""
-        commanded = self._commanded
+        pairs: the servo array's per-tick path for servos not wired to consecutive channels."""
+        registers = self._registers
         for channel, value in zip(channels, values, strict=True):
-            commanded[channel] = value
+            _CHANNEL.pack_into(registers, 4 * channel, value)
         return self._pending_message()
 
-    def stage_run(self, first: int, values: list[int]) -> i2c_msg | None:
-        """`stage_checked` for consecutive channels `first`, `first` + 1, … (the servo array's usual wiring).
+    @staticmethod
+    def run_registers(first: int, n: int) -> slice:
+        """The registers of channels first … first + n − 1 as a slice of a board's register image (for
+        `stage_run`)."""
+        return slice(4 * first, 4 * (first + n))
 
-        When the chip held everything else, the block lies within these channels; it
-        is then packed into a buffer this board keeps for that block, valid until the
-        next `stage_run`.
+    def stage_run(self, run: slice, registers: bytes | bytearray | memoryview) -> i2c_msg | None:
+        """`stage_checked` for the consecutive channels `run` (`run_registers`) given as their register bytes
+        (ON_L, ON_H = 0, OFF_L, OFF_H each, as `channel_bytes`; counts already checked): the servo array's tick.
+
+        The block is packed into a buffer this board keeps for that span of channels,
+        valid until the next `stage_run`.
         """
-        commanded, sent = self._commanded, self._sent
-        end = first + len(values)
-        held = commanded == sent
-        commanded[first:end] = values
-        if not held:
-            return self._pending_message(first, end)
-        was = sent[first:end]
-        if values == was:
+        image = self._registers
+        image[run] = registers
+        bits = int.from_bytes(image)
+        changed = bits ^ self._held
+        if not changed:
             self._staged = None
             return None
-        low, high = 0, len(values) - 1
-        while values[low] == was[low]:
-            low += 1
-        while values[high] == was[high]:
-            high -= 1
-        self._staged = list(commanded)
-        key = CHANNELS * (first + low) + high - low
-        kept = self._kept_blocks.get(key)
+        self._staged = bits
+        first = _CHANNEL_OF_BIT[changed.bit_length()]  # the highest bit that differs, and the lowest
+        last = _CHANNEL_OF_BIT[(changed & -changed).bit_length()]
+        kept = self._kept_blocks[first][last]
         if kept is None:
-            kept = self._kept_blocks[key] = self._kept_block(first + low, high + 1 - low)
-        block, buffer, msg = kept
-        block.pack_into(buffer, 1, *values[low:high + 1])
+            kept = self._kept_block(first, last)
+        buffer, msg, span = kept
+        buffer[1:] = image[span]
         return msg
 
-    def _kept_block(self, first: int, n: int) -> tuple[struct.Struct, ctypes.Array, i2c_msg]:
-        """stage_run's block of n channels from `first`: its struct (the channels), buffer (register byte
-        written) and message."""
-        block = _BLOCKS[n]
-        buffer = _BUFFERS[block.size]()
+    def _kept_block(self, first: int, last: int) -> tuple[bytearray, i2c_msg, slice]:
+        """stage_run's block of channels first … last (made on first use): its buffer (the register byte
+        written), the message over it and the registers' part of the image."""
+        buffer = bytearray(1 + 4 * (last + 1 - first))
         buffer[0] = led_register(first)
-        return struct.Struct(block.format.replace("B", "", 1)), buffer, i2c_msg(self.address, 0, block.size, buffer)
+        msg = i2c_msg(self.address, 0, len(buffer), (ctypes.c_char * len(buffer)).from_buffer(buffer))
+        kept = self._kept_blocks[first][last] = buffer, msg, self.run_registers(first, last + 1 - first)
+        return kept
 
-    def _pending_message(self, start: int = 0, end: int = CHANNELS) -> i2c_msg | None:
-        span = self._pending_span(start, end)
+    def _pending_message(self) -> i2c_msg | None:
+        span = self._pending_span()
         if span is None:
             return None
-        first, last = span
-        return self._block_message(first, self._commanded[first:last + 1])
+        return self._block_message(*span)
 
-    def _pending_span(self, start: int = 0, end: int = CHANNELS) -> tuple[int, int] | None:
-        """The lowest and highest channel whose commanded counts the chip does not hold (the block to send: it is
-        staged); None when it holds them all. start…end − 1: the channels just commanded, where to look first."""
-        commanded, sent = self._commanded, self._sent
-        if commanded == sent:  # (_UNKNOWN is only ever in `sent`, and equals nothing)
+    def _pending_span(self) -> tuple[int, int] | None:
+        """The lowest and highest channel whose commanded registers the chip does not hold (the block to send: it is
+        staged); None when it holds them all."""
+        bits = int.from_bytes(self._registers)
+        changed = bits ^ self._held
+        if not changed:
             self._staged = None
             return None
-        first = start if commanded[:start] == sent[:start] else 0
-        while commanded[first] == sent[first]:
-            first += 1
-        last = end - 1 if commanded[end:] == sent[end:] else CHANNELS - 1
-        while commanded[last] == sent[last]:
-            last -= 1
-        self._staged = list(commanded)
-        return first, last
+        self._staged = bits
+        return _CHANNEL_OF_BIT[changed.bit_length()], _CHANNEL_OF_BIT[(changed & -changed).bit_length()]
 
     def confirm(self) -> None:
         """The staged block reached the chip: it now holds those counts."""
         if self._staged is not None:
-            self._sent = self._staged
-            self._staged = None
+            self._held, self._staged = self._staged, None
 
     def write_counts(self, counts: Mapping[int, int | None]) -> int:
         """Write {channel: counts (0…4095) or None (full OFF)}; returns the number of channels sent (0 = none)."""
@@ -724,8 +736,8 @@ class PCA9685:
 
     def confirm_off(self) -> None:
         """The off message went out: forget what the channels hold."""
-        self._commanded = [None] * CHANNELS
-        self._sent = [_UNKNOWN] * CHANNELS
+        self._registers[:] = _IMAGE.pack(*[_FULL_OFF_WORD] * CHANNELS)
+        self._held = _UNKNOWN
         self._staged = None
 
     def _require_begun(self) -> None:
@@ -748,7 +760,7 @@ class PCA9685:
         if mode1 & ~ignore == expected:
             return True
         cause = " (its power-on state: it reset itself, a brown-out?)" if mode1 == MODE1_POWER_ON else ""
-        live = sum(c is not None for c in self._commanded)
+        live = sum(c is not None for c in self.commanded)
         log.warning("%s: MODE1 reads 0x%02X instead of 0x%02X%s; re-initialising and restoring %d channel%s",
                     self.label, mode1, expected, cause, live, "" if live == 1 else "s")
         self.recoveries += 1

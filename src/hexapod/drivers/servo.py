@@ -36,6 +36,7 @@ from hexapod.pca9685 import (
     bus_supports_i2c,
     call_with_retries,
     open_i2c_bus,
+    retry_after,
 )
 
 __all__ = ["ServoArray", "known_joint_angles"]
@@ -89,15 +90,6 @@ class _AffineLine:
     def servo_degrees(self, unrounded: NDArray) -> NDArray:
         """(6, 3) servo angles α (deg) for unrounded counts on the line."""
         return (unrounded / self.counts_per_us - self.min_pulse_us) / self.us_per_degree
-
-
-def _run_of(board: PCA9685, channels: tuple[int, ...], indices: tuple[int, ...]) -> tuple:
-    """(board, first channel, start, stop, channels, indices): the flat servo indices start…stop − 1 feed the
-    consecutive channels from `first` (−1 when the wiring is not that simple: `channels` and `indices` then)."""
-    if channels and channels == tuple(range(channels[0], channels[0] + len(channels))) and \
-            indices == tuple(range(indices[0], indices[0] + len(indices))):
-        return board, channels[0], indices[0], indices[-1] + 1, channels, indices
-    return board, -1, 0, 0, channels, indices
 
 
 def known_joint_angles(config: RobotConfig, readback: dict[str, Readback]) -> NDArray:
@@ -194,13 +186,30 @@ class ServoArray:
                             COUNTS_PER_PERIOD / 1e6)
         self._board_slots = [(board, tuple(channel for _, _, channel in self._slots[name]),
                               tuple(3 * i + j for i, j, _ in self._slots[name])) for name, board in self.boards.items()]
-        self._board_runs = [_run_of(*slots) for slots in self._board_slots]
+        self._registers = bytearray(4 * len(self._servo_flat))
+        """The tick's channel registers servo by servo in q.ravel() order: ON_L, ON_H (0), OFF_L, OFF_H."""
+        self._off_words = np.ndarray(shape, "<u2", self._registers, offset=2, strides=(12, 4))
+        """(6, 3) view of the OFF words in `_registers`: assigning counts writes the tick's registers."""
+        view = memoryview(self._registers)
+        self._runs: list[tuple[Callable[..., i2c_msg | None], slice, memoryview, PCA9685]] = []
+        """Per board whose servos are flat indices i … i + n − 1 on consecutive channels (the usual wiring): its
+        stage_run, those channels and their part of `_registers`."""
+        self._scattered: list[tuple[PCA9685, tuple[int, ...], tuple[int, ...]]] = []
+        """Per board wired otherwise: its channels and the flat index of the servo on each."""
+        for board, channels, indices in self._board_slots:
+            n = len(channels)
+            if channels and channels == tuple(range(channels[0], channels[0] + n)) and \
+                    indices == tuple(range(indices[0], indices[0] + n)):
+                self._runs.append((board.stage_run, board.run_registers(channels[0], n),
+                                   view[4 * indices[0]:4 * (indices[0] + n)], board))
+            else:
+                self._scattered.append((board, channels, indices))
         self._line = _AffineLine(self._offset, self._direction, self._lo, self._hi, self._frequency, self._pulse_line)
         self._turns = np.zeros(shape)
         """Whole turns (360°) the wrap takes off each servo's q: the turn the tick's affine line is for."""
         self._base = self._line.base(self._turns)
-        self._counts_array = np.full(shape, -1, dtype=np.int64)
-        self._counts_table: list[int] | None = None  # the tick's counts, not yet made an array
+        self._counts = np.full(shape, -1, dtype=np.int64)
+        """(6, 3) counts last commanded (−1: full OFF); also handed out by write(): replaced, never changed."""
         self._alpha_array = np.full(shape, np.nan)
         self._alpha_flat: list[float] | None = None  # the tick's servo angles, not yet made an array
         self._alpha_counts: NDArray | None = None  # or the tick's unrounded counts they are worked out from
@@ -214,8 +223,10 @@ class ServoArray:
         self.lost_after = lost_after
         self.failed_transfers = 0
         """Transfers (writes, health reads) that failed even after their retries, so far."""
-        self._last_ok: dict[str, float] = {}
-        self._ok: set[str] = set()
+        self._last_ok: dict[PCA9685, float] = {}
+        """Per board, when (s, health-check clock) a transfer to it last succeeded."""
+        self._ok: set[PCA9685] = set()
+        """The boards a transfer succeeded with since the last health check."""
         self._failed: dict[str, HardwareError] = {}
         self._failing: dict[str, int] = {}
         """Transfers failed after their retries since the board's last success, per board that has some."""
@@ -223,6 +234,9 @@ class ServoArray:
         self._summary = (math.nan, 0)
         """(s, failed_transfers) at the last NACK-storm summary; the next is due at _summary_due (s)."""
         self._summary_due = -math.inf
+        self._quiet_until = -math.inf
+        """Until when (s) the usual tick's health check has nothing to account for (−∞: something failed, or not
+        known yet; always −∞ without lost_after); `_check_health` works it out."""
 
     @property
     def _alpha(self) -> NDArray:
@@ -239,19 +253,6 @@ class ServoArray:
     def _alpha(self, value: NDArray) -> None:
         self._alpha_array = value
         self._alpha_flat = self._alpha_counts = None
-
-    @property
-    def _counts(self) -> NDArray[np.int64]:
-        """(6, 3) counts last commanded (−1: full OFF); built from the tick's list when asked."""
-        if self._counts_table is not None:
-            self._counts_array = np.array(self._counts_table, dtype=np.int64).reshape(self._offset.shape)
-            self._counts_table = None
-        return self._counts_array
-
-    @_counts.setter
-    def _counts(self, value: NDArray[np.int64]) -> None:
-        self._counts_array = value
-        self._counts_table = None
 
     @classmethod
     def from_config(cls, config: RobotConfig, bus: SMBusLike | None = None, **kwargs: Any) -> ServoArray:
@@ -411,7 +412,7 @@ class ServoArray:
             self._persist(board, board.begin)
         self._begun = True
         self._last_health = self._clock() if now is None else now
-        self._last_ok = dict.fromkeys(self.boards, self._last_health)
+        self._last_ok = dict.fromkeys(self._board_list, self._last_health)
         self._ok.clear()
         self._failed.clear()
 
@@ -445,10 +446,9 @@ class ServoArray:
             # inside every window: clamping to them changes nothing (fmax/fmin drop a NaN: it changes it)
             if np.fmin(np.fmax(unrounded, line.low), line.high).tobytes() == unrounded.tobytes():
                 counts = np.rint(unrounded).astype(np.int64)  # rint rounds half to even, as Python's round
-                table = counts.ravel().tolist()
                 self._alpha_counts, self._alpha_flat = unrounded, None
-                self._counts_table = table
-                self._stage_runs(table)
+                self._counts = counts
+                self._stage_runs(counts)
                 return counts
         counts = self._write_floats(q)
         if counts is not None:
@@ -486,18 +486,22 @@ class ServoArray:
             self._turns = np.array(turns).reshape(self._offset.shape)
             self._base = self._line.base(self._turns)
         self._alpha_flat = alphas
-        self._counts_table = table
-        self._stage_runs(table)
-        return np.array(table, dtype=np.int64).reshape(self._offset.shape)
+        counts = self._counts = np.array(table, dtype=np.int64).reshape(self._offset.shape)
+        self._stage_runs(counts)
+        return counts
 
-    def _stage_runs(self, table: list[int]) -> None:
-        """Stage the tick's flat counts on every board and send the blocks together."""
+    def _stage_runs(self, counts: NDArray[np.int64]) -> None:
+        """Stage the tick's (6, 3) counts (checked: 0…4095) on every board and send the blocks together."""
+        self._off_words[...] = counts
         boards, messages = [], []
-        for board, first, start, stop, channels, indices in self._board_runs:
-            if first >= 0:
-                msg = board.stage_run(first, table[start:stop])
-            else:
-                msg = board.stage_checked(channels, [table[i] for i in indices])
+        for stage_run, run, registers, board in self._runs:
+            msg = stage_run(run, registers)
+            if msg is not None:
+                boards.append(board)
+                messages.append(msg)
+        for board, channels, indices in self._scattered:
+            table = counts.ravel().tolist()
+            msg = board.stage_checked(channels, [table[i] for i in indices])
             if msg is not None:
                 boards.append(board)
                 messages.append(msg)
@@ -564,6 +568,7 @@ class ServoArray:
         msg = board.stage({int(self.channels[i, j]): counts})
         if msg is not None:
             self._send([board], [msg])
+        self._counts = self._counts.copy()  # (the array write() handed out stays as it was)
         self._counts[i, j] = -1 if counts is None else counts
         self._alpha[i, j] = alpha
 
@@ -571,29 +576,37 @@ class ServoArray:
         """The staged blocks of `boards` (one each, in `messages`): in one i2c_rdwr where the bus allows."""
         if len(messages) > 1 and self._combined:
             try:
-                _, failures = call_with_retries(self.bus.i2c_rdwr, messages, self.retries, self._sleep,
-                                                self.retry_delay)
+                self.bus.i2c_rdwr(*messages)
             except OSError as exc:
-                if exc.errno == errno.EOPNOTSUPP:
-                    self._combined = False  # each board falls back to SMBus blocks on its own
-                log.debug("writing boards %s together failed ([Errno %s] %s); writing each on its own to find "
-                          "the one at fault", ", ".join(b.name for b in boards), exc.errno, exc.strerror)
-                for board, msg in zip(boards, messages, strict=True):
-                    self._transfer(board, msg)  # a board that keeps failing is named (raised or suspected)
+                self._send_again(boards, messages, exc)
                 return
-            if failures:
-                for board in boards:
-                    board.errors += failures
-                    board.suspect = True
-                log.debug("writing boards %s needed %d retr%s", ", ".join(b.name for b in boards),
-                          failures, "y" if failures == 1 else "ies")
-            ok = self._ok
             for board in boards:
                 board.confirm()
-                ok.add(board.name)
+            self._ok.update(boards)
         else:
             for board, msg in zip(boards, messages, strict=True):
                 self._transfer(board, msg)
+
+    def _send_again(self, boards: list[PCA9685], messages: list[i2c_msg], exc: OSError) -> None:
+        """`_send`'s combined transfer failed at once with `exc`: its retries, and each board on its own if they
+        fail too."""
+        try:
+            _, failures = retry_after(exc, self.bus.i2c_rdwr, messages, self.retries, self._sleep, self.retry_delay)
+        except OSError as last:
+            if last.errno == errno.EOPNOTSUPP:
+                self._combined = False  # each board falls back to SMBus blocks on its own
+            log.debug("writing boards %s together failed ([Errno %s] %s); writing each on its own to find "
+                      "the one at fault", ", ".join(b.name for b in boards), last.errno, last.strerror)
+            for board, msg in zip(boards, messages, strict=True):
+                self._transfer(board, msg)  # a board that keeps failing is named (raised or suspected)
+            return
+        for board in boards:
+            board.errors += failures
+            board.suspect = True
+            board.confirm()
+        log.debug("writing boards %s needed %d retr%s", ", ".join(b.name for b in boards),
+                  failures, "y" if failures == 1 else "ies")
+        self._ok.update(boards)
 
     def _transfer(self, board: PCA9685, msg: i2c_msg) -> None:
         """One board's block; a persistent failure raises, or (with lost_after) leaves it to be re-sent."""
@@ -605,7 +618,7 @@ class ServoArray:
             self._suspect(board, exc)
             return
         board.confirm()
-        self._ok.add(board.name)
+        self._ok.add(board)
 
     def _suspect(self, board: PCA9685, exc: HardwareError) -> None:
         """A transfer to `board` failed even after its retries: re-send and re-check it next tick."""
@@ -613,6 +626,7 @@ class ServoArray:
         self._failed[board.name] = exc
         board.suspect = True
         self._failing[board.name] = self._failing.get(board.name, 0) + 1
+        self._quiet_until = -math.inf
 
     def hold(self) -> None:
         """Keep the servos where they are: nothing to send, the PCA9685s repeat the last pulses by themselves."""
@@ -638,7 +652,7 @@ class ServoArray:
                 self._persist(board, board.off)
             except HardwareError as exc:
                 failure = failure or exc
-        self._counts[:] = -1
+        self._counts = np.full(self._shape, -1, dtype=np.int64)
         self._alpha[:] = np.nan
         self._clamped[:] = False
         self._any_clamped = False
@@ -670,6 +684,22 @@ class ServoArray:
             return True
         if now is None:
             now = self._clock()
+        if now - self._last_health < self.health_interval and now < self._quiet_until:
+            for board in self._board_list:
+                if board.suspect:
+                    break
+            else:  # the usual tick: no read due, the boards written went through, nothing to report
+                ok = self._ok
+                if ok:
+                    last_ok = self._last_ok
+                    for board in ok:
+                        last_ok[board] = now
+                    ok.clear()
+                return True
+        return self._check_health(now)
+
+    def _check_health(self, now: float) -> bool:
+        """`health_check` beyond the usual tick: the reads when due, the bookkeeping of failures."""
         fine = True
         due = now - self._last_health >= self.health_interval
         if not due:
@@ -686,11 +716,11 @@ class ServoArray:
             ok = self._ok
             if self._failed or self._noted or self._failing or now >= self._summary_due:
                 self._account(now)
-            elif ok:  # the usual tick: the boards written went through, nothing to report
-                last_ok = self._last_ok
-                for name in ok:
-                    last_ok[name] = now
+            elif ok:
+                self._last_ok.update(dict.fromkeys(ok, now))
                 ok.clear()
+            if not (self._failed or self._noted or self._failing):
+                self._quiet_until = self._summary_due
         return fine
 
     def _read_health(self, board: PCA9685) -> bool:
@@ -701,7 +731,7 @@ class ServoArray:
                 raise
             self._suspect(board, exc)
             return True
-        self._ok.add(board.name)
+        self._ok.add(board)
         return fine
 
     NOTE_AFTER = 0.5
@@ -715,9 +745,9 @@ class ServoArray:
         if self._failed or self._noted:
             self._account_boards(now)
         else:  # nothing failed this tick, nothing to report
-            for name in ok:
-                self._last_ok[name] = now
-                self._failing.pop(name, None)
+            for board in ok:
+                self._last_ok[board] = now
+                self._failing.pop(board.name, None)
         if now >= self._summary_due:
             since, count = self._summary
             if self.failed_transfers > count:
@@ -731,13 +761,13 @@ class ServoArray:
     def _account_boards(self, now: float) -> None:
         """`_account` board by board: some transfer failed, or a board's trouble was logged."""
         for name, board in self.boards.items():
-            silent = now - self._last_ok[name]
-            if name in self._ok:
+            silent = now - self._last_ok[board]
+            if board in self._ok:
                 if name in self._noted:
                     log.warning("%s answers again after %.2f s", board.label, silent)
                     self._noted.discard(name)
                 self._failing.pop(name, None)
-                self._last_ok[name] = now
+                self._last_ok[board] = now
             elif name in self._failed:
                 exc = self._failed[name]
                 if silent >= self.lost_after:

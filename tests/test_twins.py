@@ -27,6 +27,8 @@ from hexapod.gait import (
     Twist,
     arc_coefficients,
     arc_displacement,
+    stride_envelope,
+    stride_rows,
     swing_height,
     unwrap_coxa,
 )
@@ -35,6 +37,8 @@ from hexapod.kinematics import (
     SingularPoseError,
     UnreachableError,
     body_to_leg,
+    in_workspace,
+    in_workspace_rows,
     leg_forward,
     leg_forward_rows,
     leg_forward_terms_rows,
@@ -137,6 +141,34 @@ def test_arc_coefficients_are_arc_displacement(twist, t, points):
     np.testing.assert_allclose(moved, arc_displacement(np.array(points), twist, t), rtol=0, atol=1e-9)
 
 
+@SLOW
+@given(twists, st.floats(0.0, 60.0), st.floats(0.0, 1.0), st.floats(0.0, 1.0),
+       st.lists(st.tuples(*[st.floats(-300.0, 300.0)] * 3), min_size=6, max_size=6))
+def test_stride_rows_are_the_stride_envelope(twist, height, ahead, behind, start):
+    rows = stride_rows(start, *twist, height, ahead, behind)
+    envelope = stride_envelope(np.array(start), twist, height, ahead, behind)
+    assert np.array_equal(np.array(rows).reshape(envelope.shape), envelope)  # the same operations, bit for bit
+
+
+@SLOW
+@given(geometries, st.floats(0.0, 20.0), st.floats(0.0, 150.0),
+       st.lists(st.tuples(*[st.floats(-1.0, 1.0)] * 3), min_size=6, max_size=18),
+       st.lists(st.tuples(st.floats(-100.0, 100.0), st.floats(-100.0, 100.0), st.floats(-10.0, 10.0)), min_size=6,
+                max_size=6), st.sampled_from([None, math.nan, math.inf]))
+def test_in_workspace_rows_is_in_workspace(geometry, margin, spread, noise, origins, spoiled):
+    """All the points reachable by their legs (point j by leg j mod 6) or not, as the numpy check says — also with
+    one coordinate NaN or infinite. The points are spread by up to `spread` mm about a reachable foot of each leg,
+    so that both answers come up."""
+    legs = [origins[j % 6] for j in range(len(noise))]
+    foot = (geometry.coxa + 0.7 * geometry.femur, 0.3 * geometry.femur, -0.6 * geometry.tibia)
+    points = [(ox + foot[0] + spread * a, oy + foot[1] + spread * b, oz + foot[2] + spread * c)
+              for (a, b, c), (ox, oy, oz) in zip(noise, legs, strict=True)]
+    if spoiled is not None:
+        points[len(points) // 2] = (spoiled, *points[len(points) // 2][1:])
+    expected = bool(np.all(in_workspace(np.array(points) - np.array(legs), geometry, margin)))
+    assert in_workspace_rows(points, origins, geometry, margin) is expected
+
+
 def thesis_feet(start, twist: Twist, tick: int, ticks_per_phase: int, dt: float, step_height: float):
     """(6, 3) planned feet after `tick` ticks of a constant twist: the thesis' closed form, in numpy.
 
@@ -199,10 +231,47 @@ def test_the_integrators_float_jacobian_step_is_its_numpy_step(config, stand, dq
     step = GaitStep(previous + np.array(ds), previous, np.array(swing), 3, False, Twist(*twist))
     expected = integrator._jacobian_step_arrays(step)
     np.testing.assert_allclose(integrator.step(step), expected, rtol=0, atol=1e-12)
-    # and again from the joints the integrator made itself (their terms remembered from the step's feet)
-    integrator.feet  # noqa: B018
+    # the same pass worked out the new joints' terms: exactly the kernel's forward kinematics of them
+    assert np.array_equal(integrator.feet, integrator.feet_for(integrator.q))
+    # and again from the joints the integrator made itself (from those terms)
     expected = integrator._jacobian_step_arrays(step)
     np.testing.assert_allclose(integrator.step(step), expected, rtol=0, atol=1e-12)
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.lists(st.tuples(*[st.floats(-0.3, 0.3)] * 3), min_size=6, max_size=6), st.integers(0, 5),
+       st.tuples(*[st.floats(-4.0, 4.0)] * 3).filter(lambda d: max(map(abs, d)) > 1e-3))
+def test_a_jacobian_step_leaves_the_legs_whose_feet_stay_exactly_as_they_were(config, stand, dq, leg, ds):
+    """Δs = 0 for a foot (no twist, no plan of its own): its joints are kept as they are, not recomputed."""
+    integrator = JointIntegrator("jacobian", config.geometry, config.origins, config.timing.dt, leg_names=NAMES)
+    integrator.q = before = stand + np.array(dq)
+    previous = integrator.feet
+    moved = previous.copy()
+    moved[leg] += ds
+    step = GaitStep(moved, previous, np.zeros(6, bool), 3, False, Twist(0.0, 0.0))
+    expected = integrator._jacobian_step_arrays(step)
+    q = integrator.step(step)
+    np.testing.assert_allclose(q, expected, rtol=0, atol=1e-12)
+    others = np.arange(6) != leg
+    assert np.array_equal(q[others], before[others]) and not np.array_equal(q[leg], before[leg])
+    assert np.array_equal(integrator.feet, integrator.feet_for(q))
+
+
+@pytest.mark.parametrize("moving", ["all", "the singular leg", "another leg", "none"])
+def test_the_jacobian_step_names_the_leg_at_a_singularity_when_any_foot_moves(config, stand, moving):
+    integrator = JointIntegrator("jacobian", config.geometry, config.origins, config.timing.dt, leg_names=NAMES)
+    q = stand.copy()
+    q[4, 2] = 0.0  # right_middle's knee straight: sin q3 = 0
+    integrator.q = q
+    previous = integrator.feet
+    ds = np.zeros((6, 3))
+    ds[{"all": slice(None), "the singular leg": 4, "another leg": 1, "none": []}[moving]] = (0.5, -0.3, 0.2)
+    step = GaitStep(previous + ds, previous, np.zeros(6, bool), 3, False, Twist(0.0, 0.0))
+    if moving == "none":
+        assert integrator.step(step) is integrator.q
+        return
+    with pytest.raises(SingularPoseError, match="right_middle"):
+        integrator.step(step)
 
 
 @SLOW

@@ -124,6 +124,23 @@ def test_shutdown_sits_and_releases(config):
     assert np.all(np.isnan(bus.decode_pulses_us(config)))
 
 
+def test_shutdown_after_a_crawl_of_a_denormal_speed_ends_off(config):
+    """A foot a denormal distance from home makes the homing pace's bound infinite (found by the state machine:
+    int(floor(inf)) raised OverflowError mid-shutdown)."""
+    robot, _ = make(config, integration="jacobian", responsiveness="tick")
+    robot.start()
+    for _ in range(39):
+        robot.step(Command(0.0, 0.0))
+    for _ in range(22):
+        robot.step(Command(7.662502525788804e-239, 1.0))
+    robot.shutdown()
+    for _ in range(2000):
+        if robot.is_off:
+            break
+        robot.step(Command(0.0, 0.0))
+    assert robot.is_off
+
+
 def test_shutdown_with_hold_keeps_the_sitting_pulses(config):
     held = config.replace(safety=type(config.safety)(on_exit="hold"))
     robot, bus = make(held)

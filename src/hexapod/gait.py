@@ -1090,7 +1090,7 @@ class GaitPlanner:
             # only: a swing keeps the pace it lifted off with.
             d = float(np.max(np.hypot(*(self.positions - self.start)[:, :2].T)))
             fits = self.max_foot_speed * self.half_period / (1.5 * d) if d > 0.0 else math.inf
-            self._pace = int(max(1, min(self.settle_pace, math.floor(fits))))
+            self._pace = int(max(1, min(self.settle_pace, fits)))  # int() floors: fits ≥ 0, and may be inf
         return self._pace
 
     def _advance(self) -> tuple[list, Sequence[bool], int, bool, Twist]:

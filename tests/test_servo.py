@@ -497,3 +497,49 @@ def test_smbus_only_adapter_still_drives_every_servo():
     assert (bus.decode_counts(CONFIG) == array.counts).all()
     array.off()
     assert np.isnan(bus.decode_pulses_us(CONFIG)).all()
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.lists(st.tuples(st.sampled_from(["walk", "hold", "left", "right", "servo", "release", "fail", "brownout"]),
+                          st.integers(0, 17), st.integers(1, 5)), min_size=5, max_size=40))
+def test_the_usual_ticks_own_staging_sends_what_the_boards_would(steps):
+    """The usual tick stages the boards' runs itself (one XOR against what they hold) and lets them catch up
+    later: tick after tick, with held poses, one board's legs moving, single servos set or released, NACKs
+    (some beyond the retries: a board suspected, its channels re-sent) and brown-outs in between, it puts the
+    same bytes on the bus as boards that stage every tick themselves, and the boards end up knowing the same."""
+    buses = FakeBus(), FakeBus()
+    arrays = [servos(bus, retries=2, lost_after=10.0) for bus in buses]
+    for array in arrays:
+        array.begin(walk_q(0), now=0.0)
+    fast_ticks = 0
+    q = walk_q(0)
+    for k, (kind, servo, n) in enumerate(steps, start=1):
+        i, j = divmod(servo, 3)
+        if kind == "walk":
+            q = walk_q(k)
+        elif kind in ("left", "right"):  # only one board's legs move
+            q = q.copy()
+            moving = slice(0, 3) if kind == "left" else slice(3, 6)
+            q[moving] = walk_q(k)[moving]
+        for array, bus in zip(arrays, buses, strict=True):
+            if kind == "servo":
+                array.set_servo_degrees(i, j, 90.0 + n)
+            elif kind == "release":
+                array.release_servo(i, j)
+            elif kind == "fail":
+                bus.fail_next(n)
+            elif kind == "brownout":
+                bus.brownout(RIGHT if i >= 3 else LEFT)
+        fast_ticks += arrays[0]._tick_held is not None
+        arrays[1].boards  # noqa: B018 (the property hands the tick to the boards: they stage it themselves)
+        for array in arrays:
+            array.write(q)
+            array.health_check(k * 0.02)
+    usual, twin = buses
+    assert [(t.address, t.read, t.data) for t in usual.transactions] == \
+        [(t.address, t.read, t.data) for t in twin.transactions]
+    assert (arrays[0].counts == arrays[1].counts).all()
+    assert [b.commanded for b in arrays[0].boards.values()] == [b.commanded for b in arrays[1].boards.values()]
+    assert all(b.settled for b in arrays[0].boards.values()) == all(b.settled for b in arrays[1].boards.values())
+    if sum(kind == "walk" for kind, _, _ in steps) >= 3 and not {"fail", "brownout", "servo"} & {s[0] for s in steps}:
+        assert fast_ticks > 0

@@ -356,12 +356,13 @@ class PCA9685:
     and `read_back()` reads what it holds. `bus` is any `SMBusLike`. `name` and `bus_number`
     only label error messages. Bus errors of RETRY_ERRNOS are retried up to
     `retries` times within the call (`retry_delay` s apart, via `sleep`); a
-    persistent failure raises HardwareError naming the board.
+    persistent failure raises HardwareError naming the board; `on_suspect` (if
+    given) is called whenever a retried error makes the board `suspect`.
     """
 
     def __init__(self, bus: SMBusLike, address: int, oscillator_hz: float = 25_000_000, frequency: float = 50.0,
                  name: str = "", bus_number: int | None = None, *, retries: int = 3, retry_delay: float = 0.0005,
-                 sleep: Callable[[float], Any] = time.sleep) -> None:
+                 sleep: Callable[[float], Any] = time.sleep, on_suspect: Callable[[], Any] | None = None) -> None:
         if isinstance(address, bool) or not isinstance(address, int) or not 0x03 <= address <= 0x77:
             raise ValueError(f"PCA9685 {name or ''}: I2C address must be a 7-bit address 0x03…0x77, got {address!r}")
         if retries < 0:
@@ -393,6 +394,8 @@ class PCA9685:
         self._asleep = False
         self.suspect = False
         """Set when a bus error had to be retried: the chip may have reset (checked by the next health check)."""
+        self.on_suspect = on_suspect
+        """Called when this board sets `suspect` itself."""
         self.errors = 0
         """Bus errors that were retried successfully."""
         self.retried_calls = 0
@@ -463,6 +466,8 @@ class PCA9685:
         if failures:
             self.errors += failures
             self.suspect = True
+            if self.on_suspect is not None:
+                self.on_suspect()
             self.retried_calls += 1
             if _power_of_ten(self.retried_calls):  # a NACK storm must not flood the journal: 1st, 10th, 100th …
                 log.warning("%s: %s needed %d retr%s (%d retried transfers so far)", self.label, what, failures,
@@ -674,19 +679,36 @@ class PCA9685:
         last = _CHANNEL_OF_BIT[(changed & -changed).bit_length()]
         kept = self._kept_blocks[first][last]
         if kept is None:
-            kept = self._kept_block(first, last)
+            kept = self.kept_block(first, last)
         buffer, msg, span = kept
         buffer[1:] = image[span]
         return msg
 
-    def _kept_block(self, first: int, last: int) -> tuple[bytearray, i2c_msg, slice]:
-        """stage_run's block of channels first … last (made on first use): its buffer (the register byte
-        written), the message over it and the registers' part of the image."""
-        buffer = bytearray(1 + 4 * (last + 1 - first))
-        buffer[0] = led_register(first)
-        msg = i2c_msg(self.address, 0, len(buffer), (ctypes.c_char * len(buffer)).from_buffer(buffer))
-        kept = self._kept_blocks[first][last] = buffer, msg, self.run_registers(first, last + 1 - first)
+    def kept_block(self, first: int, last: int) -> tuple[bytearray, i2c_msg, slice]:
+        """The block of channels first … last this board keeps (made on first use): a buffer with the register
+        byte written (buffer[1:] takes the channels' registers), the message over it, and those registers as a
+        slice of the image (`run_registers`)."""
+        kept = self._kept_blocks[first][last]
+        if kept is None:
+            buffer = bytearray(1 + 4 * (last + 1 - first))
+            buffer[0] = led_register(first)
+            msg = i2c_msg(self.address, 0, len(buffer), (ctypes.c_char * len(buffer)).from_buffer(buffer))
+            kept = self._kept_blocks[first][last] = buffer, msg, self.run_registers(first, last + 1 - first)
         return kept
+
+    def sync_run(self, run: slice, registers: bytes | bytearray | memoryview, held: bytes) -> None:
+        """The channels `run` (`run_registers`) were staged and sent by the caller (the servo array's tick): they
+        are commanded `registers` and the chip holds `held` (register bytes, as `stage_run` takes them)."""
+        self._registers[run] = registers
+        image = bytearray(self._held.to_bytes(_IMAGE.size))
+        image[run] = held
+        self._held = int.from_bytes(image)
+        self._staged = None
+
+    @property
+    def settled(self) -> bool:
+        """Nothing staged, and the chip holds every commanded channel."""
+        return self._staged is None and self._held == int.from_bytes(self._registers)
 
     def _pending_message(self) -> i2c_msg | None:
         span = self._pending_span()

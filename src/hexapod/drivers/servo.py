@@ -45,6 +45,7 @@ log = logging.getLogger(__name__)
 
 
 _DEGREES_PER_RADIAN = 180.0 / math.pi  # the factor math.degrees multiplies by
+_PAYLOAD = slice(1, None)  # a block's bytes after its register byte
 
 
 # -- the 18 servos -------------------------------------------------------------------------------
@@ -155,12 +156,13 @@ class ServoArray:
         self.retry_delay = retry_delay
         self._clock = clock
         self._sleep = sleep
-        self.boards: dict[str, PCA9685] = {
+        self._boards: dict[str, PCA9685] = {
             name: PCA9685(bus, board.address, board.oscillator_hz, config.pwm.frequency, name=name,
-                          bus_number=config.i2c_bus, retries=retries, retry_delay=retry_delay, sleep=sleep)
+                          bus_number=config.i2c_bus, retries=retries, retry_delay=retry_delay, sleep=sleep,
+                          on_suspect=self._unquiet)
             for name, board in config.boards.items()
         }
-        self._board_list = list(self.boards.values())
+        self._board_list = list(self._boards.values())
         self._combined = bus_supports_i2c(bus)
         """Whether all boards' blocks can share one i2c_rdwr (False on an SMBus-only adapter)."""
         legs = config.legs
@@ -174,9 +176,9 @@ class ServoArray:
         self._lo = np.array([[j.min for j in leg.joints] for leg in legs], dtype=float)
         self._hi = np.array([[j.max for j in leg.joints] for leg in legs], dtype=float)
         self._centre = self._direction * ((self._lo + self._hi) / 2 - self._offset)
-        self._frequency = np.array([[self.boards[leg.board].actual_frequency] * 3 for leg in legs])
+        self._frequency = np.array([[self._boards[leg.board].actual_frequency] * 3 for leg in legs])
         self._slots = {name: [(leg.index, j, joint.channel) for leg in legs if leg.board == name
-                              for j, joint in enumerate(leg.joints)] for name in self.boards}
+                              for j, joint in enumerate(leg.joints)] for name in self._boards}
         # The same constants as plain floats, servo by servo in q.ravel() order, for write()'s exact float path (see
         # _write_floats), and each board with its channels and the flat servo index feeding each.
         self._servo_flat = list(zip(*(a.ravel().tolist() for a in (self._centre, self._offset, self._direction,
@@ -185,34 +187,55 @@ class ServoArray:
         self._pulse_line = (pwm.min_pulse_us, (pwm.max_pulse_us - pwm.min_pulse_us) / pwm.travel_deg,
                             COUNTS_PER_PERIOD / 1e6)
         self._board_slots = [(board, tuple(channel for _, _, channel in self._slots[name]),
-                              tuple(3 * i + j for i, j, _ in self._slots[name])) for name, board in self.boards.items()]
+                              tuple(3 * i + j for i, j, _ in self._slots[name])) for name, board in self._boards.items()]
         self._registers = bytearray(4 * len(self._servo_flat))
         """The tick's channel registers servo by servo in q.ravel() order: ON_L, ON_H (0), OFF_L, OFF_H."""
         self._off_words = np.ndarray(shape, "<u2", self._registers, offset=2, strides=(12, 4))
         """(6, 3) view of the OFF words in `_registers`: assigning counts writes the tick's registers."""
         view = memoryview(self._registers)
-        self._runs: list[tuple[Callable[..., i2c_msg | None], slice, memoryview, PCA9685]] = []
+        self._runs: list[tuple[Callable[..., i2c_msg | None], slice, memoryview, PCA9685, slice]] = []
         """Per board whose servos are flat indices i … i + n − 1 on consecutive channels (the usual wiring): its
-        stage_run, those channels and their part of `_registers`."""
+        stage_run, those channels (`run_registers`), their part of `_registers` and that part's slice."""
         self._scattered: list[tuple[PCA9685, tuple[int, ...], tuple[int, ...]]] = []
         """Per board wired otherwise: its channels and the flat index of the servo on each."""
+        image_bits = 8 * len(self._registers)
+        self._run_bits: list[int] = []
+        """Per board of `_runs`: its servos' bits in int.from_bytes(_registers) (big endian: servo 0 highest)."""
+        self._channel_of_servo = [(self._boards[self._leg_boards[k // 3]], int(channel))
+                                  for k, channel in enumerate(self.channels.ravel().tolist())]
+        """(board, channel) of each servo, flat index."""
         for board, channels, indices in self._board_slots:
             n = len(channels)
             if channels and channels == tuple(range(channels[0], channels[0] + n)) and \
                     indices == tuple(range(indices[0], indices[0] + n)):
-                self._runs.append((board.stage_run, board.run_registers(channels[0], n),
-                                   view[4 * indices[0]:4 * (indices[0] + n)], board))
+                at = slice(4 * indices[0], 4 * (indices[0] + n))
+                self._runs.append((board.stage_run, board.run_registers(channels[0], n), view[at], board, at))
+                self._run_bits.append(((1 << 32 * n) - 1) << image_bits - 32 * (indices[0] + n))
             else:
                 self._scattered.append((board, channels, indices))
+        self._run_count = len(self._run_bits)
+        self._servo_of_bit = tuple((image_bits - n) // 32 for n in range(image_bits + 1))
+        """The servo (flat index) whose registers hold bit n − 1 of int.from_bytes(_registers) (n: a bit_length)."""
+        self._blocks: list[list[tuple[bytearray, i2c_msg, slice] | None]] = [[None] * len(self._servo_flat)
+                                                                             for _ in self._servo_flat]
+        """The usual tick's blocks by first and last servo (flat indices, one board's): the board's kept block
+        (`PCA9685.kept_block`) and the servos' slice of `_registers`."""
+        self._tick_held: int | None = None
+        """The usual tick's state (None: not known; then every board stages its own run): int.from_bytes of the
+        `_registers` the boards hold, while each holds all its other channels as commanded too."""
+        self._behind = False
+        """The usual tick staged and sent the runs itself: the boards learn what at `_sync`."""
         self._line = _AffineLine(self._offset, self._direction, self._lo, self._hi, self._frequency, self._pulse_line)
         self._turns = np.zeros(shape)
         """Whole turns (360°) the wrap takes off each servo's q: the turn the tick's affine line is for."""
         self._base = self._line.base(self._turns)
+        self._gain, self._low, self._high = self._line.gain, self._line.low, self._line.high
+        """The line's (see _AffineLine), for the tick."""
         self._counts = np.full(shape, -1, dtype=np.int64)
         """(6, 3) counts last commanded (−1: full OFF); also handed out by write(): replaced, never changed."""
         self._alpha_array = np.full(shape, np.nan)
         self._alpha_flat: list[float] | None = None  # the tick's servo angles, not yet made an array
-        self._alpha_counts: NDArray | None = None  # or the tick's unrounded counts they are worked out from
+        self._alpha_counts: NDArray | None = None  # or (first, when set) the tick's unrounded counts they come from
         self._clamped = np.zeros(shape, dtype=bool)
         self._any_clamped = False  # = self._clamped.any(), kept with it for the tick's float path
         self._clamp_counts = np.zeros(shape, dtype=np.int64)
@@ -227,6 +250,11 @@ class ServoArray:
         """Per board, when (s, health-check clock) a transfer to it last succeeded."""
         self._ok: set[PCA9685] = set()
         """The boards a transfer succeeded with since the last health check."""
+        self._all_ok = False
+        """The usual tick's write went through (every board: as if all were in `_ok`)."""
+        self._all_ok_at: float | None = None
+        """When (s) the usual tick's health check last found `_all_ok`: every board's `_last_ok` is that since,
+        until `_stamp_all_ok` writes it in."""
         self._failed: dict[str, HardwareError] = {}
         self._failing: dict[str, int] = {}
         """Transfers failed after their retries since the board's last success, per board that has some."""
@@ -241,12 +269,12 @@ class ServoArray:
     @property
     def _alpha(self) -> NDArray:
         """(6, 3) servo angles α (deg) last commanded (NaN where off); built from the tick's floats when asked."""
-        if self._alpha_flat is not None:
+        if self._alpha_counts is not None:
+            self._alpha_array = self._line.servo_degrees(self._alpha_counts)
+            self._alpha_counts = self._alpha_flat = None
+        elif self._alpha_flat is not None:
             self._alpha_array = np.array(self._alpha_flat).reshape(self._offset.shape)
             self._alpha_flat = None
-        elif self._alpha_counts is not None:
-            self._alpha_array = self._line.servo_degrees(self._alpha_counts)
-            self._alpha_counts = None
         return self._alpha_array
 
     @_alpha.setter
@@ -306,12 +334,12 @@ class ServoArray:
     @property
     def recoveries(self) -> int:
         """Boards re-initialised by health checks so far."""
-        return sum(board.recoveries for board in self.boards.values())
+        return sum(board.recoveries for board in self._boards.values())
 
     @property
     def bus_errors(self) -> int:
         """Bus errors that were retried successfully so far."""
-        return sum(board.errors for board in self.boards.values())
+        return sum(board.errors for board in self._boards.values())
 
     def channel_of(self, leg: int | str, joint: int | str) -> tuple[str, int]:
         """(board name, channel) of a servo."""
@@ -397,7 +425,7 @@ class ServoArray:
         The PCA9685 keeps driving its last pulses after a program exits (a crash, a
         SIGKILL, a watchdog kill), so a new start can begin where the servos are.
         """
-        return known_joint_angles(self.config, {name: board.read_back() for name, board in self.boards.items()})
+        return known_joint_angles(self.config, {name: board.read_back() for name, board in self._boards.items()})
 
     def begin(self, q: ArrayLike | None = None, *, now: float | None = None) -> None:
         """Initialise every board; with q, the first pulses are already q's (preloaded before the wake-up).
@@ -405,15 +433,17 @@ class ServoArray:
         Without q every channel starts full OFF (servos limp). `now` (s) starts the
         health-check interval on the caller's clock (the robot's time; default `clock`).
         """
+        self._take_boards()
         if q is not None:
             alpha = self._limit(self.servo_degrees_for(q))
             self._stage_counts(alpha, command_only=True)
-        for board in self.boards.values():
+        for board in self._boards.values():
             self._persist(board, board.begin)
         self._begun = True
         self._last_health = self._clock() if now is None else now
         self._last_ok = dict.fromkeys(self._board_list, self._last_health)
         self._ok.clear()
+        self._all_ok, self._all_ok_at = False, None
         self._failed.clear()
 
     def _persist(self, board: PCA9685, action: Callable[[], Any]) -> None:
@@ -440,13 +470,12 @@ class ServoArray:
         """
         if (self._begun and not self._any_clamped  # servos leaving their clamp: _limit logs it
                 and type(q) is np.ndarray and q.shape == self._shape and q.dtype.char == "d"):
-            line = self._line
-            unrounded = q * line.gain
+            unrounded = q * self._gain
             unrounded += self._base
             # inside every window: clamping to them changes nothing (fmax/fmin drop a NaN: it changes it)
-            if np.fmin(np.fmax(unrounded, line.low), line.high).tobytes() == unrounded.tobytes():
+            if np.fmin(np.fmax(unrounded, self._low), self._high).tobytes() == unrounded.tobytes():
                 counts = np.rint(unrounded).astype(np.int64)  # rint rounds half to even, as Python's round
-                self._alpha_counts, self._alpha_flat = unrounded, None
+                self._alpha_counts = unrounded
                 self._counts = counts
                 self._stage_runs(counts)
                 return counts
@@ -485,16 +514,57 @@ class ServoArray:
         if turns != self._turns.ravel().tolist():
             self._turns = np.array(turns).reshape(self._offset.shape)
             self._base = self._line.base(self._turns)
-        self._alpha_flat = alphas
+        self._alpha_flat, self._alpha_counts = alphas, None
         counts = self._counts = np.array(table, dtype=np.int64).reshape(self._offset.shape)
         self._stage_runs(counts)
         return counts
 
     def _stage_runs(self, counts: NDArray[np.int64]) -> None:
-        """Stage the tick's (6, 3) counts (checked: 0…4095) on every board and send the blocks together."""
+        """Stage the tick's (6, 3) counts (checked: 0…4095) on every board and send the blocks together.
+
+        The usual tick (`_tick_held` known) does the boards' staging itself: one XOR of
+        the runs' registers against what the boards hold gives every board's span, sent
+        from the board's kept block; the boards' own state follows at `_sync`.
+        """
         self._off_words[...] = counts
+        held = self._tick_held
+        if held is not None:
+            registers = self._registers
+            bits = int.from_bytes(registers)
+            changed = bits ^ held
+            if not changed:
+                return
+            self._behind = True
+            blocks, servo_of_bit = self._blocks, self._servo_of_bit
+            messages = []
+            for mask in self._run_bits:
+                if part := changed & mask:  # the board's highest and lowest bit that differ: its span
+                    first, last = servo_of_bit[part.bit_length()], servo_of_bit[(part & -part).bit_length()]
+                    buffer, msg, at = blocks[first][last] or self._block(first, last)
+                    buffer[_PAYLOAD] = registers[at]
+                    messages.append(msg)
+            if len(messages) == self._run_count:  # (more than one: see where _tick_held is set)
+                try:
+                    self.bus.i2c_rdwr(*messages)
+                except OSError as exc:  # the boards take this tick over (the same blocks): its retries, its bookkeeping
+                    self._take_boards()
+                    self._send_again(*self._stage_boards(counts), exc)
+                    return
+                self._tick_held = bits
+                self._all_ok = True
+                return
+            self._take_boards()  # some boards without a block: as the boards would send
+        boards, messages = self._stage_boards(counts)
+        if messages:
+            self._send(boards, messages)
+        if self._combined and self._run_count > 1 and not self._scattered and \
+                all(board.settled for board in self._board_list):
+            self._tick_held = int.from_bytes(self._registers)
+
+    def _stage_boards(self, counts: NDArray[np.int64]) -> tuple[list[PCA9685], list[i2c_msg]]:
+        """Every board stages its servos' channels (`_registers`, `counts`): the boards with a block, the blocks."""
         boards, messages = [], []
-        for stage_run, run, registers, board in self._runs:
+        for stage_run, run, registers, board, _ in self._runs:
             msg = stage_run(run, registers)
             if msg is not None:
                 boards.append(board)
@@ -505,8 +575,33 @@ class ServoArray:
             if msg is not None:
                 boards.append(board)
                 messages.append(msg)
-        if messages:
-            self._send(boards, messages)
+        return boards, messages
+
+    def _block(self, first: int, last: int) -> tuple[bytearray, i2c_msg, slice]:
+        """The usual tick's block of servos first … last (flat indices, one board's), made on first use."""
+        board, channel = self._channel_of_servo[first]
+        buffer, msg, _ = board.kept_block(channel, channel + last - first)
+        block = self._blocks[first][last] = buffer, msg, slice(4 * first, 4 * last + 4)
+        return block
+
+    def _sync(self) -> None:
+        """Bring the boards' own state up to the usual tick's (what it staged and sent for them)."""
+        if self._behind:
+            held = self._tick_held.to_bytes(len(self._registers))
+            for _, run, registers, board, at in self._runs:
+                board.sync_run(run, registers, held[at])
+            self._behind = False
+
+    def _take_boards(self) -> None:
+        """`_sync`, and the usual tick's state is not known any more: every board stages its own run until it is."""
+        self._sync()
+        self._tick_held = None
+
+    @property
+    def boards(self) -> dict[str, PCA9685]:
+        """The `PCA9685` of each board, by name (up to date with the servo array: it stages the next tick anew)."""
+        self._take_boards()
+        return self._boards
 
     def write_degrees(self, alpha: ArrayLike) -> NDArray[np.int64]:
         """Drive the servos to servo angles α (deg, (6, 3)), clamped to each servo's range; returns the counts."""
@@ -526,8 +621,9 @@ class ServoArray:
 
     def _stage_table(self, table: list[list[int]], command_only: bool = False) -> None:
         """Stage (6, 3) counts as nested lists on every board, then send the blocks together."""
+        self._take_boards()
         boards, messages = [], []
-        for name, board in self.boards.items():
+        for name, board in self._boards.items():
             update = {channel: table[i][j] for i, j, channel in self._slots[name]}
             if command_only:
                 board.command(update)
@@ -564,7 +660,8 @@ class ServoArray:
         self._set_channel(i, j, None, math.nan)
 
     def _set_channel(self, i: int, j: int, counts: int | None, alpha: float) -> None:
-        board = self.boards[self._leg_boards[i]]
+        self._take_boards()
+        board = self._boards[self._leg_boards[i]]
         msg = board.stage({int(self.channels[i, j]): counts})
         if msg is not None:
             self._send([board], [msg])
@@ -600,6 +697,7 @@ class ServoArray:
             for board, msg in zip(boards, messages, strict=True):
                 self._transfer(board, msg)  # a board that keeps failing is named (raised or suspected)
             return
+        self._unquiet()
         for board in boards:
             board.errors += failures
             board.suspect = True
@@ -626,6 +724,10 @@ class ServoArray:
         self._failed[board.name] = exc
         board.suspect = True
         self._failing[board.name] = self._failing.get(board.name, 0) + 1
+        self._unquiet()
+
+    def _unquiet(self) -> None:
+        """A board is suspect or a transfer failed: the next health check looks at every board."""
         self._quiet_until = -math.inf
 
     def hold(self) -> None:
@@ -636,7 +738,8 @@ class ServoArray:
 
         Every board is tried even if one fails; the first failure is raised afterwards.
         """
-        boards = [board for board in self.boards.values() if board.begun]
+        self._take_boards()
+        boards = [board for board in self._boards.values() if board.begun]
         failure: HardwareError | None = None
         try:
             if len(boards) > 1 and self._combined:
@@ -662,13 +765,13 @@ class ServoArray:
     def sleep(self) -> None:
         """Put every board to sleep (oscillators off, no pulses); `wake()` resumes the same pulses."""
         self._require_begun()
-        for board in self.boards.values():
+        for board in self._boards.values():
             board.sleep()
 
     def wake(self) -> None:
         """Wake every board after `sleep()`, resuming the pulses they held."""
         self._require_begun()
-        for board in self.boards.values():
+        for board in self._boards.values():
             board.wake()
 
     def health_check(self, now: float | None = None) -> bool:
@@ -685,21 +788,30 @@ class ServoArray:
         if now is None:
             now = self._clock()
         if now - self._last_health < self.health_interval and now < self._quiet_until:
-            for board in self._board_list:
-                if board.suspect:
-                    break
-            else:  # the usual tick: no read due, the boards written went through, nothing to report
-                ok = self._ok
-                if ok:
-                    last_ok = self._last_ok
-                    for board in ok:
-                        last_ok[board] = now
-                    ok.clear()
-                return True
+            # the usual tick: no read due, nothing suspect, the boards written went through, nothing to report
+            if self._all_ok:
+                self._all_ok, self._all_ok_at = False, now
+            if self._ok:
+                self._stamp_all_ok()
+                last_ok = self._last_ok
+                for board in self._ok:
+                    last_ok[board] = now
+                self._ok.clear()
+            return True
         return self._check_health(now)
+
+    def _stamp_all_ok(self) -> None:
+        """Write `_all_ok_at` into every board's `_last_ok`."""
+        if self._all_ok_at is not None:
+            self._last_ok = dict.fromkeys(self._board_list, self._all_ok_at)
+            self._all_ok_at = None
 
     def _check_health(self, now: float) -> bool:
         """`health_check` beyond the usual tick: the reads when due, the bookkeeping of failures."""
+        self._stamp_all_ok()
+        if self._all_ok:
+            self._ok.update(self._board_list)
+            self._all_ok = False
         fine = True
         due = now - self._last_health >= self.health_interval
         if not due:
@@ -719,11 +831,12 @@ class ServoArray:
             elif ok:
                 self._last_ok.update(dict.fromkeys(ok, now))
                 ok.clear()
-            if not (self._failed or self._noted or self._failing):
+            if not (self._failed or self._noted or self._failing or any(b.suspect for b in self._board_list)):
                 self._quiet_until = self._summary_due
         return fine
 
     def _read_health(self, board: PCA9685) -> bool:
+        self._sync()  # a board found reset is restored from its own state
         try:
             fine = board.health_check()
         except HardwareError as exc:  # a read that failed even after its retries
@@ -732,6 +845,8 @@ class ServoArray:
             self._suspect(board, exc)
             return True
         self._ok.add(board)
+        if not fine:
+            self._tick_held = None
         return fine
 
     NOTE_AFTER = 0.5
@@ -760,7 +875,7 @@ class ServoArray:
 
     def _account_boards(self, now: float) -> None:
         """`_account` board by board: some transfer failed, or a board's trouble was logged."""
-        for name, board in self.boards.items():
+        for name, board in self._boards.items():
             silent = now - self._last_ok[board]
             if board in self._ok:
                 if name in self._noted:

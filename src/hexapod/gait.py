@@ -292,6 +292,17 @@ def arc_coefficients(forward: float, yaw: float, t: float) -> tuple[float, float
     return c, s, -(forward * t * cosc), forward * t * sinc
 
 
+def _arc_map(twist: Twist | Sequence[float], t: float) -> tuple[complex, complex]:
+    """`arc_coefficients` of `twist` (mm/s, rad/s) over t s as a map of points x + iy mm: z ↦ turn·z + shift, with
+    turn = c + is and shift = ex + i·ey (the same products and sums as the rows')."""
+    c, s, ex, ey = arc_coefficients(twist[0], twist[1], t)
+    return complex(c, s), complex(ex, ey)
+
+
+_NO_MOVE = (1 + 0j, 0j)
+"""An `_arc_map` that leaves every point where it is."""
+
+
 class Odometry(NamedTuple):
     """The body's (the stance frame's) pose in the odom frame: ROS REP 103, x forward and y left of the start pose.
 
@@ -772,7 +783,7 @@ class GaitPlanner:
     _held: list = field(init=False)
     _first_steps: tuple[NDArray, NDArray] | None = field(init=False, default=None)
     _first_until: int = field(init=False, default=0)
-    _home_memo: tuple[NDArray, list] | None = field(init=False, default=None, repr=False, compare=False)
+    _home_memo: tuple[NDArray, list, list] | None = field(init=False, default=None, repr=False, compare=False)
     _pace: int = field(init=False, default=0)
     settle_pace: int = field(init=False, default=3)
     """At most this many schedule ticks per Δt for the steps home once a stop has brought the body to rest
@@ -953,31 +964,6 @@ class GaitPlanner:
             return twist, cd, -sd, exd, -eyd, complex(cd, sd), complex(exd, eyd)
         return twist, *arc_coefficients(-forward, -yaw, self.dt), complex(cd, sd), complex(exd, eyd)
 
-    def _aim(self, p: int, ahead: float, legs: Sequence[int], twist: Twist, previous: Sequence, turn: complex,
-             shift: complex) -> None:
-        """The aims of swing legs `legs` at progress `p` (before this tick's step), under `twist`: per leg (the aim:
-        x + iy mm from where its nominal point would land if the twist held for the rest of the swing to the
-        touchdown point, `ahead`·T/2 s of stance ahead of home; the lift-off z and home z − lift-off z, mm; whether
-        the foot is free of the max_foot_speed clamp while it follows this aim, `swing_step_bound` — the clamp
-        still runs on this tick). turn, shift: the nominal point's arc over Δt (`_arcs_for`)."""
-        forward, yaw = twist
-        half, ratio, nominal, aims = self.half_period, self.schedule.swing_speed_ratio, self._nominal, self._aims
-        cr, sr, exr, eyr = arc_coefficients(forward, yaw, (half - p * self.dt) * ratio)  # the rest of the swing
-        if ahead:
-            ch, sh, exh, eyh = arc_coefficients(forward, yaw, half * ahead)
-        homes, steepest, step_limit = self._home_rows(), self._steepest, self.max_foot_speed * self.dt
-        for i in legs:
-            point = nominal[i]
-            nx, ny = point.real, point.imag
-            hx, hy, hz = homes[i]
-            if ahead:
-                hx, hy = ch * hx - sh * hy + exh, sh * hx + ch * hy + eyh
-            lz = previous[i][2] if p == 0 else aims[i][1]
-            aim = complex(hx - (cr * nx - sr * ny + exr), hy - (sr * nx + cr * ny + eyr))
-            chord = abs(turn * point + shift - point)
-            free = swing_step_bound(chord, abs(aim), steepest) <= step_limit * (1.0 - 1e-9)
-            aims[i] = (aim, lz, hz - lz, free)
-
     def _executed_twist(self) -> Twist:
         target = self._target_twist
         if self.responsiveness == "period":
@@ -1025,10 +1011,15 @@ class GaitPlanner:
         return Twist(forward * scale, yaw * scale)
     def _home_rows(self) -> list[list[float]]:
         """`start` as float rows, converted again only when `start` is another array."""
+        return self._homes()[1]
+
+    def _homes(self) -> tuple[NDArray, list[list[float]], list[complex]]:
+        """(`start`, as float rows, its points x + iy), converted again only when `start` is another array."""
         if self._home_memo is None or self._home_memo[0] is not self.start:
-            self._home_memo = (self.start, self.start.tolist())
+            rows = self.start.tolist()
+            self._home_memo = (self.start, rows, [complex(x, y) for x, y, _ in rows])
             self._arcs = (None,)  # the swings aim anew
-        return self._home_memo[1]
+        return self._home_memo
 
     def _at_home(self) -> bool:
         return all(_at(row, home) for row, home in zip(self._rows, self._home_rows(), strict=True))
@@ -1169,26 +1160,38 @@ class GaitPlanner:
                     x, y, _ = previous[i]
                     nominal[i] = complex(x, y)
             aimed = p == 0 or not held_twist
-            if aimed:
-                self._aim(p, ahead, legs, twist, previous, turn, shift)
+            if aimed:  # the arcs of the rest of the swing and of the touchdown point ahead of home
+                rest_turn, rest_shift = _arc_map(twist, (self.half_period - (p + 1) * self.dt)
+                                                 * schedule.swing_speed_ratio)
+                touch_turn, touch_shift = _arc_map(twist, self.half_period * ahead) if ahead else _NO_MOVE
+                _, homes, home_points = self._homes()
             blend, height = profile[p]
             for i in legs:
-                point = turn * nominal[i] + shift
+                start = nominal[i]
+                point = turn * start + shift
                 nominal[i] = point
-                aim, lz, dz, free = aims[i]
+                if aimed:
+                    lz = previous[i][2] if p == 0 else aims[i][1]
+                    aim = touch_turn * home_points[i] + touch_shift - (rest_turn * point + rest_shift)
+                    dz, free = homes[i][2] - lz, False
+                else:
+                    aim, lz, dz, free = aims[i]
                 foot = point + blend * aim
                 tx, ty = foot.real, foot.imag
                 # Catching up on a changed command (starting to walk: the twist ramps while the touchdown point
                 # moves out) never makes the foot faster than max_foot_speed; a foot that cannot catch up lands
                 # short, where it is, and its next swing corrects the rest. A foot free of the clamp cannot be
                 # too fast while it follows its aim (docs/model.md, "Limits").
-                if aimed or not free:
+                if not free:
                     x, y, _ = previous[i]
                     moved, step_limit = math.hypot(tx - x, ty - y), self.max_foot_speed * self.dt
-                    if moved > step_limit:
+                    clamped = moved > step_limit
+                    if clamped:
                         tx, ty = x + (tx - x) * step_limit / moved, y + (ty - y) * step_limit / moved
-                        if free:  # not where its aim puts it: checked every tick
-                            aims[i] = (aim, lz, dz, False)
+                    if aimed:  # lifting off under a held twist: free of the clamp if its bound says so
+                        free = held_twist and not clamped and swing_step_bound(
+                            abs(point - start), abs(aim), self._steepest) <= step_limit * (1.0 - 1e-9)
+                        aims[i] = (aim, lz, dz, free)
                 positions[i] = (tx, ty, lz + blend * dz + height)
         self._rows = positions
         self._positions = None

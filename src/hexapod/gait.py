@@ -28,6 +28,7 @@ The pieces, each usable alone:
 
 from __future__ import annotations
 
+import cmath
 import dataclasses
 import math
 import struct
@@ -320,9 +321,10 @@ class Odometry(NamedTuple):
         """The pose after holding `twist` (forward mm/s, yaw rate rad/s) for t s: exactly along its arc."""
         forward, yaw = float(twist[0]), float(twist[1])
         _, _, ex, ey = arc_coefficients(forward, yaw, t)
-        ahead, left = ey, -ex  # the body frame's (x right, y forward) displacement, seen as REP 103's (x, y)
-        c, s = math.cos(self.heading), math.sin(self.heading)
-        return Odometry(self.x + c * ahead - s * left, self.y + s * ahead + c * left, self.heading + yaw * t)
+        # The body frame's (x right, y forward) displacement seen as REP 103's (ahead, left), as ahead + i·left,
+        # turned by the heading: e^(i·heading) = cos + i·sin.
+        at = complex(self.x, self.y) + cmath.rect(1.0, self.heading) * complex(ey, -ex)
+        return Odometry(at.real, at.imag, self.heading + yaw * t)
 
 
 @dataclass(frozen=True)
@@ -1045,25 +1047,25 @@ class GaitPlanner:
         as keep the fastest homing foot within max_foot_speed), and a stretch of the cycle in which no foot
         has a step left to take passes in one Δt (docs/model.md, "Gaits": stopping).
         """
-        previous = self._rows
-        rows, swing, tick, period_end, twist = self._advance()
+        step = self._advance()
         if not self._target_stop:  # walking: its rhythm
             self._pace = 0
-            return GaitStep.of_rows(rows, previous, swing, tick, period_end, twist)
+            return step
         pace = self._settle_pace()
-        done = 1
-        if pace > 1:
-            # Nothing moves at rest while no foot swings: that part of the cycle (feet already home, held) is
-            # skipped, up to one cycle in a Δt.
-            idle = self.schedule.ticks_per_period
-            while self.active and (done < pace or (idle > 0 and True not in swing)):
-                rows, more, tick, ended, twist = self._advance()
-                swing = [a or b for a, b in zip(swing, more, strict=True)]
-                period_end = period_end or ended
-                if done >= pace:
-                    idle -= 1
-                done += 1
-        return GaitStep.of_rows(rows, previous, swing, tick, period_end, twist, done)
+        if pace == 1:
+            return step
+        # Nothing moves at rest while no foot swings: that part of the cycle (feet already home, held) is skipped,
+        # up to one cycle in a Δt.
+        previous, swing, period_end = step.previous_rows, step.swing_list, step.period_end
+        done, idle = 1, self.schedule.ticks_per_period
+        while self.active and (done < pace or (idle > 0 and True not in swing)):
+            step = self._advance()
+            swing = [a or b for a, b in zip(swing, step.swing_list, strict=True)]
+            period_end = period_end or step.period_end
+            if done >= pace:
+                idle -= 1
+            done += 1
+        return GaitStep.of_rows(step.position_rows, previous, swing, step.tick, period_end, step.twist, done)
 
     def _settle_pace(self) -> int:
         """Schedule ticks per Δt: 1 while walking; at rest after a stop, as many as the steps home allow."""
@@ -1084,14 +1086,14 @@ class GaitPlanner:
             self._pace = int(max(1, min(self.settle_pace, math.floor(fits))))
         return self._pace
 
-    def _advance(self) -> tuple[list, Sequence[bool], int, bool, Twist]:
-        """One tick of the schedule: (the plan's feet after it as rows, the swing legs, the tick, period end, the
-        executed twist). The feet before it are the rows it replaces (`_rows` is never changed in place)."""
+    def _advance(self) -> GaitStep:
+        """One tick of the schedule as its step. The feet before it are the rows it replaces (`_rows` is never
+        changed in place)."""
         previous = self._rows
         switched = False
         if not self.active:
             if self._target_stop:
-                return previous, _ALL_DOWN, self.tick, False, self.twist
+                return GaitStep.of_rows(previous, previous, _ALL_DOWN, self.tick, False, self.twist)
             self.active = True
             self.tick = 0
             n = self.schedule.swing_ticks
@@ -1177,22 +1179,22 @@ class GaitPlanner:
                 else:
                     aim, lz, dz, free = aims[i]
                 foot = point + blend * aim
-                tx, ty = foot.real, foot.imag
                 # Catching up on a changed command (starting to walk: the twist ramps while the touchdown point
                 # moves out) never makes the foot faster than max_foot_speed; a foot that cannot catch up lands
                 # short, where it is, and its next swing corrects the rest. A foot free of the clamp cannot be
                 # too fast while it follows its aim (docs/model.md, "Limits").
                 if not free:
                     x, y, _ = previous[i]
+                    tx, ty = foot.real, foot.imag
                     moved, step_limit = math.hypot(tx - x, ty - y), self.max_foot_speed * self.dt
                     clamped = moved > step_limit
                     if clamped:
-                        tx, ty = x + (tx - x) * step_limit / moved, y + (ty - y) * step_limit / moved
+                        foot = complex(x + (tx - x) * step_limit / moved, y + (ty - y) * step_limit / moved)
                     if aimed:  # lifting off under a held twist: free of the clamp if its bound says so
                         free = held_twist and not clamped and swing_step_bound(
                             abs(point - start), abs(aim), self._steepest) <= step_limit * (1.0 - 1e-9)
                         aims[i] = (aim, lz, dz, free)
-                positions[i] = (tx, ty, lz + blend * dz + height)
+                positions[i] = (foot.real, foot.imag, lz + blend * dz + height)
         self._rows = positions
         self._positions = None
 
@@ -1210,7 +1212,7 @@ class GaitPlanner:
             if self._pending is not None:
                 gait, self._pending = self._pending, None
                 self._use_gait(gait)
-        return self._rows, swing, tick, period_end, twist
+        return GaitStep.of_rows(self._rows, previous, swing, tick, period_end, twist)
 
     def _in_swing(self) -> list[bool]:
         """Per leg: lifted part-way through a swing at the start of the current tick."""

@@ -208,13 +208,15 @@ def test_a_swing_foot_following_its_aim_never_moves_farther_in_a_tick_than_its_b
     rng = np.random.default_rng(6)
     closest = 0.0
     for _ in range(300):
-        *_, turn, shift = planner._arcs_for(Twist(rng.uniform(-150, 150), rng.uniform(-1.0, 1.0)))
-        point, aim = complex(*rng.uniform(-400, 400, 2)), complex(*rng.normal(0.0, 60.0, 2))
-        bound = swing_step_bound(abs(turn * point + shift - point), abs(aim), steepest)
-        foot = point + profile[0][0] * aim
+        *_, c, s, ex, ey = planner._arcs_for(Twist(rng.uniform(-150, 150), rng.uniform(-1.0, 1.0)))
+        (x, y), (ax, ay) = rng.uniform(-400, 400, 2), rng.normal(0.0, 60.0, 2)
+        bound = swing_step_bound(math.hypot(c * x - s * y + ex - x, s * x + c * y + ey - y), math.hypot(ax, ay),
+                                 steepest)
+        fx, fy = x + profile[0][0] * ax, y + profile[0][0] * ay
         for blend, _ in profile[1:]:
-            point = turn * point + shift
-            step, foot = abs(point + blend * aim - foot), point + blend * aim
+            x, y = c * x - s * y + ex, s * x + c * y + ey
+            tx, ty = x + blend * ax, y + blend * ay
+            step, fx, fy = math.hypot(tx - fx, ty - fy), tx, ty
             assert step <= bound * (1 + 1e-12)
             closest = max(closest, step / bound)
     assert closest > 0.99

@@ -28,7 +28,6 @@ The pieces, each usable alone:
 
 from __future__ import annotations
 
-import cmath
 import dataclasses
 import math
 import struct
@@ -293,15 +292,8 @@ def arc_coefficients(forward: float, yaw: float, t: float) -> tuple[float, float
     return c, s, -(forward * t * cosc), forward * t * sinc
 
 
-def _arc_map(twist: Twist | Sequence[float], t: float) -> tuple[complex, complex]:
-    """`arc_coefficients` of `twist` (mm/s, rad/s) over t s as a map of points x + iy mm: z ↦ turn·z + shift, with
-    turn = c + is and shift = ex + i·ey (the same products and sums as the rows')."""
-    c, s, ex, ey = arc_coefficients(twist[0], twist[1], t)
-    return complex(c, s), complex(ex, ey)
-
-
-_NO_MOVE = (1 + 0j, 0j)
-"""An `_arc_map` that leaves every point where it is."""
+_NO_MOVE = (1.0, 0.0, 0.0, 0.0)
+"""`arc_coefficients` that leave every point where it is."""
 
 
 class Odometry(NamedTuple):
@@ -321,10 +313,9 @@ class Odometry(NamedTuple):
         """The pose after holding `twist` (forward mm/s, yaw rate rad/s) for t s: exactly along its arc."""
         forward, yaw = float(twist[0]), float(twist[1])
         _, _, ex, ey = arc_coefficients(forward, yaw, t)
-        # The body frame's (x right, y forward) displacement seen as REP 103's (ahead, left), as ahead + i·left,
-        # turned by the heading: e^(i·heading) = cos + i·sin.
-        at = complex(self.x, self.y) + cmath.rect(1.0, self.heading) * complex(ey, -ex)
-        return Odometry(at.real, at.imag, self.heading + yaw * t)
+        ahead, left = ey, -ex  # the body frame's (x right, y forward) displacement, seen as REP 103's (x, y)
+        c, s = math.cos(self.heading), math.sin(self.heading)
+        return Odometry(self.x + c * ahead - s * left, self.y + s * ahead + c * left, self.heading + yaw * t)
 
 
 @dataclass(frozen=True)
@@ -783,9 +774,10 @@ class GaitPlanner:
     _command: Command = field(init=False, default=Command())
     _pending: Gait | None = field(init=False, default=None)
     _held: list = field(init=False)
+    _holding: bool = field(init=False, default=False)  # True in _held: a leg is held down through its swing
     _first_steps: tuple[NDArray, NDArray] | None = field(init=False, default=None)
     _first_until: int = field(init=False, default=0)
-    _home_memo: tuple[NDArray, list, list] | None = field(init=False, default=None, repr=False, compare=False)
+    _home_memo: tuple[NDArray, list] | None = field(init=False, default=None, repr=False, compare=False)
     _pace: int = field(init=False, default=0)
     settle_pace: int = field(init=False, default=3)
     """At most this many schedule ticks per Δt for the steps home once a stop has brought the body to rest
@@ -822,13 +814,13 @@ class GaitPlanner:
     def reset(self) -> None:
         """All feet at their start positions, standing still, at the start of a cycle."""
         self.positions = self.start
-        self._nominal = [complex(x, y) for x, y, _ in self._rows]
-        self._aims = [(0j, z, 0.0, False) for _, _, z in self._rows]
+        self._nominal = [(x, y) for x, y, _ in self._rows]
+        self._aims = [(0.0, 0.0, z, 0.0, False) for _, _, z in self._rows]
         self.tick = 0
         self.twist = Twist(0.0, 0.0)
         self._latched = Twist(0.0, 0.0)
         self.active = False
-        self._held = [False] * 6
+        self._held, self._holding = [False] * 6, False
         self._first_steps = None
         if self._pending is not None:
             gait, self._pending = self._pending, None
@@ -953,18 +945,17 @@ class GaitPlanner:
         steepest = max((b - a for (a, _), (b, _) in pairwise(profile)), default=0.0)
         return tuple(profile), steepest
 
-    def _arcs_for(self, twist: Twist) -> tuple[Twist, float, float, float, float, complex, complex]:
-        """(twist, the stance feet's arc over Δt as `arc_coefficients`' (c, s, ex, ey), the nominal swing point's arc
-        over Δt as (turn, shift)): the stance feet move about the turning centre at −v_i, the nominal swing point
-        at +v_i·(stance/swing time). The nominal point is the complex number x + iy, which its arc moves to
-        turn·(x + iy) + shift: turn = c + is, shift = ex + i·ey (the same products and sums as the rows').
-        """
+    def _arcs_for(self, twist: Twist) -> tuple[Twist, float, float, float, float, float, float, float, float]:
+        """(twist, the stance feet's arc over Δt, the nominal swing point's arc over Δt), the arcs as
+        `arc_coefficients`' (c, s, ex, ey): the stance feet move about the turning centre at −v_i, the nominal swing
+        point at +v_i·(stance/swing time)."""
         forward, yaw = twist
         ratio = self.schedule.swing_speed_ratio
-        cd, sd, exd, eyd = arc_coefficients(forward, yaw, self.dt * ratio)
+        ahead = arc_coefficients(forward, yaw, self.dt * ratio)
         if ratio == 1.0:  # a swing as fast as a stance (duty ½): the stance arc is the nominal swing arc backwards
-            return twist, cd, -sd, exd, -eyd, complex(cd, sd), complex(exd, eyd)
-        return twist, *arc_coefficients(-forward, -yaw, self.dt), complex(cd, sd), complex(exd, eyd)
+            c, s, ex, ey = ahead
+            return twist, c, -s, ex, -ey, *ahead
+        return twist, *arc_coefficients(-forward, -yaw, self.dt), *ahead
 
     def _executed_twist(self) -> Twist:
         target = self._target_twist
@@ -1013,15 +1004,10 @@ class GaitPlanner:
         return Twist(forward * scale, yaw * scale)
     def _home_rows(self) -> list[list[float]]:
         """`start` as float rows, converted again only when `start` is another array."""
-        return self._homes()[1]
-
-    def _homes(self) -> tuple[NDArray, list[list[float]], list[complex]]:
-        """(`start`, as float rows, its points x + iy), converted again only when `start` is another array."""
         if self._home_memo is None or self._home_memo[0] is not self.start:
-            rows = self.start.tolist()
-            self._home_memo = (self.start, rows, [complex(x, y) for x, y, _ in rows])
+            self._home_memo = (self.start, self.start.tolist())
             self._arcs = (None,)  # the swings aim anew
-        return self._home_memo
+        return self._home_memo[1]
 
     def _at_home(self) -> bool:
         return all(_at(row, home) for row, home in zip(self._rows, self._home_rows(), strict=True))
@@ -1033,6 +1019,7 @@ class GaitPlanner:
         n = self.schedule.swing_ticks
         progress = self.schedule.progress(0)
         self._held = [0 < p < n for p in progress]
+        self._holding = True in self._held
         # Until its first swing of the new gait, each foot walks on from where it is.
         first = list(self.schedule.liftoff)
         self._first_steps = (np.array(self._rows, dtype=float), np.array(first, dtype=float) * self.dt)
@@ -1098,7 +1085,7 @@ class GaitPlanner:
             self.tick = 0
             n = self.schedule.swing_ticks
             self._held = [0 < p < n for p in self.schedule.progress(0)]
-            self._checked = None
+            self._holding, self._checked = True in self._held, None
         elif self._pending is not None and not any(self._in_swing()):
             self._switch_gait()
             switched = True
@@ -1120,26 +1107,28 @@ class GaitPlanner:
             for i in lifting:
                 # A new swing starts, except while settling into a gait switch or for a resting foot at home.
                 held[i] = settling or (resting and _at(previous[i], homes[i]))
+            self._holding = True in held
         if landing:
             for i in landing:
                 held[i] = False  # a stance begins: a leg held down through a swing takes part again
-            self._checked = None  # feet landed: their speeds are checked
-        if True in held:  # the legs held down through their swing stand
+            self._holding, self._checked = True in held, None  # feet landed: their speeds are checked
+        if self._holding:  # the legs held down through their swing stand
             n, progress = schedule.swing_ticks, schedule.progress_at[tick]
             swing = tuple(p < n and not h for p, h in zip(progress, held, strict=True))
             groups = _swing_groups(progress, swing, schedule.touchdown_fraction)
             stance_legs = tuple(i for i in range(6) if not swing[i])
-        if twist != self._checked:
+        checked = self._checked
+        if twist is not checked and twist != checked:
             # The stance feet turn rigidly about the turning centre: while the twist holds and no foot lands, each
             # keeps the speed this check found (docs/model.md, "Limits").
             checked = self._within_foot_speed(twist, previous, stance_legs)
             self._checked = twist if checked is twist else None
             twist = self.twist = checked
         arcs = self._arcs
-        held_twist = arcs[0] == twist  # the last tick's: the swings keep their aims
+        held_twist = arcs[0] is twist or arcs[0] == twist  # the last tick's: the swings keep their aims
         if not held_twist:
             arcs = self._arcs = self._arcs_for(twist)
-        _, c, s, ex, ey, turn, shift = arcs
+        _, c, s, ex, ey, cd, sd, exd, eyd = arcs
 
         # Six feet in plain floats (numpy's per-call overhead dominates here). The stance feet move on their arcs
         # about the turning centre at −v_i.
@@ -1153,48 +1142,48 @@ class GaitPlanner:
         # t_s·dv/dt to the foot speed while the twist ramps). The blend carries the foot by the swing's aim: from
         # where the nominal point would land if the twist held for the rest of the swing to the touchdown point.
         # The aim is worked out at lift-off and when the twist changes; while the twist holds, the nominal point
-        # turns rigidly along its arc and would land at the same place, so the aim holds too. (Nominal points and
-        # aims are complex numbers x + iy: a tick's arc is one product and one sum.)
+        # turns rigidly along its arc and would land at the same place, so the aim holds too.
         nominal, aims, profile = self._nominal, self._aims, self._profile
         for p, ahead, legs in groups:
             if p == 0:  # lift-off
                 for i in legs:
-                    x, y, _ = previous[i]
-                    nominal[i] = complex(x, y)
+                    nominal[i] = previous[i][:2]
             aimed = p == 0 or not held_twist
             if aimed:  # the arcs of the rest of the swing and of the touchdown point ahead of home
-                rest_turn, rest_shift = _arc_map(twist, (self.half_period - (p + 1) * self.dt)
-                                                 * schedule.swing_speed_ratio)
-                touch_turn, touch_shift = _arc_map(twist, self.half_period * ahead) if ahead else _NO_MOVE
-                _, homes, home_points = self._homes()
+                forward, yaw = twist
+                cr, sr, exr, eyr = arc_coefficients(forward, yaw, (self.half_period - (p + 1) * self.dt)
+                                                    * schedule.swing_speed_ratio)
+                ch, sh, exh, eyh = arc_coefficients(forward, yaw, self.half_period * ahead) if ahead else _NO_MOVE
+                homes = self._home_rows()
             blend, height = profile[p]
             for i in legs:
-                start = nominal[i]
-                point = turn * start + shift
-                nominal[i] = point
+                sx, sy = nominal[i]
+                nx, ny = cd * sx - sd * sy + exd, sd * sx + cd * sy + eyd
+                nominal[i] = (nx, ny)
                 if aimed:
-                    lz = previous[i][2] if p == 0 else aims[i][1]
-                    aim = touch_turn * home_points[i] + touch_shift - (rest_turn * point + rest_shift)
-                    dz, free = homes[i][2] - lz, False
+                    hx, hy, hz = homes[i]
+                    lz = previous[i][2] if p == 0 else aims[i][2]
+                    ax = ch * hx - sh * hy + exh - (cr * nx - sr * ny + exr)
+                    ay = sh * hx + ch * hy + eyh - (sr * nx + cr * ny + eyr)
+                    dz, free = hz - lz, False
                 else:
-                    aim, lz, dz, free = aims[i]
-                foot = point + blend * aim
+                    ax, ay, lz, dz, free = aims[i]
+                tx, ty = nx + blend * ax, ny + blend * ay
                 # Catching up on a changed command (starting to walk: the twist ramps while the touchdown point
                 # moves out) never makes the foot faster than max_foot_speed; a foot that cannot catch up lands
                 # short, where it is, and its next swing corrects the rest. A foot free of the clamp cannot be
                 # too fast while it follows its aim (docs/model.md, "Limits").
                 if not free:
                     x, y, _ = previous[i]
-                    tx, ty = foot.real, foot.imag
                     moved, step_limit = math.hypot(tx - x, ty - y), self.max_foot_speed * self.dt
                     clamped = moved > step_limit
                     if clamped:
-                        foot = complex(x + (tx - x) * step_limit / moved, y + (ty - y) * step_limit / moved)
+                        tx, ty = x + (tx - x) * step_limit / moved, y + (ty - y) * step_limit / moved
                     if aimed:  # lifting off under a held twist: free of the clamp if its bound says so
                         free = held_twist and not clamped and swing_step_bound(
-                            abs(point - start), abs(aim), self._steepest) <= step_limit * (1.0 - 1e-9)
-                        aims[i] = (aim, lz, dz, free)
-                positions[i] = (foot.real, foot.imag, lz + blend * dz + height)
+                            math.hypot(nx - sx, ny - sy), math.hypot(ax, ay), self._steepest) <= step_limit * (1.0 - 1e-9)
+                        aims[i] = (ax, ay, lz, dz, free)
+                positions[i] = (tx, ty, lz + blend * dz + height)
         self._rows = positions
         self._positions = None
 

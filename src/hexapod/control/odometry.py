@@ -43,7 +43,6 @@ after a walk on, a mean over BIAS_WINDOW_S), and the walking ticks subtract it.
 
 from __future__ import annotations
 
-import cmath
 import math
 from collections.abc import Sequence
 from enum import StrEnum
@@ -80,6 +79,8 @@ def vertical_rate(orientation: Sequence[float], angular_velocity: Sequence[float
     return 2.0 * (x * z - w * y) * rate_x + 2.0 * (y * z + w * x) * rate_y + (1.0 - 2.0 * (x * x + y * y)) * rate_z
 
 
+_new_pose = tuple.__new__  # an Odometry from its (x, y, heading) without the NamedTuple's Python-level __new__
+
 BIAS_SETTLE_S = 0.5
 """s standing after a walk before the vertical rate counts as the gyro's residual bias (the body's sway settles)."""
 BIAS_WINDOW_S = 10.0
@@ -113,14 +114,12 @@ class Odometer:
         """rad/s: the gyro's residual bias about the vertical, measured standing."""
         self.bias_samples = 0
         """Standing samples in `vertical_bias`."""
-        # Positions are x + iy (mm) and headings also e^(i·heading) = cos + i·sin: a turned displacement is a product.
-        self._measured = (0j, 0.0, 1 + 0j)  # (position, heading, e^(i·heading)) through the previous tick stepped
-        self._at = (0j, 0.0)  # (position, heading) of `pose`
+        # (x, y, heading, the heading's cos and sin) through the previous tick stepped, where the gyro turns from
+        self._measured: tuple[float, float, float, float, float] = (0.0, 0.0, 0.0, 1.0, 0.0)
         self._last: tuple[int, Twist, bool, float] | None = None  # (tick, twist, walking, body yaw) of that tick
         self._yaw_before = 0.0  # the body pose's yaw (rad) before that tick
         self._standing = 0.0  # s stood since the last walking tick
-        self._arc_of: tuple = (None, None)  # (twist, Δt) of the last tick's prediction …
-        self._arc = (0j, 0.0)  # … and its `_arc_travel`
+        self._arc: tuple = (None, None, None)  # (twist, Δt, `_arc_travel`) of the last tick's prediction
 
     def step(self, tick: int, twist: Twist, dt: float, *, walking: bool, pose_yaw: float = 0.0,
              yaw_rate: float | None = None) -> Odometry:
@@ -140,9 +139,9 @@ class Odometer:
             if yaw_rate is not None and next_tick and math.isfinite(yaw_rate):
                 turn = yaw_rate - (last_yaw - self._yaw_before) / dt  # the stance frame's, not the body's
                 if last_walking:  # the last tick again: its executed forward speed along the measured turn
-                    at, heading, facing = self._measured
-                    travel, turned = _arc_travel(last_twist[0], turn - self.vertical_bias, dt)
-                    measured = (at + facing * travel, heading + turned)
+                    x, y, heading, c, s = self._measured
+                    ahead, left, turned = _arc_travel(last_twist[0], turn - self.vertical_bias, dt)
+                    measured = (x + c * ahead - s * left, y + s * ahead + c * left, heading + turned)
                     self.gyro_ticks += 1
                 elif self._standing >= BIAS_SETTLE_S and abs(turn - self.vertical_bias) <= BIAS_LIMIT:
                     self.bias_samples += 1
@@ -151,21 +150,22 @@ class Odometer:
             self._yaw_before = last_yaw
             # s stood (stepped ticks in a row) since the last walking tick, by the end of the last tick
             self._standing = self._standing + dt if next_tick and not last_walking else 0.0
-        at, heading = self._at if measured is None else measured
-        facing = cmath.rect(1.0, heading)
-        self._measured = (at, heading, facing)
+        x, y, heading = self.pose if measured is None else measured
+        c, s = math.cos(heading), math.sin(heading)
+        self._measured = (x, y, heading, c, s)
         self._last = (tick, twist, walking, pose_yaw)
         # This tick's prediction along the executed twist's arc: the same arc tick after tick while the twist holds.
-        if self._arc_of != (twist, dt):
-            self._arc_of, self._arc = (twist, dt), _arc_travel(twist[0], twist[1], dt)
-        travel, turned = self._arc
-        at, heading = self._at = (at + facing * travel, heading + turned)
-        self.pose = Odometry._make((at.real, at.imag, heading))
+        known, known_dt, arc = self._arc
+        if (known is not twist and known != twist) or known_dt != dt:
+            arc = _arc_travel(twist[0], twist[1], dt)
+            self._arc = (twist, dt, arc)
+        ahead, left, turned = arc
+        self.pose = _new_pose(Odometry, (x + c * ahead - s * left, y + s * ahead + c * left, heading + turned))
         return self.pose
 
 
-def _arc_travel(forward: float, yaw: float, t: float) -> tuple[complex, float]:
-    """(ahead + i·left, turn): holding (forward mm/s, yaw rad/s) for t s moves the body mm ahead and to the left of
+def _arc_travel(forward: float, yaw: float, t: float) -> tuple[float, float, float]:
+    """(ahead, left, turn): holding (forward mm/s, yaw rad/s) for t s moves the body mm ahead and to the left of
     where it started (REP 103's x and y in its start frame) and turns it by rad — `Odometry.advance`'s arc, the same
     arithmetic (`arc_coefficients`' ey, −ex and θ), so dead reckoning is the chain of `Odometry.advance` bit for bit.
     """
@@ -175,4 +175,4 @@ def _arc_travel(forward: float, yaw: float, t: float) -> tuple[complex, float]:
         sinc, cosc = 1.0 - t2 / 6.0, theta / 2.0 - theta * t2 / 24.0
     else:
         sinc, cosc = math.sin(theta) / theta, (1.0 - math.cos(theta)) / theta
-    return complex(forward * t * sinc, forward * t * cosc), theta
+    return forward * t * sinc, forward * t * cosc, theta

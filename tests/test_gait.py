@@ -208,7 +208,8 @@ def test_a_swing_foot_following_its_aim_never_moves_farther_in_a_tick_than_its_b
     rng = np.random.default_rng(6)
     closest = 0.0
     for _ in range(300):
-        *_, c, s, ex, ey = planner._arcs_for(Twist(rng.uniform(-150, 150), rng.uniform(-1.0, 1.0)))
+        c, s, ex, ey = arc_coefficients(rng.uniform(-150, 150), rng.uniform(-1.0, 1.0),
+                                        planner.dt * planner.schedule.swing_speed_ratio)  # the nominal point's arc
         (x, y), (ax, ay) = rng.uniform(-400, 400, 2), rng.normal(0.0, 60.0, 2)
         bound = swing_step_bound(math.hypot(c * x - s * y + ex - x, s * x + c * y + ey - y), math.hypot(ax, ay),
                                  steepest)

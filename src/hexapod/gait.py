@@ -767,7 +767,7 @@ class GaitPlanner:
     _aims: list = field(init=False, repr=False)
     _profile: tuple = field(init=False, repr=False, compare=False)
     _steepest: float = field(init=False, repr=False, compare=False)
-    _arcs: tuple = field(init=False, default=(None,), repr=False, compare=False)
+    _arcs: tuple = field(init=False, default=(None,), repr=False, compare=False)  # (twist, stance, nominal arcs)
     _checked: Twist | None = field(init=False, default=None, repr=False, compare=False)
     _latched: Twist = field(init=False, default=Twist(0.0, 0.0))
     _limit_cache: tuple = field(init=False, default=(None, None), repr=False)  # (key, Limited) of the last call
@@ -945,18 +945,6 @@ class GaitPlanner:
         steepest = max((b - a for (a, _), (b, _) in pairwise(profile)), default=0.0)
         return tuple(profile), steepest
 
-    def _arcs_for(self, twist: Twist) -> tuple[Twist, float, float, float, float, float, float, float, float]:
-        """(twist, the stance feet's arc over Δt, the nominal swing point's arc over Δt), the arcs as
-        `arc_coefficients`' (c, s, ex, ey): the stance feet move about the turning centre at −v_i, the nominal swing
-        point at +v_i·(stance/swing time)."""
-        forward, yaw = twist
-        ratio = self.schedule.swing_speed_ratio
-        ahead = arc_coefficients(forward, yaw, self.dt * ratio)
-        if ratio == 1.0:  # a swing as fast as a stance (duty ½): the stance arc is the nominal swing arc backwards
-            c, s, ex, ey = ahead
-            return twist, c, -s, ex, -ey, *ahead
-        return twist, *arc_coefficients(-forward, -yaw, self.dt), *ahead
-
     def _executed_twist(self) -> Twist:
         target = self._target_twist
         if self.responsiveness == "period":
@@ -1117,8 +1105,7 @@ class GaitPlanner:
             swing = tuple(p < n and not h for p, h in zip(progress, held, strict=True))
             groups = _swing_groups(progress, swing, schedule.touchdown_fraction)
             stance_legs = tuple(i for i in range(6) if not swing[i])
-        checked = self._checked
-        if twist is not checked and twist != checked:
+        if twist is not self._checked:
             # The stance feet turn rigidly about the turning centre: while the twist holds and no foot lands, each
             # keeps the speed this check found (docs/model.md, "Limits").
             checked = self._within_foot_speed(twist, previous, stance_legs)
@@ -1126,9 +1113,17 @@ class GaitPlanner:
             twist = self.twist = checked
         arcs = self._arcs
         held_twist = arcs[0] is twist or arcs[0] == twist  # the last tick's: the swings keep their aims
-        if not held_twist:
-            arcs = self._arcs = self._arcs_for(twist)
-        _, c, s, ex, ey, cd, sd, exd, eyd = arcs
+        if held_twist:
+            _, c, s, ex, ey, cd, sd, exd, eyd = arcs
+        else:  # the stance feet's arc over Δt, and the nominal swing point's at the swing's speed
+            forward, yaw = twist
+            ratio = schedule.swing_speed_ratio
+            cd, sd, exd, eyd = arc_coefficients(forward, yaw, self.dt * ratio)
+            if ratio == 1.0:  # a swing as fast as a stance (duty ½): the stance arc is the nominal swing arc backwards
+                c, s, ex, ey = cd, -sd, exd, -eyd
+            else:
+                c, s, ex, ey = arc_coefficients(-forward, -yaw, self.dt)
+            self._arcs = (twist, c, s, ex, ey, cd, sd, exd, eyd)
 
         # Six feet in plain floats (numpy's per-call overhead dominates here). The stance feet move on their arcs
         # about the turning centre at −v_i.

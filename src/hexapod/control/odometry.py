@@ -175,4 +175,5 @@ def _arc_travel(forward: float, yaw: float, t: float) -> tuple[float, float, flo
         sinc, cosc = 1.0 - t2 / 6.0, theta / 2.0 - theta * t2 / 24.0
     else:
         sinc, cosc = math.sin(theta) / theta, (1.0 - math.cos(theta)) / theta
-    return forward * t * sinc, forward * t * cosc, theta
+    distance = forward * t
+    return distance * sinc, distance * cosc, theta

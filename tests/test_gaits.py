@@ -123,6 +123,27 @@ def test_an_unknown_default_gait_names_the_key(config_text, write_config):
         load_config(write_config(edit_config(config_text, r'^gait = "tripod"', 'gait = "trot"')))
 
 
+@pytest.mark.parametrize("name", list(GAITS))
+def test_a_held_twist_plans_the_same_feet_as_re_aiming_every_tick(config, name):
+    """The planner keeps each swing's aim and skips the foot-speed checks its bounds prove idle while the twist
+    holds (docs/model.md, "The tripod gait" and "Limits"). A twin made to forget its last twist before every tick
+    (so it re-aims every swing and checks every foot, as a changing twist does) plans the same feet to 1e-9 mm and
+    executes the same twists: from standing into an arc, at the speed limit on a tight arc, reversing it, a stop."""
+    kept, fresh = _planner(config, name), _planner(config, name)
+    commands = ([Command(60.0, 400.0, gait=name)] * 150 + [Command(120.0, 200.0, gait=name)] * 150
+                + [Command(120.0, -200.0, gait=name)] * 150 + [Command.stop()] * 200)
+    swings = 0
+    for command in commands:
+        kept.set_command(command)
+        fresh.set_command(command)
+        fresh._arcs, fresh._checked = (None,), None
+        step, twin = kept.step(), fresh.step()
+        np.testing.assert_allclose(step.position_rows, twin.position_rows, rtol=0.0, atol=1e-9)
+        assert step.twist == pytest.approx(twin.twist, rel=1e-12, abs=1e-12)
+        swings += sum(step.swing_list)
+    assert swings > 100 and not kept.active  # it walked, and the stop brought it home
+
+
 # -- the schedule ------------------------------------------------------------------------------------------
 
 @pytest.mark.parametrize("name", list(GAITS))

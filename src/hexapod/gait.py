@@ -763,10 +763,11 @@ class GaitPlanner:
     active: bool = field(init=False, default=False)
     _rows: list = field(init=False, repr=False)
     _positions: NDArray | None = field(init=False, default=None, repr=False, compare=False)
-    _nominal: list = field(init=False, repr=False)
-    _aims: list = field(init=False, repr=False)
-    _profile: tuple = field(init=False, repr=False, compare=False)
-    _steepest: float = field(init=False, repr=False, compare=False)
+    _nominal: list = field(init=False, repr=False)  # per leg, its swing's nominal point (x, y) mm
+    _aims: list = field(init=False, repr=False)  # per leg, its swing's (aim x, y mm; lift-off z; home − lift-off z;
+    # free of the max_foot_speed clamp while the aim holds)
+    _profile: tuple = field(init=False, repr=False, compare=False)  # per swing tick (blend, lift mm)
+    _steepest: float = field(init=False, repr=False, compare=False)  # the blend's largest step in a tick
     _arcs: tuple = field(init=False, default=(None,), repr=False, compare=False)  # (twist, stance, nominal arcs)
     _checked: Twist | None = field(init=False, default=None, repr=False, compare=False)
     _latched: Twist = field(init=False, default=Twist(0.0, 0.0))
@@ -1174,7 +1175,7 @@ class GaitPlanner:
                     clamped = moved > step_limit
                     if clamped:
                         tx, ty = x + (tx - x) * step_limit / moved, y + (ty - y) * step_limit / moved
-                    if aimed:  # lifting off under a held twist: free of the clamp if its bound says so
+                    if aimed:  # free of the clamp while the aim holds if its bound says so (lifting off, twist held)
                         free = held_twist and not clamped and swing_step_bound(
                             math.hypot(nx - sx, ny - sy), math.hypot(ax, ay), self._steepest) <= step_limit * (1.0 - 1e-9)
                         aims[i] = (ax, ay, lz, dz, free)

@@ -258,9 +258,12 @@ class GroundFinder:
                         feet[i] = (p0 + d0, p1 + d1, p2 + d2)
                         moved = True
                     continue  # (in the air: out of the plane fit)
-                # On the ground (touched down early): a stance foot until the plan's swing ends.
-                feet[i] = foot = self._touched_down(i, planned[i], previous, actual)
-                fz = foot[2]
+                # On the ground (touched down early): a stance foot until the plan's swing ends, staying put on the
+                # ground (after a touchdown on a step up, first on along its swing: `_settled`).
+                x, y, fz = actual
+                feet[i] = (c * x - s * y + ex, s * x + c * y + ey, fz)
+                if self._settle[i] > 0.0:
+                    feet[i] = self._settled(i, planned[i], previous, actual, feet[i])
             else:
                 if pressed and k < 0 and on_ground[i]:  # standing on the ground
                     if actual is previous:  # where planned
@@ -404,14 +407,12 @@ class GroundFinder:
         depth = self.step_depth * ((s - SEARCH_FROM) / (1.0 - SEARCH_FROM)) ** DEPTH_POWER if s > SEARCH_FROM else 0.0
         return k / n, s > SEARCH_FROM, 1.0 - blend, stretch, rise - depth
 
-    def _touched_down(self, i: int, planned: Row, previous: Row, actual: Row) -> Row:
-        """A foot on the ground during its planned swing: it stays put on the ground (moves as a stance foot) —
-        after a touchdown on a step up, first `SETTLE` mm on along its swing, so it does not rest on the edge."""
-        c, s, ex, ey = self._stance_arc()
+    def _settled(self, i: int, planned: Row, previous: Row, actual: Row, put: Row) -> Row:
+        """A foot that touched down on a step up during its swing, moved this tick as a stance foot from `actual` to
+        `put`: first `SETTLE` mm on along its swing (the plan's way from `previous` to `planned`, over the ground),
+        so it does not rest on the step's edge."""
         x, y, z = actual
-        sx, sy = c * x - s * y + ex, s * x + c * y + ey
-        if self._settle[i] <= 0.0:
-            return sx, sy, z
+        sx, sy, _ = put
         ax = x + (planned[0] - previous[0]) - sx  # over the ground
         ay = y + (planned[1] - previous[1]) - sy
         length = math.hypot(ax, ay)

@@ -292,6 +292,10 @@ def arc_coefficients(forward: float, yaw: float, t: float) -> tuple[float, float
     return c, s, -(forward * t * cosc), forward * t * sinc
 
 
+_NO_MOVE = (1.0, 0.0, 0.0, 0.0)
+"""`arc_coefficients` that leave every point where it is."""
+
+
 class Odometry(NamedTuple):
     """The body's (the stance frame's) pose in the odom frame: ROS REP 103, x forward and y left of the start pose.
 
@@ -912,11 +916,12 @@ class GaitPlanner:
     active: bool = field(init=False, default=False)
     _rows: list = field(init=False, repr=False)
     _positions: NDArray | None = field(init=False, default=None, repr=False, compare=False)
-    _nominal: list = field(init=False, repr=False)
-    _aims: list = field(init=False, repr=False)
-    _profile: tuple = field(init=False, repr=False, compare=False)
-    _steepest: float = field(init=False, repr=False, compare=False)
-    _arcs: tuple = field(init=False, default=(None,), repr=False, compare=False)
+    _nominal: list = field(init=False, repr=False)  # per leg, its swing's nominal point (x, y) mm
+    _aims: list = field(init=False, repr=False)  # per leg, its swing's (aim x, y mm; lift-off z; home − lift-off z;
+    # free of the max_foot_speed clamp while the aim holds)
+    _profile: tuple = field(init=False, repr=False, compare=False)  # per swing tick (blend, lift mm)
+    _steepest: float = field(init=False, repr=False, compare=False)  # the blend's largest step in a tick
+    _arcs: tuple = field(init=False, default=(None,), repr=False, compare=False)  # (twist, stance, nominal arcs)
     _checked: Twist | None = field(init=False, default=None, repr=False, compare=False)
     _latched: Twist = field(init=False, default=Twist(0.0, 0.0))
     _limit_cache: tuple = field(init=False, default=(None, None), repr=False)  # (key, Limited) of the last call
@@ -924,6 +929,7 @@ class GaitPlanner:
     _command: Command = field(init=False, default=Command())
     _pending: Gait | None = field(init=False, default=None)
     _held: list = field(init=False)
+    _holding: bool = field(init=False, default=False)  # True in _held: a leg is held down through its swing
     _first_steps: tuple[NDArray, NDArray] | None = field(init=False, default=None)
     _first_until: int = field(init=False, default=0)
     _home_memo: tuple[NDArray, list] | None = field(init=False, default=None, repr=False, compare=False)
@@ -963,13 +969,13 @@ class GaitPlanner:
     def reset(self) -> None:
         """All feet at their start positions, standing still, at the start of a cycle."""
         self.positions = self.start
-        self._nominal = [complex(x, y) for x, y, _ in self._rows]
-        self._aims = [(0j, z, 0.0, False) for _, _, z in self._rows]
+        self._nominal = [(x, y) for x, y, _ in self._rows]
+        self._aims = [(0.0, 0.0, z, 0.0, False) for _, _, z in self._rows]
         self.tick = 0
         self.twist = Twist(0.0, 0.0)
         self._latched = Twist(0.0, 0.0)
         self.active = False
-        self._held = [False] * 6
+        self._held, self._holding = [False] * 6, False
         self._first_steps = None
         if self._pending is not None:
             gait, self._pending = self._pending, None
@@ -1095,44 +1101,6 @@ class GaitPlanner:
         steepest = max((b - a for (a, _), (b, _) in pairwise(profile)), default=0.0)
         return tuple(profile), steepest
 
-    def _arcs_for(self, twist: Twist) -> tuple[Twist, float, float, float, float, complex, complex]:
-        """(twist, the stance feet's arc over Δt as `arc_coefficients`' (c, s, ex, ey), the nominal swing point's arc
-        over Δt as (turn, shift)): the stance feet move about the turning centre at −v_i, the nominal swing point
-        at +v_i·(stance/swing time). The nominal point is the complex number x + iy, which its arc moves to
-        turn·(x + iy) + shift: turn = c + is, shift = ex + i·ey (the same products and sums as the rows').
-        """
-        forward, yaw = twist
-        ratio = self.schedule.swing_speed_ratio
-        cd, sd, exd, eyd = arc_coefficients(forward, yaw, self.dt * ratio)
-        if ratio == 1.0:  # a swing as fast as a stance (duty ½): the stance arc is the nominal swing arc backwards
-            return twist, cd, -sd, exd, -eyd, complex(cd, sd), complex(exd, eyd)
-        return twist, *arc_coefficients(-forward, -yaw, self.dt), complex(cd, sd), complex(exd, eyd)
-
-    def _aim(self, p: int, ahead: float, legs: Sequence[int], twist: Twist, previous: Sequence, turn: complex,
-             shift: complex) -> None:
-        """The aims of swing legs `legs` at progress `p` (before this tick's step), under `twist`: per leg (the aim:
-        x + iy mm from where its nominal point would land if the twist held for the rest of the swing to the
-        touchdown point, `ahead`·T/2 s of stance ahead of home; the lift-off z and home z − lift-off z, mm; whether
-        the foot is free of the max_foot_speed clamp while it follows this aim, `swing_step_bound` — the clamp
-        still runs on this tick). turn, shift: the nominal point's arc over Δt (`_arcs_for`)."""
-        forward, yaw = twist
-        half, ratio, nominal, aims = self.half_period, self.schedule.swing_speed_ratio, self._nominal, self._aims
-        cr, sr, exr, eyr = arc_coefficients(forward, yaw, (half - p * self.dt) * ratio)  # the rest of the swing
-        if ahead:
-            ch, sh, exh, eyh = arc_coefficients(forward, yaw, half * ahead)
-        homes, steepest, step_limit = self._home_rows(), self._steepest, self.max_foot_speed * self.dt
-        for i in legs:
-            point = nominal[i]
-            nx, ny = point.real, point.imag
-            hx, hy, hz = homes[i]
-            if ahead:
-                hx, hy = ch * hx - sh * hy + exh, sh * hx + ch * hy + eyh
-            lz = previous[i][2] if p == 0 else aims[i][1]
-            aim = complex(hx - (cr * nx - sr * ny + exr), hy - (sr * nx + cr * ny + eyr))
-            chord = abs(turn * point + shift - point)
-            free = swing_step_bound(chord, abs(aim), steepest) <= step_limit * (1.0 - 1e-9)
-            aims[i] = (aim, lz, hz - lz, free)
-
     def _executed_twist(self) -> Twist:
         target = self._target_twist
         if self.responsiveness == "period":
@@ -1195,6 +1163,7 @@ class GaitPlanner:
         n = self.schedule.swing_ticks
         progress = self.schedule.progress(0)
         self._held = [0 < p < n for p in progress]
+        self._holding = True in self._held
         # Until its first swing of the new gait, each foot walks on from where it is.
         first = list(self.schedule.liftoff)
         self._first_steps = (np.array(self._rows, dtype=float), np.array(first, dtype=float) * self.dt)
@@ -1209,25 +1178,25 @@ class GaitPlanner:
         as keep the fastest homing foot within max_foot_speed), and a stretch of the cycle in which no foot
         has a step left to take passes in one Δt (docs/model.md, "Gaits": stopping).
         """
-        previous = self._rows
-        rows, swing, tick, period_end, twist = self._advance()
+        step = self._advance()
         if not self._target_stop:  # walking: its rhythm
             self._pace = 0
-            return GaitStep.of_rows(rows, previous, swing, tick, period_end, twist)
+            return step
         pace = self._settle_pace()
-        done = 1
-        if pace > 1:
-            # Nothing moves at rest while no foot swings: that part of the cycle (feet already home, held) is
-            # skipped, up to one cycle in a Δt.
-            idle = self.schedule.ticks_per_period
-            while self.active and (done < pace or (idle > 0 and True not in swing)):
-                rows, more, tick, ended, twist = self._advance()
-                swing = [a or b for a, b in zip(swing, more, strict=True)]
-                period_end = period_end or ended
-                if done >= pace:
-                    idle -= 1
-                done += 1
-        return GaitStep.of_rows(rows, previous, swing, tick, period_end, twist, done)
+        if pace == 1:
+            return step
+        # Nothing moves at rest while no foot swings: that part of the cycle (feet already home, held) is skipped,
+        # up to one cycle in a Δt.
+        previous, swing, period_end = step.previous_rows, step.swing_list, step.period_end
+        done, idle = 1, self.schedule.ticks_per_period
+        while self.active and (done < pace or (idle > 0 and True not in swing)):
+            step = self._advance()
+            swing = [a or b for a, b in zip(swing, step.swing_list, strict=True)]
+            period_end = period_end or step.period_end
+            if done >= pace:
+                idle -= 1
+            done += 1
+        return GaitStep.of_rows(step.position_rows, previous, swing, step.tick, period_end, step.twist, done)
 
     def _settle_pace(self) -> int:
         """Schedule ticks per Δt: 1 while walking; at rest after a stop, as many as the steps home allow."""
@@ -1245,22 +1214,22 @@ class GaitPlanner:
             # only: a swing keeps the pace it lifted off with.
             d = float(np.max(np.hypot(*(self.positions - self.start)[:, :2].T)))
             fits = self.max_foot_speed * self.half_period / (1.5 * d) if d > 0.0 else math.inf
-            self._pace = int(max(1, min(self.settle_pace, fits)))  # (int floors: fits ≥ 0; inf past a denormal d)
+            self._pace = int(max(1, min(self.settle_pace, fits)))  # int() floors: fits ≥ 0, and may be inf
         return self._pace
 
-    def _advance(self) -> tuple[list, Sequence[bool], int, bool, Twist]:
-        """One tick of the schedule: (the plan's feet after it as rows, the swing legs, the tick, period end, the
-        executed twist). The feet before it are the rows it replaces (`_rows` is never changed in place)."""
+    def _advance(self) -> GaitStep:
+        """One tick of the schedule as its step. The feet before it are the rows it replaces (`_rows` is never
+        changed in place)."""
         previous = self._rows
         switched = False
         if not self.active:
             if self._target_stop:
-                return previous, _ALL_DOWN, self.tick, False, self.twist
+                return GaitStep.of_rows(previous, previous, _ALL_DOWN, self.tick, False, self.twist)
             self.active = True
             self.tick = 0
             n = self.schedule.swing_ticks
             self._held = [0 < p < n for p in self.schedule.progress(0)]
-            self._checked = None
+            self._holding, self._checked = True in self._held, None
         elif self._pending is not None and not any(self._in_swing()):
             self._switch_gait()
             switched = True
@@ -1282,26 +1251,35 @@ class GaitPlanner:
             for i in lifting:
                 # A new swing starts, except while settling into a gait switch or for a resting foot at home.
                 held[i] = settling or (resting and _at(previous[i], homes[i]))
+            self._holding = True in held
         if landing:
             for i in landing:
                 held[i] = False  # a stance begins: a leg held down through a swing takes part again
-            self._checked = None  # feet landed: their speeds are checked
-        if True in held:  # the legs held down through their swing stand
+            self._holding, self._checked = True in held, None  # feet landed: their speeds are checked
+        if self._holding:  # the legs held down through their swing stand
             n, progress = schedule.swing_ticks, schedule.progress_at[tick]
             swing = tuple(p < n and not h for p, h in zip(progress, held, strict=True))
             groups = _swing_groups(progress, swing, schedule.touchdown_fraction)
             stance_legs = tuple(i for i in range(6) if not swing[i])
-        if twist != self._checked:
+        if twist is not self._checked:
             # The stance feet turn rigidly about the turning centre: while the twist holds and no foot lands, each
             # keeps the speed this check found (docs/model.md, "Limits").
             checked = self._within_foot_speed(twist, previous, stance_legs)
             self._checked = twist if checked is twist else None
             twist = self.twist = checked
         arcs = self._arcs
-        held_twist = arcs[0] == twist  # the last tick's: the swings keep their aims
-        if not held_twist:
-            arcs = self._arcs = self._arcs_for(twist)
-        _, c, s, ex, ey, turn, shift = arcs
+        held_twist = arcs[0] is twist or arcs[0] == twist  # the last tick's: the swings keep their aims
+        if held_twist:
+            _, c, s, ex, ey, cd, sd, exd, eyd = arcs
+        else:  # the stance feet's arc over Δt, and the nominal swing point's at the swing's speed
+            forward, yaw = twist
+            ratio = schedule.swing_speed_ratio
+            cd, sd, exd, eyd = arc_coefficients(forward, yaw, self.dt * ratio)
+            if ratio == 1.0:  # a swing as fast as a stance (duty ½): the stance arc is the nominal swing arc backwards
+                c, s, ex, ey = cd, -sd, exd, -eyd
+            else:
+                c, s, ex, ey = arc_coefficients(-forward, -yaw, self.dt)
+            self._arcs = (twist, c, s, ex, ey, cd, sd, exd, eyd)
 
         # Six feet in plain floats (numpy's per-call overhead dominates here). The stance feet move on their arcs
         # about the turning centre at −v_i.
@@ -1315,35 +1293,47 @@ class GaitPlanner:
         # t_s·dv/dt to the foot speed while the twist ramps). The blend carries the foot by the swing's aim: from
         # where the nominal point would land if the twist held for the rest of the swing to the touchdown point.
         # The aim is worked out at lift-off and when the twist changes; while the twist holds, the nominal point
-        # turns rigidly along its arc and would land at the same place, so the aim holds too. (Nominal points and
-        # aims are complex numbers x + iy: a tick's arc is one product and one sum.)
+        # turns rigidly along its arc and would land at the same place, so the aim holds too.
         nominal, aims, profile = self._nominal, self._aims, self._profile
         for p, ahead, legs in groups:
             if p == 0:  # lift-off
                 for i in legs:
-                    x, y, _ = previous[i]
-                    nominal[i] = complex(x, y)
+                    nominal[i] = previous[i][:2]
             aimed = p == 0 or not held_twist
-            if aimed:
-                self._aim(p, ahead, legs, twist, previous, turn, shift)
+            if aimed:  # the arcs of the rest of the swing and of the touchdown point ahead of home
+                forward, yaw = twist
+                cr, sr, exr, eyr = arc_coefficients(forward, yaw, (self.half_period - (p + 1) * self.dt)
+                                                    * schedule.swing_speed_ratio)
+                ch, sh, exh, eyh = arc_coefficients(forward, yaw, self.half_period * ahead) if ahead else _NO_MOVE
+                homes = self._home_rows()
             blend, height = profile[p]
             for i in legs:
-                point = turn * nominal[i] + shift
-                nominal[i] = point
-                aim, lz, dz, free = aims[i]
-                foot = point + blend * aim
-                tx, ty = foot.real, foot.imag
+                sx, sy = nominal[i]
+                nx, ny = cd * sx - sd * sy + exd, sd * sx + cd * sy + eyd
+                nominal[i] = (nx, ny)
+                if aimed:
+                    hx, hy, hz = homes[i]
+                    lz = previous[i][2] if p == 0 else aims[i][2]
+                    ax = ch * hx - sh * hy + exh - (cr * nx - sr * ny + exr)
+                    ay = sh * hx + ch * hy + eyh - (sr * nx + cr * ny + eyr)
+                    dz, free = hz - lz, False
+                else:
+                    ax, ay, lz, dz, free = aims[i]
+                tx, ty = nx + blend * ax, ny + blend * ay
                 # Catching up on a changed command (starting to walk: the twist ramps while the touchdown point
                 # moves out) never makes the foot faster than max_foot_speed; a foot that cannot catch up lands
                 # short, where it is, and its next swing corrects the rest. A foot free of the clamp cannot be
                 # too fast while it follows its aim (docs/model.md, "Limits").
-                if aimed or not free:
+                if not free:
                     x, y, _ = previous[i]
                     moved, step_limit = math.hypot(tx - x, ty - y), self.max_foot_speed * self.dt
-                    if moved > step_limit:
+                    clamped = moved > step_limit
+                    if clamped:
                         tx, ty = x + (tx - x) * step_limit / moved, y + (ty - y) * step_limit / moved
-                        if free:  # not where its aim puts it: checked every tick
-                            aims[i] = (aim, lz, dz, False)
+                    if aimed:  # free of the clamp while the aim holds if its bound says so (lifting off, twist held)
+                        free = held_twist and not clamped and swing_step_bound(
+                            math.hypot(nx - sx, ny - sy), math.hypot(ax, ay), self._steepest) <= step_limit * (1.0 - 1e-9)
+                        aims[i] = (ax, ay, lz, dz, free)
                 positions[i] = (tx, ty, lz + blend * dz + height)
         self._rows = positions
         self._positions = None
@@ -1362,7 +1352,7 @@ class GaitPlanner:
             if self._pending is not None:
                 gait, self._pending = self._pending, None
                 self._use_gait(gait)
-        return self._rows, swing, tick, period_end, twist
+        return GaitStep.of_rows(self._rows, previous, swing, tick, period_end, twist)
 
     def _in_swing(self) -> list[bool]:
         """Per leg: lifted part-way through a swing at the start of the current tick."""

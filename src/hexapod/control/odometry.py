@@ -79,6 +79,8 @@ def vertical_rate(orientation: Sequence[float], angular_velocity: Sequence[float
     return 2.0 * (x * z - w * y) * rate_x + 2.0 * (y * z + w * x) * rate_y + (1.0 - 2.0 * (x * x + y * y)) * rate_z
 
 
+_new_pose = tuple.__new__  # an Odometry from its (x, y, heading) without the NamedTuple's Python-level __new__
+
 BIAS_SETTLE_S = 0.5
 """s standing after a walk before the vertical rate counts as the gyro's residual bias (the body's sway settles)."""
 BIAS_WINDOW_S = 10.0
@@ -117,8 +119,7 @@ class Odometer:
         self._last: tuple[int, Twist, bool, float] | None = None  # (tick, twist, walking, body yaw) of that tick
         self._yaw_before = 0.0  # the body pose's yaw (rad) before that tick
         self._standing = 0.0  # s stood since the last walking tick
-        self._arc_of: tuple = (None, None)  # (twist, Δt) of the last tick's prediction …
-        self._arc = (0.0, 0.0, 0.0)  # … and its `_arc_travel`
+        self._arc: tuple = (None, None, None)  # (twist, Δt, `_arc_travel`) of the last tick's prediction
 
     def step(self, tick: int, twist: Twist, dt: float, *, walking: bool, pose_yaw: float = 0.0,
              yaw_rate: float | None = None) -> Odometry:
@@ -154,10 +155,12 @@ class Odometer:
         self._measured = (x, y, heading, c, s)
         self._last = (tick, twist, walking, pose_yaw)
         # This tick's prediction along the executed twist's arc: the same arc tick after tick while the twist holds.
-        if self._arc_of != (twist, dt):
-            self._arc_of, self._arc = (twist, dt), _arc_travel(twist[0], twist[1], dt)
-        ahead, left, turned = self._arc
-        self.pose = Odometry._make((x + c * ahead - s * left, y + s * ahead + c * left, heading + turned))
+        known, known_dt, arc = self._arc
+        if (known is not twist and known != twist) or known_dt != dt:
+            arc = _arc_travel(twist[0], twist[1], dt)
+            self._arc = (twist, dt, arc)
+        ahead, left, turned = arc
+        self.pose = _new_pose(Odometry, (x + c * ahead - s * left, y + s * ahead + c * left, heading + turned))
         return self.pose
 
 
@@ -172,4 +175,5 @@ def _arc_travel(forward: float, yaw: float, t: float) -> tuple[float, float, flo
         sinc, cosc = 1.0 - t2 / 6.0, theta / 2.0 - theta * t2 / 24.0
     else:
         sinc, cosc = math.sin(theta) / theta, (1.0 - math.cos(theta)) / theta
-    return forward * t * sinc, forward * t * cosc, theta
+    distance = forward * t
+    return distance * sinc, distance * cosc, theta

@@ -766,12 +766,13 @@ class PCA9685:
         if not self._begun:
             raise RuntimeError(f"{self.label}: call begin() first")
 
-    def health_check(self) -> bool:
+    def health_check(self, before_restore: Callable[[], Any] | None = None) -> bool:
         """Read MODE1 (one 4-byte transaction); True if the chip is as begin() left it.
 
         A chip that reset itself (brown-out: MODE1 back at its power-on 0x11,
         asleep, outputs off, yet it still ACKs every write) is re-initialised
-        with the latest commanded counts, and False is returned.
+        with the latest commanded counts (`before_restore` is called first), and
+        False is returned.
         """
         if not self._begun:
             return True
@@ -782,6 +783,8 @@ class PCA9685:
         if mode1 & ~ignore == expected:
             return True
         cause = " (its power-on state: it reset itself, a brown-out?)" if mode1 == MODE1_POWER_ON else ""
+        if before_restore is not None:
+            before_restore()
         live = sum(c is not None for c in self.commanded)
         log.warning("%s: MODE1 reads 0x%02X instead of 0x%02X%s; re-initialising and restoring %d channel%s",
                     self.label, mode1, expected, cause, live, "" if live == 1 else "s")

@@ -836,9 +836,8 @@ class ServoArray:
         return fine
 
     def _read_health(self, board: PCA9685) -> bool:
-        self._sync()  # a board found reset is restored from its own state
         try:
-            fine = board.health_check()
+            fine = board.health_check(self._sync)  # a board found reset is restored from its own state
         except HardwareError as exc:  # a read that failed even after its retries
             if self.lost_after is None:
                 raise

@@ -41,7 +41,6 @@ from hexapod.kinematics import (
     UnreachableError,
     body_to_leg,
     in_workspace,
-    in_workspace_rows,
     leg_forward,
     leg_forward_rows,
     leg_forward_terms_rows,
@@ -159,10 +158,10 @@ def test_stride_rows_are_the_stride_envelope(twist, height, ahead, behind, start
        st.lists(st.tuples(*[st.floats(-1.0, 1.0)] * 3), min_size=6, max_size=18),
        st.lists(st.tuples(st.floats(-100.0, 100.0), st.floats(-100.0, 100.0), st.floats(-10.0, 10.0)), min_size=6,
                 max_size=6), st.sampled_from([None, math.nan, math.inf]))
-def test_in_workspace_rows_is_in_workspace(geometry, margin, spread, noise, origins, spoiled):
-    """All the points reachable by their legs (point j by leg j mod 6) or not, as the numpy check says — also with
-    one coordinate NaN or infinite. The points are spread by up to `spread` mm about a reachable foot of each leg,
-    so that both answers come up."""
+def test_reach_clearances_reach_what_in_workspace_reaches(geometry, margin, spread, noise, origins, spoiled):
+    """`reach_clearances` has clearances exactly when all the points are reachable by their legs (point j by leg
+    j mod 6), as the numpy check says — also with one coordinate NaN or infinite. The points are spread by up to
+    `spread` mm about a reachable foot of each leg, so that both answers come up."""
     legs = [origins[j % 6] for j in range(len(noise))]
     foot = (geometry.coxa + 0.7 * geometry.femur, 0.3 * geometry.femur, -0.6 * geometry.tibia)
     points = [(ox + foot[0] + spread * a, oy + foot[1] + spread * b, oz + foot[2] + spread * c)
@@ -170,7 +169,7 @@ def test_in_workspace_rows_is_in_workspace(geometry, margin, spread, noise, orig
     if spoiled is not None:
         points[len(points) // 2] = (spoiled, *points[len(points) // 2][1:])
     expected = bool(np.all(in_workspace(np.array(points) - np.array(legs), geometry, margin)))
-    assert in_workspace_rows(points, origins, geometry, margin) is expected
+    assert (reach_clearances(points, origins, geometry, margin) is not None) is expected
 
 
 def test_a_strides_points_move_no_farther_than_the_twist_bound():

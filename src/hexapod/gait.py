@@ -674,10 +674,11 @@ def limit_command(
     if first_steps is None:  # (the usual case, every time the command changes: in plain floats)
         start_rows, origin_rows = start.tolist(), [(*o, 0.0)[:3] for o in np.asarray(origins, dtype=float).tolist()]
         key = ((geometry, start, origins), (margin, step_height, ahead_time, behind_time))
+        spread = stride_reach(start_rows, ahead_time, behind_time)
         if reach is not None and scale >= 1.0:
-            # Proven from the twist alone where it can be: no foot faster than |v| + |ω|·(R + |v|·T) (a point of the
-            # stride is at most R + |v|·T from the body centre), and the stride in the balls of the last one checked.
-            t, radius = stride_reach(start_rows, ahead_time, behind_time)
+            # Proven from the twist and the pose alone where it can be: no foot faster than |v| + |ω|·(R + |v|·T) (a
+            # point of the stride is at most R + |v|·T from the body centre), the stride in the last one's balls.
+            t, radius = spread
             bound = abs(forward) + abs(yaw) * (radius + abs(forward) * t)
             bound *= (ratio if ratio > 1.0 else 1.0) * (1.0 + 1e-9)  # (room for the rounding of the speeds)
             if bound <= max_foot_speed and reach.hold_motion(key, pose, (forward, yaw)):
@@ -702,8 +703,7 @@ def limit_command(
             if clearances is None:
                 return False
             if reach is not None:
-                reach.make(key, pose, points, clearances, (forward * s, yaw * s),
-                           stride_reach(start_rows, ahead_time, behind_time))
+                reach.make(key, pose, points, clearances, (forward * s, yaw * s), spread)
             return True
     else:
         fractions = np.array([0.5, 1.0])

@@ -346,12 +346,6 @@ def reach_clearances(rows, origins, geometry: LegGeometry, margin: float = 0.0) 
     return clearances
 
 
-def in_workspace_rows(rows, origins, geometry: LegGeometry, margin: float = 0.0) -> bool:
-    """Whether every body-frame point of `rows` (mm) is reachable by its leg with `margin` mm to spare: `in_workspace`
-    in floats, all at once (`reach_clearances`' rows and mounts)."""
-    return reach_clearances(rows, origins, geometry, margin) is not None
-
-
 def leg_inverse_rows(s_rows, geometry: LegGeometry, *,
                      names: Sequence[str] | None = None) -> list[tuple[float, float, float]]:
     """Joint angles (rad) for rows of leg-frame feet (mm): `leg_inverse` in floats.

@@ -149,17 +149,19 @@ class PoseLimiter:
     # -- the three limits ------------------------------------------------------------------------------
     def bounds(self, walking: bool) -> NDArray:
         """(6,) the largest |x|, |y|, |z| (mm), |roll|, |pitch|, |yaw| (rad) allowed now."""
+        return np.array(self._bounds(walking))
+
+    def _bounds(self, walking: bool) -> list[float]:
+        """`bounds` in floats (`clamp` runs every tick the levelling moves the target)."""
         lim = self.limits
-        bounds = np.array([lim.max_shift, lim.max_shift, lim.max_height, lim.max_tilt, lim.max_tilt, lim.max_yaw])
-        return bounds * lim.walking_fraction if walking else bounds
+        fraction = lim.walking_fraction if walking else 1.0
+        return [b * fraction for b in (lim.max_shift, lim.max_shift, lim.max_height, lim.max_tilt, lim.max_tilt,
+                                       lim.max_yaw)]
 
     def clamp(self, target: BodyPose, walking: bool) -> tuple[BodyPose, list[str]]:
         """The target with each component within its absolute limit (`bounds`), and what was clamped."""
         values = (target.x, target.y, target.z, target.roll, target.pitch, target.yaw)
-        lim = self.limits
-        fraction = lim.walking_fraction if walking else 1.0  # (in floats: the levelling moves the target every tick)
-        bounds = [b * fraction for b in (lim.max_shift, lim.max_shift, lim.max_height, lim.max_tilt, lim.max_tilt,
-                                         lim.max_yaw)]
+        bounds = self._bounds(walking)
         clamped = [b if v > b else -b if v < -b else v for v, b in zip(values, bounds, strict=True)]
         reasons = [f"{name} {_fmt(name, v)} beyond ±{_fmt(name, b)}{' (walking)' if walking else ''}"
                    for name, v, c, b in zip(POSE_AXES, values, clamped, bounds, strict=True) if v != c]
@@ -326,18 +328,17 @@ class PoseLimiter:
         p, margin = self.planner, self.limits.workspace_margin
         if not (stride[0] == stride[0] and stride[1] == stride[1]):  # (NaN: the full check)
             return False
-        if stride == (0.0, 0.0):  # no stride: the start alone, checked in floats
-            return (self._underside is None or pose.is_neutral or self._underside_clear(pose, margin)) and (
-                self._feasible_rows(pose, p.start.tolist(), margin))
         if self._stride_of is None or self._stride_of[0] is not p.schedule or self._stride_of[1] is not p.start:
             start = p.start.tolist()
             times = stride_times(p.schedule, p.half_period)
             self._stride_of = (p.schedule, p.start, start, times, stride_reach(start, *times))
         _, _, start, times, reach = self._stride_of
-        balls = self._stride_balls
-        key = ((p.schedule, p.geometry, p.start), (margin, p.step_height, p.half_period))
         if self._underside is not None and not pose.is_neutral and not self._underside_clear(pose, margin):
             return False  # (the underside depends on the pose alone, and is remembered for it)
+        if stride == (0.0, 0.0):  # no stride: the start alone, checked in floats
+            return self._feasible_rows(pose, start, margin)
+        balls = self._stride_balls
+        key = ((p.schedule, p.geometry, p.start), (margin, p.step_height, p.half_period))
         if balls.hold_motion(key, pose, stride):
             return True
         planned = self._stride_planned  # (the stride, asked twice a tick, under the goal and the pose on its way)
@@ -363,8 +364,7 @@ class PoseLimiter:
         """Per body-frame point of `rows` (point j of leg j mod 6, j its index in `indices` if given) how far (mm) it
         may move and still pass `feasible`'s check of `margin` (`_clearance` less the margin); None if a point does
         not pass, or passes too narrowly to prove it."""
-        legs, windows, geometry, origins = len(self._origin_rows), self._window_rows, self.planner.geometry, \
-            self._origin_rows
+        legs, windows, geometry, origins = self._legs, self._window_rows, self.planner.geometry, self._origin_rows
         out = []
         for k, (bx, by, bz) in enumerate(rows):
             j = k if indices is None else indices[k]

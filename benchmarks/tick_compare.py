@@ -65,7 +65,8 @@ moving, tilting = case == "moving", case == "levelling"
 if case in ("full", "moving", "levelling") and hasattr(tick_cost, "sensing_robot"):
     case = "full"
     command = ARC.with_pose(tick_cost.POSES[0])
-    robot, press, emulators = tick_cost.sensing_robot(command, **dict(tilting=True) if tilting else {{}})
+    robot, press, emulators = (tick_cost.sensing_robot(command, tilting=True) if tilting
+                               else tick_cost.sensing_robot(command))  # (a tree from before `tilting` has no such argument)
 else:  # a tree without the full case (the baseline) times the plain walking tick in its place
     case = "jacobian/tick" if case in ("full", "moving", "levelling") else case
     tilting = False  # (no IMU: its plain walk)

@@ -119,20 +119,16 @@ def sensing_robot(command: Command = ARC, *, tilting: bool = False) -> tuple[Rob
         down = robot.pose.feet_in_neutral(robot.integrator.feet_for(robot.integrator.q))[:, 2] <= nominal
         for pin, pressed in zip(leg_pins, down.tolist(), strict=True):
             pin.drive_low() if pressed else pin.drive_high()
-        if tilting and felt is not None:
-            tick = robot.ticks
-            roll = robot.pose.roll + math.radians(SLOPE_ROLL_DEG) * math.sin(2 * math.pi * tick / SLOPE_TICKS)
-            pitch = robot.pose.pitch
-            rates = (math.degrees(pitch - felt[1]) / robot.dt, math.degrees(roll - felt[0]) / robot.dt, 0.0)
-            felt[:] = roll, pitch
-            imu.set_motion((-math.sin(roll), math.sin(pitch) * math.cos(roll), math.cos(roll) * math.cos(pitch)), rates)
+        if tilting and walking:  # (the gyro's calibration, while standing up, wants the robot still)
+            slope = math.radians(SLOPE_ROLL_DEG) * math.sin(2 * math.pi * robot.ticks / SLOPE_TICKS)
+            imu.tilt_to(robot.pose.roll + slope, robot.pose.pitch, robot.dt)
 
-    felt = None  # the tilt the IMU felt last (rad), once the robot walks (the gyro's calibration wants it still)
+    walking = False
 
     for pin in leg_pins:
         pin.drive_low()
     stand_up(robot, after_tick=press)
-    felt = [0.0, 0.0]
+    walking = True
     for _ in range(2 * round(config.timing.gait_period / config.timing.dt)):
         robot.step(command)
         press()

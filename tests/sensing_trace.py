@@ -87,7 +87,6 @@ def record(integration: str) -> dict[str, np.ndarray]:
     robot.start()
     commands = dict(SCHEDULE)
     command = None
-    tilt = (0.0, 0.0)
     out = {key: [] for key in ("q", "contacts", "ground", "pose", "levelling", "state")}
     for k in range(TICKS):
         command = commands.get(k, command)
@@ -95,12 +94,8 @@ def record(integration: str) -> dict[str, np.ndarray]:
             robot.sit()
         report = robot.step(command)
         press(k)
-        # The IMU sees the body's tilt (its pose's and the slope's) and the rates of it, in its own axes.
-        roll = report.pose.roll + (SLOPE_ROLL if SLOPE[0] <= k < SLOPE[1] else 0.0)
-        pitch = report.pose.pitch
-        rates = (math.degrees(pitch - tilt[1]) / robot.dt, math.degrees(roll - tilt[0]) / robot.dt, 0.0)
-        tilt = (roll, pitch)
-        imu.set_motion((-math.sin(roll), math.sin(pitch) * math.cos(roll), math.cos(roll) * math.cos(pitch)), rates)
+        # The IMU feels the body's tilt (its pose's and the slope's) and the rates of it.
+        imu.tilt_to(report.pose.roll + (SLOPE_ROLL if SLOPE[0] <= k < SLOPE[1] else 0.0), report.pose.pitch, robot.dt)
         out["q"].append(robot.joint_angles)
         out["contacts"].append(report.contacts if report.contacts is not None else np.zeros(6, bool))
         out["ground"].append([state.value for state in report.ground])

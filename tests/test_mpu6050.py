@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 import smbus2
@@ -48,6 +50,22 @@ def test_a_burst_decodes_to_g_dps_and_celsius_worked_by_hand():
     assert sample.temperature_c == pytest.approx(36.53 + 1000 / 340)
     words = np.frombuffer(bytes(chip.regs[ACCEL_XOUT_H:ACCEL_XOUT_H + 14]), dtype=">i2")
     assert words.tolist() == [2048, -4096, 8192, 1000, 655, -16375, 33]
+
+
+def test_a_body_tilting_is_felt_as_gravity_and_the_rates_of_the_tilt():
+    """`FakeMPU6050.tilt_to`: the chip, read through the driver, feels gravity at the new tilt (roll + right side
+    down, pitch + nose up) and the rates of the change since the last tilt (level at first)."""
+    bus, chip = bus_with_imu()
+    imu = MPU6050(bus)
+    imu.begin()
+    chip.tilt_to(math.radians(10.0), math.radians(-5.0), 0.5)
+    accel, gyro, _ = imu.read_floats()
+    np.testing.assert_allclose(accel, (-math.sin(math.radians(10.0)), math.sin(math.radians(-5.0)) * math.cos(
+        math.radians(10.0)), math.cos(math.radians(10.0)) * math.cos(math.radians(-5.0))), atol=1e-3)
+    np.testing.assert_allclose(gyro, (-10.0, 20.0, 0.0), atol=0.05)  # −5° of pitch and 10° of roll in 0.5 s
+    chip.tilt_to(math.radians(10.0), math.radians(-5.0), 0.5)  # held: no rate
+    _, gyro, _ = imu.read_floats()
+    np.testing.assert_allclose(gyro, (0.0, 0.0, 0.0), atol=0.05)
 
 
 def test_each_tick_is_one_14_byte_burst_through_real_smbus2(monkeypatch):

@@ -18,6 +18,8 @@ filter (about 0.05 °/s and 3 mg rms), so no two bursts of a live chip are equal
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -63,6 +65,7 @@ class FakeMPU6050:
         self.temperature_c = 25.0
         self.frozen = False
         self.reads = 0
+        self._tilt = (0.0, 0.0)  # rad: where `tilt_to` left the body
         self.reset()
 
     def reset(self) -> None:
@@ -82,6 +85,16 @@ class FakeMPU6050:
         self.gyro_dps = np.asarray(gyro_dps, dtype=float).reshape(3)
         if temperature_c is not None:
             self.temperature_c = float(temperature_c)
+
+    def tilt_to(self, roll: float, pitch: float, dt: float) -> None:
+        """The body the chip is on (its axes the body's, as the default [imu] axes) tilts from where this last left
+        it (level at first) to `roll`, `pitch` (rad; + roll right side down, + pitch nose up) in `dt` s: the chip
+        feels gravity at the new tilt, (−sin r, sin p·cos r, cos r·cos p) g, and the rates of the change (°/s, the
+        pitch's about x, the roll's about y)."""
+        last_roll, last_pitch = self._tilt
+        self._tilt = (roll, pitch)
+        self.set_motion((-math.sin(roll), math.sin(pitch) * math.cos(roll), math.cos(roll) * math.cos(pitch)),
+                        (math.degrees(pitch - last_pitch) / dt, math.degrees(roll - last_roll) / dt, 0.0))
 
     def freeze(self, frozen: bool = True) -> None:
         """Stop (or resume) refreshing the data registers; the chip keeps answering."""

@@ -513,9 +513,6 @@ class StrideBalls:
         """(T s, R mm): the stride's longest time and its start points' largest distance from the body centre."""
         self.extent = 0.0
         """mm: the balls' centres' largest distance from the body centre."""
-        self.asked: object = None
-        """The pose of the last `settled` question, and how many times in a row it was asked."""
-        self.times = 0
         self.lost = 0
         """Questions in a row that `hold_motion` could not answer."""
         self.patience = 8
@@ -527,16 +524,6 @@ class StrideBalls:
         from the balls', or some balls were renewed): balls made all anew would give the bound back. The patience
         doubles each time new balls never held (up to 1024 questions), and is 8 again once they do."""
         return self.lost >= self.patience
-
-    def settled(self, pose: object) -> bool:
-        """Whether `pose` (the object) was asked about the last two times too, and the balls were made under another:
-        it is held now (not just asked twice in one tick), and balls made under it give the twist bound while it
-        holds."""
-        if pose is self.asked:
-            self.times += 1
-        else:
-            self.asked, self.times = pose, 1
-        return self.times >= 3 and pose is not self.pose
 
     def made_for(self, key: tuple[tuple, tuple]) -> bool:
         """Made for `key`: (objects, compared by identity; numbers, compared by value)."""
@@ -696,9 +683,8 @@ def limit_command(
             points = start_rows + points
             if posed:
                 points = pose.rows_in_body(points)
-            if reach is not None and reach.outside(key, points) == [] and not reach.settled(pose) and (
-                    not reach.stale()):
-                return True  # (a held pose, or balls far behind, get balls made anew, for the motion bound)
+            if reach is not None and reach.outside(key, points) == [] and not reach.stale():
+                return True  # (balls left far behind are made anew, for the motion bound)
             clearances = reach_clearances(points, origin_rows, geometry, margin)
             if clearances is None:
                 return False

@@ -347,7 +347,7 @@ class PoseLimiter:
                                               start + stride_rows(start, stride[0], stride[1], p.step_height, *times))
         rows = pose.rows_in_body(planned[3])
         outside = balls.outside(key, rows)
-        if outside is not None and len(outside) <= len(start) and not balls.settled(pose) and not balls.stale():
+        if outside is not None and len(outside) <= len(start) and not balls.stale():
             if outside:  # a few points left their balls: new ones for them
                 clearances = self._clearances([rows[j] for j in outside], margin, outside)
                 if clearances is None:
